@@ -1,0 +1,964 @@
+"""The H5MD trajectory writer of granflow's DEM engine.
+
+A :class:`TrajectoryWriter` writes the layout of ``docs/h5md.rst`` (H5MD 1.1 plus the
+declared ``granflow`` module): per-particle time series under ``/particles/beads``, ragged
+bead-bead and bead-wall contact lists under ``/contacts``, observables, the scene under
+``/parameters`` and a restart checkpoint under ``/granflow``.
+
+Crash safety
+------------
+The file must stay readable when the run is killed at any instant (``SIGKILL``, a full
+queue, a laptop lid). HDF5 offers no journal, so the writer relies on ordering and
+flushes:
+
+* **One commit point per snapshot.** The whole file has a single ``step`` and a single
+  ``time`` dataset (``/particles/beads/position/step`` and ``.../time``); every other time
+  series (velocity, force, box, observables, contacts) holds hard links to them. A snapshot
+  first extends and fills every other series, flushes, and only then extends ``step`` and
+  ``time`` and flushes again. The number of frames is ``len(step)``; a series longer than
+  that holds a partial trailing frame, which readers ignore and :meth:`TrajectoryWriter.resume`
+  truncates.
+* **No compressed chunk is ever rewritten.** Per-frame datasets have one frame per chunk,
+  written once. The ragged contact lists pack several snapshots into a chunk that is
+  rewritten as it fills, so they are stored uncompressed: a compressed chunk that grows is
+  moved, and a kill during the move corrupted committed rows in 6 of 30 trials.
+* **A double-buffered checkpoint.** ``/granflow/checkpoint_a`` and ``/granflow/checkpoint_b``
+  alternate; a slot is marked ``complete`` only after its data is flushed, and the soft
+  link ``/granflow/checkpoint`` is moved to it last. Resuming takes the newest complete slot
+  and drops the frames written after it, so the continued run recomputes them exactly.
+
+HDF5's SWMR mode was considered and rejected: it forbids creating datasets after the
+writer starts (the checkpoint must be rewritten with changing contact counts), and a
+crashed SWMR writer leaves the file flagged "open for writing", which ordinary readers
+(MDAnalysis's among them) then refuse to open until ``h5clear -s`` is run.
+
+Compression
+-----------
+Per-particle datasets are chunked one frame per chunk, ``(1, N, 3)``, so reading a frame
+is one chunk read. The default filter is gzip level 1 with the byte shuffle: it is part of
+every HDF5 build (``lzf`` exists only in h5py, so C and Fortran H5MD tools could not read
+the file) and measured sizes and speeds are in ``docs/h5md.rst`` (section *Writer*); see
+:data:`COMPRESSION_CHOICES` for the alternatives.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+from collections.abc import Mapping
+from typing import Any
+
+import h5py
+import numpy as np
+
+__all__ = [
+    "TrajectoryWriter",
+    "TrajectoryFormatError",
+    "read_checkpoint",
+    "n_frames",
+    "COMPRESSION_CHOICES",
+    "DEFAULT_COMPRESSION",
+]
+
+H5MD_VERSION = (1, 1)
+UNITS_MODULE_VERSION = (1, 0)
+GRANFLOW_MODULE_VERSION = (1, 0)
+GROUP = "beads"
+PARTICLES = f"/particles/{GROUP}"
+STEP = f"{PARTICLES}/position/step"
+TIME = f"{PARTICLES}/position/time"
+CHECKPOINT_LINK = "/granflow/checkpoint"
+CHECKPOINT_SLOTS = ("/granflow/checkpoint_a", "/granflow/checkpoint_b")
+
+#: compression name -> keyword arguments of ``h5py.Group.create_dataset``
+COMPRESSION_CHOICES: dict[str, dict[str, Any]] = {
+    "none": {},
+    "lzf": {"compression": "lzf", "shuffle": True},
+    "gzip": {"compression": "gzip", "compression_opts": 1, "shuffle": True},
+}
+#: the measured best trade (docs/h5md.rst, section Writer)
+DEFAULT_COMPRESSION = "gzip"
+
+#: units of the standard observables; extra observables default to "1" unless the writer
+#: is given ``observable_units``
+OBSERVABLE_UNITS = {
+    "kinetic_energy": "J",
+    "contact_count": "1",
+    "wall_contact_count": "1",
+    "head": "m",
+    "shoulder": "m",
+    "centre_of_mass": "m",
+}
+REQUIRED_OBSERVABLES = tuple(OBSERVABLE_UNITS)
+_OBSERVABLE_SHAPES = {"centre_of_mass": (3,)}
+
+_SERIES_CHUNK = 1024  # frames per chunk of scalar/small time series (step, observables)
+
+
+class TrajectoryFormatError(ValueError):
+    """A granflow H5MD file is missing something, or is not a granflow file at all."""
+
+
+def _compression_kwargs(compression) -> dict[str, Any]:
+    if compression is None or compression is False:
+        return {}
+    if isinstance(compression, str):
+        key = compression.lower()
+        if key not in COMPRESSION_CHOICES:
+            raise ValueError(
+                f"compression={compression!r} is not one of {sorted(COMPRESSION_CHOICES)}; "
+                "pick one of those, or pass ('gzip', level) with level 0-9"
+            )
+        return dict(COMPRESSION_CHOICES[key])
+    if (
+        isinstance(compression, tuple)
+        and len(compression) == 2
+        and compression[0] == "gzip"
+        and isinstance(compression[1], int)
+        and 0 <= compression[1] <= 9
+    ):
+        return {"compression": "gzip", "compression_opts": compression[1], "shuffle": True}
+    raise ValueError(
+        f"compression={compression!r} is not understood; expected one of "
+        f"{sorted(COMPRESSION_CHOICES)}, None, or ('gzip', level) with level 0-9"
+    )
+
+
+def _as_array(name: str, value, shape: tuple, kind: str) -> np.ndarray:
+    """Check ``value`` against ``shape`` (None = any length) and dtype kind, return an array.
+
+    kind: "f" float (ints accepted and converted), "i" integer.
+    """
+    if value is None:
+        raise ValueError(f"{name} is missing: expected an array of shape {_shape_text(shape)}")
+    arr = np.asarray(value)
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape)
+    ):
+        raise ValueError(
+            f"{name} has shape {arr.shape}; expected {_shape_text(shape)}"
+        )
+    if kind == "f":
+        if arr.dtype.kind not in "fiu" or arr.dtype == np.bool_:
+            raise TypeError(f"{name} has dtype {arr.dtype}; expected a real float array")
+        return np.ascontiguousarray(arr, dtype=np.float64)
+    if kind == "i":
+        if arr.dtype.kind not in "iu":
+            if arr.size == 0:  # np.asarray([]) is float64: an empty list is fine
+                return np.zeros(arr.shape, dtype=np.int32)
+            raise TypeError(f"{name} has dtype {arr.dtype}; expected an integer array")
+        return np.ascontiguousarray(arr)
+    raise AssertionError(kind)
+
+
+def _shape_text(shape: tuple) -> str:
+    return "(" + ", ".join("M" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def _check_indices(name: str, arr: np.ndarray, low: int, high: int) -> np.ndarray:
+    if arr.size and (int(arr.min()) < low or int(arr.max()) >= high):
+        bad = arr[(arr < low) | (arr >= high)]
+        raise ValueError(
+            f"{name} holds {bad.size} value(s) outside [{low}, {high}) (first: {bad.flat[0]}); "
+            "they must index the beads of this trajectory"
+        )
+    return arr.astype(np.int32, copy=False)
+
+
+def _attr_value(key: str, value):
+    if isinstance(value, (bool, np.bool_)):
+        return np.bool_(value)
+    if isinstance(value, (int, float, str, np.integer, np.floating)):
+        return value
+    arr = np.asarray(value)
+    if arr.dtype.kind in "biuf" and arr.ndim <= 2 and arr.size <= 4096:
+        return arr
+    if arr.dtype.kind in "US" and arr.ndim == 1:
+        return [str(v) for v in arr]
+    raise TypeError(
+        f"parameters[{key!r}] = {value!r} cannot be stored as an HDF5 attribute; "
+        "expected a number, a string, or a small numeric array"
+    )
+
+
+def _decode(value):
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray) and value.dtype.kind in "OS":
+        return [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _open_existing(path: pathlib.Path, mode: str) -> h5py.File:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such trajectory file")
+    try:
+        f = h5py.File(path, mode)
+    except OSError as exc:
+        raise TrajectoryFormatError(
+            f"{path}: cannot be opened as an HDF5 file ({exc}). If a run was killed while "
+            "writing it, the last flushed state is lost; start a new run with "
+            "--overwrite, or restore the file from a copy"
+        ) from None
+    if "h5md/modules/granflow" not in f:
+        f.close()
+        raise TrajectoryFormatError(
+            f"{path}: not a granflow trajectory (no /h5md/modules/granflow group); only "
+            "files written by granflow.simulate can be resumed"
+        )
+    return f
+
+
+def n_frames(path) -> int:
+    """Number of complete snapshots in a granflow trajectory: ``len(position/step)``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A granflow H5MD file.
+
+    Returns
+    -------
+    int
+        Complete frames; a trailing partial frame of a killed run is not counted.
+    """
+    with _open_existing(pathlib.Path(path), "r") as f:
+        return int(f[STEP].shape[0])
+
+
+def _complete_slots(f: h5py.File) -> list[tuple[int, str]]:
+    """(step, slot path) of the checkpoint slots whose data was fully written."""
+    slots = []
+    for slot in CHECKPOINT_SLOTS:
+        if slot in f and bool(f[slot].attrs.get("complete", False)):
+            slots.append((int(f[slot].attrs["checkpoint_step"]), slot))
+    return sorted(slots)
+
+
+def _read_slot(group: h5py.Group) -> dict[str, Any]:
+    state: dict[str, Any] = {}
+    for key, value in group.attrs.items():
+        if key in ("complete", "checkpoint_step"):
+            continue
+        state[key] = _decode(value)
+    for key, ds in group.items():
+        state[key] = ds[()]
+    return state
+
+
+def read_checkpoint(path) -> dict[str, Any]:
+    """The integrator state stored by the last complete :meth:`TrajectoryWriter.write_checkpoint`.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A granflow H5MD file.
+
+    Returns
+    -------
+    dict
+        Arrays and scalars exactly as they were given to ``write_checkpoint``.
+
+    Raises
+    ------
+    TrajectoryFormatError
+        When the file holds no complete checkpoint.
+    """
+    path = pathlib.Path(path)
+    with _open_existing(path, "r") as f:
+        slots = _complete_slots(f)
+        if not slots:
+            raise TrajectoryFormatError(
+                f"{path}: holds no complete checkpoint under /granflow (the run was killed "
+                "before its first snapshot was written); start it again with --overwrite"
+            )
+        return _read_slot(f[slots[-1][1]])
+
+
+class TrajectoryWriter:
+    """Write a granflow DEM run as an H5MD 1.1 trajectory (layout: ``docs/h5md.rst``).
+
+    Parameters
+    ----------
+    path : str or path-like
+        File to create.
+    radius, mass : array_like, shape (N,)
+        Bead radii [m] and masses [kg], positive.
+    species : array_like of int, shape (N,)
+        Index of each bead's material in the scene.
+    scene_json : str
+        The scene as JSON text (``Scene.to_json()``), stored in ``/parameters/scene``.
+    parameters : dict
+        Scalars and small arrays stored as attributes of ``/parameters`` (``bead_diameter``,
+        ``particle_density``, ``period``, ``drum_radius``, ``drum_rpm``, ``gravity``, ``dt``,
+        ...); a value of None is left out. ``granflow_version`` is added when absent.
+    period : float or None
+        Periodic length along y [m]; None when y is not periodic.
+    box_edges : array_like, shape (3,), or None
+        Box edges written at every frame [m] (x and z extent of the drum, y period). None:
+        each frame gets the extent of the beads (``max(x + r) - min(x - r)`` per axis).
+    angular_velocity : bool
+        Whether frames carry angular velocities (scenes with friction).
+    overwrite : bool
+        Replace an existing file. Default False: an existing file is an error.
+    compression : {"lzf", "gzip", "none"} or None or ("gzip", level)
+        Filter of the per-frame datasets (see :data:`COMPRESSION_CHOICES`).
+    author : str, optional
+        ``/h5md/author`` name; defaults to the login name.
+    observable_units : dict, optional
+        Units of extra observables (the standard ones are known).
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "two.h5")
+    >>> w = TrajectoryWriter(path, radius=[1e-3, 1e-3], mass=[1e-5, 1e-5], species=[0, 0],
+    ...                      scene_json="{}", parameters={"dt": 1e-6}, period=None,
+    ...                      box_edges=None, angular_velocity=False)
+    >>> x = np.array([[0, 0, 0], [0.003, 0, 0]], float)
+    >>> w.append(0, 0.0, position=x, velocity=np.zeros((2, 3)), force=np.zeros((2, 3)),
+    ...          pairs=np.zeros((0, 2), int), pair_force=np.zeros((0, 3)),
+    ...          pair_branch=np.zeros((0, 3)), wall_bead=[], wall_id=[],
+    ...          wall_force=np.zeros((0, 3)), wall_branch=np.zeros((0, 3)),
+    ...          observables=dict(kinetic_energy=0.0, contact_count=0, wall_contact_count=0,
+    ...                           head=0.0, shoulder=np.nan, centre_of_mass=x.mean(0)))
+    >>> w.close(); n_frames(path)
+    1
+    """
+
+    def __init__(
+        self,
+        path,
+        *,
+        radius,
+        mass,
+        species,
+        scene_json: str,
+        parameters: Mapping[str, Any],
+        period: float | None,
+        box_edges,
+        angular_velocity: bool,
+        overwrite: bool = False,
+        compression=DEFAULT_COMPRESSION,
+        author: str | None = None,
+        observable_units: Mapping[str, str] | None = None,
+    ) -> None:
+        self.path = pathlib.Path(path)
+        if self.path.exists() and not overwrite:
+            raise FileExistsError(
+                f"{self.path}: file already exists; pass overwrite=True (granflow simulate "
+                "--overwrite) to replace it, resume=True (--resume) to continue the run in "
+                "it, or choose another output path"
+            )
+        if self.path.is_dir():
+            raise IsADirectoryError(f"{self.path}: is a directory; give a file path (run.h5)")
+        radius = _as_array("radius", radius, (None,), "f")
+        n = radius.shape[0]
+        if n == 0:
+            raise ValueError("radius is empty: a trajectory needs at least one bead")
+        mass = _as_array("mass", mass, (n,), "f")
+        species = _as_array("species", species, (n,), "i")
+        for name, arr in (("radius", radius), ("mass", mass)):
+            if not np.all(np.isfinite(arr) & (arr > 0)):
+                raise ValueError(f"{name} must be finite and > 0 for every bead; got min {arr.min()!r}")
+        if species.size and species.min() < 0:
+            raise ValueError(f"species must be >= 0 (material indices); got {species.min()}")
+        if not isinstance(scene_json, str):
+            raise TypeError(f"scene_json must be JSON text (str); got {type(scene_json).__name__}")
+        if period is not None and not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be a positive length in m or None; got {period!r}")
+        if box_edges is not None:
+            box_edges = _as_array("box_edges", box_edges, (3,), "f")
+        self.n_atoms = n
+        self.period = period
+        self.angular_velocity = bool(angular_velocity)
+        self._box_edges = box_edges
+        self._radius = radius
+        self._filters = _compression_kwargs(compression)
+        self._observable_units = dict(OBSERVABLE_UNITS)
+        self._observable_units.update(observable_units or {})
+        self.scene_json = scene_json
+        self.parameters = dict(parameters)
+        self.checkpoint: dict[str, Any] | None = None
+
+        tmp_ok = False
+        self._file = h5py.File(self.path, "w")
+        try:
+            self._create_layout(radius, mass, species, scene_json, self.parameters, author)
+            self._file.flush()
+            tmp_ok = True
+        finally:
+            if not tmp_ok:
+                self._file.close()
+        self.n_frames = 0
+        self.last_step: int | None = None
+        self.last_time: float | None = None
+        self._observable_names: tuple[str, ...] | None = None
+
+    # ------------------------------------------------------------------ layout
+    def _create_layout(self, radius, mass, species, scene_json, parameters, author):
+        from granflow import __version__
+
+        f = self._file
+        h5md = f.create_group("h5md")
+        h5md.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
+        h5md.create_group("author").attrs["name"] = author or _login_name()
+        creator = h5md.create_group("creator")
+        creator.attrs["name"] = "granflow"
+        creator.attrs["version"] = __version__
+        units = h5md.create_group("modules/units")
+        units.attrs["version"] = np.array(UNITS_MODULE_VERSION, dtype=np.int32)
+        units.attrs["system"] = "SI"
+        gmod = h5md.create_group("modules/granflow")
+        gmod.attrs["version"] = np.array(GRANFLOW_MODULE_VERSION, dtype=np.int32)
+        gmod.attrs["description"] = (
+            "ragged contact lists under /contacts and a restart checkpoint under /granflow; "
+            "layout: granflow docs/h5md.rst"
+        )
+
+        beads = f.create_group(PARTICLES)
+        n = self.n_atoms
+        self._series_step = self._create_step_time(beads.create_group("position"))
+        pos_grp = beads["position"]
+        self._values = {}
+        self._values["position"] = self._create_frame_value(pos_grp, (n, 3), "m")
+        for name, unit in (("velocity", "m s-1"), ("force", "N")) + (
+            (("angular_velocity", "rad s-1"),) if self.angular_velocity else ()
+        ):
+            grp = beads.create_group(name)
+            self._link_step_time(grp)
+            self._values[name] = self._create_frame_value(grp, (n, 3), unit)
+        box = beads.create_group("box")
+        box.attrs["dimension"] = np.int32(3)
+        box.attrs["boundary"] = ["none", "periodic" if self.period is not None else "none", "none"]
+        edges = box.create_group("edges")
+        self._link_step_time(edges)
+        self._box_value = self._create_series_value(edges, (3,), np.float64, "m")
+        edges.attrs["granflow_source"] = "beads" if self._box_edges is None else "scene"
+        for name, arr, unit in (("radius", radius, "m"), ("mass", mass, "kg")):
+            beads.create_dataset(name, data=arr).attrs["unit"] = unit
+        beads.create_dataset("species", data=species.astype(np.int32)).attrs["unit"] = "1"
+
+        contacts = f.create_group("contacts")
+        contacts.attrs["description"] = (
+            "ragged per-snapshot contact lists: rows offset[t]:offset[t]+count[t] belong to "
+            "snapshot t. bead_bead: force ON pairs[:, 0] BY pairs[:, 1], branch = x_alpha - "
+            "x_beta (minimum image). bead_wall: force ON the bead BY the wall, branch = "
+            "x_bead - contact point; wall -1 is the drum, k >= 0 the scene's walls[k]"
+        )
+        chunk_rows = int(min(max(3 * n, 1024), 1 << 17))
+        self._contacts = {}
+        for kind, index_fields in (
+            ("bead_bead", (("pairs", (2,), "1"),)),
+            ("bead_wall", (("bead", (), "1"), ("wall", (), "1"))),
+        ):
+            grp = contacts.create_group(kind)
+            self._link_step_time(grp)
+            entry = {
+                "offset": self._create_series_value(grp, (), np.int64, "1", name="offset"),
+                "count": self._create_series_value(grp, (), np.int64, "1", name="count"),
+            }
+            for name, trailing, unit in index_fields + (("force", (3,), "N"), ("branch", (3,), "m")):
+                dtype = np.int32 if unit == "1" else np.float64
+                # uncompressed on purpose: a ragged chunk holds rows of several snapshots
+                # and is rewritten as it fills; a compressed chunk changes size, moves, and
+                # a kill during the move corrupts rows of snapshots already committed
+                # (measured: 6 of 30 SIGKILLs). Uncompressed chunks are rewritten in place
+                # with the committed bytes unchanged.
+                ds = grp.create_dataset(
+                    name, shape=(0, *trailing), maxshape=(None, *trailing), dtype=dtype,
+                    chunks=(chunk_rows, *trailing),
+                )
+                ds.attrs["unit"] = unit
+                entry[name] = ds
+            self._contacts[kind] = entry
+        self._contacts["bead_bead"]["force"].attrs["description"] = "force on pairs[:, 0] by pairs[:, 1]"
+        self._contacts["bead_bead"]["branch"].attrs["description"] = "x[pairs[:, 0]] - x[pairs[:, 1]], minimum image"
+        self._contacts["bead_wall"]["force"].attrs["description"] = "force on the bead by the wall"
+        self._contacts["bead_wall"]["branch"].attrs["description"] = "x_bead - contact point"
+
+        f.create_group("observables")
+        self._obs = {}
+
+        params = f.create_group("parameters")
+        parameters.setdefault("granflow_version", __version__)
+        if self.period is not None:
+            parameters.setdefault("period", float(self.period))
+        for key, value in parameters.items():
+            if value is None:
+                continue
+            params.attrs[key] = _attr_value(key, value)
+        params.create_dataset("scene", data=scene_json, dtype=h5py.string_dtype("utf-8"))
+        f.create_group("granflow")
+
+    def _create_step_time(self, grp: h5py.Group):
+        step = grp.create_dataset(
+            "step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(_SERIES_CHUNK,)
+        )
+        step.attrs["unit"] = "1"
+        time = grp.create_dataset(
+            "time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(_SERIES_CHUNK,)
+        )
+        time.attrs["unit"] = "s"
+        return step, time
+
+    def _link_step_time(self, grp: h5py.Group) -> None:
+        step, time = self._series_step
+        grp["step"] = step  # hard links: one commit point for the whole file
+        grp["time"] = time
+
+    def _create_frame_value(self, grp, shape, unit):
+        ds = grp.create_dataset(
+            "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
+            chunks=(1, *shape), **self._filters,
+        )
+        ds.attrs["unit"] = unit
+        return ds
+
+    def _create_series_value(self, grp, shape, dtype, unit, name="value"):
+        ds = grp.create_dataset(
+            name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
+            chunks=(_SERIES_CHUNK, *shape),
+        )
+        ds.attrs["unit"] = unit
+        return ds
+
+    # ------------------------------------------------------------------ frames
+    def append(
+        self,
+        step: int,
+        time: float,
+        *,
+        position,
+        velocity,
+        force,
+        angular_velocity=None,
+        pairs,
+        pair_force,
+        pair_branch,
+        wall_bead,
+        wall_id,
+        wall_force,
+        wall_branch,
+        observables: Mapping[str, Any],
+        box_edges=None,
+    ) -> None:
+        """Write one snapshot and flush it.
+
+        Parameters
+        ----------
+        step : int
+            Integrator step, strictly greater than the previous snapshot's.
+        time : float
+            Simulated time [s], not less than the previous snapshot's.
+        position, velocity, force : array_like, shape (N, 3)
+            [m], [m s-1], [N] (force: sum of contact forces, without gravity).
+        angular_velocity : array_like, shape (N, 3), optional
+            [rad s-1]; required exactly when the writer was created with
+            ``angular_velocity=True``.
+        pairs : array_like of int, shape (M, 2)
+            Touching bead pairs (alpha, beta), alpha < beta.
+        pair_force, pair_branch : array_like, shape (M, 3)
+            Force on alpha by beta [N]; ``x_alpha - x_beta`` (minimum image) [m].
+        wall_bead, wall_id : array_like of int, shape (K,)
+            Bead index and wall (-1 drum, k >= 0 ``walls[k]``) of each bead-wall contact.
+        wall_force, wall_branch : array_like, shape (K, 3)
+            Force on the bead by the wall [N]; ``x_bead - contact point`` [m].
+        observables : dict
+            ``kinetic_energy`` [J], ``contact_count``, ``wall_contact_count``, ``head`` [m],
+            ``shoulder`` [m], ``centre_of_mass`` (3,) [m], plus any extra scalar or array
+            series (the same names at every snapshot).
+        box_edges : array_like, shape (3,), optional
+            Overrides the writer's box edges for this frame [m].
+        """
+        self._check_open()
+        n = self.n_atoms
+        step = _as_int("step", step)
+        time = float(time)
+        if not math.isfinite(time):
+            raise ValueError(f"time must be finite; got {time!r} at step {step}")
+        if self.last_step is not None:
+            if step <= self.last_step:
+                raise ValueError(
+                    f"step {step} is not after the last written step {self.last_step}; "
+                    "snapshot steps must increase"
+                )
+            if time < self.last_time:
+                raise ValueError(
+                    f"time {time!r} s at step {step} is before the last written time "
+                    f"{self.last_time!r} s"
+                )
+        frame = {
+            "position": _as_array("position", position, (n, 3), "f"),
+            "velocity": _as_array("velocity", velocity, (n, 3), "f"),
+            "force": _as_array("force", force, (n, 3), "f"),
+        }
+        if self.angular_velocity:
+            frame["angular_velocity"] = _as_array(
+                "angular_velocity", angular_velocity, (n, 3), "f"
+            )
+        elif angular_velocity is not None:
+            raise ValueError(
+                "angular_velocity was given but this trajectory was created with "
+                "angular_velocity=False (the scene does not model rotations)"
+            )
+        pairs = _check_indices("pairs", _as_array("pairs", pairs, (None, 2), "i"), 0, n)
+        m = pairs.shape[0]
+        pair_force = _as_array(f"pair_force (for {m} pairs)", pair_force, (m, 3), "f")
+        pair_branch = _as_array(f"pair_branch (for {m} pairs)", pair_branch, (m, 3), "f")
+        wall_bead = _check_indices("wall_bead", _as_array("wall_bead", wall_bead, (None,), "i"), 0, n)
+        k = wall_bead.shape[0]
+        wall_id = _as_array(f"wall_id (for {k} wall contacts)", wall_id, (k,), "i")
+        if k and wall_id.min() < -1:
+            raise ValueError(f"wall_id must be -1 (drum) or a wall index >= 0; got {wall_id.min()}")
+        wall_id = wall_id.astype(np.int32, copy=False)
+        wall_force = _as_array(f"wall_force (for {k} wall contacts)", wall_force, (k, 3), "f")
+        wall_branch = _as_array(f"wall_branch (for {k} wall contacts)", wall_branch, (k, 3), "f")
+        obs = self._check_observables(observables)
+        if box_edges is not None:
+            edges = _as_array("box_edges", box_edges, (3,), "f")
+        elif self._box_edges is not None:
+            edges = self._box_edges
+        else:
+            p = frame["position"]
+            r = self._radius[:, None]
+            edges = (p + r).max(axis=0) - (p - r).min(axis=0)
+            if self.period is not None:
+                edges[1] = self.period
+
+        t = self.n_frames
+        self._truncate_partial(t)
+        # 1. every series but step/time: a kill from here to the commit leaves a partial
+        #    trailing frame that len(step) excludes
+        for name, arr in frame.items():
+            ds = self._values[name]
+            ds.resize(t + 1, axis=0)
+            ds[t] = arr
+        self._box_value.resize(t + 1, axis=0)
+        self._box_value[t] = edges
+        for kind, rows in (
+            ("bead_bead", {"pairs": pairs, "force": pair_force, "branch": pair_branch}),
+            ("bead_wall", {"bead": wall_bead, "wall": wall_id, "force": wall_force, "branch": wall_branch}),
+        ):
+            entry = self._contacts[kind]
+            start = 0 if t == 0 else int(entry["offset"][t - 1] + entry["count"][t - 1])
+            count = next(iter(rows.values())).shape[0]
+            for name, arr in rows.items():
+                ds = entry[name]
+                ds.resize(start + count, axis=0)
+                if count:
+                    ds[start:start + count] = arr
+            for name, value in (("offset", start), ("count", count)):
+                entry[name].resize(t + 1, axis=0)
+                entry[name][t] = value
+        for name, value in obs.items():
+            ds = self._obs[name]
+            ds.resize(t + 1, axis=0)
+            ds[t] = value
+        self._file.flush()
+        # 2. the commit: step and time (hard-linked everywhere)
+        step_ds, time_ds = self._series_step
+        step_ds.resize(t + 1, axis=0)
+        time_ds.resize(t + 1, axis=0)
+        step_ds[t] = step
+        time_ds[t] = time
+        self._file.flush()
+        self.n_frames = t + 1
+        self.last_step = step
+        self.last_time = time
+
+    def _check_observables(self, observables: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        if not isinstance(observables, Mapping):
+            raise TypeError(f"observables must be a dict of name -> value; got {type(observables).__name__}")
+        missing = [name for name in REQUIRED_OBSERVABLES if name not in observables]
+        if missing:
+            raise ValueError(
+                f"observables lack {missing}; every snapshot needs {list(REQUIRED_OBSERVABLES)}"
+            )
+        out = {}
+        for name, value in observables.items():
+            if not isinstance(name, str) or not name or "/" in name:
+                raise ValueError(f"observable name {name!r} must be a non-empty string without '/'")
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise TypeError(f"observables[{name!r}] has dtype {arr.dtype}; expected numbers")
+            want = _OBSERVABLE_SHAPES.get(name, () if name in OBSERVABLE_UNITS else None)
+            if want is not None and arr.shape != want:
+                raise ValueError(f"observables[{name!r}] has shape {arr.shape}; expected {want}")
+            out[name] = arr
+        names = tuple(sorted(out))
+        if self._observable_names is None:
+            if not self._obs:
+                self._create_observables(out)
+            self._observable_names = tuple(sorted(self._obs))
+        if names != self._observable_names:
+            raise ValueError(
+                f"observables {list(names)} differ from those of the earlier snapshots "
+                f"{list(self._observable_names)}; give the same names at every snapshot"
+            )
+        for name, arr in out.items():
+            ds = self._obs[name]
+            if arr.shape != ds.shape[1:]:
+                raise ValueError(
+                    f"observables[{name!r}] has shape {arr.shape}; earlier snapshots had {ds.shape[1:]}"
+                )
+        return out
+
+    def _create_observables(self, values: dict[str, np.ndarray]) -> None:
+        root = self._file["observables"]
+        for name, arr in values.items():
+            grp = root.create_group(name)
+            self._link_step_time(grp)
+            dtype = np.int64 if arr.dtype.kind in "biu" else np.float64
+            self._obs[name] = self._create_series_value(
+                grp, arr.shape, dtype, self._observable_units.get(name, "1")
+            )
+
+    def _truncate_partial(self, t: int) -> None:
+        """Cut every series back to ``t`` frames (after a failed append, or on resume)."""
+        for ds in [*self._values.values(), self._box_value, *self._obs.values()]:
+            if ds.shape[0] > t:
+                ds.resize(t, axis=0)
+        for entry in self._contacts.values():
+            rows = 0 if t == 0 else int(entry["offset"][t - 1] + entry["count"][t - 1])
+            for name, ds in entry.items():
+                limit = t if name in ("offset", "count") else rows
+                if ds.shape[0] > limit:
+                    ds.resize(limit, axis=0)
+        for ds in self._series_step:
+            if ds.shape[0] > t:
+                ds.resize(t, axis=0)
+
+    # -------------------------------------------------------------- checkpoint
+    def write_checkpoint(self, state: Mapping[str, Any]) -> None:
+        """Store the integrator state after the last snapshot, replacing the previous one.
+
+        Parameters
+        ----------
+        state : dict
+            Arrays, ints, floats, bools or strings (positions, velocities, angular
+            velocities, tangential springs and their pair list, ``step``, ``time``, ...).
+            ``state["step"]`` must equal the step of the last appended snapshot: resuming
+            continues from it and drops any snapshot written after it.
+        """
+        self._check_open()
+        if not isinstance(state, Mapping):
+            raise TypeError(f"state must be a dict; got {type(state).__name__}")
+        if "step" not in state:
+            raise ValueError("state lacks 'step' (the integrator step it was taken at)")
+        cstep = _as_int("state['step']", state["step"])
+        if self.last_step is not None and cstep != self.last_step:
+            raise ValueError(
+                f"checkpoint step {cstep} differs from the last snapshot's step "
+                f"{self.last_step}; write the checkpoint right after append()"
+            )
+        f = self._file
+        current = f.get(CHECKPOINT_LINK, getlink=True)
+        active = current.path if isinstance(current, h5py.SoftLink) else None
+        slot_path = CHECKPOINT_SLOTS[1] if active == CHECKPOINT_SLOTS[0] else CHECKPOINT_SLOTS[0]
+        slot = f.require_group(slot_path)
+        slot.attrs["complete"] = False
+        f.flush()
+        for key in list(slot.attrs):
+            if key not in ("complete", "checkpoint_step") and key not in state:
+                del slot.attrs[key]
+        for key in list(slot):
+            if key not in state:
+                del slot[key]
+        for key, value in state.items():
+            if not isinstance(key, str) or not key or "/" in key:
+                raise ValueError(f"checkpoint key {key!r} must be a non-empty string without '/'")
+            arr = None if isinstance(value, (str, bool, int, float, np.generic)) else np.asarray(value)
+            if arr is None or arr.ndim == 0:
+                if arr is not None and arr.dtype.kind not in "biuf":
+                    raise TypeError(f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a number")
+                if key in slot:
+                    del slot[key]
+                slot.attrs[key] = value if arr is None else arr[()]
+                continue
+            if arr.dtype.kind not in "biuf":
+                raise TypeError(
+                    f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a numeric array"
+                )
+            if key in slot.attrs:
+                del slot.attrs[key]
+            ds = slot.get(key)
+            if ds is not None and (
+                ds.dtype != arr.dtype or ds.shape[1:] != arr.shape[1:] or ds.maxshape[0] is not None
+            ):
+                del slot[key]
+                ds = None
+            if ds is None:
+                trailing = arr.shape[1:]
+                if all(trailing):
+                    rows = max(1, min(arr.shape[0], 1 << 14))
+                    ds = slot.create_dataset(
+                        key, shape=arr.shape, maxshape=(None, *trailing), dtype=arr.dtype,
+                        chunks=(rows, *trailing),
+                    )
+                else:  # a zero-width array: nothing to chunk, store as is
+                    slot.create_dataset(key, data=arr)
+                    continue
+            elif ds.shape[0] != arr.shape[0]:
+                ds.resize(arr.shape[0], axis=0)
+            if arr.size:
+                ds[...] = arr
+        slot.attrs["checkpoint_step"] = cstep
+        f.flush()
+        slot.attrs["complete"] = True
+        f.flush()
+        if CHECKPOINT_LINK in f or isinstance(current, h5py.SoftLink):
+            del f[CHECKPOINT_LINK]
+        f[CHECKPOINT_LINK] = h5py.SoftLink(slot_path)
+        f.flush()
+        self.checkpoint = dict(state)
+
+    # ------------------------------------------------------------------ resume
+    @classmethod
+    def resume(cls, path) -> "TrajectoryWriter":
+        """Reopen a trajectory to append to it, after a finished or a killed run.
+
+        Frames written after the newest complete checkpoint, and any partial trailing
+        frame, are removed, so the continued run rewrites them.
+
+        Parameters
+        ----------
+        path : str or path-like
+            A granflow H5MD file.
+
+        Returns
+        -------
+        TrajectoryWriter
+            With ``scene_json`` (str), ``checkpoint`` (dict, the state to continue from),
+            ``n_frames``, ``last_step``, ``last_time`` and ``parameters`` (dict) set.
+
+        Raises
+        ------
+        TrajectoryFormatError
+            When the file is not a granflow trajectory or holds no complete checkpoint.
+        """
+        path = pathlib.Path(path)
+        f = _open_existing(path, "r+")
+        try:
+            self = cls.__new__(cls)
+            self._bind(path, f)
+        except BaseException:
+            f.close()
+            raise
+        return self
+
+    def _bind(self, path: pathlib.Path, f: h5py.File) -> None:
+        self.path = path
+        self._file = f
+        try:
+            beads = f[PARTICLES]
+            self._series_step = (beads["position/step"], beads["position/time"])
+            self._values = {
+                name: beads[f"{name}/value"]
+                for name in ("position", "velocity", "force", "angular_velocity")
+                if name in beads
+            }
+            self._box_value = beads["box/edges/value"]
+            self._radius = beads["radius"][()]
+            self._contacts = {kind: dict(f[f"contacts/{kind}"].items()) for kind in ("bead_bead", "bead_wall")}
+            for entry in self._contacts.values():
+                entry.pop("step", None)
+                entry.pop("time", None)
+            self.scene_json = f["parameters/scene"].asstr()[()]
+        except KeyError as exc:
+            raise TrajectoryFormatError(
+                f"{path}: lacks a dataset of the granflow layout ({exc}); the file was not "
+                "written by granflow.simulate or was damaged"
+            ) from None
+        self.parameters = {k: _decode(v) for k, v in f["parameters"].attrs.items()}
+        self.n_atoms = int(self._radius.shape[0])
+        self.angular_velocity = "angular_velocity" in self._values
+        boundary = _decode(beads["box"].attrs["boundary"])
+        self.period = self.parameters.get("period") if boundary[1] == "periodic" else None
+        source = _decode(beads["box/edges"].attrs.get("granflow_source", "scene"))
+        self._box_edges = (
+            self._box_value[0] if source == "scene" and self._box_value.shape[0] else None
+        )
+        self._filters = {
+            k: v for k, v in (
+                ("compression", self._values["position"].compression),
+                ("compression_opts", self._values["position"].compression_opts),
+                ("shuffle", self._values["position"].shuffle),
+            ) if v
+        }
+        self._obs = {name: grp["value"] for name, grp in f["observables"].items()}
+        self._observable_units = {name: _decode(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()}
+        self._observable_names = tuple(sorted(self._obs)) if self._obs else None
+
+        slots = _complete_slots(f)
+        if not slots:
+            raise TrajectoryFormatError(
+                f"{path}: holds no complete checkpoint under /granflow (the run was killed "
+                "before its first snapshot was complete); start it again with --overwrite"
+            )
+        cstep, slot_path = slots[-1]
+        steps = self._series_step[0][()]
+        keep = int(np.searchsorted(steps, cstep, side="right"))
+        if keep == 0 or steps[keep - 1] != cstep:
+            raise TrajectoryFormatError(
+                f"{path}: its checkpoint is at step {cstep} but no snapshot has that step "
+                f"(snapshots: {steps[:3].tolist()}...{steps[-3:].tolist()}); the file is "
+                "inconsistent, start the run again with --overwrite"
+            )
+        self._truncate_partial(keep)
+        link = f.get(CHECKPOINT_LINK, getlink=True)
+        if not (isinstance(link, h5py.SoftLink) and link.path == slot_path):
+            if link is not None:
+                del f[CHECKPOINT_LINK]
+            f[CHECKPOINT_LINK] = h5py.SoftLink(slot_path)
+        f.flush()
+        self.checkpoint = _read_slot(f[slot_path])
+        self.n_frames = keep
+        self.last_step = int(steps[keep - 1])
+        self.last_time = float(self._series_step[1][keep - 1])
+
+    # ---------------------------------------------------------------- lifetime
+    def _check_open(self) -> None:
+        if not self._file:
+            raise ValueError(f"{self.path}: the trajectory writer is closed")
+
+    def flush(self) -> None:
+        """Push everything written so far to the operating system."""
+        self._check_open()
+        self._file.flush()
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        if getattr(self, "_file", None) and self._file:
+            self._file.flush()
+            self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        return not self._file
+
+    def __enter__(self) -> "TrajectoryWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self.closed else "open"
+        return f"<TrajectoryWriter {str(self.path)!r}: {self.n_atoms} beads, {self.n_frames} frames, {state}>"
+
+
+def _as_int(name: str, value) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer; got {value!r}")
+    return int(value)
+
+
+def _login_name() -> str:
+    for key in ("USER", "LOGNAME", "USERNAME"):
+        if os.environ.get(key):
+            return os.environ[key]
+    return "unknown"
