@@ -1,0 +1,293 @@
+"""Numba kernels of the bin moments: plain arrays in, accumulated sums out.
+
+The public wrappers in :mod:`granflow.fields._moments` validate shapes and dtypes; these
+kernels trust their input. Every kernel *adds* into the output arrays it is given, so the
+same arrays can accumulate several frames (pooling is a plain sum).
+
+Geometry
+--------
+A bin is the infinite prism ``[x0, x1] x R x [z0, z1]`` (it spans the periodic length).
+
+*Sphere ∩ bin.* With the ball of radius r centred at the origin, let ``cap(h)`` be the
+volume of the ball beyond the plane at signed distance h, and ``wedge(a, b)`` the volume
+of the ball in the quarter space ``{x > a, z > b}``. Inclusion-exclusion over the four
+half spaces outside the bin (two opposite ones never intersect) gives::
+
+    V = 4/3 pi r^3 - sum_faces cap(h_f) + sum_edges wedge(h_f, h_g)
+
+For ``a, b >= 0`` and ``a^2 + b^2 < r^2`` the wedge integrates in closed form
+(integrate the chord ``2 sqrt(r^2 - x^2 - z^2)`` over z, then by parts over x)::
+
+    wedge(a, b) = 2/3 r^3 atan2(r c, a b) - g(a) atan2(c, b) - g(b) atan2(c, a) + 2/3 a b c
+    c = sqrt(r^2 - a^2 - b^2),   g(t) = r^2 t - t^3 / 3
+
+(b = 0 gives half a cap, a = b = 0 a quarter ball), and reflections extend it to any
+signs: ``wedge(-a, b) = cap(b) - wedge(a, b)``.
+
+*Segment ∩ bin.* Liang-Barsky clipping of the segment ``p0 + t (p1 - p0)``, t in [0, 1],
+against the x and z slabs of the bin gives the parameter interval inside it; its length
+is the weight w. For a segment parallel to a slab the slab is taken half open
+``[lo, hi)`` so that a segment lying on an edge counts once. Interval ends at a shared
+edge are computed by the same floating-point operations from both sides, so the weights
+of a segment telescope: they sum to 1 up to the rounding of one subtraction per bin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FOUR_THIRDS_PI = 4.0 * math.pi / 3.0
+
+
+@njit(cache=True)
+def locate(edges, x):
+    """Bin index i with ``edges[i] <= x < edges[i+1]``; -1 below (or NaN), n above."""
+    n = edges.size - 1
+    if not (x >= edges[0]):
+        return -1
+    if x >= edges[n]:
+        return n
+    lo = 0
+    hi = n
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if edges[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def cap_volume(r, h):
+    """Volume of a ball of radius r beyond a plane at signed distance h from its centre."""
+    if h >= r:
+        return 0.0
+    if h <= -r:
+        return FOUR_THIRDS_PI * r * r * r
+    d = r - h
+    return math.pi * d * d * (2.0 * r + h) / 3.0
+
+
+@njit(cache=True)
+def _wedge_positive(r, a, b):
+    # ball of radius r at the origin ∩ {x > a, z > b}, with a, b >= 0
+    c2 = r * r - a * a - b * b
+    if c2 <= 0.0:
+        return 0.0
+    c = math.sqrt(c2)
+    ga = r * r * a - a * a * a / 3.0
+    gb = r * r * b - b * b * b / 3.0
+    v = (
+        2.0 / 3.0 * r * r * r * math.atan2(r * c, a * b)
+        - ga * math.atan2(c, b)
+        - gb * math.atan2(c, a)
+        + 2.0 / 3.0 * a * b * c
+    )
+    return v if v > 0.0 else 0.0
+
+
+@njit(cache=True)
+def wedge_volume(r, a, b):
+    """Volume of a ball of radius r (centre at the origin) in ``{x > a, z > b}``."""
+    if a >= r or b >= r:
+        return 0.0
+    if a < 0.0:
+        if b < 0.0:
+            # {x > a, z > b} = ball - {x < a} - {z < b} + {x < a, z < b}
+            return (
+                FOUR_THIRDS_PI * r * r * r
+                - cap_volume(r, -a)
+                - cap_volume(r, -b)
+                + _wedge_positive(r, -a, -b)
+            )
+        return cap_volume(r, b) - _wedge_positive(r, -a, b)
+    if b < 0.0:
+        return cap_volume(r, a) - _wedge_positive(r, a, -b)
+    return _wedge_positive(r, a, b)
+
+
+@njit(cache=True)
+def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
+    """Volume of the ball (radius r, centre (cx, ., cz)) inside ``[x0, x1] x R x [z0, z1]``."""
+    ax0 = cx - x0  # distance from the centre to the plane x = x0, region x < x0 beyond
+    ax1 = x1 - cx
+    bz0 = cz - z0
+    bz1 = z1 - cz
+    if ax0 <= -r or ax1 <= -r or bz0 <= -r or bz1 <= -r:
+        return 0.0  # the ball is entirely outside one slab
+    if ax0 >= r and ax1 >= r and bz0 >= r and bz1 >= r:
+        return FOUR_THIRDS_PI * r * r * r
+    v = (
+        FOUR_THIRDS_PI * r * r * r
+        - cap_volume(r, ax0)
+        - cap_volume(r, ax1)
+        - cap_volume(r, bz0)
+        - cap_volume(r, bz1)
+        + wedge_volume(r, ax0, bz0)
+        + wedge_volume(r, ax0, bz1)
+        + wedge_volume(r, ax1, bz0)
+        + wedge_volume(r, ax1, bz1)
+    )
+    return v if v > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _clamp(i, n):
+    if i < 0:
+        return 0
+    if i > n - 1:
+        return n - 1
+    return i
+
+
+@njit(cache=True)
+def particle_moments(
+    xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass,
+    count, msum, mom, mflux, s1, s2, u1, cvx, qvv,
+):
+    """Accumulate the per-bin particle sums of one frame (see ``MOMENT_DIMS``).
+
+    Coordinates enter relative to the bin centre (x, z) and to ``y_centre`` (y, wrapped
+    into [-period/2, period/2) when ``period > 0``).
+    """
+    nx = xe.size - 1
+    nz = ze.size - 1
+    xh = np.empty(3)
+    for k in range(pos.shape[0]):
+        ix = locate(xe, pos[k, 0])
+        iz = locate(ze, pos[k, 2])
+        if ix < 0 or ix >= nx or iz < 0 or iz >= nz:
+            continue
+        xh[0] = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
+        y = pos[k, 1] - y_centre
+        if period > 0.0:
+            y -= period * math.floor(y / period + 0.5)
+        xh[1] = y
+        xh[2] = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
+        count[ix, iz] += 1
+        for a in range(3):
+            s1[ix, iz, a] += xh[a]
+            for b in range(3):
+                s2[ix, iz, a, b] += xh[a] * xh[b]
+        if has_mass:
+            msum[ix, iz] += mass[k]
+        if has_vel:
+            for a in range(3):
+                va = vel[k, a]
+                u1[ix, iz, a] += va
+                for b in range(3):
+                    cvx[ix, iz, a, b] += va * xh[b]
+                    qvv[ix, iz, a, b] += va * vel[k, b]
+                if has_mass:
+                    mva = mass[k] * va
+                    mom[ix, iz, a] += mva
+                    for b in range(3):
+                        mflux[ix, iz, a, b] += mva * vel[k, b]
+
+
+@njit(cache=True)
+def volume_moments(xe, ze, pos, radius, out):
+    """Add ``V(sphere ∩ bin)`` of every sphere to every bin it overlaps (m3)."""
+    nx = xe.size - 1
+    nz = ze.size - 1
+    for k in range(pos.shape[0]):
+        r = radius[k]
+        cx = pos[k, 0]
+        cz = pos[k, 2]
+        if not (r > 0.0):
+            continue
+        i0 = locate(xe, cx - r)
+        i1 = locate(xe, cx + r)
+        j0 = locate(ze, cz - r)
+        j1 = locate(ze, cz + r)
+        if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
+            continue  # entirely outside the grid (or NaN)
+        i0 = _clamp(i0, nx)
+        i1 = _clamp(i1, nx)
+        j0 = _clamp(j0, nz)
+        j1 = _clamp(j1, nz)
+        if i0 == i1 and j0 == j1 and cx - r >= xe[i0] and cx + r <= xe[i0 + 1] \
+                and cz - r >= ze[j0] and cz + r <= ze[j0 + 1]:
+            out[i0, j0] += FOUR_THIRDS_PI * r * r * r
+            continue
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+
+
+@njit(cache=True)
+def clip_fraction(px, pz, dx, dz, x0, x1, z0, z1):
+    """Fraction of the segment ``(px, pz) + t (dx, dz)``, t in [0, 1], inside the
+    rectangle ``[x0, x1] x [z0, z1]`` (Liang-Barsky); 0 when it misses."""
+    t0 = 0.0
+    t1 = 1.0
+    # x slab
+    if dx == 0.0:
+        if px < x0 or px >= x1:
+            return 0.0
+    else:
+        ta = (x0 - px) / dx
+        tb = (x1 - px) / dx
+        if dx < 0.0:
+            ta, tb = tb, ta
+        if ta > t0:
+            t0 = ta
+        if tb < t1:
+            t1 = tb
+    # z slab
+    if dz == 0.0:
+        if pz < z0 or pz >= z1:
+            return 0.0
+    else:
+        ta = (z0 - pz) / dz
+        tb = (z1 - pz) / dz
+        if dz < 0.0:
+            ta, tb = tb, ta
+        if ta > t0:
+            t0 = ta
+        if tb < t1:
+            t1 = tb
+    if t1 > t0:
+        return t1 - t0
+    return 0.0
+
+
+@njit(cache=True)
+def virial_moments(xe, ze, pos, first, force, branch, out):
+    """Add ``w f ⊗ branch`` of every contact to every bin its segment crosses (N m).
+
+    The segment runs from ``pos[first[k]]`` to ``pos[first[k]] - branch[k]`` in (x, z);
+    ``out[i, j, a, b] += w * force[k, a] * branch[k, b]``.
+    """
+    nx = xe.size - 1
+    nz = ze.size - 1
+    for k in range(first.size):
+        p = first[k]
+        px = pos[p, 0]
+        pz = pos[p, 2]
+        dx = -branch[k, 0]
+        dz = -branch[k, 2]
+        qx = px + dx
+        qz = pz + dz
+        i0 = locate(xe, min(px, qx))
+        i1 = locate(xe, max(px, qx))
+        j0 = locate(ze, min(pz, qz))
+        j1 = locate(ze, max(pz, qz))
+        if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
+            continue
+        i0 = _clamp(i0, nx)
+        i1 = _clamp(i1, nx)
+        j0 = _clamp(j0, nz)
+        j1 = _clamp(j1, nz)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                w = clip_fraction(px, pz, dx, dz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+                if w > 0.0:
+                    for a in range(3):
+                        fa = w * force[k, a]
+                        for b in range(3):
+                            out[i, j, a, b] += fa * branch[k, b]

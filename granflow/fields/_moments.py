@@ -1,0 +1,320 @@
+"""Per-snapshot bin moments: extensive sums that pool exactly.
+
+A bin's fields are ratios and regressions of sums over the particles (and contacts) in it.
+:func:`frame_moments` computes those sums for one snapshot (numba kernels in
+:mod:`granflow.fields._kernels`); :func:`moments_to_dataset` stacks them into an
+``xarray.Dataset`` of ``moment_<name>`` variables. Every moment is extensive, so pooling
+snapshots, runs or workers is a plain sum: the same answer as binning the concatenated
+particles, in any order.
+
+Particle coordinates enter relative to the centre of their bin (x, z) and relative to the
+grid's ``y_centre`` (y, wrapped into ``[-period/2, period/2)`` when a period is given), so
+the second moments keep full precision far from the origin. A particle belongs to the bin
+``[x_lo, x_hi) x [z_lo, z_hi)`` holding its centre; particles outside the grid are not
+counted. A sphere adds its exact overlap volume to every bin it overlaps, and a contact
+adds its virial, weighted by the fraction of its branch segment inside, to every bin the
+segment crosses (parts outside the grid are dropped, so the partition invariants hold
+when the grid covers the particles).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import xarray as xr
+
+from . import _kernels
+from ._grid import Grid
+
+__all__ = ["MOMENT_DIMS", "MOMENT_ATTRS", "frame_moments", "moments_to_dataset"]
+
+_S = ("x", "z")
+_V = ("x", "z", "i")
+_T = ("x", "z", "i", "j")
+
+#: name -> dims of ``moment_<name>`` after the leading (time, ...) dims
+MOMENT_DIMS: dict[str, tuple[str, ...]] = {
+    "snapshots": _S,
+    "count": _S,
+    "position": _V,
+    "position_position": _T,
+    "mass": _S,
+    "momentum": _V,
+    "momentum_flux": _T,
+    "velocity": _V,
+    "velocity_position": _T,
+    "velocity_velocity": _T,
+    "volume": _S,
+    "virial": _T,
+}
+
+#: name -> (units, long_name) of ``moment_<name>``
+MOMENT_ATTRS: dict[str, tuple[str, str]] = {
+    "snapshots": ("1", "number of snapshots pooled into the bin"),
+    "count": ("1", "number of particle centres in the bin, summed over snapshots"),
+    "position": ("m", "sum of positions relative to the bin centre"),
+    "position_position": ("m2", "sum of outer products of positions relative to the bin centre"),
+    "mass": ("kg", "sum of particle masses"),
+    "momentum": ("kg m s-1", "sum of m v"),
+    "momentum_flux": ("kg m2 s-2", "sum of m v_i v_j"),
+    "velocity": ("m s-1", "sum of velocities (unweighted)"),
+    "velocity_position": ("m2 s-1", "sum of v_i x_j, x relative to the bin centre"),
+    "velocity_velocity": ("m2 s-2", "sum of v_i v_j (unweighted)"),
+    "volume": ("m3", "sum of exact sphere-bin overlap volumes"),
+    "virial": ("N m", "contact virial: sum of w f_i x_j over contacts crossing the bin"),
+}
+
+_INT_MOMENTS = ("snapshots", "count")
+
+
+def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None) -> np.ndarray:
+    arr = np.asarray(value)
+    ok = arr.ndim == 1 + len(shape_tail) and arr.shape[1:] == shape_tail
+    if ok and n is not None:
+        ok = arr.shape[0] == n
+    if not ok:
+        want = ("N" if n is None else str(n),) + tuple(str(s) for s in shape_tail)
+        raise ValueError(
+            f"frame_moments: {name} must have shape ({', '.join(want)}); received shape "
+            f"{arr.shape}. Pass one row per {'contact' if 'pair' in name else 'particle'}."
+        )
+    if not np.issubdtype(arr.dtype, np.number):
+        raise TypeError(f"frame_moments: {name} must be numeric; received dtype {arr.dtype}.")
+    return arr
+
+
+def frame_moments(
+    grid: Grid,
+    position: np.ndarray,
+    velocity: np.ndarray | None,
+    radius: np.ndarray | None,
+    mass: np.ndarray | None,
+    pairs: np.ndarray | None = None,
+    pair_force: np.ndarray | None = None,
+    pair_branch: np.ndarray | None = None,
+    period: float | None = None,
+    *,
+    wall_bead: np.ndarray | None = None,
+    wall_force: np.ndarray | None = None,
+    wall_branch: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """The bin moments of one snapshot.
+
+    Parameters
+    ----------
+    grid : Grid
+        The (x, z) bin grid.
+    position : (N, 3) array
+        Particle centres (m).
+    velocity : (N, 3) array or None
+        Velocities (m s-1); None computes only positional moments.
+    radius : (N,) array or None
+        Radii (m); None gives no ``volume`` moment (no packing fraction).
+    mass : (N,) array or None
+        Masses (kg); None gives no ``mass``, ``momentum``, ``momentum_flux``.
+    pairs : (M, 2) int array, optional
+        Contacting particle indices (alpha, beta). None gives no ``virial`` moment.
+    pair_force : (M, 3) array
+        Force on alpha by beta (N). Required with ``pairs``.
+    pair_branch : (M, 3) array, optional
+        ``x_alpha - x_beta`` (m), minimum image across the periodic axis. Computed from
+        ``position`` (with the minimum image along y when ``period`` is given) if None.
+    period : float, optional
+        Periodic length along y (m): wraps y for the position moments and gives the
+        minimum image of computed branch vectors.
+    wall_bead, wall_force, wall_branch : arrays, optional
+        Bead-wall contacts: bead index (M,), force on the bead by the wall (M, 3) (N) and
+        ``x_bead - contact point`` (M, 3) (m); added to ``virial`` like bead-bead
+        contacts (segment from the bead centre to the contact point).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``name -> array`` of dims ``MOMENT_DIMS[name]`` (shape (nx, nz, ...)); float64,
+        except ``count`` and ``snapshots`` (int64). Units in ``MOMENT_ATTRS``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = Grid(np.linspace(0, 1, 3), np.linspace(0, 1, 3), 1.0)
+    >>> m = frame_moments(g, np.array([[0.25, 0.5, 0.25]]), None, None, None)
+    >>> int(m["count"][0, 0]), int(m["count"].sum())
+    (1, 1)
+    """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"frame_moments: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
+    pos = _as_array("position", position, (3,), None)
+    n = pos.shape[0]
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    nx, nz = grid.shape
+    has_vel = velocity is not None
+    has_mass = mass is not None
+    vel = (
+        np.ascontiguousarray(_as_array("velocity", velocity, (3,), n), dtype=np.float64)
+        if has_vel else np.zeros((0, 3))
+    )
+    m = (
+        np.ascontiguousarray(_as_array("mass", mass, (), n), dtype=np.float64)
+        if has_mass else np.zeros(0)
+    )
+    per = 0.0
+    if period is not None:
+        per = float(period)
+        if not (np.isfinite(per) and per > 0):
+            raise ValueError(f"frame_moments: period must be a positive length (m) or None; received {period!r}.")
+
+    out: dict[str, np.ndarray] = {
+        "snapshots": np.ones((nx, nz), dtype=np.int64),
+        "count": np.zeros((nx, nz), dtype=np.int64),
+        "position": np.zeros((nx, nz, 3)),
+        "position_position": np.zeros((nx, nz, 3, 3)),
+    }
+    msum = np.zeros((nx, nz)) if has_mass else np.zeros((0, 0))
+    mom = np.zeros((nx, nz, 3)) if has_mass and has_vel else np.zeros((0, 0, 3))
+    mflux = np.zeros((nx, nz, 3, 3)) if has_mass and has_vel else np.zeros((0, 0, 3, 3))
+    u1 = np.zeros((nx, nz, 3)) if has_vel else np.zeros((0, 0, 3))
+    cvx = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
+    qvv = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
+    _kernels.particle_moments(
+        grid.x_edges, grid.z_edges, grid.y_centre, per, pos, vel, m, has_vel, has_mass,
+        out["count"], msum, mom, mflux, out["position"], out["position_position"], u1, cvx, qvv,
+    )
+    if has_mass:
+        out["mass"] = msum
+    if has_vel:
+        if has_mass:
+            out["momentum"] = mom
+            out["momentum_flux"] = mflux
+        out["velocity"] = u1
+        out["velocity_position"] = cvx
+        out["velocity_velocity"] = qvv
+
+    if radius is not None:
+        rad = np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64)
+        vol = np.zeros((nx, nz))
+        _kernels.volume_moments(grid.x_edges, grid.z_edges, pos, rad, vol)
+        out["volume"] = vol
+
+    if pairs is not None or wall_bead is not None:
+        virial = np.zeros((nx, nz, 3, 3))
+        if pairs is not None:
+            pr = _as_array("pairs", pairs, (2,), None)
+            mc = pr.shape[0]
+            if not np.issubdtype(pr.dtype, np.integer):
+                raise TypeError(f"frame_moments: pairs must be integer particle indices; received dtype {pr.dtype}.")
+            if pair_force is None:
+                raise ValueError("frame_moments: pairs were given without pair_force; pass the (M, 3) force on alpha by beta (N).")
+            if mc and (pr.min() < 0 or pr.max() >= n):
+                raise ValueError(
+                    f"frame_moments: pairs index particles {pr.min()}..{pr.max()} but there are "
+                    f"{n} particles; indices must be in [0, {n})."
+                )
+            f = np.ascontiguousarray(_as_array("pair_force", pair_force, (3,), mc), dtype=np.float64)
+            if pair_branch is None:
+                br = pos[pr[:, 0]] - pos[pr[:, 1]]
+                if per > 0:
+                    br[:, 1] -= per * np.round(br[:, 1] / per)
+            else:
+                br = _as_array("pair_branch", pair_branch, (3,), mc)
+            br = np.ascontiguousarray(br, dtype=np.float64)
+            first = np.ascontiguousarray(pr[:, 0], dtype=np.int64)
+            _kernels.virial_moments(grid.x_edges, grid.z_edges, pos, first, f, br, virial)
+        if wall_bead is not None:
+            wb = np.asarray(wall_bead)
+            if wb.ndim != 1 or not np.issubdtype(wb.dtype, np.integer):
+                raise ValueError(f"frame_moments: wall_bead must be a 1-D integer array of bead indices; received shape {wb.shape}, dtype {wb.dtype}.")
+            mw = wb.size
+            if mw and (wb.min() < 0 or wb.max() >= n):
+                raise ValueError(f"frame_moments: wall_bead indexes beads {wb.min()}..{wb.max()} but there are {n}.")
+            if wall_force is None or wall_branch is None:
+                raise ValueError("frame_moments: wall_bead needs wall_force (N) and wall_branch (m), each (M, 3).")
+            wf = np.ascontiguousarray(_as_array("wall_force", wall_force, (3,), mw), dtype=np.float64)
+            wbr = np.ascontiguousarray(_as_array("wall_branch", wall_branch, (3,), mw), dtype=np.float64)
+            _kernels.virial_moments(
+                grid.x_edges, grid.z_edges, pos, np.ascontiguousarray(wb, dtype=np.int64), wf, wbr, virial
+            )
+        out["virial"] = virial
+    return out
+
+
+def _stack(moments: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    if isinstance(moments, Mapping):
+        return {k: np.asarray(v) for k, v in moments.items()}
+    frames = list(moments)
+    if not frames:
+        raise ValueError("moments_to_dataset: no frames were given (an empty list of moments).")
+    names = list(frames[0])
+    for t, fr in enumerate(frames):
+        if set(fr) != set(names):
+            raise ValueError(
+                f"moments_to_dataset: frame {t} has moments {sorted(fr)} but frame 0 has "
+                f"{sorted(names)}; every frame must carry the same moments."
+            )
+    return {k: np.stack([np.asarray(fr[k]) for fr in frames]) for k in names}
+
+
+def moments_to_dataset(
+    moments: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
+    grid: Grid,
+    time: Any,
+    step: Any,
+    attrs: Mapping[str, Any] | None = None,
+) -> xr.Dataset:
+    """Stack per-frame moments into a Dataset of ``moment_<name>`` variables.
+
+    Parameters
+    ----------
+    moments : list of dict, or dict of arrays
+        Per-frame outputs of :func:`frame_moments`, or a dict whose arrays carry a
+        leading time axis (shape (T, nx, nz, ...)).
+    grid : Grid
+        The grid they were binned on (stored in the attrs, see :meth:`Grid.from_dataset`).
+    time : (T,) array
+        Snapshot times (s).
+    step : (T,) array
+        Snapshot integration steps.
+    attrs : dict, optional
+        Extra Dataset attributes (scene parameters, ``notes``...).
+
+    Returns
+    -------
+    xarray.Dataset
+        Variables ``moment_<name>`` on ``("time",) + MOMENT_DIMS[name]``; coords ``x``,
+        ``z`` (bin centres, m), ``i``, ``j`` (``["x", "y", "z"]``), ``time`` (s),
+        ``step``, ``inside`` and ``bin_volume`` (m3) on (x, z).
+    """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"moments_to_dataset: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
+    arrays = _stack(moments)
+    time = np.atleast_1d(np.asarray(time, dtype=np.float64))
+    step = np.atleast_1d(np.asarray(step)).astype(np.int64)
+    nt = time.size
+    if step.shape != time.shape:
+        raise ValueError(f"moments_to_dataset: step has shape {step.shape} but time has {time.shape}; one of each per frame.")
+    data_vars = {}
+    for name, arr in arrays.items():
+        if name not in MOMENT_DIMS:
+            raise ValueError(f"moments_to_dataset: unknown moment {name!r}; known: {sorted(MOMENT_DIMS)}.")
+        dims = ("time",) + MOMENT_DIMS[name]
+        want = (nt, *grid.shape, *(3,) * (len(dims) - 3))
+        if arr.shape != want:
+            raise ValueError(
+                f"moments_to_dataset: moment {name!r} has shape {arr.shape}; expected {want} "
+                f"(time, x, z, ...) for {nt} frames on a {grid.shape[0]} x {grid.shape[1]} grid."
+            )
+        units, long_name = MOMENT_ATTRS[name]
+        data_vars[f"moment_{name}"] = (dims, arr, {"units": units, "long_name": long_name})
+    coords = {
+        "time": ("time", time, {"units": "s", "long_name": "time"}),
+        "step": ("time", step, {"units": "1", "long_name": "integration step"}),
+        "x": ("x", grid.x, {"units": "m", "long_name": "bin centre x"}),
+        "z": ("z", grid.z, {"units": "m", "long_name": "bin centre z"}),
+        "i": ("i", ["x", "y", "z"], {"long_name": "tensor row component"}),
+        "j": ("j", ["x", "y", "z"], {"long_name": "tensor column component"}),
+        "inside": (("x", "z"), grid.inside, {"units": "1", "long_name": "bin entirely inside the drum"}),
+        "bin_volume": (("x", "z"), grid.bin_volume, {"units": "m3", "long_name": "bin volume"}),
+    }
+    ds_attrs = dict(attrs or {})
+    ds_attrs.update(grid.attrs())
+    return xr.Dataset(data_vars, coords=coords, attrs=ds_attrs)
