@@ -605,8 +605,21 @@ class TrajectoryWriter:
                 "angular_velocity was given but this trajectory was created with "
                 "angular_velocity=False (the scene does not model rotations)"
             )
+        for name, arr in frame.items():
+            if not np.isfinite(arr).all():
+                bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+                raise ValueError(
+                    f"{name} at step {step} is not finite for {bad.size} bead(s) (first: bead "
+                    f"{bad[0]}); the integration became unstable: reduce dt"
+                )
         pairs = _check_indices("pairs", _as_array("pairs", pairs, (None, 2), "i"), 0, n)
         m = pairs.shape[0]
+        if m and not (pairs[:, 0] < pairs[:, 1]).all():
+            bad = np.flatnonzero(pairs[:, 0] >= pairs[:, 1])
+            raise ValueError(
+                f"pairs row {bad[0]} is {pairs[bad[0]].tolist()}: each pair must be listed "
+                f"once as (alpha, beta) with alpha < beta ({bad.size} row(s) are not)"
+            )
         pair_force = _as_array(f"pair_force (for {m} pairs)", pair_force, (m, 3), "f")
         pair_branch = _as_array(f"pair_branch (for {m} pairs)", pair_branch, (m, 3), "f")
         wall_bead = _check_indices("wall_bead", _as_array("wall_bead", wall_bead, (None,), "i"), 0, n)

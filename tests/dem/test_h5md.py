@@ -46,7 +46,8 @@ def _frame(k, n_pairs=None, n_wall=None):
     m = (k % 4) + 1 if n_pairs is None else n_pairs
     kw = (k % 3) if n_wall is None else n_wall
     x = rng.normal(size=(N, 3))
-    pairs = np.sort(rng.choice(N, size=(m, 2), replace=True), axis=1).astype(np.int32)
+    alpha = rng.integers(0, N - 1, m)
+    pairs = np.stack([alpha, rng.integers(alpha + 1, N)], axis=1).astype(np.int32)
     return dict(
         position=x,
         velocity=rng.normal(size=(N, 3)),
@@ -175,6 +176,8 @@ def test_refuses_to_overwrite(tmp_path):
         (dict(pairs=np.zeros((2, 3), int)), ValueError, r"pairs has shape \(2, 3\); expected \(M, 2\)"),
         (dict(pairs=np.array([[0, N]])), ValueError, r"pairs holds 1 value\(s\) outside \[0, 6\)"),
         (dict(pairs=np.zeros((2, 2), float) + 0.5), TypeError, "pairs has dtype float64; expected an integer"),
+        (dict(pairs=np.array([[0, 1], [3, 2]])), ValueError, r"pairs row 1 is \[3, 2\]: each pair must be listed once"),
+        (dict(force=np.full((N, 3), np.nan)), ValueError, "force at step 0 is not finite for 6 bead"),
         (dict(pair_force=np.zeros((9, 3))), ValueError, r"pair_force \(for \d pairs\) has shape \(9, 3\)"),
         (dict(wall_id=np.full(5, -2)), ValueError, r"wall_id \(for \d wall contacts\) has shape \(5,\)"),
         (dict(angular_velocity=None), ValueError, "angular_velocity is missing"),
@@ -397,3 +400,19 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
         cc = f["contacts/bead_bead"]
         assert cc["pairs"].shape[0] == cc["offset"][-1] + cc["count"][-1]
         np.testing.assert_array_equal(cc["pairs"][cc["offset"][-1]:], fr["pairs"])
+
+
+def test_granflow_reader_reads_what_the_writer_wrote(tmp_path):
+    """The writer and granflow.readers agree on the layout (positions, contacts, frames)."""
+    readers = pytest.importorskip("granflow.readers")
+    path = _write(tmp_path / "run.h5", 3)
+    u = readers.universe(str(path))
+    assert u.trajectory.n_frames == 3
+    for ts in u.trajectory:
+        ref = _frame(ts.frame)
+        # MDAnalysis stores float32 coordinates: compare at float32 resolution
+        np.testing.assert_allclose(ts.positions, ref["position"], rtol=1e-6, atol=1e-7)
+        c = readers.contacts(str(path), ts.frame)
+        np.testing.assert_array_equal(c.pairs, ref["pairs"])
+        np.testing.assert_array_equal(c.force, ref["pair_force"])
+        np.testing.assert_array_equal(c.wall_bead, ref["wall_bead"])
