@@ -1,0 +1,221 @@
+"""``granflow simulate``: argument handling (with a recording fake engine) and end to end."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from granflow.cli import main
+from granflow.dem import _cli
+from granflow.dem._h5md import TrajectoryWriter
+
+
+class FakeScene:
+    """Records how the CLI built it; to_file/from_json round-trip through JSON."""
+
+    def __init__(self, how, **kw):
+        self.how, self.kw = how, kw
+
+    @classmethod
+    def drum(cls, **kw):
+        return cls("drum", **kw)
+
+    @classmethod
+    def from_file(cls, path):
+        return cls("file", path=str(path))
+
+    @classmethod
+    def from_run(cls, path, frame=-1, **changes):
+        return cls("run", path=str(path), frame=frame, **changes)
+
+    @classmethod
+    def from_json(cls, text):
+        d = json.loads(text)
+        return cls("json", stored_as=d.pop("how"), **d)
+
+    def replace(self, **changes):
+        return FakeScene(self.how, **{**self.kw, **changes})
+
+    def to_file(self, path):
+        pathlib.Path(path).write_text(json.dumps({"how": self.how, **self.kw}))
+        return pathlib.Path(path)
+
+    def to_json(self):
+        return json.dumps({"how": self.how, **self.kw})
+
+    def __repr__(self):
+        return f"FakeScene({self.how})"
+
+
+def _write_run(path, scene, frames=2):
+    with TrajectoryWriter(path, radius=[1e-3], mass=[1e-5], species=[0],
+                          scene_json=scene.to_json(), parameters={}, period=None,
+                          box_edges=None, angular_velocity=False, overwrite=True) as w:
+        for k in range(frames):
+            w.append(k, 1e-3 * k, position=np.zeros((1, 3)), velocity=np.zeros((1, 3)),
+                     force=np.zeros((1, 3)), pairs=np.zeros((0, 2), int),
+                     pair_force=np.zeros((0, 3)), pair_branch=np.zeros((0, 3)),
+                     wall_bead=[], wall_id=[], wall_force=np.zeros((0, 3)),
+                     wall_branch=np.zeros((0, 3)),
+                     observables=dict(kinetic_energy=0.0, contact_count=0,
+                                      wall_contact_count=0, head=0.0, shoulder=np.nan,
+                                      centre_of_mass=np.zeros(3)))
+            w.write_checkpoint({"step": k})
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    calls = []
+
+    def simulate(scene, path, duration=1.0, dt=None, snapshot_every=10_000, *, resume=False,
+                 progress=True, threads=None):
+        calls.append(dict(scene=scene, path=pathlib.Path(path), duration=duration, dt=dt,
+                          snapshot_every=snapshot_every, resume=resume, progress=progress,
+                          threads=threads))
+        _write_run(path, scene, frames=3)
+        return None
+
+    monkeypatch.setattr(_cli, "_api", lambda: (FakeScene, simulate))
+    return calls
+
+
+def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
+    out = tmp_path / "run.h5"
+    rc = main(["simulate", "--rpm", "35", "--drum-diameter", "0.15", "--bead-diameter", "0.003",
+               "--fill", "0.4", "--drum-length", "0.012", "--seed", "7", "--duration", "0.5",
+               "--dt", "1e-6", "--snapshot-every", "500", "--threads", "2", "--no-progress",
+               "-o", str(out)])
+    assert rc == 0
+    (call,) = fake
+    assert call["scene"].how == "drum"
+    assert call["scene"].kw == dict(rpm=35.0, drum_diameter=0.15, bead_diameter=0.003,
+                                    fill=0.4, drum_length=0.012, seed=7)
+    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (0.5, 1e-6, 500, 2)
+    assert call["progress"] is False and call["resume"] is False and call["path"] == out
+    assert f"wrote {out.resolve()} (3 snapshots" in capsys.readouterr().out
+
+
+def test_defaults_leave_the_engine_defaults(tmp_path, fake):
+    assert main(["simulate", "-o", str(tmp_path / "run.h5")]) == 0
+    (call,) = fake
+    assert call["scene"].kw == {}
+    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (1.0, None, 10_000, None)
+    assert call["progress"] is True
+
+
+def test_scene_file_and_speed_changes(tmp_path, fake):
+    scene = tmp_path / "scene.toml"
+    scene.write_text("[drum_scene]\nrpm = 35\n")
+    assert main(["simulate", str(scene), "--rpm", "42", "-o", str(tmp_path / "run.h5")]) == 0
+    assert fake[0]["scene"].how == "file"
+    assert fake[0]["scene"].kw == dict(path=str(scene), rpm=42.0)
+
+
+def test_from_run_with_rpm_and_frame(tmp_path, fake):
+    earlier = tmp_path / "rpm28.h5"
+    _write_run(earlier, FakeScene("drum", rpm=28))
+    assert main(["simulate", "--from-run", str(earlier), "--frame", "1", "--rpm", "35",
+                 "--no-tension", "-o", str(tmp_path / "rpm35.h5")]) == 0
+    assert fake[0]["scene"].kw == dict(path=str(earlier), frame=1, rpm=35.0, no_tension=True)
+
+
+def test_resume_uses_the_stored_scene(tmp_path, fake, capsys):
+    run = tmp_path / "run.h5"
+    _write_run(run, FakeScene("drum", rpm=21.0))
+    assert main(["simulate", "--resume", str(run), "--duration", "2"]) == 0
+    (call,) = fake
+    assert call["resume"] is True and call["path"] == run and call["duration"] == 2.0
+    assert call["scene"].how == "json" and call["scene"].kw["rpm"] == 21.0
+    assert str(run.resolve()) in capsys.readouterr().out
+
+
+def test_write_scene_stops_before_simulating(tmp_path, fake, capsys):
+    target = tmp_path / "scene.json"
+    assert main(["simulate", "--fill", "0.3", "--write-scene", str(target)]) == 0
+    assert fake == []
+    assert json.loads(target.read_text()) == {"how": "drum", "fill": 0.3}
+    assert f"to {target}" in capsys.readouterr().out
+
+
+def test_overwrite(tmp_path, fake, capsys):
+    out = tmp_path / "run.h5"
+    out.write_text("old")
+    assert main(["simulate", "-o", str(out)]) == 2
+    assert "run.h5: already exists; add --overwrite" in capsys.readouterr().err
+    assert fake == []
+    assert main(["simulate", "--overwrite", "-o", str(out)]) == 0
+    assert len(fake) == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        ([], "give the output file: -o OUT.h5"),
+        (["{tmp}/nope.toml", "-o", "{tmp}/r.h5"], "nope.toml: scene file not found"),
+        (["--from-run", "{tmp}/nope.h5", "-o", "{tmp}/r.h5"], "nope.h5: run file not found (--from-run)"),
+        (["--resume", "{tmp}/nope.h5"], "nope.h5: no such run to resume"),
+        (["--resume", "{run}", "--rpm", "40"], "--rpm cannot change them (start a new run with --from-run"),
+        (["--resume", "{run}", "--dt", "1e-6"], "--dt cannot change them"),
+        (["--resume", "{run}", "-o", "{tmp}/other.h5"], "--resume writes into"),
+        (["--resume", "{run}", "--from-run", "{run}"], "give one of a scene file, --from-run or --resume"),
+        (["--from-run", "{run}", "--fill", "0.3", "-o", "{tmp}/r.h5"], "--fill cannot change the beads of the --from-run"),
+        (["--frame", "3", "-o", "{tmp}/r.h5"], "--frame selects a frame of --from-run"),
+        (["-o", "{tmp}"], "is a directory; give a file name"),
+        (["-o", "{tmp}/no/such/dir/r.h5"], "folder does not exist"),
+        (["--from-run", "{run}", "-o", "{run}", "--overwrite"], "would overwrite its own input"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(tmp_path, fake, capsys, argv, message):
+    run = tmp_path / "run.h5"
+    _write_run(run, FakeScene("drum"))
+    argv = [a.format(tmp=tmp_path, run=run) for a in argv]
+    assert main(["simulate", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("granflow simulate: error: ") and err.count("\n") == 1
+    assert message in err
+    assert "Traceback" not in err
+    assert fake == []
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--fill", "1.5"], "argument --fill: expected a fraction in (0, 1), got '1.5'"),
+        (["--rpm", "fast"], "argument --rpm: expected a number, got 'fast'"),
+        (["--snapshot-every", "0"], "argument --snapshot-every: expected a value > 0, got '0'"),
+        (["--threads", "1.5"], "argument --threads: expected an integer, got '1.5'"),
+        (["--dt", "nan"], "argument --dt: expected a finite number, got 'nan'"),
+        (["--bead-diameter=-3e-3"], "argument --bead-diameter: expected a value > 0"),
+    ],
+)
+def test_bad_values_are_refused_by_the_parser(fake, capsys, argv, message):
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", *argv, "-o", "x.h5"])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_engine_errors_are_one_line(tmp_path, monkeypatch, capsys):
+    class Refusing(FakeScene):
+        @classmethod
+        def drum(cls, **kw):
+            raise ValueError("fill must be in (0, 1) (fraction of the drum volume); got 0.99\nmore")
+
+    monkeypatch.setattr(_cli, "_api", lambda: (Refusing, None))
+    assert main(["simulate", "-o", str(tmp_path / "r.h5")]) == 2
+    assert capsys.readouterr().err == (
+        "granflow simulate: error: fill must be in (0, 1) (fraction of the drum volume); got 0.99\n"
+    )
+
+
+def test_interrupt_says_how_to_resume(tmp_path, monkeypatch, capsys):
+    def simulate(scene, path, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(_cli, "_api", lambda: (FakeScene, simulate))
+    out = tmp_path / "r.h5"
+    assert main(["simulate", "-o", str(out)]) == 130
+    assert f"granflow simulate --resume {out}" in capsys.readouterr().err
