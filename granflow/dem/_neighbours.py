@@ -1,0 +1,260 @@
+"""Cell lists and the Verlet (skin) half neighbour list, with tangential history transfer.
+
+The list holds every pair (i, j), i < j, whose surfaces are closer than ``skin``, in CSR
+form: the neighbours of bead i are ``nbr[start[i]:start[i+1]]`` (sorted). It stays valid
+until some bead has moved more than ``skin / 2`` since it was built. On a rebuild the
+tangential spring of each pair is copied from the old list (a search in bead i's old
+row), so history survives rebuilds for the life of the contact.
+
+A transposed index (``tstart``, ``tidx``: the entries in which bead j is the second
+bead) lets the force gather run per bead in a fixed order, which makes the forces
+independent of the number of threads bit for bit.
+
+Cells: cubic-ish boxes of edge >= cutoff over the beads' bounding box in x and z, and
+over the periodic length in y (wrapped). Their number is capped so that a scattered
+scene cannot allocate a huge grid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+_MAX_CELLS = 1 << 22
+
+
+@njit(cache=True)
+def _grid(x, cutoff, period):
+    """Cell grid geometry: origin (3,), cell size (3,), dims (3,)."""
+    n = x.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = x[0, a]
+        hi[a] = x[0, a]
+    for i in range(1, n):
+        for a in range(3):
+            v = x[i, a]
+            if v < lo[a]:
+                lo[a] = v
+            if v > hi[a]:
+                hi[a] = v
+    size = np.empty(3)
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        if a == 1 and period > 0.0:
+            lo[a] = 0.0
+            d = int(period // cutoff)
+            if d < 1:
+                d = 1
+            dims[a] = d
+            size[a] = period / d
+        else:
+            ext = hi[a] - lo[a]
+            d = int(ext // cutoff) + 1
+            if d < 1:
+                d = 1
+            dims[a] = d
+            size[a] = max(cutoff, ext / d * 1.000001 + 1e-300)
+    # cap the total number of cells (scattered scenes)
+    while dims[0] * dims[1] * dims[2] > _MAX_CELLS:
+        for a in range(3):
+            if a == 1 and period > 0.0:
+                if dims[a] > 1:
+                    dims[a] = max(1, dims[a] // 2)
+                    size[a] = period / dims[a]
+            elif dims[a] > 1:
+                dims[a] = (dims[a] + 1) // 2
+                size[a] = size[a] * 2.0
+    return lo, size, dims
+
+
+@njit(cache=True)
+def _cell_of(xi, yi, zi, lo, size, dims, period):
+    cx = int((xi - lo[0]) / size[0])
+    if period > 0.0:
+        yw = yi - period * np.floor(yi / period)
+        cy = int(yw / size[1])
+    else:
+        cy = int((yi - lo[1]) / size[1])
+    cz = int((zi - lo[2]) / size[2])
+    cx = min(max(cx, 0), dims[0] - 1)
+    cy = min(max(cy, 0), dims[1] - 1)
+    cz = min(max(cz, 0), dims[2] - 1)
+    return cx, cy, cz
+
+
+@njit(cache=True)
+def build_cells(x, cutoff, period):
+    """Counting sort of beads into cells. Returns (lo, size, dims, cell_start, cell_beads)."""
+    lo, size, dims = _grid(x, cutoff, period)
+    n = x.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    cell = np.empty(n, np.int64)
+    counts = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        cx, cy, cz = _cell_of(x[i, 0], x[i, 1], x[i, 2], lo, size, dims, period)
+        c = (cx * dims[1] + cy) * dims[2] + cz
+        cell[i] = c
+        counts[c + 1] += 1
+    for c in range(ncell):
+        counts[c + 1] += counts[c]
+    fill = counts[:-1].copy()
+    beads = np.empty(n, np.int64)
+    for i in range(n):  # ascending i within each cell
+        c = cell[i]
+        beads[fill[c]] = i
+        fill[c] += 1
+    return lo, size, dims, counts, beads
+
+
+@njit(cache=True)
+def _y_offsets(ny):
+    if ny >= 3:
+        return np.array([-1, 0, 1])
+    if ny == 2:
+        return np.array([0, 1])
+    return np.array([0])
+
+
+@njit(parallel=True, cache=True)
+def _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, out, fill):
+    """For each bead i, the neighbours j > i with gap < skin; count or fill (sorted)."""
+    n = x.shape[0]
+    yoff = _y_offsets(dims[1])
+    for i in prange(n):
+        xi = x[i, 0]
+        yi = x[i, 1]
+        zi = x[i, 2]
+        ri = rad[i]
+        cx, cy, cz = _cell_of(xi, yi, zi, lo, size, dims, period)
+        k = 0
+        base = 0
+        if fill:
+            base = counts[i]
+        for ox in range(-1, 2):
+            ax = cx + ox
+            if ax < 0 or ax >= dims[0]:
+                continue
+            for oy in yoff:
+                ay = cy + oy
+                if period > 0.0:
+                    ay = ay % dims[1]
+                elif ay < 0 or ay >= dims[1]:
+                    continue
+                for oz in range(-1, 2):
+                    az = cz + oz
+                    if az < 0 or az >= dims[2]:
+                        continue
+                    c = (ax * dims[1] + ay) * dims[2] + az
+                    for q in range(cstart[c], cstart[c + 1]):
+                        j = cbeads[q]
+                        if j <= i:
+                            continue
+                        dx = x[j, 0] - xi
+                        dy = x[j, 1] - yi
+                        dz = x[j, 2] - zi
+                        if period > 0.0:
+                            dy -= period * np.floor(dy / period + 0.5)
+                        cut = ri + rad[j] + skin
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                            if fill:
+                                out[base + k] = j
+                            k += 1
+        if fill:
+            # insertion sort of the row: a canonical order independent of the cell grid
+            for a in range(base + 1, base + k):
+                v = out[a]
+                b = a - 1
+                while b >= base and out[b] > v:
+                    out[b + 1] = out[b]
+                    b -= 1
+                out[b + 1] = v
+        else:
+            counts[i + 1] = k
+
+
+@njit(cache=True)
+def build_list(x, rad, skin, period):
+    """Half neighbour list (CSR) of pairs with surface gap < skin.
+
+    Returns
+    -------
+    start : (N+1,) int64
+    nbr : (M,) int64, sorted within each row, nbr > row index
+    """
+    n = x.shape[0]
+    cutoff = 2.0 * rad.max() + skin
+    lo, size, dims, cstart, cbeads = build_cells(x, cutoff, period)
+    counts = np.zeros(n + 1, np.int64)
+    dummy = np.empty(0, np.int64)
+    _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, dummy, False)
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    nbr = np.empty(counts[n], np.int64)
+    _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, nbr, True)
+    return counts, nbr
+
+
+@njit(cache=True)
+def transpose(start, nbr, n):
+    """Entries by second bead: bead j is the second bead of ``nbr[tidx[tstart[j]:tstart[j+1]]]``."""
+    m = nbr.shape[0]
+    tstart = np.zeros(n + 1, np.int64)
+    for k in range(m):
+        tstart[nbr[k] + 1] += 1
+    for j in range(n):
+        tstart[j + 1] += tstart[j]
+    fill = tstart[:-1].copy()
+    tidx = np.empty(m, np.int64)
+    for i in range(n):  # ascending first bead: fixed order
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            tidx[fill[j]] = k
+            fill[j] += 1
+    return tstart, tidx
+
+
+@njit(parallel=True, cache=True)
+def carry_history(old_start, old_nbr, old_hist, old_touch, start, nbr, hist, touch):
+    """Copy the tangential spring and contact flag of pairs present in both lists."""
+    n = start.shape[0] - 1
+    for i in prange(n):
+        a0 = old_start[i]
+        a1 = old_start[i + 1]
+        a = a0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            # both rows are sorted: merge walk
+            while a < a1 and old_nbr[a] < j:
+                a += 1
+            if a < a1 and old_nbr[a] == j:
+                touch[k] = old_touch[a]
+                for c in range(hist.shape[1]):
+                    hist[k, c] = old_hist[a, c]
+            else:
+                touch[k] = 0
+                for c in range(hist.shape[1]):
+                    hist[k, c] = 0.0
+
+
+@njit(cache=True)
+def naive_pairs(x, rad, gap, period):
+    """All pairs i < j with surface gap < ``gap``, by brute force (tests, validation of small scenes)."""
+    n = x.shape[0]
+    out = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            if period > 0.0:
+                dy -= period * np.floor(dy / period + 0.5)
+            cut = rad[i] + rad[j] + gap
+            if dx * dx + dy * dy + dz * dz < cut * cut:
+                out.append((i, j))
+    res = np.empty((len(out), 2), np.int64)
+    for k in range(len(out)):
+        res[k, 0] = out[k][0]
+        res[k, 1] = out[k][1]
+    return res

@@ -1,0 +1,665 @@
+"""The DEM driver: :class:`Engine` (state + stepping) and :func:`simulate` (a run to H5MD).
+
+Time step
+---------
+The default is ``dt = tc_min / 50`` (``tc_min``: the shortest contact duration of the
+scene's materials), which realises en and tc within 1 % (``benchmarks/bench_dem.py``
+measures the error against tc/dt; the reference study used tc/81). A dt above the
+stability limit of one contact, ``dt_max = 2 (sqrt(1 + zeta^2) - zeta) / w0`` (central
+differences with damping ratio ``zeta``, natural frequency ``w0 = sqrt(k/m)``, over the
+normal and tangential springs of every contact type), is refused with that limit in the
+message; a dt with ``tc/dt < 20`` gets a warning (errors of several percent).
+
+Neighbour list
+--------------
+Verlet list of pairs whose surfaces are closer than ``skin`` (default 0.1 bead diameter,
+0.3 mm for 3 mm beads), rebuilt when a bead has moved more than ``skin / 2``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+import time as _time
+import warnings
+
+import numpy as np
+
+from ._materials import contact_factors
+from ._scene import Scene, SceneError
+
+__all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_limit",
+           "TimeStepError", "TimeStepWarning"]
+
+
+def _configure_threading():
+    """Prefer numba's OpenMP threading layer (1.7x faster than TBB at two threads here)."""
+    if "NUMBA_THREADING_LAYER" in os.environ:
+        return
+    import numba
+
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        return
+    if numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "omp"
+
+
+_configure_threading()
+
+from . import _kernels as K  # noqa: E402
+from . import _neighbours as NB  # noqa: E402
+
+#: Default time step as a fraction of the shortest contact duration.
+DT_FRACTION = 1.0 / 50.0
+#: Below this tc/dt the integrator warns (en and tc errors above ~1 %).
+WARN_TC_OVER_DT = 20.0
+
+
+class TimeStepError(ValueError):
+    """A time step above the stability limit."""
+
+
+class TimeStepWarning(UserWarning):
+    """A time step that resolves contacts poorly (tc/dt small)."""
+
+
+def _coefficients(scene: Scene):
+    nt = scene.no_tension
+    bb = contact_factors(scene.material, None, no_tension=nt)
+    drum = (contact_factors(scene.material, scene.drum.material, no_tension=nt)
+            if scene.drum is not None else np.zeros(5))
+    walls = np.array([contact_factors(scene.material, w.material, no_tension=nt)
+                      for w in scene.walls], dtype=np.float64).reshape(len(scene.walls), 5)
+    return bb, drum, walls
+
+
+def _contact_types(scene: Scene):
+    bb, drum, walls = _coefficients(scene)
+    rows = [bb]
+    if scene.drum is not None:
+        rows.append(drum)
+    rows.extend(walls)
+    return np.array(rows)
+
+
+def stability_limit(scene: Scene) -> float:
+    """Largest stable time step of one contact of the scene [s] (see module docstring)."""
+    limit = math.inf
+    for kf, gf, ktf, gtf, _ in _contact_types(scene):
+        for k, g in ((kf, gf), (ktf, gtf)):
+            w0 = math.sqrt(k)
+            zeta = g / (2.0 * w0)
+            limit = min(limit, 2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta) / w0)
+    return limit
+
+
+def default_dt(scene: Scene) -> float:
+    """``tc_min / 50`` [s], tc_min the shortest contact duration of the scene's contacts."""
+    tcs = [scene.material.contact_duration]
+    if scene.drum is not None:
+        tcs.append(scene.drum.material.contact_duration)
+    tcs.extend(w.material.contact_duration for w in scene.walls)
+    return min(tcs) * DT_FRACTION
+
+
+def check_dt(scene: Scene, dt: float) -> float:
+    """Validate a time step: refuse above the stability limit, warn when tc/dt < 20."""
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise TimeStepError(f"dt must be a number of seconds; got {dt!r}") from None
+    if not (math.isfinite(dt) and dt > 0):
+        raise TimeStepError(f"dt must be > 0 s; got {dt!r}")
+    limit = stability_limit(scene)
+    if dt > limit:
+        raise TimeStepError(
+            f"dt = {dt:.6g} s is above the stability limit {limit:.6g} s of the stiffest "
+            f"contact; use dt <= {limit:.6g} s (default tc/50 = {default_dt(scene):.6g} s)"
+        )
+    tc = default_dt(scene) / DT_FRACTION
+    if tc / dt < WARN_TC_OVER_DT:
+        warnings.warn(
+            f"dt = {dt:.6g} s resolves the contact duration tc = {tc:.6g} s with only "
+            f"{tc / dt:.1f} steps: restitution and contact duration errors of several percent; "
+            f"use dt <= tc/{WARN_TC_OVER_DT:.0f} = {tc / WARN_TC_OVER_DT:.6g} s",
+            TimeStepWarning, stacklevel=3)
+    return dt
+
+
+_STATE_ARRAYS = ("x", "v", "w", "f", "tq", "x_ref", "start", "nbr", "hist", "touch",
+                 "drum_hist", "drum_touch", "wall_hist", "wall_touch")
+
+
+class Engine:
+    """The integrator state of a scene, stepped in place (velocity Verlet).
+
+    Parameters
+    ----------
+    scene : Scene
+    dt : float, optional
+        Time step [s]; default ``tc_min / 50``.
+    skin : float, optional
+        Verlet skin [m]; default 0.1 x the largest bead diameter.
+    state : dict, optional
+        A checkpoint (:meth:`state`) to continue from instead of the scene's beads.
+
+    Attributes
+    ----------
+    x, v, w, f, tq : ndarray
+        Positions [m], velocities [m s-1], angular velocities [rad s-1] (shape (0, 3)
+        without friction), contact forces [N] and torques [N m] of the last step.
+    step_index : int
+        Steps taken since the scene's start.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from granflow.dem import Scene
+    >>> s = Scene([[0, 0, 0], [0.0031, 0, 0]], 0.0015,
+    ...           velocities=[[0.05, 0, 0], [-0.05, 0, 0]], gravity=(0, 0, 0))
+    >>> e = Engine(s)
+    >>> e.step(400)
+    >>> bool(e.v[0, 0] < 0)   # rebounded
+    True
+    """
+
+    def __init__(self, scene: Scene, dt: float | None = None, *, skin: float | None = None,
+                 state: dict | None = None):
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
+        self.scene = scene
+        self.dt = check_dt(scene, default_dt(scene) if dt is None else dt)
+        dmax = 2.0 * float(scene.radii.max())
+        self.skin = 0.1 * dmax if skin is None else float(skin)
+        if not (math.isfinite(self.skin) and self.skin > 0):
+            raise ValueError(f"skin must be > 0 m; got {skin!r}")
+        n = scene.n_beads
+        self.n = n
+        self.rad = np.ascontiguousarray(scene.radii, dtype=np.float64)
+        self.mass = np.ascontiguousarray(scene.masses)
+        self.inv_m = 1.0 / self.mass
+        self.inv_i = 1.0 / (0.4 * self.mass * self.rad**2)
+        self.g = np.ascontiguousarray(scene.gravity, dtype=np.float64)
+        self.period = float(scene.period) if scene.period else 0.0
+        self.rot = scene.has_friction
+        self.bead_friction = scene.material.friction > 0
+        self.no_tension = scene.no_tension
+        self.coef_bb, self.coef_drum, self.coef_walls = _coefficients(scene)
+        self.drum_radius = scene.drum.radius if scene.drum is not None else 0.0
+        nw = len(scene.walls)
+        self.wall_p = np.array([w.point for w in scene.walls], dtype=np.float64).reshape(nw, 3)
+        self.wall_n = np.array([w.normal for w in scene.walls], dtype=np.float64).reshape(nw, 3)
+        self.n_rebuilds = 0
+        self.drum_force = np.zeros((n if scene.drum is not None else 0, 3))
+        self.wall_force = np.zeros((n * nw, 3))
+        if state is not None:
+            self._load(state)
+            return
+        self.step_index = 0
+        self.x = np.array(scene.positions, dtype=np.float64)
+        self.v = np.array(scene.velocities, dtype=np.float64)
+        self.w = (np.array(scene.angular_velocities, dtype=np.float64) if self.rot
+                  else np.zeros((0, 3)))
+        self.f = np.zeros((n, 3))
+        self.tq = np.zeros((n, 3)) if self.rot else np.zeros((0, 3))
+        hist_rows = n if (self.rot and scene.drum is not None) else 0
+        self.drum_hist = np.zeros((hist_rows, 3))
+        self.drum_touch = np.zeros(n if scene.drum is not None else 0, np.uint8)
+        self.wall_hist = np.zeros((n * nw if self.rot else 0, 3))
+        self.wall_touch = np.zeros(n * nw, np.uint8)
+        self.start = np.zeros(n + 1, np.int64)
+        self.nbr = np.zeros(0, np.int64)
+        self.hist = np.zeros((0, 3))
+        self.touch = np.zeros(0, np.uint8)
+        self._rebuild()
+        self._mark_initial_contacts()
+        self._pairs()
+        self._finish(kick=False)
+
+    def _mark_initial_contacts(self):
+        """Flag contacts that exist at the start as ongoing (no first-step dashpot weight)."""
+        k = np.arange(self.nbr.shape[0])
+        i = np.repeat(np.arange(self.n), np.diff(self.start))
+        d = self.x[self.nbr] - self.x[i]
+        if self.period > 0.0:
+            d[:, 1] -= self.period * np.floor(d[:, 1] / self.period + 0.5)
+        overlap = self.rad[i] + self.rad[self.nbr] - np.linalg.norm(d, axis=1) > 0
+        self.touch[k[overlap]] = 1
+        if self.scene.drum is not None:
+            r = np.hypot(self.x[:, 0], self.x[:, 2])
+            self.drum_touch[:] = r + self.rad > self.drum_radius
+        for wk in range(len(self.scene.walls)):
+            dist = (self.x - self.wall_p[wk]) @ self.wall_n[wk]
+            self.wall_touch[wk::len(self.scene.walls)] = (dist < self.rad) & (dist > 0)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time(self) -> float:
+        """Simulated time [s] (``step_index * dt``)."""
+        return self.step_index * self.dt
+
+    def state(self) -> dict:
+        """The complete integrator state (a checkpoint): resuming from it is bit-exact."""
+        st = {name: np.array(getattr(self, name)) for name in _STATE_ARRAYS}
+        st.update(step=int(self.step_index), time=float(self.time), dt=float(self.dt),
+                  skin=float(self.skin), n_rebuilds=int(self.n_rebuilds))
+        return st
+
+    def _load(self, state: dict):
+        missing = [k for k in (*_STATE_ARRAYS, "step") if k not in state]
+        if missing:
+            raise ValueError(f"checkpoint lacks {missing}; it was not written by granflow.dem.Engine")
+        for name in _STATE_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(state[name]))
+        for name in ("x", "v", "w", "f", "tq", "x_ref", "hist", "drum_hist", "wall_hist"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.float64))
+        for name in ("start", "nbr"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64))
+        if self.x.shape != (self.n, 3):
+            raise ValueError(f"checkpoint has {self.x.shape[0]} beads; the scene has {self.n}")
+        self.step_index = int(state["step"])
+        self.skin = float(state.get("skin", self.skin))
+        self.n_rebuilds = int(state.get("n_rebuilds", 0))
+        self.tstart, self.tidx = NB.transpose(self.start, self.nbr, self.n)
+        self._alloc_pair_buffers()
+
+    def _alloc_pair_buffers(self):
+        m = self.nbr.shape[0]
+        self.fpair = np.zeros((m, 3))
+        self.cpair = np.zeros((m, 3)) if self.bead_friction and self.rot else np.zeros((0, 3))
+        if self.hist.shape[0] != m:
+            self.hist = np.zeros((m if self.bead_friction and self.rot else 0, 3))
+
+    # ------------------------------------------------------------------ kernels
+    def _rebuild(self):
+        if self.period > 0.0:
+            self.x[:, 1] -= self.period * np.floor(self.x[:, 1] / self.period)
+        start, nbr = NB.build_list(self.x, self.rad, self.skin, self.period)
+        m = nbr.shape[0]
+        touch = np.zeros(m, np.uint8)
+        fric = self.bead_friction and self.rot
+        hist = np.zeros((m if fric else 0, 3))
+        if fric:
+            NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
+        self.start, self.nbr, self.hist, self.touch = start, nbr, hist, touch
+        self.tstart, self.tidx = NB.transpose(start, nbr, self.n)
+        self._alloc_pair_buffers()
+        self.x_ref = self.x.copy()
+        self.n_rebuilds += 1
+
+    def _pairs(self):
+        if self.bead_friction and self.rot:
+            K.pairs_frictional(self.x, self.v, self.w, self.rad, self.mass, self.start, self.nbr,
+                               self.hist, self.fpair, self.cpair, self.touch, self.period,
+                               self.coef_bb, self.no_tension, self.dt)
+        else:
+            K.pairs_frictionless(self.x, self.v, self.rad, self.mass, self.start, self.nbr,
+                                 self.fpair, self.touch, self.period, self.coef_bb,
+                                 self.no_tension, self.dt)
+
+    def _omega(self, step: int) -> float:
+        return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
+
+    def _finish(self, kick: bool):
+        K.finish(self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass, self.inv_m,
+                 self.inv_i, self.g, self.dt, self.start, self.fpair, self.cpair, self.tstart,
+                 self.tidx, self.drum_radius, self._omega(self.step_index), self.coef_drum,
+                 self.drum_hist, self.drum_touch, self.drum_force, self.wall_p, self.wall_n,
+                 self.coef_walls, self.wall_hist, self.wall_touch, self.wall_force,
+                 self.no_tension, kick)
+
+    def step(self, n_steps: int = 1) -> None:
+        """Advance ``n_steps`` velocity-Verlet steps."""
+        half_skin2 = (0.5 * self.skin) ** 2
+        for _ in range(int(n_steps)):
+            d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
+                         self.g, self.dt, self.x_ref)
+            self.step_index += 1
+            if d2 > half_skin2:
+                self._rebuild()
+            self._pairs()
+            self._finish(kick=True)
+
+    # ------------------------------------------------------------------ observation
+    def wrapped_positions(self) -> np.ndarray:
+        """Positions with y wrapped into [0, period)."""
+        x = self.x.copy()
+        if self.period > 0.0:
+            x[:, 1] -= self.period * np.floor(x[:, 1] / self.period)
+        return x
+
+    def angular_velocities(self) -> np.ndarray:
+        return self.w.copy() if self.rot else np.zeros((self.n, 3))
+
+    def contacts(self):
+        """Touching pairs of the last step: (pairs (M,2), force on first (M,3), branch (M,3))."""
+        k = np.flatnonzero(self.touch)
+        i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
+        j = self.nbr[k]
+        branch = self.x[i] - self.x[j]
+        if self.period > 0.0:
+            branch[:, 1] -= self.period * np.floor(branch[:, 1] / self.period + 0.5)
+        return np.column_stack([i, j]).astype(np.int64), self.fpair[k].copy(), branch
+
+    def wall_contacts(self):
+        """Bead-wall contacts: (bead (K,), wall (K,) -1 = drum, force on bead, x_bead - contact point)."""
+        beads, ids, forces, branches = [], [], [], []
+        if self.scene.drum is not None:
+            b = np.flatnonzero(self.drum_touch)
+            xb = self.x[b]
+            r = np.hypot(xb[:, 0], xb[:, 2])
+            br = np.zeros((b.size, 3))
+            fac = 1.0 - self.drum_radius / r
+            br[:, 0] = fac * xb[:, 0]
+            br[:, 2] = fac * xb[:, 2]
+            beads.append(b)
+            ids.append(np.full(b.size, -1))
+            forces.append(self.drum_force[b])
+            branches.append(br)
+        nw = len(self.scene.walls)
+        if nw:
+            slots = np.flatnonzero(self.wall_touch)
+            b, k = slots // nw, slots % nw
+            dist = np.einsum("ij,ij->i", self.x[b] - self.wall_p[k], self.wall_n[k])
+            beads.append(b)
+            ids.append(k)
+            forces.append(self.wall_force[slots])
+            branches.append(dist[:, None] * self.wall_n[k])
+        if not beads:
+            return (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+        return (np.concatenate(beads).astype(np.int64), np.concatenate(ids).astype(np.int64),
+                np.concatenate(forces), np.concatenate(branches))
+
+    def kinetic_energy(self) -> float:
+        """Translational plus rotational kinetic energy [J]."""
+        ke = 0.5 * float(np.sum(self.mass * np.einsum("ij,ij->i", self.v, self.v)))
+        if self.rot:
+            inertia = 0.4 * self.mass * self.rad**2
+            ke += 0.5 * float(np.sum(inertia * np.einsum("ij,ij->i", self.w, self.w)))
+        return ke
+
+    def potential_energy(self) -> float:
+        """Gravitational plus elastic (normal and tangential springs) energy [J]."""
+        pe = -float(np.sum(self.mass * (self.x @ self.g)))
+        k = np.flatnonzero(self.touch)
+        if k.size:
+            i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
+            j = self.nbr[k]
+            d = self.x[j] - self.x[i]
+            if self.period > 0.0:
+                d[:, 1] -= self.period * np.floor(d[:, 1] / self.period + 0.5)
+            delta = self.rad[i] + self.rad[j] - np.linalg.norm(d, axis=1)
+            meff = self.mass[i] * self.mass[j] / (self.mass[i] + self.mass[j])
+            pe += 0.5 * float(np.sum(meff * self.coef_bb[0] * np.clip(delta, 0, None) ** 2))
+            if self.hist.shape[0]:
+                h2 = np.einsum("ij,ij->i", self.hist[k], self.hist[k])
+                pe += 0.5 * float(np.sum(2.0 / 7.0 * meff * self.coef_bb[2] * h2))
+        return pe
+
+    def observables(self) -> dict:
+        """Snapshot observables (names of ``/observables``)."""
+        xw = self.wrapped_positions()
+        z = xw[:, 2]
+        if self.scene.drum is not None and self.drum_touch.any():
+            shoulder = float(z[self.drum_touch.astype(bool)].max())
+        else:
+            shoulder = math.nan
+        com = (self.mass[:, None] * xw).sum(0) / self.mass.sum()
+        return dict(kinetic_energy=self.kinetic_energy(), contact_count=int(self.touch.sum()),
+                    wall_contact_count=int(self.drum_touch.sum() + self.wall_touch.sum()),
+                    head=float(z.max()), shoulder=shoulder, centre_of_mass=com)
+
+
+# ---------------------------------------------------------------------- simulate
+@dataclasses.dataclass(frozen=True)
+class SimulationResult:
+    """What :func:`simulate` did.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The trajectory.
+    n_frames : int
+        Frames in the file.
+    n_beads : int
+    dt : float
+        Time step [s].
+    steps : int
+        Total steps of the run (its last step).
+    steps_run : int
+        Steps taken by this call (fewer than ``steps`` after a resume).
+    wall_time : float
+        Seconds this call took.
+    particle_steps_per_second : float
+        ``n_beads * steps_run / wall_time`` (stepping and writing).
+    n_rebuilds : int
+        Neighbour-list rebuilds so far.
+    """
+
+    path: pathlib.Path
+    n_frames: int
+    n_beads: int
+    dt: float
+    steps: int
+    steps_run: int
+    wall_time: float
+    particle_steps_per_second: float
+    n_rebuilds: int
+
+    def __str__(self) -> str:
+        return (f"{self.path}: {self.n_frames} frames, {self.n_beads} beads, {self.steps} steps "
+                f"of {self.dt:.4g} s ({self.steps_run} this call, {self.wall_time:.1f} s, "
+                f"{self.particle_steps_per_second:.3g} particle-steps/s)")
+
+
+def _parameters(scene: Scene, dt: float, snapshot_every: int, skin: float) -> dict:
+    p = {
+        "bead_diameter": float(np.median(2.0 * scene.radii)),
+        "particle_density": scene.material.density,
+        "period": scene.period,
+        "gravity": np.asarray(scene.gravity, dtype=float),
+        "dt": dt,
+        "snapshot_every": int(snapshot_every),
+        "skin": skin,
+        "n_beads": scene.n_beads,
+        "friction": scene.material.friction,
+        "restitution_normal": scene.material.restitution_normal,
+        "restitution_tangential": scene.material.restitution_tangential,
+        "contact_duration": scene.material.contact_duration,
+        "no_tension": bool(scene.no_tension),
+    }
+    if scene.drum is not None:
+        p.update(drum_radius=scene.drum.radius, drum_rpm=scene.drum.rpm,
+                 drum_friction=scene.drum.material.friction,
+                 drum_restitution_normal=scene.drum.material.restitution_normal,
+                 drum_restitution_tangential=scene.drum.material.restitution_tangential,
+                 drum_contact_duration=scene.drum.material.contact_duration)
+        if scene.drum.rpm_final is not None:
+            p.update(drum_rpm_final=scene.drum.rpm_final, drum_ramp_steps=scene.drum.ramp_steps)
+    return p
+
+
+def _append(writer, engine: Engine) -> None:
+    pairs, pf, pb = engine.contacts()
+    wb, wid, wf, wbr = engine.wall_contacts()
+    writer.append(engine.step_index, engine.time, position=engine.wrapped_positions(),
+                  velocity=engine.v, force=engine.f,
+                  angular_velocity=engine.w if engine.rot else None,
+                  pairs=pairs, pair_force=pf, pair_branch=pb, wall_bead=wb, wall_id=wid,
+                  wall_force=wf, wall_branch=wbr, observables=engine.observables())
+    writer.write_checkpoint(engine.state())
+
+
+class _Threads:
+    def __init__(self, threads):
+        self.threads = threads
+
+    def __enter__(self):
+        import numba
+
+        self.old = numba.get_num_threads()
+        if self.threads is not None:
+            t = int(self.threads)
+            top = numba.config.NUMBA_NUM_THREADS
+            if not 1 <= t <= top:
+                raise ValueError(f"threads must be in 1..{top} (NUMBA_NUM_THREADS); got {self.threads!r}")
+            numba.set_num_threads(t)
+        return self
+
+    def __exit__(self, *exc):
+        import numba
+
+        numba.set_num_threads(self.old)
+
+
+def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None = None,
+             snapshot_every: int = 10_000, *, resume: bool = False, progress: bool = True,
+             threads: int | None = None, skin: float | None = None, overwrite: bool = False,
+             compression=None) -> SimulationResult:
+    """Run a scene and write its H5MD trajectory (layout: ``docs/h5md.rst``).
+
+    Frames are written at step 0, every ``snapshot_every`` steps, and at the last step;
+    after each frame the complete integrator state is stored (``/granflow/checkpoint``),
+    so a killed run can be continued with ``resume=True`` and gives the same trajectory as
+    an uninterrupted one, bit for bit.
+
+    Parameters
+    ----------
+    scene : Scene or None
+        The scene; ignored (may be None) with ``resume=True``, which uses the file's.
+    path : str or path-like
+        Output file (``.h5``).
+    duration : float
+        Simulated time of the whole run [s], from the scene's start (with ``resume``, the
+        total to reach, not the extra time).
+    dt : float, optional
+        Time step [s]; default ``tc_min / 50``. Refused above the stability limit
+        (:class:`TimeStepError`); warned below tc/20 (:class:`TimeStepWarning`). Ignored
+        with ``resume`` (the file's dt is used).
+    snapshot_every : int
+        Steps between frames (with ``resume``, the run's own value is used).
+    resume : bool
+        Continue the run in ``path`` from its last checkpoint.
+    progress : bool
+        Show a progress bar (tqdm) with simulated time, ETA and particle-steps/s.
+    threads : int, optional
+        numba threads for this run (default: numba's current setting). Results do not
+        depend on it.
+    skin : float, optional
+        Verlet skin [m] (default 0.1 bead diameter).
+    overwrite : bool
+        Replace an existing file.
+    compression : optional
+        The writer's compression choice (default: the writer's).
+
+    Returns
+    -------
+    SimulationResult
+
+    Examples
+    --------
+    >>> import granflow as gf, tempfile, os
+    >>> scene = gf.Scene.drum(rpm=35, drum_diameter=0.03, drum_length=0.012, fill=0.3)
+    >>> out = os.path.join(tempfile.mkdtemp(), "run.h5")
+    >>> res = gf.simulate(scene, out, duration=0.002, snapshot_every=500, progress=False)
+    >>> res.n_frames
+    3
+    """
+    from ._h5md import TrajectoryWriter
+
+    try:
+        snapshot_every = int(snapshot_every)
+    except (TypeError, ValueError):
+        raise ValueError(f"snapshot_every must be a whole number of steps; got {snapshot_every!r}") from None
+    if snapshot_every < 1:
+        raise ValueError(f"snapshot_every must be >= 1 step; got {snapshot_every}")
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        raise ValueError(f"duration must be a number of seconds; got {duration!r}") from None
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration must be >= 0 s; got {duration!r}")
+    path = pathlib.Path(path)
+    t0 = _time.perf_counter()
+    with _Threads(threads):
+        if resume:
+            if not path.is_file():
+                raise FileNotFoundError(f"{path}: no run to resume (file not found)")
+            writer = TrajectoryWriter.resume(path)
+            try:
+                scene = Scene.from_json(writer.scene_json)
+                state = writer.checkpoint
+                engine = Engine(scene, float(state["dt"]), state=state)
+                params = getattr(writer, "parameters", None) or {}
+                snapshot_every = int(params.get("snapshot_every", snapshot_every))
+                return _run(engine, writer, duration, snapshot_every, progress, t0)
+            finally:
+                writer.close()
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
+        engine = Engine(scene, dt, skin=skin)
+        box = None
+        if scene.drum is not None:
+            box = [scene.drum.diameter, scene.period or 0.0, scene.drum.diameter]
+            if scene.period is None:
+                box = None
+        kwargs = {} if compression is None else {"compression": compression}
+        writer = TrajectoryWriter(
+            path, radius=engine.rad, mass=engine.mass, species=np.zeros(engine.n, np.int32),
+            scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt, snapshot_every,
+                                                               engine.skin),
+            period=scene.period, box_edges=box, angular_velocity=engine.rot,
+            overwrite=overwrite, **kwargs)
+        try:
+            _append(writer, engine)
+            return _run(engine, writer, duration, snapshot_every, progress, t0)
+        finally:
+            writer.close()
+
+
+def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress: bool,
+         t0: float) -> SimulationResult:
+    total = int(round(duration / engine.dt))
+    first = engine.step_index
+    todo = max(total - first, 0)
+    bar = None
+    if progress and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=todo * engine.dt, unit="s", unit_scale=False, desc="simulate",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4f}/{total:.4f} s "
+                              "[{elapsed}<{remaining}{postfix}]", initial=0.0)
+    t_step = _time.perf_counter()
+    chunk = 200
+    try:
+        while engine.step_index < total:
+            to_snap = snapshot_every - engine.step_index % snapshot_every
+            n = min(to_snap, total - engine.step_index, chunk)
+            engine.step(n)
+            if engine.step_index % snapshot_every == 0 or engine.step_index == total:
+                _append(writer, engine)
+            if bar is not None:
+                bar.update(n * engine.dt)
+                el = _time.perf_counter() - t_step
+                if el > 0:
+                    rate = engine.n * (engine.step_index - first) / el
+                    bar.set_postfix_str(f"{rate:.3g} particle-steps/s", refresh=False)
+            # adapt the chunk to ~0.2 s of work (progress and snapshots stay exact)
+            el = _time.perf_counter() - t_step
+            done = engine.step_index - first
+            if el > 0 and done:
+                chunk = int(min(max(done / el * 0.2, 10), 100_000))
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - t0
+    steps_run = engine.step_index - first
+    return SimulationResult(path=writer.path, n_frames=int(writer.n_frames), n_beads=engine.n,
+                            dt=engine.dt, steps=engine.step_index, steps_run=steps_run,
+                            wall_time=wall,
+                            particle_steps_per_second=engine.n * steps_run / wall if wall > 0 else math.nan,
+                            n_rebuilds=engine.n_rebuilds)
