@@ -1,0 +1,435 @@
+"""xarray backend: ``xr.open_dataset("run.h5", engine="granflow")`` -> lazy continuum fields.
+
+Opening reads only metadata (the step/time arrays, ``/parameters``, shapes and units);
+no frame is read and nothing is binned. Every variable is a lazy
+:class:`~xarray.backends.BackendArray` whose ``_raw_indexing_method`` computes only the
+requested frames: it bins them (:func:`granflow.fields.frame_moments`, numba), derives the
+fields (:func:`granflow.fields.derive`) and keeps the per-frame results in a small cache
+shared by all variables of the file, so asking for ``density`` then ``pressure`` of the
+same frames bins them once. With ``chunks=`` xarray wraps the same arrays in dask; on a
+``dask.distributed`` cluster each worker process keeps its own cache (the backend arrays
+pickle as the file name and the options, and unpickle to one shared per-process object).
+
+The variables, their dims, dtypes and attributes come from a *template*: the moments of
+an empty frame on the same grid, derived, so the schema is known without reading data.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import weakref
+from collections import OrderedDict
+
+import numpy as np
+import xarray as xr
+from xarray.backends import BackendArray, BackendEntrypoint
+from xarray.core import indexing
+
+from ._errors import MissingParameterError, TrajectoryError
+from ._h5md_reader import H5MDSource
+
+try:  # the pinned public API of granflow.fields
+    from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
+except ImportError:  # pragma: no cover - while fields/__init__ does not re-export yet
+    from granflow.fields._derive import derive
+    from granflow.fields._grid import Grid
+    from granflow.fields._moments import frame_moments, moments_to_dataset
+
+__all__ = ["GranflowBackendEntrypoint", "FieldSource"]
+
+#: default memory for cached per-frame fields (bytes)
+DEFAULT_CACHE_BYTES = 256 * 2**20
+
+_REGISTRY: "weakref.WeakValueDictionary[tuple, FieldSource]" = weakref.WeakValueDictionary()
+_REGISTRY_LOCK = threading.Lock()
+
+
+def _positive(name: str, value, path: str, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise MissingParameterError(
+            f"{path}: {name} = {value!r}; expected a positive number in {unit}."
+        )
+    return v
+
+
+def _frames_index(frames, n_frames: int, path: str) -> np.ndarray:
+    allf = np.arange(n_frames)
+    if frames is None:
+        return allf
+    try:
+        idx = allf[frames] if isinstance(frames, slice) else allf[np.asarray(frames, dtype=np.int64)]
+    except IndexError:
+        raise IndexError(
+            f"{path}: frames={frames!r} selects frames outside 0..{n_frames - 1}; the file "
+            f"has {n_frames} frames."
+        ) from None
+    return np.atleast_1d(idx)
+
+
+def _get_field_source(key: tuple, kwargs: dict) -> "FieldSource":
+    """One FieldSource per (file, options) per process (unpickling lands here)."""
+    with _REGISTRY_LOCK:
+        obj = _REGISTRY.get(key)
+        if obj is None:
+            obj = FieldSource(**kwargs)
+            _REGISTRY[key] = obj
+        return obj
+
+
+class FieldSource:
+    """Per-file state of a lazy field Dataset: source, grid, template and frame cache.
+
+    Parameters are those of :func:`granflow.open` (see there).
+    """
+
+    def __init__(self, path, *, bin_size: float = 2.5, bead_diameter: float | None = None,
+                 particle_density: float | None = None, frames=None, method: str = "full",
+                 min_count: int = 4, units: dict | None = None,
+                 particle_group: str | None = None, extent=None, wall_contacts: bool = True,
+                 cache_bytes: int = DEFAULT_CACHE_BYTES):
+        self.path = os.fspath(path)
+        self._kwargs = dict(
+            path=self.path, bin_size=bin_size, bead_diameter=bead_diameter,
+            particle_density=particle_density,
+            frames=frames if not isinstance(frames, np.ndarray) else frames.tolist(),
+            method=method, min_count=min_count, units=units, particle_group=particle_group,
+            extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+        )
+        if method not in ("full", "componentwise"):
+            raise ValueError(
+                f"{self.path}: method={method!r}; expected 'full' (multivariate least "
+                "squares, unbiased) or 'componentwise' (the reference's 1-D regressions)."
+            )
+        self.method = method
+        self.min_count = int(min_count)
+        self.wall_contacts = bool(wall_contacts)
+        self.source = H5MDSource(self.path, units=units, particle_group=particle_group)
+        src = self.source
+        self.notes: list[str] = []
+        params = src.parameters
+        self.parameters = params
+
+        # scene constants: from the call, else the file's /parameters, else an error
+        d = bead_diameter if bead_diameter is not None else params.get("bead_diameter")
+        rho = particle_density if particle_density is not None else params.get("particle_density")
+        for name, val, unit in (("bead_diameter", d, "m"), ("particle_density", rho, "kg m-3")):
+            if val is None:
+                raise MissingParameterError(
+                    f"{self.path}: the file has no /parameters attribute '{name}' and none "
+                    f"was given; granflow needs it ({unit}) for the bin size and the "
+                    f"inertial number. Fix: granflow.open({os.path.basename(self.path)!r}, "
+                    f"{name}=...) in {unit}."
+                )
+        self.bead_diameter = _positive("bead_diameter", d, self.path, "m")
+        self.particle_density = _positive("particle_density", rho, self.path, "kg m-3")
+        self.bin_size = _positive("bin_size", bin_size, self.path, "bead diameters")
+
+        self.radius = src.radius
+        self.mass = src.mass
+        if self.mass is None:
+            r = self.radius if self.radius is not None else np.full(src.n_atoms, self.bead_diameter / 2)
+            self.mass = self.particle_density * (4.0 / 3.0) * np.pi * r**3
+            self.notes.append(
+                "masses: the file has none; m = particle_density * pi d^3 / 6 "
+                f"(d = {self.bead_diameter:g} m{', from the radii' if self.radius is not None else ''})."
+            )
+        if "velocity" not in src.elements:
+            self.notes.append("velocities: the file has none (fields from velocities absent).")
+
+        self.period = self._period()
+        self.grid = self._grid(extent)
+        self.frames = _frames_index(frames, src.n_frames, self.path)
+        self.time = src.time[self.frames]
+        self.step = src.step[self.frames]
+
+        self._lock = threading.RLock()
+        self._cache: "OrderedDict[int, dict]" = OrderedDict()
+        self._cache_bytes = int(cache_bytes)
+        self._cached = 0
+        self.n_binned = 0  # frames binned so far (tests check each is binned once)
+        self._template = self._derive_frames([], template=True)
+
+    # -- geometry ---------------------------------------------------------------------
+    def _period(self):
+        src = self.source
+        p = self.parameters.get("period")
+        if p is not None:
+            return _positive("period", p, self.path, "m")
+        if src.boundary[1] == "periodic":
+            edges = src.box(0)
+            if edges is not None:
+                ly = float(edges[1] if edges.ndim == 1 else edges[1, 1])
+                self.notes.append(f"period: from the box, y edge {ly:g} m.")
+                return ly
+        return None
+
+    def _grid(self, extent):
+        src = self.source
+        b = self.bin_size * self.bead_diameter
+        radius = self.parameters.get("drum_radius")
+        if radius is not None and extent is None:
+            if self.period is None:
+                raise MissingParameterError(
+                    f"{self.path}: /parameters has drum_radius but no period and the box is "
+                    "not periodic along y; the bins span the periodic length. Fix: add the "
+                    "'period' attribute (m) to /parameters."
+                )
+            return Grid.for_drum(float(radius), self.period, b)
+        # no drum: bins over the data extent (frame 0) or the given extent
+        if extent is None:
+            pos = src.read_frame(0, elements=("position",))["position"]
+            src.n_frame_reads -= 1  # geometry, not a field frame
+            rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
+            lo, hi = pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
+            x_range, z_range = (lo[0], hi[0]), (lo[2], hi[2])
+            self.notes.append(
+                "grid: no drum in /parameters, so bins cover the extent of the beads in "
+                "frame 0 (beads leaving it later are not counted; pass extent= to fix it)."
+            )
+        else:
+            (x_range, z_range) = extent
+            lo = hi = None
+        length_y = self.period
+        if length_y is None:
+            if lo is None:
+                pos = src.read_frame(0, elements=("position",))["position"]
+                src.n_frame_reads -= 1
+                rmax = self.bead_diameter / 2
+                lo, hi = pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
+            length_y = float(hi[1] - lo[1])
+            self.notes.append(
+                f"length_y: no period, bins span the y extent of the beads in frame 0 "
+                f"({length_y:g} m)."
+            )
+        return Grid.for_extent(x_range, z_range, length_y, b)
+
+    # -- computing ------------------------------------------------------------------
+    def _moments(self, frame: int | None) -> dict:
+        """Moments of one file frame (None: an empty frame, for the template)."""
+        src = self.source
+        if frame is None:
+            pos = np.empty((0, 3))
+            vel = np.empty((0, 3)) if "velocity" in src.elements else None
+            radius = np.empty(0) if self.radius is not None else None
+            mass = np.empty(0)
+            c = None
+        else:
+            data = src.read_frame(frame)
+            pos, vel = data["position"], data.get("velocity")
+            radius, mass = self.radius, self.mass
+            c = src.read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
+        kw = {}
+        if src.has_contacts:
+            kw.update(
+                pairs=np.empty((0, 2), np.int64) if c is None else c.pairs,
+                pair_force=np.empty((0, 3)) if c is None else c.force,
+                pair_branch=np.empty((0, 3)) if c is None else c.branch,
+            )
+        if src.has_wall_contacts and self.wall_contacts:
+            kw.update(
+                wall_bead=np.empty(0, np.int64) if c is None else c.wall_bead,
+                wall_force=np.empty((0, 3)) if c is None else c.wall_force,
+                wall_branch=np.empty((0, 3)) if c is None else c.wall_branch,
+            )
+        return frame_moments(self.grid, pos, vel, radius, mass, period=self.period, **kw)
+
+    def attrs(self) -> dict:
+        a = {}
+        for k, v in self.parameters.items():
+            a[k] = v
+        a.update(
+            source=self.path,
+            particle_group=self.source.particle_group,
+            bin_size=self.bin_size,
+            bin_size_m=self.bin_size * self.bead_diameter,
+            bead_diameter=self.bead_diameter,
+            particle_density=self.particle_density,
+            wall_contacts_in_stress=int(self.wall_contacts and self.source.has_wall_contacts),
+        )
+        if self.source.scene_json is not None:
+            a["scene"] = self.source.scene_json
+        if self.notes:
+            a["notes"] = "\n".join(self.notes)
+        return a
+
+    def _derive_frames(self, frames: list[int], template: bool = False) -> xr.Dataset:
+        if template:
+            moms = [self._moments(None)]
+            time, step = [0.0], [0]
+        else:
+            moms = [self._moments(int(self.frames[t])) for t in frames]
+            self.n_binned += len(frames)
+            time, step = self.time[frames], self.step[frames]
+        ds = moments_to_dataset(moms, self.grid, time, step, attrs=self.attrs())
+        return derive(ds, bead_diameter=self.bead_diameter,
+                      particle_density=self.particle_density, method=self.method,
+                      min_count=self.min_count)
+
+    @property
+    def template(self) -> xr.Dataset:
+        return self._template
+
+    def get(self, name: str, frames: np.ndarray) -> np.ndarray:
+        """``name`` for positions ``frames`` of the time axis, shape (len(frames), ...)."""
+        with self._lock:
+            if not self.source._file.id.valid:  # closed by ds.close(): reopen on demand
+                self.source = H5MDSource(self.path, units=self._kwargs["units"],
+                                         particle_group=self._kwargs["particle_group"])
+            missing = [int(t) for t in dict.fromkeys(frames.tolist()) if t not in self._cache]
+            if missing:
+                ds = self._derive_frames(missing)
+                for k, t in enumerate(missing):
+                    entry = {v: np.asarray(ds[v].values[k]) for v in ds.data_vars}
+                    self._cache[t] = entry
+                    self._cached += sum(a.nbytes for a in entry.values())
+            out = np.stack([self._cache[int(t)][name] for t in frames]) if len(frames) else \
+                np.empty((0,) + self._template[name].shape[1:], self._template[name].dtype)
+            for t in frames.tolist():
+                self._cache.move_to_end(int(t))
+            # evict least recently used frames beyond the budget (keep what was just asked)
+            keep = set(frames.tolist())
+            while self._cached > self._cache_bytes and len(self._cache) > len(keep):
+                t, entry = next(iter(self._cache.items()))
+                if t in keep:
+                    break
+                self._cache.popitem(last=False)
+                self._cached -= sum(a.nbytes for a in entry.values())
+            return out
+
+    def clear_cache(self):
+        with self._lock:
+            self._cache.clear()
+            self._cached = 0
+
+    # -- pickling: by name and options, to one shared object per process ------------
+    def registry_key(self) -> tuple:
+        try:
+            mtime = os.stat(self.path).st_mtime_ns
+        except OSError:
+            mtime = 0
+        return (self.path, mtime, repr(sorted(self._kwargs.items())))
+
+    def __reduce__(self):
+        return (_get_field_source, (self.registry_key(), self._kwargs))
+
+    def close(self):
+        self.source.close()
+
+
+class FieldArray(BackendArray):
+    """One lazily computed variable of a granflow field Dataset."""
+
+    def __init__(self, fs: FieldSource, name: str):
+        self.fs = fs
+        self.name = name
+        tmpl = fs.template[name]
+        self.shape = (len(fs.frames),) + tmpl.shape[1:]
+        self.dtype = tmpl.dtype
+
+    def __getitem__(self, key):
+        return indexing.explicit_indexing_adapter(
+            key, self.shape, indexing.IndexingSupport.OUTER, self._raw_indexing_method
+        )
+
+    def _raw_indexing_method(self, key: tuple):
+        tkey, rest = key[0], key[1:]
+        positions = np.arange(self.shape[0])[tkey]
+        scalar = isinstance(tkey, (int, np.integer))
+        data = self.fs.get(self.name, np.atleast_1d(positions))
+        # outer indexing of the other axes, one axis at a time
+        axis = 1
+        for k in rest:
+            if not (isinstance(k, slice) and k == slice(None)):
+                index = [slice(None)] * data.ndim
+                index[axis] = k
+                data = data[tuple(index)]
+            if not isinstance(k, (int, np.integer)):  # an integer drops its axis
+                axis += 1
+        if scalar:
+            data = data[0]
+        return data
+
+
+class GranflowBackendEntrypoint(BackendEntrypoint):
+    """``xr.open_dataset(path, engine="granflow", bin_size=2.5, ...)``: lazy fields.
+
+    Keywords are those of :func:`granflow.open` (bin_size in bead diameters,
+    bead_diameter, particle_density, frames, method, min_count, units, particle_group,
+    extent, wall_contacts, cache_bytes).
+    """
+
+    description = "Lazy continuum fields (granflow) from H5MD granular trajectories"
+    url = "https://github.com/granflow/granflow"
+    open_dataset_parameters = (
+        "filename_or_obj", "drop_variables", "bin_size", "bead_diameter",
+        "particle_density", "frames", "method", "min_count", "units", "particle_group",
+        "extent", "wall_contacts", "cache_bytes",
+    )
+
+    def open_dataset(self, filename_or_obj, *, drop_variables=None, bin_size=2.5,
+                     bead_diameter=None, particle_density=None, frames=None, method="full",
+                     min_count=4, units=None, particle_group=None, extent=None,
+                     wall_contacts=True, cache_bytes=DEFAULT_CACHE_BYTES):
+        if not isinstance(filename_or_obj, (str, os.PathLike)):
+            raise TypeError(
+                f"engine='granflow' opens a trajectory by path; received "
+                f"{type(filename_or_obj).__name__}. Fix: pass the file name."
+            )
+        kwargs = dict(
+            path=os.fspath(filename_or_obj), bin_size=bin_size, bead_diameter=bead_diameter,
+            particle_density=particle_density,
+            frames=frames.tolist() if isinstance(frames, np.ndarray) else frames,
+            method=method, min_count=min_count, units=units, particle_group=particle_group,
+            extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+        )
+        fs = FieldSource(**kwargs)
+        with _REGISTRY_LOCK:
+            _REGISTRY.setdefault(fs.registry_key(), fs)
+        return dataset_from_source(fs, drop_variables=drop_variables)
+
+    def guess_can_open(self, filename_or_obj) -> bool:
+        try:
+            path = os.fspath(filename_or_obj)
+        except TypeError:
+            return False
+        if not os.path.splitext(path)[1].lower() in (".h5", ".h5md", ".hdf5", ".hdf"):
+            return False
+        try:
+            import h5py
+
+            with h5py.File(path, "r") as f:
+                return "h5md" in f and "particles" in f
+        except (OSError, ValueError):
+            return False
+
+
+def dataset_from_source(fs: FieldSource, drop_variables=None) -> xr.Dataset:
+    """The lazy Dataset of a :class:`FieldSource`."""
+    tmpl = fs.template
+    drop = set(drop_variables or ())
+    data_vars = {}
+    for name, var in tmpl.data_vars.items():
+        if name in drop:
+            continue
+        arr = indexing.LazilyIndexedArray(FieldArray(fs, name))
+        v = xr.Variable(var.dims, arr, attrs=dict(var.attrs))
+        v.encoding["preferred_chunks"] = {"time": 1}
+        data_vars[name] = v
+    coords = {}
+    for name, c in tmpl.coords.items():
+        if "time" in c.dims:
+            continue
+        coords[name] = c.variable.copy()
+    coords["time"] = xr.Variable("time", fs.time, attrs=dict(tmpl.coords["time"].attrs))
+    coords["step"] = xr.Variable("time", fs.step, attrs=dict(tmpl.coords["step"].attrs))
+    coords["frame"] = xr.Variable("time", fs.frames.astype(np.int64),
+                                  attrs={"units": "1", "long_name": "frame index in the file"})
+    ds = xr.Dataset(data_vars, coords=coords, attrs=dict(tmpl.attrs))
+    ds.set_close(fs.close)
+    return ds

@@ -1,0 +1,300 @@
+"""granflow.open / the xarray backend: laziness, analytic fields, contract, dask, foreign files."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+
+import granflow
+import granflow.readers as gr
+from granflow.readers import MissingParameterError
+
+from .synthetic import (
+    DENSITY,
+    DIAMETER,
+    DRUM_RADIUS,
+    PERIOD,
+    drum_parameters,
+    linear_flow_trajectory,
+    random_beads,
+    write_trajectory,
+)
+
+CONTRACT = {
+    "count": (("time", "x", "z"), "1"),
+    "density": (("time", "x", "z"), "kg m-3"),
+    "packing_fraction": (("time", "x", "z"), "1"),
+    "velocity": (("time", "x", "z", "i"), "m s-1"),
+    "stress_kinetic": (("time", "x", "z", "i", "j"), "Pa"),
+    "stress_contact": (("time", "x", "z", "i", "j"), "Pa"),
+    "stress": (("time", "x", "z", "i", "j"), "Pa"),
+    "pressure": (("time", "x", "z"), "Pa"),
+    "shear_stress": (("time", "x", "z", "i", "j"), "Pa"),
+    "velocity_gradient": (("time", "x", "z", "i", "j"), "s-1"),
+    "velocity_gradient_stderr": (("time", "x", "z", "i", "j"), "s-1"),
+    "strain_rate": (("time", "x", "z", "i", "j"), "s-1"),
+    "divergence": (("time", "x", "z"), "s-1"),
+    "shear_rate": (("time", "x", "z"), "s-1"),
+    "inertial_number": (("time", "x", "z"), "1"),
+    "friction": (("time", "x", "z"), "1"),
+    "coaxiality": (("time", "x", "z"), "degree"),
+}
+
+
+def check_contract(ds, expect_absent=()):
+    """DESIGN.md's Dataset contract."""
+    for name, (dims, units) in CONTRACT.items():
+        if name in expect_absent:
+            assert name not in ds.data_vars, name
+            continue
+        assert name in ds.data_vars, f"{name} missing; notes: {ds.attrs.get('notes')}"
+        assert ds[name].dims == dims, (name, ds[name].dims)
+        assert ds[name].attrs["units"] == units, name
+        assert ds[name].attrs["long_name"], name
+    for name, var in ds.variables.items():
+        if name not in ("i", "j"):
+            assert "units" in var.attrs and "long_name" in var.attrs, name
+    assert list(ds.i.values) == ["x", "y", "z"] and list(ds.j.values) == ["x", "y", "z"]
+    assert ds.inside.dims == ("x", "z") and ds.inside.dtype == bool
+    assert ds.step.dims == ("time",)
+    assert ds.x.attrs["units"] == "m" and ds.z.attrs["units"] == "m"
+
+
+def _bin_of(ds, pos):
+    """Naive bin indices of positions from the grid edges in the attrs (-1: outside)."""
+    xe, ze = ds.attrs["grid_x_edges"], ds.attrs["grid_z_edges"]
+    ix = np.searchsorted(xe, pos[:, 0], side="right") - 1
+    iz = np.searchsorted(ze, pos[:, 2], side="right") - 1
+    ok = (ix >= 0) & (ix < len(xe) - 1) & (iz >= 0) & (iz < len(ze) - 1)
+    return np.where(ok, ix, -1), np.where(ok, iz, -1)
+
+
+def _contact_trajectory(path, n_frames=400, n=12, seed=0):
+    """Many frames, few beads, contacts whose segments stay inside a bin or cross several."""
+    rng = np.random.default_rng(seed)
+    pos = np.empty((n_frames, n, 3))
+    contacts = []
+    for t in range(n_frames):
+        pos[t], radius, mass = random_beads(rng, n)
+        pairs = np.array([[0, 1], [2, 3], [4, 9]])
+        branch = pos[t, pairs[:, 0]] - pos[t, pairs[:, 1]]
+        branch[:, 1] -= PERIOD * np.round(branch[:, 1] / PERIOD)
+        force = 0.3 * branch + rng.normal(scale=1e-3, size=(3, 3))
+        contacts.append((pairs, force, branch))
+    vel = rng.normal(scale=0.1, size=pos.shape)
+    write_trajectory(path, pos, vel, radius, mass, contacts=contacts, parameters=drum_parameters(),
+                     box_edges=(2 * DRUM_RADIUS, PERIOD, 2 * DRUM_RADIUS))
+    return pos, vel, radius, mass, contacts
+
+
+def _fs(ds):
+    arr = ds["density"].variable._data
+    while not hasattr(arr, "fs"):
+        arr = arr.array
+    return arr.fs
+
+
+def test_open_is_lazy_and_reads_only_selected_frames(tmp_path):
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path)
+    ds = granflow.open(path)
+    fs = _fs(ds)
+    assert ds.sizes["time"] == 400
+    assert fs.source.n_frame_reads == 0 and fs.n_binned == 0  # open read no frame
+    pick = [3, 50, 51, 120, 200, 201, 202, 300, 350, 399]
+    sub = ds.isel(time=pick)
+    assert fs.source.n_frame_reads == 0
+    sub["density"].values
+    assert fs.source.n_frame_reads == 10 and fs.n_binned == 10
+    sub.load()  # every variable of those frames: still one binning per frame
+    assert fs.source.n_frame_reads == 10 and fs.n_binned == 10
+    np.testing.assert_array_equal(sub.frame.values, pick)
+    # integer and outer indexing of non-time axes agree with the full arrays
+    full = sub["stress_contact"].values
+    np.testing.assert_array_equal(ds["stress_contact"].isel(time=50, x=3, j=[0, 2]).values,
+                                  full[1, 3][:, :, [0, 2]])
+
+
+def test_analytic_linear_flow(tmp_path):
+    """v = drift + G x: L = G exactly, velocity, density and kinetic stress as binned naively."""
+    G = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # simple shear, 3 s-1
+    drift = np.array([0.2, 0.0, -0.1])
+    path = linear_flow_trajectory(tmp_path / "shear.h5", n_frames=2, n=500, gradient=G, drift=drift)
+    ds = granflow.open(path)
+    check_contract(ds, expect_absent=("stress_contact", "stress", "pressure", "shear_stress",
+                                      "inertial_number", "friction", "coaxiality"))
+    assert "no contacts were stored" in ds.attrs["notes"]
+    with h5py.File(path) as f:
+        pos = f["particles/beads/position/value"][1]
+        vel = f["particles/beads/velocity/value"][1]
+        m = f["particles/beads/mass"][()]
+    f1 = ds.isel(time=1).load()
+    ix, iz = _bin_of(f1, pos)
+    vbin = f1.bin_volume.values
+    nbins = 0
+    for a in np.unique(ix[ix >= 0]):
+        for b in np.unique(iz[(ix == a)]):
+            sel = (ix == a) & (iz == b)
+            k = sel.sum()
+            assert f1["count"].values[a, b] == k
+            np.testing.assert_allclose(f1.density.values[a, b], m[sel].sum() / vbin[a, b], rtol=1e-12)
+            vbar = (m[sel, None] * vel[sel]).sum(0) / m[sel].sum()
+            np.testing.assert_allclose(f1.velocity.values[a, b], vbar, rtol=1e-12, atol=1e-15)
+            dv = vel[sel] - vbar
+            sk = -(m[sel, None, None] * dv[:, :, None] * dv[:, None, :]).sum(0) / vbin[a, b]
+            # from raw moments (sum m v v - M vbar vbar): cancellation is bounded by round-off
+            # of the raw second moment, so the tolerance scales with it
+            raw = np.abs((m[sel, None, None] * vel[sel][:, :, None] * vel[sel][:, None, :]).sum(0)).max()
+            np.testing.assert_allclose(f1.stress_kinetic.values[a, b], sk, rtol=1e-9,
+                                       atol=1e-12 * raw / vbin[a, b])
+            if k >= 5:  # full least squares recovers G to round-off
+                np.testing.assert_allclose(f1.velocity_gradient.values[a, b], G, atol=1e-9)
+                np.testing.assert_allclose(f1.shear_rate.values[a, b], 3.0, rtol=1e-9)
+                np.testing.assert_allclose(f1.divergence.values[a, b], 0.0, atol=1e-9)
+                nbins += 1
+    assert nbins > 20
+    # mass and sphere volume over the partition (all beads inside the grid)
+    assert ix.min() >= 0
+    np.testing.assert_allclose((f1.density * f1.bin_volume).sum().item(), m.sum(), rtol=1e-12)
+    vol = (np.pi / 6 * DIAMETER**3) * len(pos)
+    np.testing.assert_allclose((f1.packing_fraction * f1.bin_volume).sum().item(), vol, rtol=1e-10)
+
+
+def test_analytic_contact_stress(tmp_path):
+    """One contact inside a bin: sigma_c = -f b^T / V; over the partition the total virial."""
+    n = 6
+    pos = np.zeros((1, n, 3))
+    b = 2.5 * DIAMETER
+    # pair (0, 1) inside the bin with centre near (0.5 b, 0.5 b); pair (2, 3) crosses 3 bins in x
+    pos[0, 0] = [0.40 * b, 0.001, 0.30 * b]
+    pos[0, 1] = [0.60 * b, 0.002, 0.70 * b]
+    pos[0, 2] = [-1.2 * b, 0.004, -0.5 * b]
+    pos[0, 3] = [1.3 * b, 0.004, -0.4 * b]
+    pos[0, 4] = [0.0, 0.011, 5 * b]
+    pos[0, 5] = [0.0, 0.001, 5 * b]  # pair (4, 5) across the periodic seam
+    pairs = np.array([[0, 1], [2, 3], [4, 5]])
+    branch = pos[0, pairs[:, 0]] - pos[0, pairs[:, 1]]
+    branch[:, 1] -= PERIOD * np.round(branch[:, 1] / PERIOD)
+    force = np.array([[1.0, 0.0, -2.0], [0.5, 0.1, 0.0], [0.0, 3.0, 0.0]])
+    m = np.full(n, DENSITY * np.pi / 6 * DIAMETER**3)
+    path = write_trajectory(tmp_path / "c.h5", pos, np.zeros_like(pos), np.full(n, DIAMETER / 2), m,
+                            contacts=[(pairs, force, branch)], parameters=drum_parameters())
+    full = granflow.open(path)
+    check_contract(full)
+    ds = full.isel(time=0).load()
+    V = ds.bin_volume.values
+    xe, ze = ds.attrs["grid_x_edges"], ds.attrs["grid_z_edges"]
+    a = np.searchsorted(xe, 0.5 * b) - 1
+    c = np.searchsorted(ze, 0.5 * b) - 1
+    assert xe[a] <= pos[0, 0, 0] < xe[a + 1] and xe[a] <= pos[0, 1, 0] < xe[a + 1]
+    assert ze[c] <= pos[0, 0, 2] < ze[c + 1] and ze[c] <= pos[0, 1, 2] < ze[c + 1]
+    np.testing.assert_allclose(ds.stress_contact.values[a, c], -np.outer(force[0], branch[0]) / V[a, c],
+                               rtol=1e-12)
+    total = (ds.stress_contact * ds.bin_volume).sum(["x", "z"]).values
+    np.testing.assert_allclose(total, -np.einsum("mi,mj->ij", force, branch), rtol=1e-12, atol=1e-18)
+    # static beads: stress = contact stress, pressure = -tr/3
+    np.testing.assert_allclose(ds.pressure.values[a, c], np.trace(np.outer(force[0], branch[0])) / 3 / V[a, c],
+                               rtol=1e-12)
+
+
+def test_scene_parameters_and_frames(tmp_path):
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path, n_frames=20)
+    ds = granflow.open(path, frames=slice(5, 15, 5), bin_size=4.0)
+    assert list(ds.frame.values) == [5, 10]
+    np.testing.assert_allclose(ds.time.values, [0.05, 0.10])
+    assert list(ds.step.values) == [500, 1000]
+    for key, val in drum_parameters().items():
+        np.testing.assert_array_equal(ds.attrs[key], val)
+    assert ds.attrs["scene"] == '{"synthetic": true}'
+    np.testing.assert_allclose(np.diff(ds.x.values), 4.0 * DIAMETER)
+    assert ds.inside.values.any() and not ds.inside.values.all()
+    # the xarray route is the same thing
+    ds2 = xr.open_dataset(path, engine="granflow", frames=slice(5, 15, 5), bin_size=4.0)
+    xr.testing.assert_identical(ds.load(), ds2.load())
+
+
+def test_dask_distributed_equals_serial(tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    path = tmp_path / "d.h5"
+    _contact_trajectory(path, n_frames=6, n=40)
+    serial = granflow.open(path).load()
+    lazy = granflow.open(path, chunks={"time": 2})
+    import dask.array as da
+
+    assert isinstance(lazy["pressure"].data, da.Array)
+    assert lazy["pressure"].data.chunks[0] == (2, 2, 2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster):
+        computed = lazy.compute()
+        window_mean = lazy["moment_virial"].sum("time").compute()
+    xr.testing.assert_identical(computed, serial)
+    # a sum over chunks adds in another order than numpy's pairwise sum: round-off only
+    np.testing.assert_allclose(window_mean.values, serial["moment_virial"].sum("time").values,
+                               rtol=1e-13, atol=1e-13 * np.abs(serial["moment_virial"]).max().item())
+
+
+def test_missing_parameters_and_bad_options(tmp_path):
+    rng = np.random.default_rng(2)
+    pos, radius, mass = random_beads(rng, 10)
+    path = write_trajectory(tmp_path / "bare.h5", pos[None], np.zeros((1, 10, 3)), radius, mass,
+                            parameters={})
+    with pytest.raises(MissingParameterError,
+                       match=r"bare\.h5: the file has no /parameters attribute 'bead_diameter' and "
+                             r"none was given.*Fix: granflow\.open\('bare\.h5', bead_diameter=\.\.\.\) in m"):
+        granflow.open(path)
+    with pytest.raises(MissingParameterError, match=r"'particle_density' and none was given"):
+        granflow.open(path, bead_diameter=DIAMETER)
+    with pytest.raises(MissingParameterError, match=r"bead_diameter = -1.0; expected a positive number in m"):
+        granflow.open(path, bead_diameter=-1.0, particle_density=DENSITY)
+    with pytest.raises(ValueError, match=r"method='lsq'; expected 'full'"):
+        granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY, method="lsq")
+    # no drum, no period: the grid covers the beads of frame 0, with a note
+    ds = granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY)
+    assert "no drum in /parameters" in ds.attrs["notes"]
+    assert int(ds["count"].sum()) == 10
+    np.testing.assert_allclose((ds.packing_fraction * ds.bin_volume).sum().item(),
+                               10 * np.pi / 6 * DIAMETER**3, rtol=1e-10)
+
+
+def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
+    import MDAnalysis as mda
+    from MDAnalysis.coordinates.H5MD import H5MDWriter
+
+    rng = np.random.default_rng(5)
+    n, T = 300, 2
+    u0 = mda.Universe.empty(n, trajectory=True, velocities=True, forces=True)
+    path = tmp_path / "mda.h5md"
+    units = dict(timeunit="ps", lengthunit="Angstrom", velocityunit="Angstrom/ps",
+                 forceunit="kJ/(mol*Angstrom)")
+    pos_A = []
+    with H5MDWriter(str(path), n, velocities=True, forces=True, **units) as w:
+        for t in range(T):
+            u0.trajectory.ts.positions = rng.uniform(0, 100, (n, 3))
+            u0.trajectory.ts.velocities = np.tile([3.0, 0.0, -1.0], (n, 1))  # A/ps
+            u0.trajectory.ts.forces = np.zeros((n, 3))
+            u0.trajectory.ts.dimensions = [100.0, 100.0, 100.0, 90, 90, 90]
+            u0.trajectory.ts.time = 2.0 * t
+            u0.trajectory.ts.frame = t
+            pos_A.append(u0.trajectory.ts.positions.astype(np.float64))
+            w.write(u0.atoms)
+    with pytest.raises(MissingParameterError, match=r"no /parameters attribute 'bead_diameter'"):
+        granflow.open(path)
+    d = 4e-10  # an "atomic" bead, 4 Angstrom
+    ds = granflow.open(path, bead_diameter=d, particle_density=DENSITY)
+    check_contract(ds, expect_absent=("packing_fraction", "stress_contact", "stress", "pressure",
+                                      "shear_stress", "inertial_number", "friction", "coaxiality"))
+    notes = ds.attrs["notes"]
+    assert "no contacts were stored" in notes and "no particle radii" in notes
+    assert "masses: the file has none" in notes
+    np.testing.assert_allclose(ds.time.values, [0.0, 2e-12])
+    f = ds.isel(time=1).load()
+    occupied = f["count"].values > 0
+    np.testing.assert_allclose(f.velocity.values[occupied], np.broadcast_to([300.0, 0.0, -100.0], (occupied.sum(), 3)),
+                               rtol=1e-6)
+    m = DENSITY * np.pi / 6 * d**3
+    np.testing.assert_allclose((f.density * f.bin_volume).sum().item(), n * m, rtol=1e-10)
+    np.testing.assert_allclose(f.attrs["grid_length_y"], 100e-10, rtol=1e-6)
