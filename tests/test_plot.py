@@ -1,0 +1,175 @@
+"""granflow.plot: map quantities against independent numpy formulas, maps and panels.
+
+The map quantities are checked against analytic tensors (a strain rate with a known
+volumetric and deviatoric part) and against ``numpy.linalg.norm`` on the synthetic drum
+Dataset of tests/_synthetic_fields.py; the drawn meshes must hold exactly the time-mean of
+the field, blank where the contract says a bin is outside the drum.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import xarray as xr  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+import granflow.plot as gp  # noqa: E402
+from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return drum_dataset(n_time=3)
+
+
+def _tensor_ds(D: np.ndarray) -> xr.Dataset:
+    c = ["x", "y", "z"]
+    return xr.Dataset({"strain_rate": (("x", "z", "i", "j"), D, {"units": "s-1"})},
+                      coords={"x": [0.0], "z": [0.0], "i": c, "j": c})
+
+
+def test_compressibility_of_known_volumetric_and_deviatoric_parts():
+    # D = a I + b S with S symmetric, traceless, |S| = 1: |D_vol| = sqrt(3)|a|, |D_dev| = |b|
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(3, 3))
+    S = A + A.T
+    S -= np.trace(S) / 3 * np.eye(3)
+    S /= np.linalg.norm(S)
+    for a, b in [(0.3, 2.0), (-1e-4, 5.0), (2.0, 0.1)]:
+        D = (a * np.eye(3) + b * S)[None, None]
+        got = float(gp.quantity(_tensor_ds(D), "compressibility").squeeze())
+        assert got == pytest.approx(np.sqrt(3) * abs(a) / b, rel=1e-12)
+
+
+def test_compressibility_is_nan_for_a_purely_volumetric_or_zero_strain_rate():
+    for D in (np.eye(3), np.zeros((3, 3))):
+        got = gp.quantity(_tensor_ds(D[None, None]), "compressibility")
+        assert np.isnan(got).all()
+
+
+def test_norm_quantities_match_numpy(ds):
+    speed = gp.quantity(ds, "speed")
+    np.testing.assert_allclose(speed.values, np.linalg.norm(ds.velocity.values, axis=-1),
+                               equal_nan=True, rtol=1e-14)
+    assert speed.attrs["units"] == "m s-1" and speed.attrs["long_name"] == "speed"
+    for name, var in [("stress_kinetic_norm", "stress_kinetic"),
+                      ("stress_contact_norm", "stress_contact"),
+                      ("shear_stress_norm", "shear_stress"),
+                      ("velocity_gradient_norm", "velocity_gradient")]:
+        want = np.linalg.norm(ds[var].values, axis=(-2, -1))
+        np.testing.assert_allclose(gp.quantity(ds, name).values, want, equal_nan=True,
+                                   rtol=1e-14)
+    rel = gp.quantity(ds, "velocity_gradient_relative_error").values
+    want = (np.linalg.norm(ds.velocity_gradient_stderr.values, axis=(-2, -1))
+            / np.linalg.norm(ds.velocity_gradient.values, axis=(-2, -1)))
+    np.testing.assert_allclose(rel, want, equal_nan=True, rtol=1e-14)
+
+
+def test_quantity_errors_name_what_is_missing(ds):
+    with pytest.raises(KeyError, match=r"unknown map quantity 'spead': expected one of"):
+        gp.quantity(ds, "spead")
+    with pytest.raises(KeyError, match=r"quantity 'coaxiality' .* needs the Dataset "
+                                       r"variable\(s\) 'coaxiality', which this Dataset lacks"):
+        gp.quantity(ds.drop_vars("coaxiality"), "coaxiality")
+
+
+def test_map_draws_the_time_mean_blank_outside_the_drum(ds):
+    ax = gp.map(ds.pressure, drum_radius=ds.attrs["drum_radius"])
+    mesh = ax.collections[0]
+    want = ds.pressure.where(ds.inside).mean("time").transpose("x", "z").values
+    got = np.ma.filled(mesh.get_array().reshape(want.T.shape).astype(float), np.nan).T
+    np.testing.assert_allclose(got, want, equal_nan=True, rtol=1e-14)
+    assert np.isnan(got[~ds.inside.values]).all()  # crossing the wall: blank
+    circles = [p for p in ax.patches if isinstance(p, Circle)]
+    assert len(circles) == 1 and circles[0].get_radius() == ds.attrs["drum_radius"]
+    assert mesh.norm.vmin == pytest.approx(np.nanmin(want))
+    assert mesh.norm.vmax == pytest.approx(np.nanmax(want))
+    assert ax.figure.axes[-1].get_ylabel() == "pressure (Pa)"  # the colour bar: long_name (units)
+
+
+def test_map_selects_a_frame_and_uses_log_scale_for_the_inertial_number(ds):
+    ax = ds.granflow.map("inertial_number", time=1)
+    mesh = ax.collections[0]
+    assert isinstance(mesh.norm, LogNorm)
+    want = ds.inertial_number.isel(time=1).where(ds.inside).values
+    got = np.ma.filled(mesh.get_array().reshape(want.T.shape).astype(float), np.nan).T
+    np.testing.assert_allclose(got, want, equal_nan=True)
+
+
+def test_divergence_map_is_symmetric_about_zero(ds):
+    mesh = ds.granflow.map("divergence").collections[0]
+    assert mesh.norm.vmin == pytest.approx(-mesh.norm.vmax)
+
+
+def test_map_refuses_extra_dims_with_a_fix():
+    sweep = sweep_dataset(rpms=(7, 35))
+    with pytest.raises(ValueError, match=r"extra dims \['rpm'\]: select one entry"):
+        gp.map(sweep.pressure)
+    with pytest.raises(TypeError, match="map expects an xarray.DataArray"):
+        gp.map(sweep)
+    with pytest.raises(ValueError, match="time must be 'mean' or a frame index"):
+        gp.map(sweep.pressure.sel(rpm=7), time="last")
+
+
+def test_panels_share_one_colour_scale_over_all_speeds():
+    rpms = (7, 14, 21, 28, 35, 42, 49, 56, 63)
+    sweep = sweep_dataset(rpms=rpms)
+    fig = sweep.granflow.panels("speed")
+    panels = [ax for ax in fig.axes[:9]]
+    assert fig.axes[9].get_ylabel() == "speed |v| (m s-1)"  # one shared colour bar
+    assert len(fig.axes) == 10
+    assert len(panels) == 9
+    assert [ax.get_title() for ax in panels] == [f"{r} rpm" for r in rpms]
+    speed = np.linalg.norm(sweep.velocity.values, axis=-1)  # rpm, time, x, z
+    inside = sweep.inside.values
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning, match="Mean of empty"):
+        mean = np.nanmean(np.where(inside, speed, np.nan), axis=1)  # empty bins: NaN
+    norms = {(ax.collections[0].norm.vmin, ax.collections[0].norm.vmax) for ax in panels}
+    assert len(norms) == 1
+    vmin, vmax = norms.pop()
+    assert vmin == pytest.approx(np.nanmin(mean)) and vmax == pytest.approx(np.nanmax(mean))
+
+
+def test_panels_needs_the_dim():
+    with pytest.raises(ValueError, match=r"panels lays out the dim 'rpm'"):
+        gp.panels(drum_dataset().pressure)
+
+
+def test_read_observables_and_series(tmp_path):
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "obs.h5"
+    t = np.linspace(0.0, 1.0, 11)
+    head = 0.02 - 0.01 * np.exp(-t / 0.2)
+    com = np.column_stack([0 * t, 0.012 + 0 * t, -0.03 + 0.005 * t])
+    with h5py.File(path, "w") as f:
+        for name, value, unit in [("head", head, "m"), ("shoulder", head - 0.005, "m"),
+                                  ("centre_of_mass", com, "m")]:
+            g = f.create_group(f"observables/{name}")
+            g["step"] = np.arange(11) * 100
+            g["time"] = t
+            g["value"] = value
+            g["value"].attrs["unit"] = unit
+        f.create_group("parameters").attrs["drum_rpm"] = 35.0
+    obs = gp.read_observables(path)
+    np.testing.assert_array_equal(obs["head"].values, head)
+    assert obs.centre_of_mass.dims == ("time", "i") and obs.attrs["drum_rpm"] == 35.0
+    ax = gp.series(obs)
+    lines = ax.get_lines()
+    assert len(lines) == 3
+    np.testing.assert_array_equal(lines[2].get_ydata(), com[:, 2])  # z of the centre of mass
+    with pytest.raises(KeyError, match="no /observables group"):
+        with h5py.File(tmp_path / "empty.h5", "w"):
+            pass
+        gp.read_observables(tmp_path / "empty.h5")
