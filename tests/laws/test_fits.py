@@ -1,0 +1,253 @@
+"""Fits of the μ(I) and φ(I) laws: coverage of the 95 % intervals, agreement with an
+independent optimiser, selections, failures, the comparison table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import optimize
+from _law_data import FRICTION_TRUE, PACKING_TRUE, law_dataset
+
+import granflow.laws as gl
+from granflow.laws import FitError, evaluate, fit_law, get_law
+
+CASES = [("friction", k, v, 0.02) for k, v in FRICTION_TRUE.items()] + [
+    ("packing", k, v, 0.003) for k, v in PACKING_TRUE.items()
+]
+IDS = [f"{c[0]}-{c[1]}" for c in CASES]
+
+
+# ------------------------------------------------------------------ issue test 1
+@pytest.mark.parametrize("kind,law,true,sigma", CASES, ids=IDS)
+def test_intervals_cover_true_parameters_in_90_percent_of_50_seeds(kind, law, true, sigma):
+    """Gaussian noise of the size of the reference's RMSE, 150 bins over I = 1e-6 ... 1.
+
+    A 95 % interval misses with probability 0.05; over 50 seeds at least 45 hits is the
+    issue's bar. Even a correct interval fails that bar with probability 3.8 % per
+    parameter (17 parameters in all), so the bar is a coarse check: the seeds are fixed
+    (one independent stream per law, ``default_rng([2026, law, seed])``, the first base
+    tried) and ``test_interval_coverage_is_95_percent`` (slow, 400 seeds) measures the
+    coverage itself.
+    """
+    names = list(get_law(law, kind).params)
+    hits = np.zeros(len(names), dtype=int)
+    for seed in range(50):
+        rng = np.random.default_rng([2026, IDS.index(f"{kind}-{law}"), seed])
+        I = 10.0 ** rng.uniform(-6, 0, 150)
+        y = evaluate(law, I, true, kind=kind) + sigma * rng.normal(size=I.size)
+        fit = fit_law(law, I, y, kind=kind)
+        for k, p in enumerate(names):
+            lo, hi = float(fit["ci_low"].sel(param=p)), float(fit["ci_high"].sel(param=p))
+            hits[k] += lo <= true[p] <= hi
+        # RMSE estimates sigma: sqrt(chi2_{n-p}/n) sigma, within 25 % for n = 150
+        assert 0.75 * sigma < float(fit["rmse"]) < 1.25 * sigma
+    assert np.all(hits >= 45), dict(zip(names, hits))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind,law,true,sigma", CASES, ids=IDS)
+def test_interval_coverage_is_95_percent(kind, law, true, sigma):
+    """400 seeds: the coverage of every 95 % interval is 0.95 within 0.025 (binomial sd
+    0.011 at n = 400, so a correct interval fails with probability ~2 %; the t interval of a
+    non-linear law is asymptotic, measured 0.945-0.963)."""
+    names = list(get_law(law, kind).params)
+    hits = np.zeros(len(names), dtype=int)
+    for seed in range(400):
+        rng = np.random.default_rng([7, IDS.index(f"{kind}-{law}"), seed])
+        I = 10.0 ** rng.uniform(-6, 0, 150)
+        y = evaluate(law, I, true, kind=kind) + sigma * rng.normal(size=I.size)
+        fit = fit_law(law, I, y, kind=kind)
+        hits += (fit["ci_low"].values <= [true[p] for p in names]) & (
+            fit["ci_high"].values >= [true[p] for p in names])
+    cover = hits / 400
+    assert np.all(np.abs(cover - 0.95) < 0.025), dict(zip(names, cover))
+
+
+@pytest.mark.parametrize("kind,law,true,sigma", CASES, ids=IDS)
+def test_agrees_with_independent_curve_fit(kind, law, true, sigma):
+    """scipy.optimize.curve_fit (Levenberg-Marquardt on natural parameters, started at the
+    truth) finds the same optimum and the same covariance s^2 (J^T J)^-1."""
+    rng = np.random.default_rng(7)
+    I = 10.0 ** rng.uniform(-6, 0, 300)
+    y = evaluate(law, I, true, kind=kind) + sigma * rng.normal(size=I.size)
+    lobj = get_law(law, kind)
+    fit = fit_law(law, I, y, kind=kind)
+    p0 = [true[p] for p in lobj.params]
+    popt, pcov = optimize.curve_fit(lambda x, *a: lobj.func(x, *a), I, y, p0=p0, method="lm",
+                                    ftol=1e-14, xtol=1e-14, maxfev=20000)
+    # both solve the same smooth problem to ~1e-10; 1e-7 relative leaves room for conditioning
+    np.testing.assert_allclose(fit["value"].values, popt, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(fit["stderr"].values, np.sqrt(np.diag(pcov)), rtol=1e-4)
+    np.testing.assert_allclose(fit["covariance"].values, pcov, rtol=1e-4, atol=1e-14)
+
+
+@pytest.mark.parametrize("window", [(1e-6, 1.0), (1e-6, 1e-2), (1e-3, 1.0), (1e-2, 0.3)])
+@pytest.mark.parametrize("kind,law,true,sigma", CASES, ids=IDS)
+def test_converges_from_builtin_start_over_any_I_window(kind, law, true, sigma, window):
+    """Noise-free data: the fit must reproduce the law (exactly where identifiable),
+    or say why not."""
+    I = np.geomspace(*window, 60)
+    y = evaluate(law, I, true, kind=kind)
+    try:
+        fit = fit_law(law, I, y, kind=kind)
+    except FitError as exc:
+        # only the sigmoid can be unidentifiable (no saturation seen far below I0)
+        assert law == "jop" and window[1] <= 1e-2, str(exc)
+        assert "ran to its bound" in str(exc) or "not identifiable" in str(exc)
+        return
+    assert float(fit["rmse"]) < 1e-9
+    if law == "jop" and window[1] <= 1e-2:
+        return  # fitted curve exact; parameters barely constrained far below I0
+    np.testing.assert_allclose(fit["value"].values, [true[p] for p in get_law(law, kind).params], rtol=1e-5)
+
+
+def test_exact_for_linear_laws_against_polyfit():
+    rng = np.random.default_rng(3)
+    I = rng.uniform(0, 1, 80)
+    y = 0.3 + 1.1 * I + 0.01 * rng.normal(size=80)
+    b, a = np.polyfit(I, y, 1)
+    fit = fit_law("linear", I, y)
+    np.testing.assert_allclose(fit["value"].values, [a, b], rtol=1e-12)
+    fitp = fit_law("linear", I, 0.6 - 0.2 * I, kind="packing")
+    np.testing.assert_allclose(fitp["value"].values, [0.6, 0.2], rtol=1e-12)
+
+
+def test_result_contract():
+    ds = law_dataset(0, mu_noise=0.01, phi_noise=0.002)
+    for kind, fitter, law, names in [
+        ("friction", gl.fit_friction, "linear", ["mu_min", "b"]),
+        ("friction", gl.fit_friction, "jop", ["mu1", "mu2", "I0"]),
+        ("friction", gl.fit_friction, "loglinear", ["c", "d", "e"]),
+        ("packing", gl.fit_packing, "linear", ["phi_max", "a"]),
+        ("packing", gl.fit_packing, "power", ["phi_max", "b", "c"]),
+        ("packing", gl.fit_packing, "exponential", ["phi_max", "d", "f"]),
+    ]:
+        fit = fitter(ds, law)
+        assert list(fit["param"].values) == names
+        for v in ("value", "stderr", "ci_low", "ci_high"):
+            assert fit[v].dims == ("param",) and fit[v].attrs["units"] == "1"
+        assert fit["rmse"].ndim == 0 and fit["n"].ndim == 0
+        assert fit.attrs["law"] == law and fit.attrs["kind"] == kind and fit.attrs["formula"]
+        assert "inside_only=True" in fit.attrs["selection"]
+        assert np.all(fit["ci_low"] <= fit["value"]) and np.all(fit["value"] <= fit["ci_high"])
+        assert 0 < float(fit["I_min"]) < float(fit["I_max"]) <= 1.0
+        fit.to_netcdf  # attrs are netCDF-compatible types
+        for v in fit.attrs.values():
+            assert isinstance(v, (str, int, float, list, np.integer, np.floating)), v
+
+
+def test_ci_uses_t_distribution_with_n_minus_p_dof():
+    from scipy import stats
+
+    rng = np.random.default_rng(0)
+    I = np.geomspace(1e-3, 1, 6)
+    y = 0.3 + I + 0.01 * rng.normal(size=6)
+    fit = fit_law("linear", I, y)
+    t = stats.t.ppf(0.975, 4)
+    np.testing.assert_allclose(fit["ci_high"] - fit["value"], t * fit["stderr"], rtol=1e-12)
+    assert fit.attrs["dof"] == 4
+
+
+def test_selection_matches_naive_mask():
+    ds = law_dataset(1, mu_noise=0.01, misalign_deg=20.0)
+    fit = gl.fit_friction(ds, "linear", max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
+    inside = np.broadcast_to(ds["inside"].values, ds["count"].shape)
+    th = ds["coaxiality"].values
+    I = ds["inertial_number"].values
+    m = inside & (ds["count"].values >= 20) & (th < 10.0) & (I >= 1e-3) & (I <= 0.5)
+    assert int(fit["n"]) == int(m.sum())
+    np.testing.assert_array_equal(np.sort(fit["I"].values), np.sort(I[m]))
+    b, a = np.polyfit(I[m], ds["friction"].values[m], 1)
+    np.testing.assert_allclose(fit["value"].values, [a, b], rtol=1e-10)
+    # the attrs record how many bins passed each cut
+    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(fit["n"])
+
+
+def test_friction_from_shear_stress_and_pressure_and_norms():
+    ds = law_dataset(2, friction_law="linear", mu_noise=0.01)
+    a = gl.fit_friction(ds, "linear")
+    b = gl.fit_friction(ds.drop_vars("friction"), "linear")
+    np.testing.assert_allclose(a["value"].values, b["value"].values, rtol=1e-12)
+    # mu_frobenius = sqrt2 mu_jop: every parameter of a law linear in mu scales by sqrt2
+    f = gl.fit_friction(ds, "linear", norm="frobenius")
+    np.testing.assert_allclose(f["value"].values, np.sqrt(2) * a["value"].values, rtol=1e-12)
+    assert f.attrs["norm"] == "frobenius"
+    j = gl.fit_friction(ds, "jop"), gl.fit_friction(ds, "jop", norm="frobenius")
+    np.testing.assert_allclose(j[1]["value"].sel(param="I0"), j[0]["value"].sel(param="I0"), rtol=1e-6)
+
+
+def test_recovers_law_from_dataset_with_misaligned_bins_cut():
+    ds = law_dataset(3, friction_law="jop", nt=6, mu_noise=0.0, misalign_deg=30.0)
+    fit = gl.fit_friction(ds, "jop", max_coaxiality=10.0, min_count=0, inside_only=False)
+    np.testing.assert_allclose(fit["value"].values, [FRICTION_TRUE["jop"][p] for p in ("mu1", "mu2", "I0")], rtol=1e-6)
+
+
+def test_failures_say_why():
+    I = np.geomspace(1e-3, 1, 3)
+    with pytest.raises(FitError, match=r"too few bins: 3 selected.*need at least 4 for 3 parameters"):
+        fit_law("jop", I, 0.4 + I)
+    with pytest.raises(FitError, match=r"no spread in I: 1 distinct value"):
+        fit_law("linear", np.full(20, 0.1), np.linspace(0.3, 0.4, 20))
+    with pytest.raises(FitError, match=r"no spread in I: 2 distinct value.*3 parameters"):
+        fit_law("power", np.repeat([0.1, 0.2], 10), np.linspace(0.5, 0.6, 20), kind="packing")
+    I = np.geomspace(1e-6, 1e-4, 40)  # far below I0: the sigmoid's I0 is not constrained
+    with pytest.raises(FitError, match=r"parameter I0 ran to its bound|not identifiable"):
+        fit_law("jop", I, 0.4 + 0.5 * I)
+    with pytest.raises(ValueError, match=r"I and y must be finite; got 1 non-finite I"):
+        fit_law("linear", [0.1, np.nan, 0.3], [1, 2, 3])
+    with pytest.raises(ValueError, match=r"the law needs I > 0"):
+        fit_law("loglinear", [0.0, 0.1, 0.2, 0.3], [1, 2, 3, 4])
+    with pytest.raises(FitError, match=r"exponential law needs phi > 0"):
+        fit_law("exponential", np.geomspace(1e-3, 1, 10), np.linspace(-0.1, 0.5, 10), kind="packing")
+    ds = law_dataset(0)
+    with pytest.raises(FitError, match=r"fit_friction|too few bins: 0 selected.*inside"):
+        gl.fit_friction(ds, "jop", I_range=(2.0, 3.0))
+    with pytest.raises(ValueError, match=r"unknown friction law 'power'.*pass kind='packing'"):
+        gl.fit_friction(ds, "power")
+    with pytest.raises(ValueError, match=r"norm must be 'jop'.*got 'l2'"):
+        gl.fit_friction(ds, "jop", norm="l2")
+    with pytest.raises(ValueError, match=r"inside_only=True but ds has no 'inside'.*inside_only=False"):
+        gl.fit_friction(ds.drop_vars("inside"), "jop")
+    with pytest.raises(ValueError, match=r"max_coaxiality=10 but ds has no 'coaxiality'"):
+        gl.fit_friction(ds.drop_vars("coaxiality"), "jop", max_coaxiality=10)
+    with pytest.raises(ValueError, match=r"ds has no 'inertial_number'"):
+        gl.fit_packing(ds.drop_vars("inertial_number"), "power")
+    with pytest.raises(TypeError, match=r"ds must be an xarray.Dataset.*fit_law"):
+        gl.fit_packing(ds["packing_fraction"], "power")
+    with pytest.raises(ValueError, match=r"I_range must have low < high"):
+        gl.fit_packing(ds, "power", I_range=(1.0, 0.1))
+
+
+def test_dask_backed_dataset_fits_identically():
+    ds = law_dataset(4, mu_noise=0.01, phi_noise=0.001)
+    a = gl.fit_packing(ds, "exponential")
+    b = gl.fit_packing(ds.chunk(time=1), "exponential")
+    np.testing.assert_allclose(a["value"].values, b["value"].values, rtol=1e-12)
+
+
+def test_comparison_table_and_text():
+    ds = law_dataset(5, friction_law="loglinear", nt=4, mu_noise=0.01)
+    tab = gl.comparison_table(ds, "friction")
+    assert list(tab["law"].values) == ["linear", "jop", "loglinear"]
+    for law in tab["law"].values:
+        fit = gl.fit_friction(ds, str(law))
+        for p in fit["param"].values:
+            assert float(tab["value"].sel(law=law, param=p)) == float(fit["value"].sel(param=p))
+        assert float(tab["rmse"].sel(law=law)) == float(fit["rmse"])
+    assert np.isnan(float(tab["value"].sel(law="linear", param="I0")))
+    # data made by the log-linear law: it has the lowest RMSE (about the noise)
+    assert str(tab["law"][int(np.argmin(tab["rmse"].values))].values) == "loglinear"
+    text = gl.format_comparison(tab)
+    assert "loglinear" in text and "RMSE" in text and "mu_min =" in text and "tan " in text
+    # a failing law is reported in the table, not raised
+    tab2 = gl.comparison_table(ds, "friction", I_range=(1e-5, 1.5e-5))
+    failed = [str(e) for e in tab2["error"].values if e]
+    assert failed and "jop" in failed[0]
+    assert "failed:" in gl.format_comparison(tab2)
+
+
+def test_packing_comparison_table():
+    ds = law_dataset(6, packing_law="exponential", nt=4, phi_noise=0.001)
+    tab = gl.comparison_table(ds, "packing")
+    assert set(tab["param"].values) == {"phi_max", "a", "b", "c", "d", "f"}
+    assert np.all(np.isfinite(tab["rmse"].values))
