@@ -17,6 +17,7 @@ an empty frame on the same grid, derived, so the schema is known without reading
 from __future__ import annotations
 
 import math
+import operator
 import os
 import threading
 import weakref
@@ -302,6 +303,20 @@ class FieldSource:
                 self._cached -= sum(a.nbytes for a in entry.values())
             return out
 
+    def block(self, frames) -> dict:
+        """All variables of time positions ``frames`` as ``name -> (len(frames), ...)``.
+
+        One binning for all variables: the unit of work of :func:`granflow.open`'s dask
+        graph (each variable's chunk is a key of this block).
+        """
+        frames = np.asarray(frames, dtype=np.int64)
+        with self._lock:
+            if not self.source._file.id.valid:
+                self.source = H5MDSource(self.path, units=self._kwargs["units"],
+                                         particle_group=self._kwargs["particle_group"])
+            ds = self._derive_frames(frames.tolist())
+            return {v: np.asarray(ds[v].values) for v in ds.data_vars}
+
     def clear_cache(self):
         with self._lock:
             self._cache.clear()
@@ -320,6 +335,14 @@ class FieldSource:
 
     def close(self):
         self.source.close()
+
+
+def open_field_source(path, **kwargs) -> FieldSource:
+    """A new :class:`FieldSource`, registered so that its pickles unpickle to it."""
+    fs = FieldSource(path, **kwargs)
+    with _REGISTRY_LOCK:
+        _REGISTRY.setdefault(fs.registry_key(), fs)
+    return fs
 
 
 class FieldArray(BackendArray):
@@ -388,9 +411,7 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             method=method, min_count=min_count, units=units, particle_group=particle_group,
             extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
         )
-        fs = FieldSource(**kwargs)
-        with _REGISTRY_LOCK:
-            _REGISTRY.setdefault(fs.registry_key(), fs)
+        fs = open_field_source(**kwargs)
         return dataset_from_source(fs, drop_variables=drop_variables)
 
     def guess_can_open(self, filename_or_obj) -> bool:
@@ -409,15 +430,56 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             return False
 
 
-def dataset_from_source(fs: FieldSource, drop_variables=None) -> xr.Dataset:
-    """The lazy Dataset of a :class:`FieldSource`."""
+def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
+    """Dask arrays sharing one task per time chunk: a frame is binned once for all."""
+    import dask.array as da
+    from dask.base import tokenize
+    from dask.highlevelgraph import HighLevelGraph
+
+    n = len(fs.frames)
+    bounds = list(range(0, n, time_chunk)) + [n]
+    chunks_t = tuple(b - a for a, b in zip(bounds[:-1], bounds[1:])) or (0,)
+    token = tokenize(fs.registry_key(), time_chunk)
+    block_name = f"granflow-frames-{token}"
+    block_layer = {
+        (block_name, c): (FieldSource.block, fs, list(range(a, b)))
+        for c, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))
+    }
+    out = {}
+    for name in names:
+        tmpl = fs.template[name]
+        tail = tmpl.shape[1:]
+        vname = f"granflow-{name}-{token}"
+        layer = {
+            (vname, c) + (0,) * len(tail): (operator.getitem, (block_name, c), name)
+            for c in range(len(chunks_t) if n else 0)
+        }
+        graph = HighLevelGraph(
+            {block_name: block_layer, vname: layer}, {block_name: set(), vname: {block_name}}
+        )
+        out[name] = da.Array(graph, vname, chunks=(chunks_t,) + tuple((s,) for s in tail),
+                             dtype=tmpl.dtype)
+    return out
+
+
+def dataset_from_source(fs: FieldSource, drop_variables=None, time_chunk: int | None = None) -> xr.Dataset:
+    """The lazy Dataset of a :class:`FieldSource`.
+
+    ``time_chunk=None``: lazily indexed numpy-backed variables (frames computed on
+    demand, shared through the frame cache). An int: dask arrays with that many frames
+    per chunk, all variables of a chunk computed by one task.
+    """
     tmpl = fs.template
     drop = set(drop_variables or ())
+    names = [n for n in tmpl.data_vars if n not in drop]
+    dask_vars = _dask_variables(fs, names, time_chunk) if time_chunk is not None else {}
     data_vars = {}
-    for name, var in tmpl.data_vars.items():
-        if name in drop:
-            continue
-        arr = indexing.LazilyIndexedArray(FieldArray(fs, name))
+    for name in names:
+        var = tmpl[name]
+        if time_chunk is None:
+            arr = indexing.LazilyIndexedArray(FieldArray(fs, name))
+        else:
+            arr = dask_vars[name]
         v = xr.Variable(var.dims, arr, attrs=dict(var.attrs))
         v.encoding["preferred_chunks"] = {"time": 1}
         data_vars[name] = v

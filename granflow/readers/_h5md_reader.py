@@ -643,6 +643,8 @@ class GranflowReader(H5MDReader):
             forces=self.has_forces,
             **self._ts_kwargs,
         )
+        if len(src.time) >= 2 and "dt" not in self.ts.data:
+            self.ts.data["dt"] = float(src.time[1] - src.time[0])  # [s]
         self._read_next_timestep()
 
     @staticmethod

@@ -6,7 +6,7 @@ import os
 
 import xarray as xr
 
-from ._backend import DEFAULT_CACHE_BYTES
+from ._backend import DEFAULT_CACHE_BYTES, dataset_from_source, open_field_source
 
 __all__ = ["open"]
 
@@ -82,9 +82,41 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
     >>> ds = granflow.open("mda.h5md", bead_diameter=3e-3,             # doctest: +SKIP
     ...                    particle_density=2500.0, chunks={"time": 10})
     """
-    return xr.open_dataset(
-        os.fspath(path), engine="granflow", chunks=chunks, bin_size=bin_size,
-        bead_diameter=bead_diameter, particle_density=particle_density, frames=frames,
-        method=method, min_count=min_count, units=units, particle_group=particle_group,
-        extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+    kwargs = dict(
+        bin_size=bin_size, bead_diameter=bead_diameter, particle_density=particle_density,
+        frames=frames, method=method, min_count=min_count, units=units,
+        particle_group=particle_group, extent=extent, wall_contacts=wall_contacts,
+        cache_bytes=cache_bytes,
     )
+    if chunks is None:
+        return xr.open_dataset(os.fspath(path), engine="granflow", **kwargs)
+    # dask: one task per time chunk computes every variable of its frames (one binning),
+    # each variable's chunk is a key of it -- so a frame is binned once whatever order
+    # the scheduler runs the variables in, on any number of processes.
+    time_chunk, other = _time_chunk(chunks, path)
+    fs = open_field_source(path, **kwargs)
+    ds = dataset_from_source(fs, time_chunk=time_chunk or max(1, len(fs.frames)))
+    return ds.chunk(other) if other else ds
+
+
+def _time_chunk(chunks, path):
+    """(frames per chunk or 0 for all, chunks of other dims) from xarray-style ``chunks``."""
+    if isinstance(chunks, dict):
+        other = {k: v for k, v in chunks.items() if k != "time"}
+        t = chunks.get("time", 1)
+    elif chunks == "auto":
+        other, t = {}, 1
+    else:
+        other, t = {}, chunks
+    if t in (-1, None):
+        return 0, other
+    try:
+        t = int(t)
+    except (TypeError, ValueError):
+        t = 0
+    if t < 1:
+        raise ValueError(
+            f"{os.fspath(path)}: chunks={chunks!r}; expected a positive number of frames per "
+            "chunk (int), a dict like {'time': 10}, 'auto' or -1 (all frames in one chunk)."
+        )
+    return t, other

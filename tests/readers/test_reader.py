@@ -176,3 +176,17 @@ def test_source_pickles_and_reopens(tmp_path):
     u2 = pickle.loads(pickle.dumps(u))
     np.testing.assert_array_equal(u2.trajectory.ts.positions, u.trajectory.ts.positions)
     np.testing.assert_array_equal(u2.trajectory[3].positions, pos[3].astype(np.float32))
+
+
+def test_mdanalysis_parallel_backend(tmp_path):
+    """The Universe pickles: MDAnalysis's multiprocessing backend equals the serial run."""
+    from MDAnalysis.analysis.rdf import InterRDF
+
+    path = tmp_path / "t.h5"
+    _traj(path, n_frames=4, n=60)
+    u = gr.universe(path, contacts=False)
+    serial = InterRDF(u.atoms, u.atoms, nbins=8, range=(0.0, 0.02), exclusion_block=(1, 1)).run()
+    par = InterRDF(u.atoms, u.atoms, nbins=8, range=(0.0, 0.02), exclusion_block=(1, 1)).run(
+        backend="multiprocessing", n_workers=2)
+    np.testing.assert_array_equal(par.results.count, serial.results.count)
+    np.testing.assert_allclose(par.results.rdf, serial.results.rdf, rtol=1e-12)
