@@ -41,4 +41,5 @@ _TENSOR_NAMES = [
     "tensor_measures",
     "uniqueness",
 ]
+__all__ += _TENSOR_NAMES
 # --- end tensors (laws engineer) ---

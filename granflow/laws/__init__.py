@@ -36,6 +36,8 @@ _LAW_NAMES = [
     "plot_colinearity", "plot_friction", "plot_packing", "predict_shear_stress",
     "select_samples",
 ]
+# the flow-features section below appends its names: __all__ += _FEATURE_NAMES
+__all__ = list(_LAW_NAMES)
 # --- end mu(I) and phi(I) laws ---
 
 # --- flow features: settling, surfaces, slices, fluxes, ellipse, repose, scaling ---
