@@ -437,8 +437,11 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
     from dask.highlevelgraph import HighLevelGraph
 
     n = len(fs.frames)
+    if n == 0:
+        return {name: da.from_array(np.empty((0,) + fs.template[name].shape[1:],
+                                             fs.template[name].dtype)) for name in names}
     bounds = list(range(0, n, time_chunk)) + [n]
-    chunks_t = tuple(b - a for a, b in zip(bounds[:-1], bounds[1:])) or (0,)
+    chunks_t = tuple(b - a for a, b in zip(bounds[:-1], bounds[1:]))
     token = tokenize(fs.registry_key(), time_chunk)
     block_name = f"granflow-frames-{token}"
     block_layer = {
@@ -452,7 +455,7 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
         vname = f"granflow-{name}-{token}"
         layer = {
             (vname, c) + (0,) * len(tail): (operator.getitem, (block_name, c), name)
-            for c in range(len(chunks_t) if n else 0)
+            for c in range(len(chunks_t))
         }
         graph = HighLevelGraph(
             {block_name: block_layer, vname: layer}, {block_name: set(), vname: {block_name}}

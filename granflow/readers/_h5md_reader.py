@@ -472,7 +472,7 @@ class H5MDSource:
                 f"{self.filename}: {self._group.name} has no '{elem}' element "
                 f"(elements: {sorted(self.elements)})."
             )
-        arr = np.asarray(ts.value[t], dtype=np.float64)
+        arr = np.asarray(self._h5read(ts.value, t, f"frame {t}"), dtype=np.float64)
         if ts.factor != 1.0:
             arr *= ts.factor
         if elem in ("position", "velocity"):
@@ -487,6 +487,17 @@ class H5MDSource:
                     "smaller time step."
                 )
         return arr
+
+    def _h5read(self, dset, sel, what: str):
+        """``dset[sel]``, with HDF5's read errors (damaged chunks) named and explained."""
+        try:
+            return dset[sel]
+        except OSError as exc:
+            raise TruncatedFileError(
+                f"{self.filename}: {dset.name} {what} could not be read ({exc}); the file "
+                "is damaged there (cut off or overwritten). Fix: copy it again from the "
+                "source, or read only the frames before it (frames=slice(0, n))."
+            ) from None
 
     def read_frame(self, frame: int, elements=("position", "velocity")) -> dict:
         """The listed elements of one frame (those present), float64 SI. Counts a read."""
@@ -508,12 +519,14 @@ class H5MDSource:
         """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent)."""
         t = self._frame_index(frame)
         out = {}
+        what = f"records of frame {t}"
         if self.has_contacts:
             grp, offset, count, fac = self._bead_bead
             sl = slice(int(offset[t]), int(offset[t] + count[t]))
-            out["pairs"] = np.asarray(grp["pairs"][sl], dtype=np.int64)
-            out["force"] = np.asarray(grp["force"][sl], dtype=np.float64) * fac["force"]
-            out["branch"] = np.asarray(grp["branch"][sl], dtype=np.float64) * fac["branch"]
+            out["pairs"] = np.asarray(self._h5read(grp["pairs"], sl, what), dtype=np.int64)
+            out["force"] = np.asarray(self._h5read(grp["force"], sl, what), dtype=np.float64) * fac["force"]
+            out["branch"] = np.asarray(self._h5read(grp["branch"], sl, what), dtype=np.float64) * fac["branch"]
+            self._check_finite(grp, ("force", "branch"), out, ("force", "branch"), t)
             if len(out["pairs"]) and (
                 out["pairs"].min() < 0 or out["pairs"].max() >= self.n_atoms
             ):
@@ -529,16 +542,37 @@ class H5MDSource:
         if self.has_wall_contacts:
             grp, offset, count, fac = self._bead_wall
             sl = slice(int(offset[t]), int(offset[t] + count[t]))
-            out["wall_bead"] = np.asarray(grp["bead"][sl], dtype=np.int64)
-            out["wall"] = np.asarray(grp["wall"][sl], dtype=np.int64)
-            out["wall_force"] = np.asarray(grp["force"][sl], dtype=np.float64) * fac["force"]
-            out["wall_branch"] = np.asarray(grp["branch"][sl], dtype=np.float64) * fac["branch"]
+            out["wall_bead"] = np.asarray(self._h5read(grp["bead"], sl, what), dtype=np.int64)
+            out["wall"] = np.asarray(self._h5read(grp["wall"], sl, what), dtype=np.int64)
+            out["wall_force"] = np.asarray(self._h5read(grp["force"], sl, what), dtype=np.float64) * fac["force"]
+            out["wall_branch"] = np.asarray(self._h5read(grp["branch"], sl, what), dtype=np.float64) * fac["branch"]
+            self._check_finite(grp, ("force", "branch"), out, ("wall_force", "wall_branch"), t)
+            if len(out["wall_bead"]) and (
+                out["wall_bead"].min() < 0 or out["wall_bead"].max() >= self.n_atoms
+            ):
+                raise ShapeMismatchError(
+                    f"{self.filename}: /contacts/bead_wall/bead frame {t} names bead "
+                    f"{int(out['wall_bead'].max())} (or a negative index) but there are "
+                    f"{self.n_atoms} beads. Fix: the file is damaged."
+                )
         else:
             out["wall_bead"] = np.empty(0, np.int64)
             out["wall"] = np.empty(0, np.int64)
             out["wall_force"] = np.empty((0, 3))
             out["wall_branch"] = np.empty((0, 3))
         return Contacts(frame=t, step=int(self.step[t]), time=float(self.time[t]), **out)
+
+    def _check_finite(self, grp, dsets, out, keys, t):
+        for dname, key in zip(dsets, keys):
+            ok = np.isfinite(out[key]).all(axis=1)
+            if not ok.all():
+                bad = np.flatnonzero(~ok)
+                raise NonFiniteError(
+                    f"{self.filename}: {grp.name}/{dname} frame {t} has {len(bad)} records "
+                    f"with NaN or infinite values (first: record {int(bad[0])} of the frame)."
+                    " The simulation blew up or the file is damaged. Fix: select frames "
+                    f"before it (frames=slice(0, {t}))."
+                )
 
     # -- lifetime -----------------------------------------------------------------------
     def close(self):
@@ -631,6 +665,13 @@ class GranflowReader(H5MDReader):
         self._source_kwargs = {"units": units, "particle_group": particle_group}
         self.open_trajectory()
         src = self._source
+        if src.n_frames == 0:
+            src.close()
+            raise TrajectoryError(
+                f"{self.filename}: /particles/{src.particle_group}/position has no complete "
+                "frame (a run killed before its first snapshot). Fix: rerun it, or resume "
+                "it (granflow simulate --resume) if it has a checkpoint."
+            )
         self.n_atoms = src.n_atoms
         self._has = {name: name in src.elements for name in ("position", "velocity", "force")}
         self.units = dict(SI_UNITS)

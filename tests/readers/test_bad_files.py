@@ -173,3 +173,49 @@ def test_non_si_units_are_converted(good):
         ref = f["particles/beads/position/value"][2]
     _edit(good, to_mm)
     np.testing.assert_allclose(H5MDSource(good).read_frame(2)["position"], ref, rtol=1e-15)
+
+
+def test_damaged_chunk(tmp_path):
+    """A compressed chunk overwritten with garbage: the read names dataset and frame."""
+    p = tmp_path / "z.h5"
+    rng = np.random.default_rng(0)
+    with h5py.File(p, "w") as f:
+        g = f.create_group("particles/beads/position")
+        g["step"] = np.arange(3)
+        g["time"] = np.arange(3) * 0.1
+        g["time"].attrs["unit"] = "s"
+        d = g.create_dataset("value", data=rng.normal(size=(3, 500, 3)), chunks=(1, 500, 3),
+                             compression="gzip")
+        d.attrs["unit"] = "m"
+    with h5py.File(p) as f:
+        info = f["particles/beads/position/value"].id.get_chunk_info(1)
+    with open(p, "r+b") as fh:
+        fh.seek(info.byte_offset + 10)
+        fh.write(b"\xff" * 64)
+    src = H5MDSource(p)
+    src.read_frame(0)
+    with pytest.raises(TruncatedFileError, match=r"/particles/beads/position/value frame 1 could not be read .*the file is damaged there"):
+        src.read_frame(1)
+
+
+def test_no_complete_frame(good):
+    def empty(f):
+        for name in ("position", "velocity"):
+            g = f[f"particles/beads/{name}"]
+            if "step" in g:
+                g["step"].resize((0,))
+    _edit(good, empty)
+    assert H5MDSource(good).n_frames == 0
+    with pytest.raises(TrajectoryError, match=r"position has no complete frame \(a run killed before its first snapshot\)"):
+        gr.universe(good)
+
+
+def test_nan_contact_force(tmp_path):
+    from .synthetic import write_trajectory
+
+    pos = np.zeros((1, 3, 3))
+    pos[0, :, 0] = [0.0, 0.003, 0.006]
+    c = [(np.array([[0, 1], [1, 2]]), np.array([[1.0, 0, 0], [np.nan, 0, 0]]), np.ones((2, 3)))]
+    p = write_trajectory(tmp_path / "c.h5", pos, pos, np.full(3, 1e-3), np.ones(3), contacts=c)
+    with pytest.raises(NonFiniteError, match=r"/contacts/bead_bead/force frame 0 has 1 records with NaN or infinite values \(first: record 1"):
+        gr.contacts(p, 0)

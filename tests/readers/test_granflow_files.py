@@ -95,8 +95,8 @@ def test_pool_on_open_result(tmp_path):
     )
 
 
-@pytest.mark.slow
 def test_tiny_simulation_opens(tmp_path):
+    """A real (tiny) engine run: ~2 s warm, ~30 s with a cold numba cache (DEM compile)."""
     scene = granflow.Scene.drum(rpm=35, drum_diameter=0.03, drum_length=0.012, fill=0.3)
     out = tmp_path / "run.h5"
     granflow.simulate(scene, out, duration=0.004, snapshot_every=500, progress=False)

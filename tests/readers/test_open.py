@@ -298,3 +298,13 @@ def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
     m = DENSITY * np.pi / 6 * d**3
     np.testing.assert_allclose((f.density * f.bin_volume).sum().item(), n * m, rtol=1e-10)
     np.testing.assert_allclose(f.attrs["grid_length_y"], 100e-10, rtol=1e-6)
+
+
+def test_file_without_complete_frames_opens_empty(tmp_path):
+    path = linear_flow_trajectory(tmp_path / "killed.h5", n_frames=2, n=10)
+    with h5py.File(path, "r+") as f:
+        f["particles/beads/position/step"].resize((0,))
+    for chunks in (None, {"time": 2}):
+        ds = granflow.open(path, chunks=chunks)
+        assert ds.sizes["time"] == 0
+        assert ds["density"].values.shape == (0, ds.sizes["x"], ds.sizes["z"])
