@@ -107,14 +107,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     run_.add_argument("-o", "--output", type=pathlib.Path, metavar="OUT.h5",
                       help="trajectory file to write (H5MD)")
     run_.add_argument("--duration", metavar="S", type=_number("positive"), default=None,
-                      help="simulated time [s] (default 1.0; with --resume: the total "
-                      "duration of the run, default: the one it was started with)")
+                      help="simulated time of the whole run [s] (default 1.0; with --resume: "
+                      "the total to reach, default: the duration the run was started with)")
     run_.add_argument("--dt", metavar="S", type=_number("positive"), default=None,
                       help="time step [s] (default: from the contact duration tc)")
     run_.add_argument("--snapshot-every", metavar="STEPS", type=_number("posint"), default=None,
                       help="integrator steps between snapshots (default 10000)")
     run_.add_argument("--threads", metavar="N", type=_number("posint"), default=None,
                       help="numba threads (default: all cores)")
+    run_.add_argument("--skin", metavar="M", type=_number("length"), default=None,
+                      help="Verlet skin of the neighbour lists [m] (default 0.1 bead diameter)")
+    run_.add_argument("--compression", choices=("gzip", "lzf", "none"), default=None,
+                      help="filter of the per-frame datasets (default gzip, level 1)")
     run_.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5")
     run_.add_argument("--no-progress", action="store_true", help="no progress bar")
     run_.add_argument("--write-scene", type=pathlib.Path, metavar="SCENE.toml",
@@ -174,6 +178,7 @@ def _check_sources(args) -> None:
         flags = _flag_names(args, _DRUM_FLAGS + _SPEED_FLAGS)
         flags += [f for f, v in (("--dt", args.dt), ("--no-tension", args.no_tension),
                                  ("--snapshot-every", args.snapshot_every),
+                                 ("--skin", args.skin), ("--compression", args.compression),
                                  ("--overwrite", args.overwrite or None),
                                  ("--write-scene", args.write_scene)) if v is not None]
         if flags:
@@ -220,6 +225,10 @@ def _simulate_kwargs(args) -> dict:
         kw["snapshot_every"] = args.snapshot_every
     if args.threads is not None:
         kw["threads"] = args.threads
+    if args.skin is not None:
+        kw["skin"] = args.skin
+    if args.compression is not None:
+        kw["compression"] = args.compression
     kw["progress"] = not args.no_progress
     return kw
 
@@ -232,8 +241,9 @@ def run(args: argparse.Namespace) -> int:
         kw = _simulate_kwargs(args)
         if args.resume is not None:
             target = args.resume
-            scene = _resumed_scene(args.resume)
-            result = simulate(scene, target, resume=True, **kw)
+            if "duration" not in kw:
+                kw["duration"] = _stored_duration(target)
+            result = simulate(None, target, resume=True, **kw)
         else:
             scene = build_scene(args)
             if args.write_scene is not None:
@@ -274,17 +284,18 @@ def _accepts(func, name: str) -> bool:
     return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 
-def _resumed_scene(path: pathlib.Path):
-    """The scene stored in a run, for simulate(..., resume=True)."""
-    Scene, _ = _api()
-    from ._h5md import TrajectoryFormatError, _open_existing
+def _stored_duration(path: pathlib.Path) -> float:
+    """The duration a run was started with (``/parameters`` attribute ``duration``)."""
+    from ._h5md import _open_existing
 
-    try:
-        with _open_existing(path, "r") as f:
-            text = f["parameters/scene"].asstr()[()]
-    except KeyError:
-        raise TrajectoryFormatError(f"{path}: has no /parameters/scene to resume from") from None
-    return Scene.from_json(text)
+    with _open_existing(path, "r") as f:
+        value = f["parameters"].attrs.get("duration") if "parameters" in f else None
+    if value is None:
+        raise UserError(
+            f"{path} does not record the duration it was started with; say how long the "
+            "whole run should be: --resume {path} --duration SECONDS".replace("{path}", str(path))
+        )
+    return float(value)
 
 
 def _fail(exc: BaseException) -> int:

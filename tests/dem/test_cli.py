@@ -71,11 +71,12 @@ def fake(monkeypatch):
     calls = []
 
     def simulate(scene, path, duration=1.0, dt=None, snapshot_every=10_000, *, resume=False,
-                 progress=True, threads=None):
+                 progress=True, threads=None, skin=None, compression=None):
         calls.append(dict(scene=scene, path=pathlib.Path(path), duration=duration, dt=dt,
                           snapshot_every=snapshot_every, resume=resume, progress=progress,
-                          threads=threads))
-        _write_run(path, scene, frames=3)
+                          threads=threads, skin=skin, compression=compression))
+        if not resume:
+            _write_run(path, scene, frames=3)
         return None
 
     monkeypatch.setattr(_cli, "_api", lambda: (FakeScene, simulate))
@@ -87,7 +88,7 @@ def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
     rc = main(["simulate", "--rpm", "35", "--drum-diameter", "0.15", "--bead-diameter", "0.003",
                "--fill", "0.4", "--drum-length", "0.012", "--seed", "7", "--duration", "0.5",
                "--dt", "1e-6", "--snapshot-every", "500", "--threads", "2", "--no-progress",
-               "-o", str(out)])
+               "--skin", "2e-4", "--compression", "lzf", "-o", str(out)])
     assert rc == 0
     (call,) = fake
     assert call["scene"].how == "drum"
@@ -95,6 +96,7 @@ def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
                                     fill=0.4, drum_length=0.012, seed=7)
     assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (0.5, 1e-6, 500, 2)
     assert call["progress"] is False and call["resume"] is False and call["path"] == out
+    assert (call["skin"], call["compression"]) == (2e-4, "lzf")
     assert f"wrote {out.resolve()} (3 snapshots" in capsys.readouterr().out
 
 
@@ -122,14 +124,27 @@ def test_from_run_with_rpm_and_frame(tmp_path, fake):
     assert fake[0]["scene"].kw == dict(path=str(earlier), frame=1, rpm=35.0, no_tension=True)
 
 
-def test_resume_uses_the_stored_scene(tmp_path, fake, capsys):
+def test_resume_continues_the_file_in_place(tmp_path, fake, capsys):
     run = tmp_path / "run.h5"
     _write_run(run, FakeScene("drum", rpm=21.0))
-    assert main(["simulate", "--resume", str(run), "--duration", "2"]) == 0
+    assert main(["simulate", "--resume", str(run), "--duration", "2", "--threads", "1"]) == 0
     (call,) = fake
     assert call["resume"] is True and call["path"] == run and call["duration"] == 2.0
-    assert call["scene"].how == "json" and call["scene"].kw["rpm"] == 21.0
+    assert call["scene"] is None and call["threads"] == 1  # the engine uses the file's scene
     assert str(run.resolve()) in capsys.readouterr().out
+
+
+def test_resume_without_duration_uses_the_recorded_one(tmp_path, fake, capsys):
+    import h5py
+
+    run = tmp_path / "run.h5"
+    _write_run(run, FakeScene("drum"))
+    assert main(["simulate", "--resume", str(run)]) == 2
+    assert "does not record the duration it was started with; say how long" in capsys.readouterr().err
+    with h5py.File(run, "r+") as f:
+        f["parameters"].attrs["duration"] = 0.75
+    assert main(["simulate", "--resume", str(run)]) == 0
+    assert fake[0]["duration"] == 0.75
 
 
 def test_write_scene_stops_before_simulating(tmp_path, fake, capsys):
@@ -159,6 +174,7 @@ def test_overwrite(tmp_path, fake, capsys):
         (["--resume", "{tmp}/nope.h5"], "nope.h5: no such run to resume"),
         (["--resume", "{run}", "--rpm", "40"], "--rpm cannot change them (start a new run with --from-run"),
         (["--resume", "{run}", "--dt", "1e-6"], "--dt cannot change them"),
+        (["--resume", "{run}", "--skin", "1e-4"], "--skin cannot change them"),
         (["--resume", "{run}", "-o", "{tmp}/other.h5"], "--resume writes into"),
         (["--resume", "{run}", "--from-run", "{run}"], "give one of a scene file, --from-run or --resume"),
         (["--from-run", "{run}", "--fill", "0.3", "-o", "{tmp}/r.h5"], "--fill cannot change the beads of the --from-run"),
@@ -219,3 +235,61 @@ def test_interrupt_says_how_to_resume(tmp_path, monkeypatch, capsys):
     out = tmp_path / "r.h5"
     assert main(["simulate", "-o", str(out)]) == 130
     assert f"granflow simulate --resume {out}" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ end to end (real engine)
+_TINY = ["--drum-diameter", "0.03", "--drum-length", "0.012", "--fill", "0.3",
+         "--snapshot-every", "250", "--no-progress"]
+
+
+def _positions(path):
+    import h5py
+
+    with h5py.File(path) as f:
+        return (f["particles/beads/position/step"][()], f["particles/beads/position/value"][()],
+                f["particles/beads/velocity/value"][()])
+
+
+def test_end_to_end_simulate_then_resume_equals_one_run(tmp_path, capsys):
+    """The CLI runs the engine; --resume to a longer duration equals the uninterrupted run."""
+    pytest.importorskip("granflow.dem._simulate")
+    part, whole = tmp_path / "part.h5", tmp_path / "whole.h5"
+    assert main(["simulate", *_TINY, "--duration", "0.001", "-o", str(part)]) == 0
+    assert f"wrote {part.resolve()} (3 snapshots" in capsys.readouterr().out
+    assert main(["simulate", "--resume", str(part), "--duration", "0.002", "--no-progress"]) == 0
+    assert main(["simulate", *_TINY, "--duration", "0.002", "-o", str(whole)]) == 0
+    s1, x1, v1 = _positions(part)
+    s2, x2, v2 = _positions(whole)
+    assert s1.tolist() == s2.tolist() == [0, 250, 500, 750, 1000]
+    # the same seed and the checkpointed state: the same trajectory, bit for bit
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(v1, v2)
+
+
+def test_end_to_end_scene_file_and_from_run(tmp_path, capsys):
+    pytest.importorskip("granflow.dem._simulate")
+    import h5py
+
+    scene = tmp_path / "scene.toml"
+    assert main(["simulate", *_TINY, "--rpm", "20", "--write-scene", str(scene)]) == 0
+    first = tmp_path / "first.h5"
+    assert main(["simulate", str(scene), "--duration", "0.0005", "--no-progress", "-o", str(first)]) == 0
+    second = tmp_path / "second.h5"
+    assert main(["simulate", "--from-run", str(first), "--rpm", "40", "--duration", "0.0005",
+                 "--snapshot-every", "250", "--no-progress", "-o", str(second)]) == 0
+    _, x1, v1 = _positions(first)
+    _, x2, v2 = _positions(second)
+    # the new run starts from the earlier run's last frame, at the new speed
+    np.testing.assert_array_equal(x2[0], x1[-1])
+    np.testing.assert_array_equal(v2[0], v1[-1])
+    with h5py.File(first) as f, h5py.File(second) as g:
+        assert f["parameters"].attrs["drum_rpm"] == 20 and g["parameters"].attrs["drum_rpm"] == 40
+
+
+def test_end_to_end_engine_refusal_is_one_line(tmp_path, capsys):
+    pytest.importorskip("granflow.dem._simulate")
+    # a time step far above the stability limit: the engine's TimeStepError, one line
+    assert main(["simulate", *_TINY, "--dt", "1e-3", "-o", str(tmp_path / "r.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("granflow simulate: error: ") and err.count("\n") == 1
+    assert "stability" in err
