@@ -88,22 +88,6 @@ _DET_TOL = 1e-10   # relative det(Sxx) below which positions are taken as coplan
 _VAR_TOL = 1e-12   # centred second moment below this fraction of the raw one: no spread
 
 
-def _trace(t: xr.DataArray) -> xr.DataArray:
-    return t.isel(i=0, j=0, drop=True) + t.isel(i=1, j=1, drop=True) + t.isel(i=2, j=2, drop=True)
-
-
-def _transpose(t: xr.DataArray) -> xr.DataArray:
-    return t.rename({"i": "j", "j": "i"}).transpose(*t.dims)
-
-
-def _outer(a: xr.DataArray, b: xr.DataArray) -> xr.DataArray:
-    return a * b.rename({"i": "j"})
-
-
-def _eye() -> xr.DataArray:
-    return xr.DataArray(np.eye(3), dims=("i", "j"), coords={"i": _COMPONENTS, "j": _COMPONENTS})
-
-
 def _adjugate_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inverse of stacked 3x3 matrices by the adjugate (never raises) and the determinant."""
     c = np.empty_like(a)
@@ -165,6 +149,63 @@ def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int 
                 f"derive: method must be 'full' or 'componentwise'; received {method!r}."
             )
     return lg, se
+
+
+#: core (tensor) dims of each moment and field
+MOMENT_CORE = {
+    "count": (), "snapshots": (), "mass": (), "volume": (),
+    "momentum": ("i",), "position": ("i",), "velocity": ("i",),
+    "momentum_flux": ("i", "j"), "position_position": ("i", "j"), "velocity_position": ("i", "j"),
+    "velocity_velocity": ("i", "j"), "virial": ("i", "j"),
+}
+_INPUT_ORDER = ("mass", "volume", "momentum", "momentum_flux", "virial", "position",
+                "position_position", "velocity", "velocity_position", "velocity_velocity")
+_VEC = {"velocity"}
+_TEN = {"stress_kinetic", "stress_contact", "stress", "shear_stress", "velocity_gradient",
+        "velocity_gradient_stderr", "strain_rate"}
+_FIELD_CORE = {n: (("i",) if n in _VEC else ("i", "j") if n in _TEN else ()) for n in FIELD_ATTRS}
+
+
+def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
+    """All fields from the moment arrays (core dims last), in plain numpy."""
+    mo = dict(zip(names, arrays[:-1]))
+    vol = np.asarray(arrays[-1], dtype=np.float64)
+    res: dict[str, np.ndarray] = {}
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if "density" in outputs:
+            res["density"] = mo["mass"] / vol
+        if "packing_fraction" in outputs:
+            res["packing_fraction"] = mo["volume"] / vol
+        if "velocity" in outputs:
+            mass = mo["mass"]
+            pm = np.where(mass > 0, mass, np.nan)
+            res["velocity"] = mo["momentum"] / pm[..., None]
+            p_ = mo["momentum"]
+            mean_flux = np.where((mass > 0)[..., None, None],
+                                 p_[..., :, None] * p_[..., None, :] / pm[..., None, None], 0.0)
+            res["stress_kinetic"] = -(mo["momentum_flux"] - mean_flux) / vol[..., None, None]
+        if "stress_contact" in outputs:
+            res["stress_contact"] = -mo["virial"] / vol[..., None, None]
+        if "stress" in outputs:
+            s = res["stress_kinetic"] + res["stress_contact"]
+            p = -(s[..., 0, 0] + s[..., 1, 1] + s[..., 2, 2]) / 3.0
+            tau = s + p[..., None, None] * np.eye(3)
+            pos = p > 0
+            pp = np.where(pos, p, np.nan)
+            res["stress"], res["pressure"], res["shear_stress"] = s, p, tau
+            res["friction"] = np.sqrt((tau**2).sum((-1, -2)) / 2.0) / pp
+        if "velocity_gradient" in outputs:
+            lg, se = regression(mo["count"], mo["position"], mo["position_position"], mo["velocity"],
+                                mo["velocity_position"], mo["velocity_velocity"],
+                                method=method, min_count=min_count)
+            dd = 0.5 * (lg + np.swapaxes(lg, -1, -2))
+            res["velocity_gradient"], res["velocity_gradient_stderr"], res["strain_rate"] = lg, se, dd
+            res["divergence"] = dd[..., 0, 0] + dd[..., 1, 1] + dd[..., 2, 2]
+            res["shear_rate"] = np.sqrt(2.0 * (dd**2).sum((-1, -2)))
+        if "inertial_number" in outputs:
+            p = res["pressure"]
+            res["inertial_number"] = res["shear_rate"] * d * np.sqrt(rho_p / np.where(p > 0, p, np.nan))
+    return tuple(res[o] for o in outputs)
 
 
 def _add_note(attrs: dict, text: str) -> None:
@@ -259,89 +300,85 @@ def derive(
     drop = [v for v in ds.data_vars if v in FIELD_ATTRS or v.endswith("_sem")]
     out = ds.drop_vars(drop)
     attrs = dict(ds.attrs)
-    mo = {h: ds[f"moment_{h}"] for h in have}
-    vol = ds["bin_volume"] * mo["snapshots"]
-    f: dict[str, xr.DataArray] = {"count": mo["count"]}
 
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if "mass" in have:
-            f["density"] = mo["mass"] / vol
+    # which fields the moments allow, with the reason for each absence
+    outputs: list[str] = []
+    if "mass" in have:
+        outputs.append("density")
+    else:
+        _add_note(attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses.")
+    if "volume" in have:
+        outputs.append("packing_fraction")
+    else:
+        _add_note(attrs, "packing_fraction: absent, the file gives no particle radii.")
+    kinetic = {"mass", "momentum", "momentum_flux"} <= have
+    if kinetic:
+        outputs += ["velocity", "stress_kinetic"]
+    elif "mass" in have:
+        _add_note(attrs, "velocity, stress_kinetic, velocity_gradient: absent, the file gives no velocities.")
+    stress = False
+    if "virial" in have:
+        outputs.append("stress_contact")
+        if kinetic:
+            stress = True
+            outputs += ["stress", "pressure", "shear_stress", "friction"]
         else:
-            _add_note(attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses.")
-        if "volume" in have:
-            f["packing_fraction"] = mo["volume"] / vol
-        else:
-            _add_note(attrs, "packing_fraction: absent, the file gives no particle radii.")
-        if "momentum" in have:
-            mass = mo["mass"]
-            has = mass > 0
-            f["velocity"] = (mo["momentum"] / mass.where(has)).transpose(*mo["momentum"].dims)
-            mean_flux = _outer(mo["momentum"], mo["momentum"]) / mass.where(has)
-            f["stress_kinetic"] = (-(mo["momentum_flux"] - mean_flux.fillna(0.0)) / vol).transpose(
-                *mo["momentum_flux"].dims
-            )
-        elif "mass" in have:
-            _add_note(attrs, "velocity, stress_kinetic, velocity_gradient: absent, the file gives no velocities.")
-        if "virial" in have:
-            f["stress_contact"] = -mo["virial"] / vol
-            if "stress_kinetic" in f:
-                f["stress"] = f["stress_kinetic"] + f["stress_contact"]
-        else:
-            _add_note(
-                attrs,
-                "stress_contact, stress, pressure, shear_stress, inertial_number, friction, "
-                "coaxiality: absent, no contacts were stored (a kinetic-only stress would "
-                "misstate the stress of a dense flow, so it is not substituted).",
-            )
-        if "virial" in have and "stress" not in f:
             _add_note(attrs, "stress and the fields from it: absent, the kinetic stress needs masses and velocities.")
-        if "stress" in f:
-            s = f["stress"]
-            p = -_trace(s) / 3.0
-            f["pressure"] = p
-            f["shear_stress"] = (s + p * _eye()).transpose(*s.dims)
+    else:
+        _add_note(
+            attrs,
+            "stress_contact, stress, pressure, shear_stress, inertial_number, friction, "
+            "coaxiality: absent, no contacts were stored (a kinetic-only stress would "
+            "misstate the stress of a dense flow, so it is not substituted).",
+        )
+    regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
+    if regress:
+        outputs += ["velocity_gradient", "velocity_gradient_stderr", "strain_rate", "divergence", "shear_rate"]
+    inertial = stress and regress and d is not None and rho_p is not None
+    if inertial:
+        outputs.append("inertial_number")
+    elif stress and regress:
+        _add_note(attrs, "inertial_number: absent, give bead_diameter and particle_density.")
 
-        if {"velocity", "velocity_position", "velocity_velocity"} <= have:
-            lg, se = xr.apply_ufunc(
-                regression,
-                mo["count"], mo["position"], mo["position_position"], mo["velocity"],
-                mo["velocity_position"], mo["velocity_velocity"],
-                input_core_dims=[[], ["i"], ["i", "j"], ["i"], ["i", "j"], ["i", "j"]],
-                output_core_dims=[["i", "j"], ["i", "j"]],
-                kwargs={"method": method, "min_count": min_count},
-                dask="parallelized",
-                output_dtypes=[np.float64, np.float64],
-            )
-            order = mo["velocity_position"].dims
-            f["velocity_gradient"] = lg.transpose(*order)
-            f["velocity_gradient_stderr"] = se.transpose(*order)
-            dd = (f["velocity_gradient"] + _transpose(f["velocity_gradient"])) / 2.0
-            f["strain_rate"] = dd
-            f["divergence"] = _trace(dd)
-            f["shear_rate"] = np.sqrt(2.0 * (dd**2).sum(["i", "j"], skipna=False))
-        if "pressure" in f:
-            p = f["pressure"]
-            pos = p > 0
-            tau_j = np.sqrt((f["shear_stress"] ** 2).sum(["i", "j"], skipna=False) / 2.0)
-            f["friction"] = (tau_j / p.where(pos)).where(pos)
-        if "pressure" in f and "shear_rate" in f:
-            if d is not None and rho_p is not None:
-                f["inertial_number"] = (f["shear_rate"] * d * np.sqrt(rho_p / p.where(pos))).where(pos)
-            else:
-                _add_note(attrs, "inertial_number: absent, give bead_diameter and particle_density.")
-            try:
-                from ._tensors import coaxiality
-            except ImportError:
-                coaxiality = None
-                _add_note(attrs, "coaxiality: absent, granflow.fields._tensors.coaxiality is not available.")
-            if coaxiality is not None:
-                f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
+    names = ["count"] + [h for h in _INPUT_ORDER if h in have]
+    inputs = [ds[f"moment_{h}"] for h in names] + [ds["bin_volume"] * ds["moment_snapshots"]]
+    core_in = [list(MOMENT_CORE[h]) for h in names] + [[]]
+    kw = {"names": names, "outputs": outputs, "method": method, "min_count": min_count,
+          "d": d, "rho_p": rho_p}
+    results: tuple = ()
+    if outputs:
+        results = xr.apply_ufunc(
+            _fields_numpy if len(outputs) > 1 else (lambda *a, **k: _fields_numpy(*a, **k)[0]),
+            *inputs,
+            input_core_dims=core_in,
+            output_core_dims=[list(_FIELD_CORE[o]) for o in outputs],
+            kwargs=kw,
+            dask="parallelized",
+            output_dtypes=[np.float64] * len(outputs),
+        )
+        if len(outputs) == 1:
+            results = (results,)
+    f: dict[str, xr.DataArray] = {"count": ds["moment_count"]}
+    for name, arr in zip(outputs, results):
+        core = _FIELD_CORE[name]
+        lead = [dd for dd in arr.dims if dd not in core]
+        f[name] = arr.transpose(*lead, *core)
+    if stress and regress:
+        try:
+            from ._tensors import coaxiality
+        except ImportError:
+            coaxiality = None
+            _add_note(attrs, "coaxiality: absent, granflow.fields._tensors.coaxiality is not available.")
+        if coaxiality is not None:
+            f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
 
+    new = {}
     for name, arr in f.items():
         units, long_name = FIELD_ATTRS[name]
         arr = arr.copy(deep=False)  # never alias the attrs of an input variable
         arr.attrs = {"units": units, "long_name": long_name}
-        out[name] = arr
+        new[name] = arr
+    out = out.assign(new)  # one merge, not one per variable
     order = [n for n in FIELD_ATTRS if n in out.data_vars] + [n for n in out.data_vars if n not in FIELD_ATTRS]
     out = out[order]
     attrs["fields_method"] = method

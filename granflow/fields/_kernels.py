@@ -42,14 +42,38 @@ from numba import njit
 FOUR_THIRDS_PI = 4.0 * math.pi / 3.0
 
 
-@njit(cache=True)
-def locate(edges, x):
-    """Bin index i with ``edges[i] <= x < edges[i+1]``; -1 below (or NaN), n above."""
+@njit(cache=True, nogil=True)
+def uniform_inverse_spacing(edges):
+    """1 / spacing when the edges are uniform (to 1e-12 relative), else 0."""
+    n = edges.size - 1
+    h = (edges[n] - edges[0]) / n
+    for i in range(n):
+        if abs(edges[i + 1] - edges[i] - h) > 1e-12 * abs(h):
+            return 0.0
+    return 1.0 / h
+
+
+@njit(cache=True, nogil=True)
+def locate(edges, x, inv_h=0.0):
+    """Bin index i with ``edges[i] <= x < edges[i+1]``; -1 below (or NaN), n above.
+
+    With ``inv_h > 0`` (uniform edges) the index is computed in O(1) and then corrected
+    against the edges themselves, so both paths give exactly the same half-open bins.
+    """
     n = edges.size - 1
     if not (x >= edges[0]):
         return -1
     if x >= edges[n]:
         return n
+    if inv_h > 0.0:
+        i = int((x - edges[0]) * inv_h)
+        if i > n - 1:
+            i = n - 1
+        while i > 0 and x < edges[i]:
+            i -= 1
+        while i < n - 1 and x >= edges[i + 1]:
+            i += 1
+        return i
     lo = 0
     hi = n
     while hi - lo > 1:
@@ -61,7 +85,7 @@ def locate(edges, x):
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cap_volume(r, h):
     """Volume of a ball of radius r beyond a plane at signed distance h from its centre."""
     if h >= r:
@@ -72,7 +96,7 @@ def cap_volume(r, h):
     return math.pi * d * d * (2.0 * r + h) / 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _wedge_positive(r, a, b):
     # ball of radius r at the origin ∩ {x > a, z > b}, with a, b >= 0
     c2 = r * r - a * a - b * b
@@ -90,7 +114,7 @@ def _wedge_positive(r, a, b):
     return v if v > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wedge_volume(r, a, b):
     """Volume of a ball of radius r (centre at the origin) in ``{x > a, z > b}``."""
     if a >= r or b >= r:
@@ -110,7 +134,7 @@ def wedge_volume(r, a, b):
     return _wedge_positive(r, a, b)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
     """Volume of the ball (radius r, centre (cx, ., cz)) inside ``[x0, x1] x R x [z0, z1]``."""
     ax0 = cx - x0  # distance from the centre to the plane x = x0, region x < x0 beyond
@@ -135,7 +159,7 @@ def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
     return v if v > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clamp(i, n):
     if i < 0:
         return 0
@@ -144,7 +168,7 @@ def _clamp(i, n):
     return i
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def particle_moments(
     xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass,
     count, msum, mom, mflux, s1, s2, u1, cvx, qvv,
@@ -156,10 +180,12 @@ def particle_moments(
     """
     nx = xe.size - 1
     nz = ze.size - 1
+    hx = uniform_inverse_spacing(xe)
+    hz = uniform_inverse_spacing(ze)
     xh = np.empty(3)
     for k in range(pos.shape[0]):
-        ix = locate(xe, pos[k, 0])
-        iz = locate(ze, pos[k, 2])
+        ix = locate(xe, pos[k, 0], hx)
+        iz = locate(ze, pos[k, 2], hz)
         if ix < 0 or ix >= nx or iz < 0 or iz >= nz:
             continue
         xh[0] = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
@@ -189,21 +215,23 @@ def particle_moments(
                         mflux[ix, iz, a, b] += mva * vel[k, b]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def volume_moments(xe, ze, pos, radius, out):
     """Add ``V(sphere ∩ bin)`` of every sphere to every bin it overlaps (m3)."""
     nx = xe.size - 1
     nz = ze.size - 1
+    hx = uniform_inverse_spacing(xe)
+    hz = uniform_inverse_spacing(ze)
     for k in range(pos.shape[0]):
         r = radius[k]
         cx = pos[k, 0]
         cz = pos[k, 2]
         if not (r > 0.0):
             continue
-        i0 = locate(xe, cx - r)
-        i1 = locate(xe, cx + r)
-        j0 = locate(ze, cz - r)
-        j1 = locate(ze, cz + r)
+        i0 = locate(xe, cx - r, hx)
+        i1 = locate(xe, cx + r, hx)
+        j0 = locate(ze, cz - r, hz)
+        j1 = locate(ze, cz + r, hz)
         if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
             continue  # entirely outside the grid (or NaN)
         i0 = _clamp(i0, nx)
@@ -219,7 +247,7 @@ def volume_moments(xe, ze, pos, radius, out):
                 out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def clip_fraction(px, pz, dx, dz, x0, x1, z0, z1):
     """Fraction of the segment ``(px, pz) + t (dx, dz)``, t in [0, 1], inside the
     rectangle ``[x0, x1] x [z0, z1]`` (Liang-Barsky); 0 when it misses."""
@@ -256,7 +284,7 @@ def clip_fraction(px, pz, dx, dz, x0, x1, z0, z1):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def virial_moments(xe, ze, pos, first, force, branch, out):
     """Add ``w f ⊗ branch`` of every contact to every bin its segment crosses (N m).
 
@@ -265,6 +293,8 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
     """
     nx = xe.size - 1
     nz = ze.size - 1
+    hx = uniform_inverse_spacing(xe)
+    hz = uniform_inverse_spacing(ze)
     for k in range(first.size):
         p = first[k]
         px = pos[p, 0]
@@ -273,11 +303,19 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
         dz = -branch[k, 2]
         qx = px + dx
         qz = pz + dz
-        i0 = locate(xe, min(px, qx))
-        i1 = locate(xe, max(px, qx))
-        j0 = locate(ze, min(pz, qz))
-        j1 = locate(ze, max(pz, qz))
+        i0 = locate(xe, min(px, qx), hx)
+        i1 = locate(xe, max(px, qx), hx)
+        j0 = locate(ze, min(pz, qz), hz)
+        j1 = locate(ze, max(pz, qz), hz)
         if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
+            continue
+        if i0 == i1 and j0 == j1:
+            # both ends in one bin (the common case): the whole segment is inside, w = 1
+            # (a bin is convex); the half-open rule applies to the ends as for any point
+            for a in range(3):
+                fa = force[k, a]
+                for b in range(3):
+                    out[i0, j0, a, b] += fa * branch[k, b]
             continue
         i0 = _clamp(i0, nx)
         i1 = _clamp(i1, nx)

@@ -19,6 +19,8 @@ when the grid covers the particles).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -176,10 +178,12 @@ def frame_moments(
     u1 = np.zeros((nx, nz, 3)) if has_vel else np.zeros((0, 0, 3))
     cvx = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
     qvv = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
-    _kernels.particle_moments(
-        grid.x_edges, grid.z_edges, grid.y_centre, per, pos, vel, m, has_vel, has_mass,
-        out["count"], msum, mom, mflux, out["position"], out["position_position"], u1, cvx, qvv,
-    )
+    tasks = [(
+        _kernels.particle_moments,
+        (grid.x_edges, grid.z_edges, grid.y_centre, per, pos, vel, m, has_vel, has_mass,
+         out["count"], msum, mom, mflux, out["position"], out["position_position"], u1, cvx, qvv),
+    )]
+    work = n
     if has_mass:
         out["mass"] = msum
     if has_vel:
@@ -193,9 +197,11 @@ def frame_moments(
     if radius is not None:
         rad = np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64)
         vol = np.zeros((nx, nz))
-        _kernels.volume_moments(grid.x_edges, grid.z_edges, pos, rad, vol)
+        tasks.append((_kernels.volume_moments, (grid.x_edges, grid.z_edges, pos, rad, vol)))
+        work += n
         out["volume"] = vol
 
+    virial_calls = []
     if pairs is not None or wall_bead is not None:
         virial = np.zeros((nx, nz, 3, 3))
         if pairs is not None:
@@ -219,7 +225,8 @@ def frame_moments(
                 br = _as_array("pair_branch", pair_branch, (3,), mc)
             br = np.ascontiguousarray(br, dtype=np.float64)
             first = np.ascontiguousarray(pr[:, 0], dtype=np.int64)
-            _kernels.virial_moments(grid.x_edges, grid.z_edges, pos, first, f, br, virial)
+            virial_calls.append((grid.x_edges, grid.z_edges, pos, first, f, br, virial))
+            work += mc
         if wall_bead is not None:
             wb = np.asarray(wall_bead)
             if wb.ndim != 1 or not np.issubdtype(wb.dtype, np.integer):
@@ -231,11 +238,40 @@ def frame_moments(
                 raise ValueError("frame_moments: wall_bead needs wall_force (N) and wall_branch (m), each (M, 3).")
             wf = np.ascontiguousarray(_as_array("wall_force", wall_force, (3,), mw), dtype=np.float64)
             wbr = np.ascontiguousarray(_as_array("wall_branch", wall_branch, (3,), mw), dtype=np.float64)
-            _kernels.virial_moments(
-                grid.x_edges, grid.z_edges, pos, np.ascontiguousarray(wb, dtype=np.int64), wf, wbr, virial
+            virial_calls.append(
+                (grid.x_edges, grid.z_edges, pos, np.ascontiguousarray(wb, dtype=np.int64), wf, wbr, virial)
             )
+            work += mw
+        tasks.append((_virial_all, (virial_calls,)))
         out["virial"] = virial
+    _run(tasks, work)
     return out
+
+
+def _virial_all(calls):
+    # bead-bead then bead-wall contacts into the same array: one task, in order
+    for args in calls:
+        _kernels.virial_moments(*args)
+
+
+#: below this many particles + contacts the kernels run one after the other
+CONCURRENT_WORK = 50_000
+_POOL = None
+
+
+def _run(tasks, work: int) -> None:
+    """Run the (nogil) kernels; on a big frame, concurrently in threads: each task
+    writes only its own output arrays, so the result does not depend on the schedule."""
+    global _POOL
+    if work < CONCURRENT_WORK or len(tasks) == 1 or (os.cpu_count() or 1) < 2:
+        for fn, args in tasks:
+            fn(*args)
+        return
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=min(3, os.cpu_count() or 1), thread_name_prefix="granflow-fields")
+    futures = [_POOL.submit(fn, *args) for fn, args in tasks]
+    for fut in futures:
+        fut.result()
 
 
 def _stack(moments: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
