@@ -155,7 +155,10 @@ def fit_ellipse(x, z, *, collinear_tol: float = 1e-6) -> xr.Dataset:
     E2 = E / s - 2 * C2 * mz - B2 * mx
     F2 = F + A2 * mx**2 + B2 * mx * mz + C2 * mz**2 - D / s * mx - E / s * mz
     coef = np.array([A2, B2, C2, D2, E2, F2])
-    cx, cz, a_, b_, ang = conic_to_ellipse(coef)
+    # geometry from the normalised conic, then mapped back: exact to round-off even for a
+    # small ellipse far from the origin, where the conic in input units cancels badly
+    ux, uz, a_, b_, ang = conic_to_ellipse(a)
+    cx, cz, a_, b_ = mx + s * ux, mz + s * uz, s * a_, s * b_
     # RMS geometric distance, by dense sampling of the ellipse
     dmin = _distance_to_ellipse(x, z, cx, cz, a_, b_, ang)
     out = xr.Dataset({

@@ -38,7 +38,9 @@ chord's middle through the axis); along each line from the anchor through a chor
 across the whole bed, the point of minimum speed ``|v|`` of the bilinearly interpolated
 velocity (the vector is interpolated, then its norm taken, so a sign change of the velocity
 is found between bin centres: exact for a piecewise-linear field), refined analytically
-between samples spaced a tenth of a bin. The points are smoothed like the free surface.
+between samples spaced a tenth of a bin. A line whose minimum falls on the edge of its
+data (the first or last sample with data: no interior minimum) does not resolve the surface
+and is left out. The points are smoothed like the free surface.
 
 Centre of circulation: the zero of the bilinearly interpolated (x, z) velocity. Cells
 where both components change sign are solved by Newton's method; of several roots, the one
@@ -324,7 +326,11 @@ def _line_minima(field: Field, anchor: np.ndarray, targets: np.ndarray):
         sp = np.sqrt(np.sum(vm * vm, axis=1))
         sp[~segok] = np.inf
         k = int(np.argmin(sp))
-        if np.isfinite(sp[k]):
+        # a minimum on the first or last segment with data is the edge of the data, not
+        # an interior minimum of |v|: the surface is not resolved on this line
+        edge = (k == 0 or not segok[k - 1]) and tau[k] == 0.0 or \
+            (k == len(sp) - 1 or not segok[k + 1]) and tau[k] == 1.0
+        if np.isfinite(sp[k]) and not edge:
             best_s = sp[k]
             best_r = r[k] + tau[k] * (r[k + 1] - r[k])
         if np.isfinite(best_r):
@@ -372,7 +378,8 @@ def equilibrium_surface(
     xarray.Dataset
         ``x``, ``z``, ``arc_length`` (m), ``speed`` (m s-1, the minimum speed on each
         line), ``x_raw``, ``z_raw`` (unsmoothed) on dim ``point``, head end first; lines
-        that cross no data give NaN raw points and are left out of the smoothed surface.
+        without data or without an interior minimum are left out (so there may be fewer
+        than ``n`` points).
         attrs ``feature="equilibrium_surface"``, ``anchor_x``, ``anchor_z``.
 
     Raises

@@ -99,6 +99,17 @@ class Truth:
     def rising_flux(self):
         return self.omega * self.h_rising**2 / 2 / (self.d * np.sqrt(self.g * self.d))
 
+    def velocity(self, x, z):
+        """The continuum (vx, vz) at points (unmirrored frame); NaN outside the bed."""
+        u, n = self.un(x, z)
+        bed = (n < -self.c) & (np.hypot(x, z) < self.R)
+        nE = self.n_eq(u)
+        vt = np.where(n < nE, self.omega, self.gdot) * (n - nE)
+        vn = -self.eps * self.omega * u
+        vx = vt * self.t[0] + vn * self.nrm[0]
+        vz = vt * self.t[1] + vn * self.nrm[1]
+        return np.where(bed, vx, np.nan), np.where(bed, vz, np.nan)
+
     def local_repose_eq(self, u):
         """Angle (deg) of the equilibrium surface's tangent from the horizontal at u."""
         slope = self.k * u / np.sqrt(self.R**2 - u**2)  # dn_E/du

@@ -1,0 +1,211 @@
+"""Free and equilibrium surfaces, head and toe, centre of circulation on the synthetic drum.
+
+The drum of ``_drum_fields`` has a plane free surface and an elliptic equilibrium surface
+known in closed form. Tolerances are in units of the bin side ``B`` and justified by the
+resolution of a binned field:
+
+* occupied-bin free surface: the centres of the top occupied bins lie within half a bin of
+  the surface (0.55 B, the 0.05 for the min_count occupancy threshold);
+* packing iso-line: for a sharp surface the crossing interpolated between bin centres is
+  within B/12 of it; B/8 allows for the columns cut obliquely;
+* equilibrium surface: where the shear rate jumps from Omega to gdot = r Omega across the
+  surface, linear interpolation between the bin centres either side puts the zero of the
+  velocity up to ``B (f - f/(f + r(1-f)))`` off, at most 0.5 B for r = 9, plus the bin
+  average of the straddling bin (0.6 B); without the jump (r = 1) the field is linear
+  across it and only bin averaging of the curved surface remains (0.1 B in the middle
+  80 %, a quarter bin at the ends where the layer thins into the masked wall bins).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+from _drum_fields import drum, empty_drum, static_drum
+
+import granflow.laws as gl
+from granflow.laws import FeatureError
+
+B = 2.5 * 0.003  # bin side of the fixture (m)
+
+
+@pytest.fixture(scope="module")
+def kinked():
+    return drum(ratio=9.0)
+
+
+@pytest.fixture(scope="module")
+def smooth():
+    return drum(ratio=1.0)
+
+
+def _n_err(tr, surf, raw=False):
+    x = surf["x_raw" if raw else "x"].values
+    z = surf["z_raw" if raw else "z"].values
+    u, n = tr.un(x, z)
+    return u, n
+
+
+def test_free_surface_occupied_within_half_a_bin(kinked):
+    ds, tr = kinked
+    fs = gl.free_surface(ds, method="occupied")
+    assert fs.attrs["feature"] == "free_surface" and fs["x"].attrs["units"] == "m"
+    u, n = _n_err(tr, fs)
+    err = n + tr.c  # distance above the plane free surface n = -c
+    assert fs.sizes["point"] > 20
+    assert np.max(np.abs(err)) < 0.55 * B
+    assert abs(np.mean(err)) < 0.25 * B
+    # it spans the drum from wall to wall (within two bins of the wall ends)
+    half_chord = np.sqrt(tr.R**2 - tr.c**2)
+    assert u.min() < -half_chord + 2.5 * B and u.max() > half_chord - 2.5 * B
+
+
+def test_free_surface_packing_isoline_within_b_over_8(kinked):
+    ds, tr = kinked
+    fs = gl.free_surface(ds, method="packing")
+    assert fs.attrs["level"] == pytest.approx(0.3, rel=1e-9)  # half the bulk phi0 = 0.6
+    _, n = _n_err(tr, fs)
+    assert np.max(np.abs(n + tr.c)) < B / 8
+
+
+def test_head_and_toe_on_the_right_sides():
+    for mirror in (False, True):
+        ds, tr = drum(mirror=mirror)
+        ht = gl.head_and_toe(gl.free_surface(ds, method="packing"))
+        head, toe = ht.sel(point="head"), ht.sel(point="toe")
+        # the free surface meets the wall at u = -/+ sqrt(R^2 - c^2), n = -c
+        hx, hz = tr.xz(-np.sqrt(tr.R**2 - tr.c**2), -tr.c)
+        sign = -1 if mirror else 1
+        assert np.sign(float(head.x)) == np.sign(sign * hx)
+        assert float(head.z) > float(toe.z)
+        assert hz - 3 * B < float(head.z) <= hz + B / 8
+
+
+def test_equilibrium_surface_as_built_without_shear_jump(smooth):
+    ds, tr = smooth
+    es = gl.equilibrium_surface(ds)
+    for raw in (False, True):
+        u, n = _n_err(tr, es, raw=raw)
+        err = np.abs(n - tr.n_eq(u))
+        # in the middle 80 %; near head and toe the layer thins into the masked wall bins
+        # and the curvature of the surface within a bin shows (bounded by half a bin)
+        assert np.max(err[5:-5]) < 0.1 * B
+        assert np.max(err) < 0.25 * B
+    assert 40 <= es.sizes["point"] <= 50  # lines whose minimum is the data's edge are left out
+    assert np.all(es["speed"].values >= 0)
+
+
+def test_equilibrium_surface_within_the_interpolation_bound(kinked):
+    ds, tr = kinked
+    es = gl.equilibrium_surface(ds, n=30, smooth=3)
+    u, n = _n_err(tr, es, raw=True)
+    err = n - tr.n_eq(u)
+    assert np.max(np.abs(err)) < 0.6 * B
+    # the bias has the sign the analysis predicts: towards the slower (rising) side
+    assert np.mean(err) < 0
+
+
+def test_equilibrium_surface_lies_below_the_free_surface(kinked):
+    ds, tr = kinked
+    fs = gl.free_surface(ds)
+    es = gl.equilibrium_surface(ds, free=fs)
+    # at the x of every equilibrium point, the free surface is higher
+    order = np.argsort(fs.x.values)
+    zf = np.interp(es.x.values, fs.x.values[order], fs.z.values[order])
+    assert np.all(zf > es.z.values)
+
+
+def test_surfaces_mirror_with_the_drum():
+    a, _ = drum()
+    b, _ = drum(mirror=True)
+    for f in (lambda d: gl.free_surface(d), lambda d: gl.free_surface(d, method="packing"),
+              lambda d: gl.equilibrium_surface(d)):
+        sa, sb = f(a), f(b)
+        np.testing.assert_allclose(sa.x.values, -sb.x.values, atol=1e-9)
+        np.testing.assert_allclose(sa.z.values, sb.z.values, atol=1e-9)
+
+
+def test_noisy_field_over_time_still_within_bounds():
+    ds, tr = drum(ratio=9.0, noise=0.01, n_time=4, seed=3)
+    es = gl.equilibrium_surface(ds)
+    u, n = tr.un(es.x.values, es.z.values)
+    assert np.max(np.abs(n - tr.n_eq(u))) < 0.75 * B
+
+
+def test_centre_of_circulation_is_the_stationary_point(kinked, smooth):
+    for ds, tr in (smooth, kinked):
+        cc = gl.centre_of_circulation(ds)
+        assert cc.attrs["method"] == "zero"
+        cx, cz = tr.centre
+        assert np.hypot(float(cc.x) - cx, float(cc.z) - cz) < 0.6 * B
+        assert float(cc.speed) == 0.0
+        # inside the bed: below the free surface, inside the drum
+        _, n = tr.un(float(cc.x), float(cc.z))
+        assert n < -tr.c and np.hypot(float(cc.x), float(cc.z)) < tr.R
+
+
+def test_empty_bed_is_a_clear_error():
+    ds = empty_drum()
+    with pytest.raises(FeatureError, match="no occupied bins"):
+        gl.free_surface(ds)
+    with pytest.raises(FeatureError, match="the bed is empty"):
+        gl.equilibrium_surface(ds)
+
+
+def test_static_bed_has_no_equilibrium_surface():
+    ds = static_drum()
+    gl.free_surface(ds)  # a static bed still has a free surface
+    with pytest.raises(FeatureError, match=r"the bed is static \(largest bin speed 0 m/s"):
+        gl.equilibrium_surface(ds)
+
+
+def test_bad_inputs_are_named():
+    ds, _ = drum()
+    with pytest.raises(FeatureError, match="method must be 'occupied' or 'packing'"):
+        gl.free_surface(ds, method="delaunay")
+    with pytest.raises(FeatureError, match="n must be at least 3 lines"):
+        gl.equilibrium_surface(ds, n=2)
+    with pytest.raises(FeatureError, match="smooth must be an odd positive"):
+        gl.free_surface(ds, smooth=4)
+    with pytest.raises(FeatureError, match="no attribute 'drum_radius'.*pass drum_radius"):
+        gl.free_surface(ds.drop_attrs())
+    two = xr.concat([ds, ds], dim="rpm")
+    with pytest.raises(FeatureError, match=r"extra dimension\(s\) \['rpm'\].*ds.sel\(rpm=...\)"):
+        gl.free_surface(two)
+    with pytest.raises(FeatureError, match="lacks the variable.*'velocity'"):
+        gl.equilibrium_surface(ds.drop_vars("velocity"))
+    with pytest.raises(FeatureError, match="no 'packing_fraction'.*use method='occupied'"):
+        gl.free_surface(ds.drop_vars("packing_fraction"), method="packing")
+    with pytest.raises(FeatureError, match="expected an xarray.Dataset"):
+        gl.free_surface(ds["count"])
+
+
+def test_tiny_bed_fails_clearly():
+    ds, _ = drum()
+    few = ds.copy()
+    cnt = np.zeros_like(ds["count"].values)
+    cnt[0, 20, 5] = 50.0
+    cnt[0, 21, 5] = 50.0
+    few["count"] = (ds["count"].dims, cnt)
+    with pytest.raises(FeatureError, match="only 2 occupied bin"):
+        gl.free_surface(few)
+
+
+def test_plot_features_draws_the_surfaces(kinked):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ds, _ = kinked
+    fs = gl.free_surface(ds)
+    es = gl.equilibrium_surface(ds, free=fs)
+    cc = gl.centre_of_circulation(ds, equilibrium=es)
+    ax = gl.plot_features(ds, fs, es, gl.head_and_toe(fs), cc, gl.slices(ds, free=fs,
+                                                                         equilibrium=es))
+    drawn = [ln for ln in ax.get_lines() if ln.get_label() == "free surface"]
+    assert len(drawn) == 1
+    np.testing.assert_array_equal(drawn[0].get_xdata(), fs.x.values)
+    with pytest.raises(FeatureError, match="unknown feature"):
+        gl.plot_feature(xr.Dataset(), ax=ax)
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
