@@ -443,37 +443,38 @@ def equilibrium_surface(
 def _newton_cells(x, z, vx, vz):
     """Zeros of the bilinear interpolant of (vx, vz) in every candidate cell."""
     roots = []
-    nx, nz = vx.shape
-    for i in range(nx - 1):
-        for k in range(nz - 1):
-            cx = vx[i:i + 2, k:k + 2]
-            cz = vz[i:i + 2, k:k + 2]
-            if not (np.all(np.isfinite(cx)) and np.all(np.isfinite(cz))):
-                continue
-            if not (cx.min() <= 0 <= cx.max() and cz.min() <= 0 <= cz.max()):
-                continue
-            t, s = 0.5, 0.5
-            for _ in range(30):
-                f = np.array([
-                    (1 - t) * (1 - s) * cx[0, 0] + t * (1 - s) * cx[1, 0]
-                    + (1 - t) * s * cx[0, 1] + t * s * cx[1, 1],
-                    (1 - t) * (1 - s) * cz[0, 0] + t * (1 - s) * cz[1, 0]
-                    + (1 - t) * s * cz[0, 1] + t * s * cz[1, 1]])
-                J = np.array([
-                    [(1 - s) * (cx[1, 0] - cx[0, 0]) + s * (cx[1, 1] - cx[0, 1]),
-                     (1 - t) * (cx[0, 1] - cx[0, 0]) + t * (cx[1, 1] - cx[1, 0])],
-                    [(1 - s) * (cz[1, 0] - cz[0, 0]) + s * (cz[1, 1] - cz[0, 1]),
-                     (1 - t) * (cz[0, 1] - cz[0, 0]) + t * (cz[1, 1] - cz[1, 0])]])
-                det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
-                if abs(det) < 1e-300:
-                    break
-                dt = (J[1, 1] * f[0] - J[0, 1] * f[1]) / det
-                ds_ = (-J[1, 0] * f[0] + J[0, 0] * f[1]) / det
-                t, s = t - dt, s - ds_
-                if abs(dt) + abs(ds_) < 1e-13:
-                    break
-            if -1e-9 <= t <= 1 + 1e-9 and -1e-9 <= s <= 1 + 1e-9 and np.all(np.isfinite([t, s])):
-                roots.append((x[i] + t * (x[i + 1] - x[i]), z[k] + s * (z[k + 1] - z[k])))
+    # candidate cells (vectorised screen): four finite corners, both components change sign
+    cxs = np.stack([vx[:-1, :-1], vx[1:, :-1], vx[:-1, 1:], vx[1:, 1:]])
+    czs = np.stack([vz[:-1, :-1], vz[1:, :-1], vz[:-1, 1:], vz[1:, 1:]])
+    with np.errstate(invalid="ignore"):
+        cand = (np.all(np.isfinite(cxs), axis=0) & np.all(np.isfinite(czs), axis=0)
+                & (cxs.min(axis=0) <= 0) & (cxs.max(axis=0) >= 0)
+                & (czs.min(axis=0) <= 0) & (czs.max(axis=0) >= 0))
+    for i, k in zip(*np.nonzero(cand)):
+        cx = vx[i:i + 2, k:k + 2]
+        cz = vz[i:i + 2, k:k + 2]
+        t, s = 0.5, 0.5
+        for _ in range(30):
+            f = np.array([
+                (1 - t) * (1 - s) * cx[0, 0] + t * (1 - s) * cx[1, 0]
+                + (1 - t) * s * cx[0, 1] + t * s * cx[1, 1],
+                (1 - t) * (1 - s) * cz[0, 0] + t * (1 - s) * cz[1, 0]
+                + (1 - t) * s * cz[0, 1] + t * s * cz[1, 1]])
+            J = np.array([
+                [(1 - s) * (cx[1, 0] - cx[0, 0]) + s * (cx[1, 1] - cx[0, 1]),
+                 (1 - t) * (cx[0, 1] - cx[0, 0]) + t * (cx[1, 1] - cx[1, 0])],
+                [(1 - s) * (cz[1, 0] - cz[0, 0]) + s * (cz[1, 1] - cz[0, 1]),
+                 (1 - t) * (cz[0, 1] - cz[0, 0]) + t * (cz[1, 1] - cz[1, 0])]])
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            if abs(det) < 1e-300:
+                break
+            dt = (J[1, 1] * f[0] - J[0, 1] * f[1]) / det
+            ds_ = (-J[1, 0] * f[0] + J[0, 0] * f[1]) / det
+            t, s = t - dt, s - ds_
+            if abs(dt) + abs(ds_) < 1e-13:
+                break
+        if -1e-9 <= t <= 1 + 1e-9 and -1e-9 <= s <= 1 + 1e-9 and np.all(np.isfinite([t, s])):
+            roots.append((x[i] + t * (x[i + 1] - x[i]), z[k] + s * (z[k + 1] - z[k])))
     return np.asarray(roots).reshape(-1, 2)
 
 
