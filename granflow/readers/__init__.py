@@ -11,6 +11,7 @@ Errors are :class:`TrajectoryError` subclasses (all :class:`ValueError`).
 """
 
 from ._errors import (
+    FieldCacheWarning,
     MissingDataError,
     MissingParameterError,
     NonFiniteError,
@@ -41,6 +42,7 @@ __all__ = [
     "NonFiniteError",
     "UnitError",
     "MissingParameterError",
+    "FieldCacheWarning",
 ]
 
 

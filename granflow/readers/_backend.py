@@ -20,6 +20,7 @@ import math
 import operator
 import os
 import threading
+import warnings
 import weakref
 from collections import OrderedDict
 
@@ -28,7 +29,7 @@ import xarray as xr
 from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
-from ._errors import MissingParameterError, TrajectoryError
+from ._errors import FieldCacheWarning, MissingParameterError
 from ._h5md_reader import H5MDSource
 
 try:  # the pinned public API of granflow.fields
@@ -40,8 +41,19 @@ except ImportError:  # pragma: no cover - while fields/__init__ does not re-expo
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
-#: default memory for cached per-frame fields (bytes)
-DEFAULT_CACHE_BYTES = 256 * 2**20
+def _default_cache_bytes() -> int:
+    """A quarter of the physical memory, between 256 MiB and 4 GiB."""
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        phys = 2**32
+    return int(min(4 * 2**30, max(256 * 2**20, phys // 4)))
+
+
+#: default memory for cached per-frame fields (bytes): a quarter of RAM, 256 MiB..4 GiB
+DEFAULT_CACHE_BYTES = _default_cache_bytes()
+#: frames binned and derived together when a request misses the cache
+BLOCK_FRAMES = 16
 
 _REGISTRY: "weakref.WeakValueDictionary[tuple, FieldSource]" = weakref.WeakValueDictionary()
 _REGISTRY_LOCK = threading.Lock()
@@ -154,6 +166,8 @@ class FieldSource:
         self._cache_bytes = int(cache_bytes)
         self._cached = 0
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
+        self._binned_once: set[int] = set()
+        self._warned = False
         self._template = self._derive_frames([], template=True)
 
     # -- geometry ---------------------------------------------------------------------
@@ -276,32 +290,67 @@ class FieldSource:
     def template(self) -> xr.Dataset:
         return self._template
 
+    def _reopen_if_closed(self):
+        if not self.source._file.id.valid:  # closed by ds.close(): reopen on demand
+            self.source = H5MDSource(self.path, units=self._kwargs["units"],
+                                     particle_group=self._kwargs["particle_group"])
+
+    @property
+    def frame_bytes(self) -> int:
+        """Memory of one frame's variables (moments and fields) in the cache."""
+        return int(sum(v.nbytes for v in self._template.data_vars.values()))
+
     def get(self, name: str, frames: np.ndarray) -> np.ndarray:
-        """``name`` for positions ``frames`` of the time axis, shape (len(frames), ...)."""
+        """``name`` for positions ``frames`` of the time axis, shape (len(frames), ...).
+
+        Missing frames are binned and derived in blocks of at most :data:`BLOCK_FRAMES`
+        (bounded temporaries); every variable of a computed frame goes into the LRU
+        cache, within ``cache_bytes``.
+        """
+        tmpl = self._template[name]
+        out = np.empty((len(frames),) + tmpl.shape[1:], tmpl.dtype)
         with self._lock:
-            if not self.source._file.id.valid:  # closed by ds.close(): reopen on demand
-                self.source = H5MDSource(self.path, units=self._kwargs["units"],
-                                         particle_group=self._kwargs["particle_group"])
-            missing = [int(t) for t in dict.fromkeys(frames.tolist()) if t not in self._cache]
-            if missing:
-                ds = self._derive_frames(missing)
-                for k, t in enumerate(missing):
-                    entry = {v: np.asarray(ds[v].values[k]) for v in ds.data_vars}
+            self._reopen_if_closed()
+            order = frames.tolist()
+            missing = [t for t in dict.fromkeys(order) if t not in self._cache]
+            pos_of = {}
+            for k, t in enumerate(order):
+                pos_of.setdefault(t, []).append(k)
+            for t in order:
+                if t in self._cache:
+                    out[pos_of[t]] = self._cache[t][name]
+                    self._cache.move_to_end(t)
+            for b in range(0, len(missing), BLOCK_FRAMES):
+                block = missing[b: b + BLOCK_FRAMES]
+                again = [t for t in block if t in self._binned_once]
+                if again and not self._warned:
+                    self._warned = True
+                    warnings.warn(
+                        f"{self.path}: frames are being binned again because the field "
+                        f"cache (cache_bytes = {self._cache_bytes / 2**20:.0f} MiB, "
+                        f"{self.frame_bytes / 2**20:.2f} MiB a frame) holds fewer frames "
+                        f"than were asked for ({len(missing)}); loading variable by "
+                        "variable then bins every frame once per variable. Fix: open with "
+                        "chunks={'time': 10} (dask computes each frame once for all "
+                        "variables), or pass a larger cache_bytes.",
+                        FieldCacheWarning, stacklevel=6,
+                    )
+                ds = self._derive_frames(block)
+                values = {v: ds[v].values for v in ds.data_vars}
+                for k, t in enumerate(block):
+                    self._binned_once.add(t)
+                    # copies, so that evicting a frame frees it (views would pin the block)
+                    entry = {v: arr[k].copy() for v, arr in values.items()}
+                    out[pos_of[t]] = entry[name]
                     self._cache[t] = entry
-                    self._cached += sum(a.nbytes for a in entry.values())
-            out = np.stack([self._cache[int(t)][name] for t in frames]) if len(frames) else \
-                np.empty((0,) + self._template[name].shape[1:], self._template[name].dtype)
-            for t in frames.tolist():
-                self._cache.move_to_end(int(t))
-            # evict least recently used frames beyond the budget (keep what was just asked)
-            keep = set(frames.tolist())
-            while self._cached > self._cache_bytes and len(self._cache) > len(keep):
-                t, entry = next(iter(self._cache.items()))
-                if t in keep:
-                    break
-                self._cache.popitem(last=False)
-                self._cached -= sum(a.nbytes for a in entry.values())
+                    self._cached += self.frame_bytes
+                    self._evict()
             return out
+
+    def _evict(self):
+        while self._cached > self._cache_bytes and self._cache:
+            self._cache.popitem(last=False)
+            self._cached -= self.frame_bytes
 
     def block(self, frames) -> dict:
         """All variables of time positions ``frames`` as ``name -> (len(frames), ...)``.
@@ -311,9 +360,7 @@ class FieldSource:
         """
         frames = np.asarray(frames, dtype=np.int64)
         with self._lock:
-            if not self.source._file.id.valid:
-                self.source = H5MDSource(self.path, units=self._kwargs["units"],
-                                         particle_group=self._kwargs["particle_group"])
+            self._reopen_if_closed()
             ds = self._derive_frames(frames.tolist())
             return {v: np.asarray(ds[v].values) for v in ds.data_vars}
 
@@ -321,6 +368,7 @@ class FieldSource:
         with self._lock:
             self._cache.clear()
             self._cached = 0
+            self._binned_once.clear()
 
     # -- pickling: by name and options, to one shared object per process ------------
     def registry_key(self) -> tuple:

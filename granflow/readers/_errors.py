@@ -16,6 +16,7 @@ __all__ = [
     "NonFiniteError",
     "UnitError",
     "MissingParameterError",
+    "FieldCacheWarning",
 ]
 
 
@@ -52,3 +53,7 @@ class UnitError(TrajectoryError):
 
 class MissingParameterError(TrajectoryError):
     """A scene parameter (bead diameter, particle density) is neither in the file nor given."""
+
+
+class FieldCacheWarning(UserWarning):
+    """Frames are binned more than once because the field cache is too small."""

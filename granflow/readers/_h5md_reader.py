@@ -475,7 +475,7 @@ class H5MDSource:
         arr = np.asarray(self._h5read(ts.value, t, f"frame {t}"), dtype=np.float64)
         if ts.factor != 1.0:
             arr *= ts.factor
-        if elem in ("position", "velocity"):
+        if elem in ("position", "velocity") and not _all_finite(arr):
             finite = np.isfinite(arr).all(axis=1)
             if not finite.all():
                 bad = np.flatnonzero(~finite)
@@ -524,8 +524,8 @@ class H5MDSource:
             grp, offset, count, fac = self._bead_bead
             sl = slice(int(offset[t]), int(offset[t] + count[t]))
             out["pairs"] = np.asarray(self._h5read(grp["pairs"], sl, what), dtype=np.int64)
-            out["force"] = np.asarray(self._h5read(grp["force"], sl, what), dtype=np.float64) * fac["force"]
-            out["branch"] = np.asarray(self._h5read(grp["branch"], sl, what), dtype=np.float64) * fac["branch"]
+            out["force"] = _scaled(self._h5read(grp["force"], sl, what), fac["force"])
+            out["branch"] = _scaled(self._h5read(grp["branch"], sl, what), fac["branch"])
             self._check_finite(grp, ("force", "branch"), out, ("force", "branch"), t)
             if len(out["pairs"]) and (
                 out["pairs"].min() < 0 or out["pairs"].max() >= self.n_atoms
@@ -544,8 +544,8 @@ class H5MDSource:
             sl = slice(int(offset[t]), int(offset[t] + count[t]))
             out["wall_bead"] = np.asarray(self._h5read(grp["bead"], sl, what), dtype=np.int64)
             out["wall"] = np.asarray(self._h5read(grp["wall"], sl, what), dtype=np.int64)
-            out["wall_force"] = np.asarray(self._h5read(grp["force"], sl, what), dtype=np.float64) * fac["force"]
-            out["wall_branch"] = np.asarray(self._h5read(grp["branch"], sl, what), dtype=np.float64) * fac["branch"]
+            out["wall_force"] = _scaled(self._h5read(grp["force"], sl, what), fac["force"])
+            out["wall_branch"] = _scaled(self._h5read(grp["branch"], sl, what), fac["branch"])
             self._check_finite(grp, ("force", "branch"), out, ("wall_force", "wall_branch"), t)
             if len(out["wall_bead"]) and (
                 out["wall_bead"].min() < 0 or out["wall_bead"].max() >= self.n_atoms
@@ -564,6 +564,8 @@ class H5MDSource:
 
     def _check_finite(self, grp, dsets, out, keys, t):
         for dname, key in zip(dsets, keys):
+            if _all_finite(out[key]):
+                continue
             ok = np.isfinite(out[key]).all(axis=1)
             if not ok.all():
                 bad = np.flatnonzero(~ok)
@@ -602,6 +604,21 @@ class H5MDSource:
             f"<H5MDSource {self.filename!r}: {self.n_frames} frames, {self.n_atoms} "
             f"particles in /particles/{self.particle_group}>"
         )
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """Fast check: a sum is finite iff every term is (barring overflow, then look closer)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(np.add.reduce(arr, axis=None)):
+            return True
+    return bool(np.isfinite(arr).all())
+
+
+def _scaled(arr, factor: float) -> np.ndarray:
+    arr = np.asarray(arr, dtype=np.float64)
+    if factor != 1.0:
+        arr *= factor
+    return arr
 
 
 def _attrs_to_dict(attrs) -> dict:

@@ -308,3 +308,21 @@ def test_file_without_complete_frames_opens_empty(tmp_path):
         ds = granflow.open(path, chunks=chunks)
         assert ds.sizes["time"] == 0
         assert ds["density"].values.shape == (0, ds.sizes["x"], ds.sizes["z"])
+
+
+def test_small_cache_warns_and_stays_correct(tmp_path):
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path, n_frames=40)
+    ref = granflow.open(path).load()
+    ds = granflow.open(path, cache_bytes=1)  # holds no frame
+    fs = _fs(ds)
+    with pytest.warns(gr.FieldCacheWarning, match=r"frames are being binned again because the field cache .*Fix: open with chunks=\{'time': 10\}"):
+        small = ds.load()
+    xr.testing.assert_identical(small, ref)
+    assert fs.n_binned > 40  # the price the warning names
+    assert len(fs._cache) == 0
+    # with the default cache each frame is binned once even though variables load one by one
+    ds = granflow.open(path)
+    fs = _fs(ds)
+    ds.load()
+    assert fs.n_binned == 40
