@@ -251,3 +251,50 @@ def test_packing_comparison_table():
     tab = gl.comparison_table(ds, "packing")
     assert set(tab["param"].values) == {"phi_max", "a", "b", "c", "d", "f"}
     assert np.all(np.isfinite(tab["rmse"].values))
+
+
+# ------------------------------------------------------------------ issue test 4
+@pytest.fixture(scope="module")
+def drum_run(tmp_path_factory):
+    """A real granflow run: 50 mm drum, 12 mm period, 3 mm glass beads (407), 40 rpm,
+    1.5 s (750 000 steps, ~80 s on one loaded core), frames every 5 ms; fields of the
+    flowing part (t >= 0.5 s) pooled over 10 frames."""
+    gf = pytest.importorskip("granflow")
+    path = tmp_path_factory.mktemp("drum") / "run.h5"
+    scene = gf.Scene.drum(rpm=40, drum_diameter=0.05, drum_length=0.012, fill=0.4, seed=0)
+    gf.simulate(scene, path, duration=1.5, snapshot_every=2500, progress=False, threads=1)
+    ds = gf.open(path).sel(time=slice(0.5, None))
+    return gf.fields.pool(ds, time=10).compute()
+
+
+# Plausible ranges (mu in Jop's norm, dense regime 1e-3 <= I <= 1): glass beads with
+# interparticle friction 0.5 have a quasi-static friction ~0.3-0.45 (da Cruz: 0.25; Jop:
+# tan 20.9 = 0.38), rising towards 0.6-1 at I ~ 1; I0 ~ 0.3 (Jop 0.279); random packing
+# limits phi_max to 0.55-0.66. A 16-bead drum is noisy, hence the wide windows.
+PLAUSIBLE = {
+    ("friction", "linear"): {"mu_min": (0.2, 0.6), "b": (0.0, 3.0)},
+    ("friction", "jop"): {"mu1": (0.15, 0.6), "mu2": (0.4, 1.5), "I0": (0.01, 3.0)},
+    ("friction", "loglinear"): {"c": (0.3, 1.2), "d": (0.0, 0.2), "e": (-1.0, 3.0)},
+    ("packing", "linear"): {"phi_max": (0.55, 0.66), "a": (0.0, 1.0)},
+    ("packing", "power"): {"phi_max": (0.55, 0.66), "b": (0.0, 2.0), "c": (0.2, 3.0)},
+    ("packing", "exponential"): {"phi_max": (0.55, 0.66), "d": (0.0, 5.0), "f": (0.2, 3.0)},
+}
+
+
+@pytest.mark.slow
+def test_fits_on_a_real_drum_run_are_physically_plausible(drum_run):
+    for (kind, law), ranges in PLAUSIBLE.items():
+        fitter = gl.fit_friction if kind == "friction" else gl.fit_packing
+        fit = fitter(drum_run, law, I_range=(1e-3, 1.0))
+        assert int(fit["n"]) >= 50
+        for p, (lo, hi) in ranges.items():
+            v = float(fit["value"].sel(param=p))
+            assert lo <= v <= hi, (kind, law, p, v)
+        if kind == "friction":
+            # scatter of mu about any law, per pooled bin (the reference: 0.06 over 9 runs)
+            assert float(fit["rmse"]) < 0.25
+    jop = gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0))
+    assert float(jop["value"].sel(param="mu2")) > float(jop["value"].sel(param="mu1"))
+    # the flow is not everywhere coaxial: theta spreads over 0-45 deg
+    th = gl.select_samples(drum_run)["coaxiality"].values
+    assert 0.0 <= np.nanmin(th) and np.nanmax(th) <= 45.0 and np.nanmedian(th) > 1.0
