@@ -32,8 +32,13 @@ Regression (positions relative to the bin centre, sums centred by the bin means,
   components of x (bins span y, so y is a regressor too). Unbiased for any positions.
   Standard error :math:`s_{L_{ij}} = \sqrt{RSS_i/(N-4)\,(S_{xx}^{-1})_{jj}}` with
   :math:`RSS_i = (S_{vv})_{ii} - \sum_j L_{ij} (S_{vx})_{ij}`. Needs N >= 4 points not on
-  one plane (NaN otherwise: :math:`\det S_{xx} \le 10^{-10} (\operatorname{tr}S_{xx}/3)^3`), and
-  N >= 5 for the standard error.
+  one plane (NaN otherwise: :math:`\det S_{xx} \le 10^{-10} \bar s^3`, with
+  :math:`\bar s` the mean diagonal of :math:`S_{xx}`), and N >= 5 for the standard error.
+  An axis with no spread at all (every point at one y, as in a 2-D set) is dropped from
+  the regressors: its column of L is NaN and the others are the in-plane least squares
+  (N >= 3, dof N - 3). In thin, badly conditioned bins (e.g. a sliver under the free
+  surface) the full method stays unbiased but its variance is large: the standard error
+  says so, mask on it.
 - ``method="componentwise"``: the reference's nine 1-D regressions
   :math:`L_{ij} = (S_{vx})_{ij}/(S_{xx})_{jj}`, :math:`S_{ij} = \sqrt{\sum(\hat v_i - L_{ij}\hat x_j)^2 /
   ((N-2) (S_{xx})_{jj})}`. Biased where the position components are correlated within a
@@ -125,15 +130,23 @@ def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int 
         sjj = np.diagonal(sxx, axis1=-2, axis2=-1)
         enough = n >= max(int(min_count), 1)
         if method == "full":
-            inv, det = _adjugate_inverse(sxx)
-            tr = sjj.sum(-1)
-            ok = enough & (n >= 4) & (tr > _VAR_TOL * raw.sum(-1)) & (det > _DET_TOL * (tr / 3.0) ** 3)
-            lg = np.einsum("...ik,...kj->...ij", svx, inv)
-            rss = np.maximum(svv - np.einsum("...ij,...ij->...i", lg, svx), 0.0)
-            dof = (n - 4.0)[..., None]
+            # an axis along which the positions have no spread (e.g. a flat, 2-D set) is
+            # not a regressor: its row/column of Sxx is replaced by the mean live variance
+            # (keeping the determinant test scale-free), its column of L is NaN
+            live = (sjj > _VAR_TOL * raw) & (sjj > 0)
+            nlive = live.sum(-1)
+            scale = np.where(nlive > 0, np.where(live, sjj, 0.0).sum(-1) / np.maximum(nlive, 1), 1.0)
+            keep = live[..., :, None] & live[..., None, :]
+            sxx_r = np.where(keep, sxx, 0.0) + (~live)[..., None, :] * np.eye(3) * scale[..., None, None]
+            svx_r = np.where(live[..., None, :], svx, 0.0)
+            inv, det = _adjugate_inverse(sxx_r)
+            ok = enough & (nlive >= 1) & (n >= nlive + 1) & (det > _DET_TOL * scale**3)
+            lg = np.einsum("...ik,...kj->...ij", svx_r, inv)
+            rss = np.maximum(svv - np.einsum("...ij,...ij->...i", lg, svx_r), 0.0)
+            dof = (n - 1.0 - nlive)[..., None]
             s2res = np.where(dof > 0, rss / np.where(dof > 0, dof, 1.0), np.nan)
             se = np.sqrt(s2res[..., :, None] * np.diagonal(inv, axis1=-2, axis2=-1)[..., None, :])
-            bad = ~ok[..., None, None]
+            bad = ~(ok[..., None, None] & live[..., None, :])
             lg = np.where(bad, np.nan, lg)
             se = np.where(bad, np.nan, se)
         elif method == "componentwise":

@@ -193,3 +193,26 @@ def test_dask_backed_derive_is_lazy_and_equal_to_numpy_with_leading_dims():
     assert eager.velocity_gradient.dims == ("rpm", "time", "x", "z", "i", "j")
     # pooling a dask Dataset gives the numpy answer too
     np.testing.assert_allclose(pool(lazy, time=2).stress.values, pool(eager, time=2).stress.values, rtol=1e-13)
+
+
+def test_flat_two_dimensional_set_gives_the_in_plane_gradient():
+    """Every particle at one y (a 2-D set): y is no regressor, column y of L is NaN and
+    the (x, z) columns are the exact in-plane least squares; a set on a line stays NaN."""
+    rng = np.random.default_rng(6)
+    grid = Grid([0.0, 1.0], [0.0, 1.0], 1.0)
+    n = 30
+    pos = np.c_[rng.uniform(0, 1, n), np.full(n, 0.25), rng.uniform(0, 1, n)]
+    A = np.array([[0.3, 0.0, 2.0], [0.1, 0.0, -0.4], [-1.0, 0.0, -0.3]])
+    vel = pos @ A.T + 0.01 * rng.normal(size=(n, 3))
+    f = derive(_ds(grid, pos, vel)).isel(time=0, x=0, z=0)
+    L = f.velocity_gradient.values
+    assert np.isnan(L[:, 1]).all() and np.isnan(f.velocity_gradient_stderr.values[:, 1]).all()
+    X = np.c_[np.ones(n), pos[:, 0], pos[:, 2]]
+    coef, *_ = np.linalg.lstsq(X, vel, rcond=None)
+    np.testing.assert_allclose(L[:, [0, 2]], coef[1:].T, rtol=1e-9, atol=1e-12)
+    resid = vel - X @ coef
+    se = np.sqrt((resid**2).sum(0)[:, None] / (n - 3) * np.diag(np.linalg.inv(X.T @ X))[None, 1:])
+    np.testing.assert_allclose(f.velocity_gradient_stderr.values[:, [0, 2]], se, rtol=1e-6)
+    line = pos.copy()
+    line[:, 2] = 0.5 * line[:, 0]  # points on a line in the plane y = 0.25
+    assert np.isnan(derive(_ds(grid, line, vel)).velocity_gradient.values).all()
