@@ -134,7 +134,8 @@ def _open_h5(path: str) -> h5py.File:
 class _TimeSeries:
     """One H5MD time-dependent element: ``step``, ``time``, ``value``."""
 
-    def __init__(self, src: "H5MDSource", group: h5py.Group, quantity: str | None):
+    def __init__(self, src: "H5MDSource", group: h5py.Group, quantity: str | None,
+                 need_time: bool = False):
         self.path = group.name
         self.where = f"{src.filename}: {group.name}"
         for name in ("value", "step"):
@@ -147,11 +148,13 @@ class _TimeSeries:
         self.value = group["value"]
         self.step = _read_step_or_time(group["step"], group["value"].shape[0])
         n = len(self.step)
-        self.time = (
-            _read_step_or_time(group["time"], n) * src.time_factor(group)
-            if "time" in group
-            else None
-        )
+        # only the position's times are used (the others are hard links in granflow's
+        # files): do not fail on a foreign file's unit-less time of another element
+        if "time" in group:
+            raw = _read_step_or_time(group["time"], n)
+            self.time = raw * src.time_factor(group) if need_time else raw
+        else:
+            self.time = None
         self.factor = (
             src.unit_factor(group["value"], quantity, element=group.name.split("/")[-1])
             if quantity is not None
@@ -244,7 +247,8 @@ class H5MDSource:
         self.elements: dict[str, _TimeSeries] = {}
         for elem, quantity in _ELEMENTS.items():
             if elem in g:
-                self.elements[elem] = _TimeSeries(self, g[elem], quantity)
+                self.elements[elem] = _TimeSeries(self, g[elem], quantity,
+                                                  need_time=elem == "position")
         pos = self.elements["position"]
         self.n_frames = len(pos.step)
         if pos.value.ndim != 3 or pos.value.shape[2] != 3:

@@ -87,6 +87,10 @@ def universe(path: str | os.PathLike, *, contacts: bool = True,
     MDAnalysis stores coordinates as float32; for full precision read
     ``u.trajectory.source.read_frame(i)``.
 
+    Because lengths are in metres (not MDAnalysis's Angstrom), give analysis parameters
+    that carry units in SI too (``InterRDF(..., range=(0, 0.01))`` is 0 to 10 mm), and do
+    not write this Universe with MDAnalysis writers that expect Angstrom.
+
     Parameters
     ----------
     path : str or os.PathLike

@@ -326,3 +326,17 @@ def test_small_cache_warns_and_stays_correct(tmp_path):
     fs = _fs(ds)
     ds.load()
     assert fs.n_binned == 40
+
+
+@pytest.mark.slow
+def test_dask_distributed_processes_equal_serial(tmp_path):
+    """Two worker processes: the FieldSource pickles by name and options and reopens."""
+    from dask.distributed import Client, LocalCluster
+
+    path = tmp_path / "d.h5"
+    _contact_trajectory(path, n_frames=6, n=40)
+    serial = granflow.open(path).load()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster):
+        computed = granflow.open(path, chunks={"time": 1}).compute()
+    xr.testing.assert_identical(computed, serial)
