@@ -173,11 +173,27 @@ def bench_io(path, n_frames, grid):
         total = (time.perf_counter() - t0) / n_frames
         t_one, _ = _time(lambda: derive(moments_to_dataset(moms[:1], grid, [0.0], [0]),
                                         bead_diameter=D, particle_density=RHO), repeat=3)
+        # the same, with the read of frame t+1 overlapping the (nogil) kernels of frame t
+        from concurrent.futures import ThreadPoolExecutor
+
+        t0 = time.perf_counter()
+        moms2 = []
+        with ThreadPoolExecutor(1) as ex:
+            nxt = ex.submit(read_frame, f, 0, consts)
+            for t in range(n_frames):
+                p, v, pr, fo, br = nxt.result()
+                if t + 1 < n_frames:
+                    nxt = ex.submit(read_frame, f, t + 1, consts)
+                moms2.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
+        derive(moments_to_dataset(moms2, grid, np.arange(n_frames) * 1.0, np.arange(n_frames)),
+               bead_diameter=D, particle_density=RHO)
+        piped = (time.perf_counter() - t0) / n_frames
     rows.append(("raw h5py read (pos, vel, contacts)", raw, 1.0))
     rows.append(("  moments (numba), per frame", t_kern / n_frames, t_kern / n_frames / raw))
     rows.append((f"  derive, amortized over {n_frames} frames", t_derive / n_frames, t_derive / n_frames / raw))
     rows.append(("  derive of a single frame", t_one, t_one / raw))
     rows.append(("read + moments + derive (all fields)", total, total / raw))
+    rows.append(("  the same, read of t+1 overlapping moments of t", piped, piped / raw))
     try:
         import granflow
 

@@ -50,8 +50,9 @@ def test_simple_shear_full_least_squares_is_exact():
 def test_componentwise_bias_on_correlated_positions():
     """Positions along a band z ≈ x (correlation 0.95 in this sample): the
     reference's component-wise regression gives L_xx = γ̇ S_zx/S_xx (0.97 γ̇ here, an
-    O(γ̇) bias; for 40 uncorrelated uniform points per bin the same bias is the sample
-    correlation, ~0.16 γ̇ rms, see docs/benchmarks/fields.rst), while full least squares
+    O(γ̇) bias; for uncorrelated uniform points it is the sample correlation, rms 0.16 γ̇
+    for 40 points, and bench_fields measures 0.19 ω (Frobenius, rigid rotation, 60 beads
+    per 2.5 d bin; docs/benchmarks/fields.rst)), while full least squares
     is exact. The measured bias equals the analytic one to round-off."""
     rng = np.random.default_rng(1)
     grid = Grid(np.array([-1.0, 1.0]), np.array([-1.0, 1.0]), 1.0)
