@@ -23,6 +23,11 @@ force on i (``-(f_n n + f_t)``) and ``cpair = -(n x f_t)``, so that the torque o
 ``R_i cpair`` and on j ``R_j cpair``. A wall is body j with infinite mass, zero radius and
 the velocity of its surface (the drum: ``Omega y x r``).
 
+Contact flags (``touch``): 0 apart, 1 in contact, 2 the step in which a contact ended;
+that step still carries the dashpot's share of the last step (``_separation_damping``), so
+it is listed with the contacts of a snapshot, and the force per bead is exactly the sum of
+the listed contact forces.
+
 Model only what the scene needs: frictionless bead-bead contacts use a kernel with no
 tangential terms; without friction anywhere there are no angular velocities at all; the
 drum and wall terms and the gravity term are skipped when absent.
@@ -49,7 +54,7 @@ def _onset_weight(was, delta, vn, dt):
     impulse of the kick window exactly; :func:`_separation_damping` does the same at the
     end. Together they bring the restitution error at tc/dt = 50 from 1.4 % to 0.4 %.
     """
-    if was:
+    if was == 1:
         return 1.0
     rate = -vn * dt
     if rate <= 0.0:
@@ -130,7 +135,8 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
             rs = ri + rad[j]
             d2 = dx * dx + dy * dy + dz * dz
             was = touch[k]
-            if d2 >= rs * rs and was == 0:
+            if d2 >= rs * rs and was != 1:
+                touch[k] = 0
                 fpair[k, 0] = 0.0
                 fpair[k, 1] = 0.0
                 fpair[k, 2] = 0.0
@@ -150,7 +156,7 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
                 touch[k] = 1
             else:
                 fn = meff * _separation_damping(delta, vn, gf, dt)
-                touch[k] = 0
+                touch[k] = 2
             if no_tension and fn < 0.0:
                 fn = 0.0
             fpair[k, 0] = -fn * nx
@@ -199,7 +205,7 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
                 cpair[k, 1] = 0.0
                 cpair[k, 2] = 0.0
                 fn = 0.0
-                if was:
+                if was == 1:
                     # the step in which the contact ended: the dashpot's share
                     d = math.sqrt(d2)
                     inv = 1.0 / d
@@ -220,8 +226,9 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
                     fpair[k, 0] = -fn * nx
                     fpair[k, 1] = -fn * ny
                     fpair[k, 2] = -fn * nz
-                    touch[k] = 0
+                    touch[k] = 2
                 else:
+                    touch[k] = 0
                     fpair[k, 0] = 0.0
                     fpair[k, 1] = 0.0
                     fpair[k, 2] = 0.0
@@ -314,7 +321,9 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
     vcx = vwx - vx + (ny * sz - nz * sy)
     vcy = vwy - vy + (nz * sx - nx * sz)
     vcz = vwz - vz + (nx * sy - ny * sx)
-    vn = vcx * nx + vcy * ny + vcz * nz
+    # the wall's surface velocity and the spin are tangential by construction: leave them
+    # out of the normal rate exactly (a smooth drum's speed then cannot act at all)
+    vn = -(vx * nx + vy * ny + vz * nz)
     wd = 1.0
     if delta > 0.0:
         wd = _onset_weight(was, delta, vn, dt)
@@ -439,7 +448,7 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
             r = math.sqrt(xi * xi + zi * zi)
             delta = r + ri - drum_radius
             was = drum_touch[i]
-            if (delta > 0.0 or was) and r > 0.0:
+            if (delta > 0.0 or was == 1) and r > 0.0:
                 nx = xi / r
                 nz = zi / r
                 # contact point on the drum surface, its velocity Omega y x c = Omega (cz, 0, -cx)
@@ -449,7 +458,7 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
                     delta, nx, 0.0, nz, ri, omega * cz, 0.0, -omega * cx,
                     v[i, 0], v[i, 1], v[i, 2], wx, wy, wz, mass[i],
                     drum_hist, i, drum_coef, rot, no_tension, dt, was)
-                drum_touch[i] = 1 if delta > 0.0 else 0
+                drum_touch[i] = 1 if delta > 0.0 else 2
                 if delta <= 0.0 and rot:
                     drum_hist[i, 0] = 0.0
                     drum_hist[i, 1] = 0.0
@@ -480,12 +489,12 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
             delta = ri - dist
             slot = i * nwall + wk
             was = wall_touch[slot]
-            if (delta > 0.0 or was) and dist > 0.0:
+            if (delta > 0.0 or was == 1) and dist > 0.0:
                 a, b, c, d, e, ff = _wall_contact(
                     delta, -qx, -qy, -qz, ri, 0.0, 0.0, 0.0,
                     v[i, 0], v[i, 1], v[i, 2], wx, wy, wz, mass[i],
                     wall_hist, slot, wall_coef[wk], rot, no_tension, dt, was)
-                wall_touch[slot] = 1 if delta > 0.0 else 0
+                wall_touch[slot] = 1 if delta > 0.0 else 2
                 if delta <= 0.0 and rot:
                     wall_hist[slot, 0] = 0.0
                     wall_hist[slot, 1] = 0.0

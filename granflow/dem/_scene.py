@@ -242,7 +242,7 @@ class Scene:
             raise SceneError(f"Scene radii must be a number or have shape ({n},); got {rad.shape}")
         if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
             raise SceneError(
-                f"Scene radii must be > 0 m; got min {np.nanmin(rad)!r}: every bead needs a positive size"
+                f"Scene radii must be > 0 m; got min {float(np.nanmin(rad))!r}: every bead needs a positive size"
             )
         if not isinstance(material, Material):
             raise TypeError(f"Scene material must be a Material; got {type(material).__name__}")
@@ -254,7 +254,7 @@ class Scene:
             if period < 4.0 * rad.max():
                 raise SceneError(
                     f"Scene period {period!r} m is shorter than two bead diameters "
-                    f"(2 x {2 * rad.max()!r} m): a bead would touch two images of its "
+                    f"(2 x {float(2 * rad.max())!r} m): a bead would touch two images of its "
                     "neighbour; make the period at least twice the largest bead diameter"
                 )
             pos[:, 1] -= period * np.floor(pos[:, 1] / period)
@@ -319,7 +319,7 @@ class Scene:
                 i = int(bad[0])
                 raise SceneError(
                     f"{bad.size} bead(s) do not fit in the drum of diameter {self.drum.diameter!r} m: "
-                    f"bead {i} at distance {r[i]!r} m from the axis with radius {rad[i]!r} m "
+                    f"bead {i} at distance {float(r[i])!r} m from the axis with radius {float(rad[i])!r} m "
                     "crosses the wall; move the beads inside or enlarge the drum"
                 )
         for k, wall in enumerate(self.walls):
@@ -329,7 +329,7 @@ class Scene:
                 i = int(bad[0])
                 raise SceneError(
                     f"{bad.size} bead(s) do not fit on the bead side of walls[{k}]: bead {i} is at "
-                    f"signed distance {dist[i]!r} m from it with radius {rad[i]!r} m; move the beads "
+                    f"signed distance {float(dist[i])!r} m from it with radius {float(rad[i])!r} m; move the beads "
                     "to the side the normal points to"
                 )
         if self.n_beads > 1:
@@ -346,7 +346,7 @@ class Scene:
                     raise SceneError(
                         f"{int(np.sum(rel > tol))} pair(s) of initial beads overlap by more than "
                         f"{tol:.0%} of the smaller radius: beads {int(i[worst])} and {int(nbr[worst])} "
-                        f"overlap by {-gap[worst]!r} m; space them out (e.g. a grid of spacing "
+                        f"overlap by {float(-gap[worst])!r} m; space them out (e.g. a grid of spacing "
                         "> one diameter)"
                     )
 

@@ -59,6 +59,26 @@ DT_FRACTION = 1.0 / 50.0
 WARN_TC_OVER_DT = 20.0
 
 
+#: Scenes with fewer beads run on one thread unless threads are given: the per-step work is
+#: too small to pay for the threads' launch (3-5x slower on two busy cores at 146 beads).
+AUTO_SERIAL_BELOW = 2000
+
+
+def _check_threads(threads):
+    if threads is None:
+        return None
+    import numba
+
+    try:
+        t = int(threads)
+    except (TypeError, ValueError):
+        raise ValueError(f"threads must be a whole number; got {threads!r}") from None
+    top = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= t <= top:
+        raise ValueError(f"threads must be in 1..{top} (NUMBA_NUM_THREADS); got {threads!r}")
+    return t
+
+
 class TimeStepError(ValueError):
     """A time step above the stability limit."""
 
@@ -168,10 +188,11 @@ class Engine:
     """
 
     def __init__(self, scene: Scene, dt: float | None = None, *, skin: float | None = None,
-                 state: dict | None = None):
+                 state: dict | None = None, threads: int | None = None):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
         self.scene = scene
+        self.threads = _check_threads(threads)
         self.dt = check_dt(scene, default_dt(scene) if dt is None else dt)
         dmax = 2.0 * float(scene.radii.max())
         self.skin = 0.1 * dmax if skin is None else float(skin)
@@ -314,8 +335,21 @@ class Engine:
 
     def step(self, n_steps: int = 1) -> None:
         """Advance ``n_steps`` velocity-Verlet steps."""
+        import numba
+
+        old = numba.get_num_threads()
+        threads = self.threads
+        if threads is None:
+            threads = 1 if self.n < AUTO_SERIAL_BELOW else old
+        numba.set_num_threads(threads)
+        try:
+            self._step(int(n_steps))
+        finally:
+            numba.set_num_threads(old)
+
+    def _step(self, n_steps: int) -> None:
         half_skin2 = (0.5 * self.skin) ** 2
-        for _ in range(int(n_steps)):
+        for _ in range(n_steps):
             d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
                          self.g, self.dt, self.x_ref)
             self.step_index += 1
@@ -336,7 +370,11 @@ class Engine:
         return self.w.copy() if self.rot else np.zeros((self.n, 3))
 
     def contacts(self):
-        """Touching pairs of the last step: (pairs (M,2), force on first (M,3), branch (M,3))."""
+        """Contacts of the last step: (pairs (M,2), force on first (M,3), branch (M,3)).
+
+        Includes pairs whose contact ended in this step (their dashpot's last share), so
+        that the force per bead is exactly the sum of the listed forces.
+        """
         k = np.flatnonzero(self.touch)
         i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
         j = self.nbr[k]
@@ -385,7 +423,7 @@ class Engine:
     def potential_energy(self) -> float:
         """Gravitational plus elastic (normal and tangential springs) energy [J]."""
         pe = -float(np.sum(self.mass * (self.x @ self.g)))
-        k = np.flatnonzero(self.touch)
+        k = np.flatnonzero(self.touch == 1)
         if k.size:
             i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
             j = self.nbr[k]
@@ -404,13 +442,14 @@ class Engine:
         """Snapshot observables (names of ``/observables``)."""
         xw = self.wrapped_positions()
         z = xw[:, 2]
-        if self.scene.drum is not None and self.drum_touch.any():
-            shoulder = float(z[self.drum_touch.astype(bool)].max())
+        if self.scene.drum is not None and (self.drum_touch == 1).any():
+            shoulder = float(z[self.drum_touch == 1].max())
         else:
             shoulder = math.nan
         com = (self.mass[:, None] * xw).sum(0) / self.mass.sum()
-        return dict(kinetic_energy=self.kinetic_energy(), contact_count=int(self.touch.sum()),
-                    wall_contact_count=int(self.drum_touch.sum() + self.wall_touch.sum()),
+        return dict(kinetic_energy=self.kinetic_energy(), contact_count=int(np.count_nonzero(self.touch)),
+                    wall_contact_count=int(np.count_nonzero(self.drum_touch)
+                                           + np.count_nonzero(self.wall_touch)),
                     head=float(z.max()), shoulder=shoulder, centre_of_mass=com)
 
 
@@ -494,28 +533,6 @@ def _append(writer, engine: Engine) -> None:
     writer.write_checkpoint(engine.state())
 
 
-class _Threads:
-    def __init__(self, threads):
-        self.threads = threads
-
-    def __enter__(self):
-        import numba
-
-        self.old = numba.get_num_threads()
-        if self.threads is not None:
-            t = int(self.threads)
-            top = numba.config.NUMBA_NUM_THREADS
-            if not 1 <= t <= top:
-                raise ValueError(f"threads must be in 1..{top} (NUMBA_NUM_THREADS); got {self.threads!r}")
-            numba.set_num_threads(t)
-        return self
-
-    def __exit__(self, *exc):
-        import numba
-
-        numba.set_num_threads(self.old)
-
-
 def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None = None,
              snapshot_every: int = 10_000, *, resume: bool = False, progress: bool = True,
              threads: int | None = None, skin: float | None = None, overwrite: bool = False,
@@ -585,7 +602,8 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
         raise ValueError(f"duration must be >= 0 s; got {duration!r}")
     path = pathlib.Path(path)
     t0 = _time.perf_counter()
-    with _Threads(threads):
+    threads = _check_threads(threads)
+    if True:  # one block for the resume and the fresh run
         if resume:
             if not path.is_file():
                 raise FileNotFoundError(f"{path}: no run to resume (file not found)")
@@ -593,7 +611,7 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
             try:
                 scene = Scene.from_json(writer.scene_json)
                 state = writer.checkpoint
-                engine = Engine(scene, float(state["dt"]), state=state)
+                engine = Engine(scene, float(state["dt"]), state=state, threads=threads)
                 params = getattr(writer, "parameters", None) or {}
                 snapshot_every = int(params.get("snapshot_every", snapshot_every))
                 return _run(engine, writer, duration, snapshot_every, progress, t0)
@@ -601,7 +619,7 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
                 writer.close()
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
-        engine = Engine(scene, dt, skin=skin)
+        engine = Engine(scene, dt, skin=skin, threads=threads)
         box = None
         if scene.drum is not None:
             box = [scene.drum.diameter, scene.period or 0.0, scene.drum.diameter]

@@ -1,0 +1,65 @@
+"""Cell/Verlet lists against brute force; tangential history survives rebuilds."""
+
+import numpy as np
+import pytest
+
+import granflow as gf
+from granflow.dem import _neighbours as NB
+
+
+@pytest.mark.parametrize("period", [0.0, 0.012, 0.0065])
+def test_verlet_list_equals_brute_force(period):
+    rng = np.random.default_rng(1)
+    n = 400
+    x = rng.uniform(0, 0.02, (n, 3))
+    if period:
+        x[:, 1] = rng.uniform(0, period, n)
+    rad = rng.uniform(0.0008, 0.0015, n)
+    skin = 0.0003
+    start, nbr = NB.build_list(x, rad, skin, period)
+    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
+    want = {tuple(p) for p in NB.naive_pairs(x, rad, skin, period).tolist()}
+    assert got == want and len(want) > 50
+    # rows are sorted (the canonical order that makes results grid-independent)
+    for i in range(n):
+        row = nbr[start[i]:start[i + 1]]
+        assert np.all(np.diff(row) > 0) and np.all(row > i)
+
+
+def test_transpose_lists_each_entry_once():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0, 0.01, (200, 3))
+    rad = np.full(200, 0.001)
+    start, nbr = NB.build_list(x, rad, 0.0002, 0.0)
+    tstart, tidx = NB.transpose(start, nbr, 200)
+    assert sorted(tidx.tolist()) == list(range(nbr.size))
+    for j in range(200):
+        assert np.all(nbr[tidx[tstart[j]:tstart[j + 1]]] == j)
+
+
+def _sheared_pair():
+    """Two frictional beads pressed together (gravity-free), one spinning: a lasting contact
+    whose tangential spring is loaded."""
+    R = 0.0015
+    m = gf.Material(2500, 0.9, 0.56, 0.46, 1e-4)
+    return gf.Scene([[0, 0, 0], [2 * R - 3e-6, 0, 0]], R, velocities=[[0, 0.001, 0], [0, -0.001, 0]],
+                    material=m, gravity=(0, 0, 0))
+
+
+def test_history_survives_rebuild():
+    a = gf.dem.Engine(_sheared_pair())
+    b = gf.dem.Engine(_sheared_pair())
+    a.step(10)
+    b.step(10)
+    assert np.abs(a.hist).max() > 0  # the spring is loaded
+    b._rebuild()  # an extra rebuild must not change anything
+    a.step(30)
+    b.step(30)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.w, b.w)
+    # and losing the history would: zero it in a copy
+    c = gf.dem.Engine(_sheared_pair())
+    c.step(10)
+    c.hist[:] = 0.0
+    c.step(30)
+    assert not np.allclose(c.v, a.v, rtol=1e-6, atol=0)
