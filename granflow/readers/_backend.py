@@ -184,44 +184,51 @@ class FieldSource:
                 return ly
         return None
 
-    def _grid(self, extent):
+    def _frame0_extent(self):
+        """(low, high) corners of the beads in frame 0, radii included [m]."""
         src = self.source
+        if src.n_frames == 0:
+            raise MissingParameterError(
+                f"{self.path}: the file has no frame to take the grid extent from (no drum "
+                "radius or period in /parameters). Fix: pass extent=((xmin, xmax), (zmin, "
+                "zmax)) in m, or add drum_radius and period to /parameters."
+            )
+        pos = src.read_frame(0, elements=("position",))["position"]
+        src.n_frame_reads -= 1  # geometry, not a field frame
+        rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
+        return pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
+
+    def _grid(self, extent):
         b = self.bin_size * self.bead_diameter
         radius = self.parameters.get("drum_radius")
+        corners = None
+        length_y = self.period
+        if length_y is None:
+            corners = self._frame0_extent()
+            length_y = float(corners[1][1] - corners[0][1])
+            self.notes.append(
+                f"length_y: no period, bins span the y extent of the beads in frame 0 "
+                f"({length_y:g} m)."
+            )
         if radius is not None and extent is None:
-            if self.period is None:
-                raise MissingParameterError(
-                    f"{self.path}: /parameters has drum_radius but no period and the box is "
-                    "not periodic along y; the bins span the periodic length. Fix: add the "
-                    "'period' attribute (m) to /parameters."
-                )
-            return Grid.for_drum(float(radius), self.period, b)
-        # no drum: bins over the data extent (frame 0) or the given extent
+            return Grid.for_drum(_positive("drum_radius", radius, self.path, "m"), length_y, b)
+        # no drum: bins over the given extent or the beads' extent in frame 0
         if extent is None:
-            pos = src.read_frame(0, elements=("position",))["position"]
-            src.n_frame_reads -= 1  # geometry, not a field frame
-            rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
-            lo, hi = pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
+            lo, hi = corners if corners is not None else self._frame0_extent()
             x_range, z_range = (lo[0], hi[0]), (lo[2], hi[2])
             self.notes.append(
                 "grid: no drum in /parameters, so bins cover the extent of the beads in "
                 "frame 0 (beads leaving it later are not counted; pass extent= to fix it)."
             )
         else:
-            (x_range, z_range) = extent
-            lo = hi = None
-        length_y = self.period
-        if length_y is None:
-            if lo is None:
-                pos = src.read_frame(0, elements=("position",))["position"]
-                src.n_frame_reads -= 1
-                rmax = self.bead_diameter / 2
-                lo, hi = pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
-            length_y = float(hi[1] - lo[1])
-            self.notes.append(
-                f"length_y: no period, bins span the y extent of the beads in frame 0 "
-                f"({length_y:g} m)."
-            )
+            try:
+                (x_range, z_range) = extent
+                x_range, z_range = tuple(map(float, x_range)), tuple(map(float, z_range))
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{self.path}: extent={extent!r}; expected ((xmin, xmax), (zmin, zmax)) "
+                    "in m."
+                ) from None
         return Grid.for_extent(x_range, z_range, length_y, b)
 
     # -- computing ------------------------------------------------------------------

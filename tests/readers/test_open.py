@@ -340,3 +340,23 @@ def test_dask_distributed_processes_equal_serial(tmp_path):
                       dashboard_address=None) as cluster, Client(cluster):
         computed = granflow.open(path, chunks={"time": 1}).compute()
     xr.testing.assert_identical(computed, serial)
+
+
+def test_drum_without_period_and_explicit_extent(tmp_path):
+    rng = np.random.default_rng(4)
+    pos, radius, mass = random_beads(rng, 50)
+    params = drum_parameters()
+    del params["period"]
+    path = write_trajectory(tmp_path / "closed.h5", pos[None], np.zeros((1, 50, 3)), radius, mass,
+                            parameters=params, boundary=("none", "none", "none"))
+    ds = granflow.open(path)
+    ly = pos[:, 1].max() - pos[:, 1].min() + DIAMETER
+    np.testing.assert_allclose(ds.attrs["grid_length_y"], ly, rtol=1e-12)
+    assert "no period, bins span the y extent" in ds.attrs["notes"]
+    np.testing.assert_allclose(ds.bin_volume.values, (2.5 * DIAMETER) ** 2 * ly, rtol=1e-9)
+    ds = granflow.open(path, extent=((-0.03, 0.03), (-0.02, 0.025)))
+    assert ds.attrs["grid_x_edges"][0] == -0.03 and ds.attrs["grid_z_edges"][0] == -0.02
+    assert ds.attrs["grid_x_edges"][-1] >= 0.03 and ds.attrs["grid_z_edges"][-1] >= 0.025
+    assert int(ds["count"].sum()) == 50
+    with pytest.raises(ValueError, match=r"extent=3; expected \(\(xmin, xmax\), \(zmin, zmax\)\) in m"):
+        granflow.open(path, extent=3)
