@@ -416,3 +416,45 @@ def test_granflow_reader_reads_what_the_writer_wrote(tmp_path):
         np.testing.assert_array_equal(c.pairs, ref["pairs"])
         np.testing.assert_array_equal(c.force, ref["pair_force"])
         np.testing.assert_array_equal(c.wall_bead, ref["wall_bead"])
+
+
+@pytest.mark.parametrize("damage", ["link_missing", "newest_slot_incomplete", "partial_frame"])
+def test_resume_from_each_kill_window(tmp_path, damage):
+    """Reproduce, deterministically, the file a kill leaves in each window of a snapshot."""
+    path = _write(tmp_path / "run.h5", 4)  # frames 0..3, checkpoints alternate slots
+    with h5py.File(path, "r+") as f:
+        if damage == "link_missing":  # killed between deleting and re-creating the link
+            del f["granflow/checkpoint"]
+        elif damage == "newest_slot_incomplete":  # killed while the newest slot was written
+            slot = f.get("granflow/checkpoint", getlink=True).path
+            f[slot].attrs["complete"] = False
+        else:  # killed after the series of frame 4 were extended, before step/time
+            for name in ("position", "velocity", "force", "angular_velocity"):
+                ds = f[f"particles/beads/{name}/value"]
+                ds.resize(5, axis=0)
+                ds[4] = 7.0
+            cc = f["contacts/bead_bead"]
+            cc["offset"].resize(5, axis=0)
+            cc["pairs"].resize(cc["pairs"].shape[0] + 3, axis=0)
+    w = TrajectoryWriter.resume(path)
+    expect = 2 if damage == "newest_slot_incomplete" else 3
+    try:
+        assert w.last_step == 100 * expect and w.n_frames == expect + 1
+        assert w.checkpoint["step"] == 100 * expect
+        np.testing.assert_array_equal(w.checkpoint["position"], _frame(expect)["position"])
+        # the file is cut back to the checkpoint and can go on from there
+        k = expect + 1
+        w.append(100 * k, 1e-4 * k, **_frame(k))
+        w.write_checkpoint({"step": 100 * k, "time": 1e-4 * k, "position": _frame(k)["position"]})
+    finally:
+        w.close()
+    with h5py.File(path) as f:
+        assert f["particles/beads/position/step"][()].tolist() == [100 * j for j in range(k + 1)]
+        assert f["particles/beads/position/value"].shape[0] == k + 1
+        cc = f["contacts/bead_bead"]
+        assert cc["offset"].shape[0] == k + 1
+        assert cc["pairs"].shape[0] == cc["offset"][-1] + cc["count"][-1]
+        np.testing.assert_array_equal(f["particles/beads/position/value"][k], _frame(k)["position"])
+        target = f.get("granflow/checkpoint", getlink=True).path
+        assert f[target].attrs["complete"] and f[target].attrs["checkpoint_step"] == 100 * k
+    assert read_checkpoint(path)["step"] == 100 * k
