@@ -65,9 +65,18 @@ def pool(
 
     Examples
     --------
-    >>> pooled = pool(ds, time=10)                  # doctest: +SKIP
-    >>> mean = pool(ds, time=10, average=True)      # doctest: +SKIP
-    >>> mean.pressure, mean.pressure_sem            # doctest: +SKIP
+    >>> import numpy as np
+    >>> from granflow.fields import Grid, frame_moments, moments_to_dataset
+    >>> g = Grid(np.array([0.0, 1.0]), np.array([0.0, 1.0]), 1.0)
+    >>> rng = np.random.default_rng(0)
+    >>> frames = [frame_moments(g, rng.random((20, 3)), rng.normal(size=(20, 3)), None,
+    ...                         np.ones(20)) for _ in range(4)]
+    >>> ds = moments_to_dataset(frames, g, np.arange(4.0), np.arange(4))
+    >>> pool(ds, time=2).sizes["time"], int(pool(ds, time=4)["count"].item())
+    (2, 80)
+    >>> mean = pool(ds, time=2, average=True)
+    >>> sorted(v for v in mean.data_vars if v.startswith("density"))
+    ['density', 'density_sem']
     """
     if not isinstance(ds, xr.Dataset):
         raise TypeError(f"pool: expected an xarray.Dataset with moment_* variables; received {type(ds).__name__}.")
