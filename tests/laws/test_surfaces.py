@@ -209,3 +209,71 @@ def test_plot_features_draws_the_surfaces(kinked):
     import matplotlib.pyplot as plt
 
     plt.close("all")
+
+
+# ---------------------------------------------------------------- a real drum run
+REPOSE_RANGE = (20.0, 40.0)
+REPOSE_WHY = """A rolling bed of glass beads (bead friction 0.5) settles no flatter than its
+quasi-static friction angle, atan(mu_1) = 20.9 deg for glass (Jop et al. 2005), and at a
+Froude number w^2 R / g ~ 0.04 (35 rpm, 30 mm radius) it rolls rather than cataracts,
+which keeps the mean slope well below 40 deg (the thesis's own rolling runs, Figure 7.9,
+lie between these)."""
+
+
+def _check_drum_features(ds):
+    """Both surfaces exist and do not cross, the centre of circulation is inside the bed,
+    the dynamic repose angle is plausible (REPOSE_WHY)."""
+    fs = gl.free_surface(ds)
+    es = gl.equilibrium_surface(ds, free=fs)
+    assert fs.sizes["point"] >= 5 and es.sizes["point"] >= 10
+    order = np.argsort(fs.x.values)
+    xf, zf = fs.x.values[order], fs.z.values[order]
+    inside = (es.x.values >= xf[0]) & (es.x.values <= xf[-1])
+    assert inside.sum() >= 0.8 * es.sizes["point"]
+    assert np.all(np.interp(es.x.values[inside], xf, zf) > es.z.values[inside])
+    R = ds.attrs["drum_radius"]
+    assert np.all(np.hypot(es.x, es.z) < R)
+    cc = gl.centre_of_circulation(ds, equilibrium=es)
+    cx, cz = float(cc.x), float(cc.z)
+    assert np.hypot(cx, cz) < R
+    assert cz < np.interp(cx, xf, zf)  # below the free surface
+    count = ds["count"].mean("time") if "time" in ds["count"].dims else ds["count"]
+    assert float(count.sel(x=cx, z=cz, method="nearest")) >= 1.0  # in an occupied bin
+    rep = gl.dynamic_repose(es)
+    assert REPOSE_RANGE[0] < float(rep.repose) < REPOSE_RANGE[1], REPOSE_WHY
+    return fs, es, cc, rep
+
+
+def test_drum_feature_checks_on_the_noisy_synthetic_drum():
+    ds, _ = drum(noise=0.02, n_time=3, seed=5, drum_radius=0.03, bin_size=1.0)
+    _check_drum_features(ds)
+
+
+@pytest.mark.slow
+def test_real_granflow_drum_run_at_35_rpm(tmp_path):
+    """A 60 mm drum of ~590 glass beads at 35 rpm, 0.8 s simulated with softened contacts
+    (tc = 0.4 ms, dt = 8 us: ~20 s of CPU; rolling flow depends on friction, not on the
+    contact stiffness), analysed from the steady state the detector proposes."""
+    import granflow as gf
+
+    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
+                        restitution_tangential=0.46, contact_duration=4e-4)
+    steel = gf.Material(density=7800, friction=0.95, restitution_normal=0.46,
+                        restitution_tangential=0.46, contact_duration=4e-4)
+    scene = gf.Scene.drum(rpm=35, drum_diameter=0.06, drum_length=0.012, fill=0.4, seed=0,
+                          material=glass, drum_material=steel)
+    path = tmp_path / "drum35.h5"
+    gf.simulate(scene, path, duration=0.8, snapshot_every=1250, progress=False, threads=1)
+    series = gl.settling(path)
+    assert series.attrs["source"] == "observables"
+    np.testing.assert_allclose(series["head"], gl.settling(path, source="frames")["head"],
+                               rtol=1e-12)
+    first = int(gl.steady_state(series).first_frame)
+    assert first < series.sizes["time"] // 2
+    ds = gf.open(path, bin_size=1.0, frames=slice(first, None))
+    ds = ds[["count", "density", "packing_fraction", "velocity"]].load()
+    fs, es, cc, rep = _check_drum_features(ds)
+    sl = gl.slices(ds, free=fs, equilibrium=es)
+    assert np.sum(sl.resolved) >= 10 and np.all(sl.flux.where(sl.resolved) > 0)
+    rf = gl.rising_flux(ds, free=fs, equilibrium=es, centre=cc)
+    assert float(rf.rising_flux) > 0 and float(rf.falling_flux) > 0
