@@ -1,13 +1,52 @@
 """Readers of H5MD trajectories: an MDAnalysis reader, contacts, and ``granflow.open``.
 
-* :func:`universe` — an :class:`MDAnalysis.Universe` streaming one frame at a time, in SI
-  units, topology (radii, masses, species) from the file; MDAnalysis's ``format`` and
-  ``topology_format`` ``"GRANFLOW"`` select the same reader and parser.
-* :func:`contacts` — one frame's bead-bead and bead-wall contacts.
-* :func:`open` — lazy continuum fields (an :class:`xarray.Dataset`); also
-  ``xarray.open_dataset(path, engine="granflow")``.
+Continuum fields
+----------------
+:func:`open` (also ``granflow.open`` and ``xarray.open_dataset(path, engine="granflow")``)
+returns at once an :class:`xarray.Dataset` of per-snapshot fields on the (x, z) bin grid
+(the Dataset contract of DESIGN.md), computed on demand::
 
-Errors are :class:`TrajectoryError` subclasses (all :class:`ValueError`).
+    ds = granflow.open("run.h5")                      # reads metadata only
+    ds.pressure.isel(time=slice(-10, None)).mean("time")   # bins the last 10 frames once
+    ds = granflow.open("run.h5", chunks={"time": 10})  # dask: one task per 10 frames
+
+Each frame is read (:class:`H5MDSource`), binned (:func:`granflow.fields.frame_moments`)
+and derived (:func:`granflow.fields.derive`) once for all variables: without ``chunks``
+a per-file cache (a quarter of RAM at most, ``cache_bytes=``) shares it, with ``chunks``
+the dask graph does. Bin size is in bead diameters (``bin_size=2.5``); the grid covers
+the drum (``/parameters`` ``drum_radius``, ``period``) or the beads' extent. The scene's
+``/parameters`` are the Dataset's attributes; ``attrs["notes"]`` says what was absent or
+assumed.
+
+MDAnalysis
+----------
+:func:`universe` gives an :class:`MDAnalysis.Universe` that streams one frame at a time,
+in SI units (m, s, m s-1, N), with radii, masses and species from the file and each
+frame's contacts in ``ts.data["contacts"]`` (:class:`Contacts`); MDAnalysis analyses run
+on it unchanged (give their length parameters in metres)::
+
+    u = granflow.readers.universe("run.h5")
+    for ts in u.trajectory:
+        c = ts.data["contacts"]     # c.pairs (M, 2), c.force (M, 3) [N], c.branch (M, 3) [m]
+
+``format="GRANFLOW"`` and ``topology_format="GRANFLOW"`` select the same reader and
+parser in ``MDAnalysis.Universe``. :func:`contacts` reads one frame's contacts directly.
+
+Other writers' files
+--------------------
+Any H5MD file with positions opens (MDAnalysis's H5MDWriter: ``/particles/trajectory``,
+Angstrom, ps): values are converted to SI from the ``unit`` attributes (``units=``
+overrides them). Pass ``bead_diameter`` and ``particle_density`` when ``/parameters``
+lacks them; fields that need absent data (contacts, radii) are absent, with a note.
+
+Errors
+------
+Bad files raise a :class:`TrajectoryError` (a :class:`ValueError`) subclass naming the
+file, the dataset, the problem and the fix: :class:`NotHDF5Error`,
+:class:`TruncatedFileError`, :class:`MissingDataError`, :class:`ShapeMismatchError`,
+:class:`NonFiniteError` (NaN positions), :class:`UnitError`,
+:class:`MissingParameterError`. A trailing partial frame of a killed run (values longer
+than ``position/step``) is ignored.
 """
 
 from ._errors import (

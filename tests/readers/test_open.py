@@ -117,9 +117,17 @@ def test_open_is_lazy_and_reads_only_selected_frames(tmp_path):
                                   full[1, 3][:, :, [0, 2]])
 
 
-def test_analytic_linear_flow(tmp_path):
-    """v = drift + G x: L = G exactly, velocity, density and kinetic stress as binned naively."""
-    G = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # simple shear, 3 s-1
+SHEAR = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # v_x = 3 z: 3 s-1
+ROTATION = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [-2.0, 0.0, 0.0]])  # rigid, 2 rad s-1
+
+
+@pytest.mark.parametrize("G, shear_rate", [(SHEAR, 3.0), (ROTATION, 0.0)], ids=["shear", "rotation"])
+def test_analytic_linear_flow(tmp_path, G, shear_rate):
+    """v = drift + G x: L = G exactly, velocity, density and kinetic stress as binned naively.
+
+    Simple shear has shear rate sqrt(2)|D| = 3 s-1; a rigid rotation has D = 0 and an
+    antisymmetric L.
+    """
     drift = np.array([0.2, 0.0, -0.1])
     path = linear_flow_trajectory(tmp_path / "shear.h5", n_frames=2, n=500, gradient=G, drift=drift)
     ds = granflow.open(path)
@@ -151,7 +159,8 @@ def test_analytic_linear_flow(tmp_path):
                                        atol=1e-12 * raw / vbin[a, b])
             if k >= 5:  # full least squares recovers G to round-off
                 np.testing.assert_allclose(f1.velocity_gradient.values[a, b], G, atol=1e-9)
-                np.testing.assert_allclose(f1.shear_rate.values[a, b], 3.0, rtol=1e-9)
+                np.testing.assert_allclose(f1.shear_rate.values[a, b], shear_rate, rtol=1e-9, atol=1e-9)
+                np.testing.assert_allclose(f1.strain_rate.values[a, b], (G + G.T) / 2, atol=1e-9)
                 np.testing.assert_allclose(f1.divergence.values[a, b], 0.0, atol=1e-9)
                 nbins += 1
     assert nbins > 20
@@ -360,3 +369,10 @@ def test_drum_without_period_and_explicit_extent(tmp_path):
     assert int(ds["count"].sum()) == 50
     with pytest.raises(ValueError, match=r"extent=3; expected \(\(xmin, xmax\), \(zmin, zmax\)\) in m"):
         granflow.open(path, extent=3)
+
+
+def test_xarray_guesses_the_engine(tmp_path):
+    path = linear_flow_trajectory(tmp_path / "g.h5", n_frames=1, n=20)
+    assert xr.backends.plugins.guess_engine(str(path)) == "granflow"
+    ds = xr.open_dataset(path)
+    assert int(ds["count"].sum()) == 20
