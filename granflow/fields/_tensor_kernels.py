@@ -27,6 +27,7 @@ import numpy as np
 
 __all__ = [
     "plane_parts",
+    "plane_angle",
     "plane_principal",
     "plane_uniqueness",
     "fold_axes_angle",
@@ -60,6 +61,18 @@ def plane_uniqueness(m: np.ndarray, h: np.ndarray, c: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         u = r / den
     return np.where(den > 0, u, np.nan)
+
+
+def plane_angle(t: np.ndarray, tol: float) -> np.ndarray:
+    """Major-direction angle (radians, (-pi/2, pi/2]) only; NaN where uniqueness < tol."""
+    m, h, c = plane_parts(t)
+    r = np.hypot(h, c)
+    den = np.maximum(np.abs(m), r)
+    with np.errstate(invalid="ignore"):
+        # uniqueness r/den >= tol without the division; False for 0/0 and NaN
+        defined = (r >= tol * den) & (den > 0)
+    psi = np.where(defined, 0.5 * np.arctan2(c, h), np.nan)
+    return np.where(psi == -HALF_PI, HALF_PI, psi)
 
 
 def plane_principal(
@@ -121,9 +134,7 @@ def signed_major_angle(t1: np.ndarray, t2: np.ndarray, tol: float) -> np.ndarray
 
     Both (..., 2, 2); NaN where either has no unique principal directions.
     """
-    _, _, psi1, _ = plane_principal(t1, tol)
-    _, _, psi2, _ = plane_principal(t2, tol)
-    return _wrap_half_turn(psi1 - psi2)
+    return _wrap_half_turn(plane_angle(t1, tol) - plane_angle(t2, tol))
 
 
 def coaxiality_angle(t1: np.ndarray, t2: np.ndarray, tol: float) -> np.ndarray:

@@ -53,9 +53,19 @@ class FitError(ValueError):
 
 # ------------------------------------------------------------------ starts
 def _lstsq(A, y):
-    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    """Least squares of a tall, narrow A: normal equations (fast), lstsq if singular."""
+    G = A.T @ A
+    try:
+        coef = np.linalg.solve(G, A.T @ y)
+        if not np.all(np.isfinite(coef)) or np.linalg.cond(G) > 1e12:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        coef, *_ = np.linalg.lstsq(A, y, rcond=None)
     r = A @ coef - y
     return coef, float(r @ r)
+
+
+_START_SAMPLES = 20_000
 
 
 def _grid(law: Law, name: str) -> np.ndarray:
@@ -69,6 +79,11 @@ def _start(law: Law, I: np.ndarray, y: np.ndarray) -> np.ndarray:
     if not law.log_params:
         coef, _ = _lstsq(law.jac(I, *np.ones(law.n_params)), y)
         return coef
+    if I.size > _START_SAMPLES:
+        # the grid only has to find the basin: a strided subsample (sorted by I, so it
+        # keeps the whole range) does that at a fraction of the cost; the polish uses all
+        o = np.argsort(I, kind="stable")[:: -(-I.size // _START_SAMPLES)]
+        I, y = I[o], y[o]
     best, best_sse = None, np.inf
     if key == ("friction", "jop"):
         for I0 in _grid(law, "I0"):
