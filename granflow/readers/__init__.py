@@ -50,6 +50,7 @@ than ``position/step``) is ignored.
 """
 
 from ._errors import (
+    ConcurrentWriteWarning,
     FieldCacheWarning,
     MissingDataError,
     MissingParameterError,
@@ -82,6 +83,7 @@ __all__ = [
     "UnitError",
     "MissingParameterError",
     "FieldCacheWarning",
+    "ConcurrentWriteWarning",
 ]
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "UnitError",
     "MissingParameterError",
     "FieldCacheWarning",
+    "ConcurrentWriteWarning",
 ]
 
 
@@ -57,3 +58,7 @@ class MissingParameterError(TrajectoryError):
 
 class FieldCacheWarning(UserWarning):
     """Frames are binned more than once because the field cache is too small."""
+
+
+class ConcurrentWriteWarning(UserWarning):
+    """The file is being written by another process; it is read without file locking."""

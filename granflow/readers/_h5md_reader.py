@@ -20,6 +20,7 @@ ignored: the number of frames is ``len(position/step)``.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 
 import h5py
@@ -30,6 +31,7 @@ from MDAnalysis.coordinates.base import ReaderBase
 from MDAnalysis.lib.util import store_init_arguments
 
 from ._errors import (
+    ConcurrentWriteWarning,
     MissingDataError,
     NonFiniteError,
     NotHDF5Error,
@@ -118,6 +120,18 @@ def _open_h5(path: str) -> h5py.File:
         return h5py.File(path, "r")
     except OSError as exc:
         msg = str(exc)
+        if "unable to lock file" in msg:
+            # a running simulation holds the write lock: read what it has flushed
+            warnings.warn(
+                f"{path}: the file is open for writing by another process (a running "
+                "simulation?); reading it without HDF5 file locking. Frames written after "
+                "this point are not seen; reopen to get them.",
+                ConcurrentWriteWarning, stacklevel=4,
+            )
+            try:
+                return h5py.File(path, "r", locking=False)
+            except OSError as exc2:
+                msg = str(exc2)
         if "truncated" in msg or "eof" in msg.lower():
             raise TruncatedFileError(
                 f"{path}: the HDF5 file is truncated ({msg}). It was cut off while being "

@@ -190,3 +190,26 @@ def test_mdanalysis_parallel_backend(tmp_path):
         backend="multiprocessing", n_workers=2)
     np.testing.assert_array_equal(par.results.count, serial.results.count)
     np.testing.assert_allclose(par.results.rdf, serial.results.rdf, rtol=1e-12)
+
+
+def test_file_held_open_for_writing_by_another_process(tmp_path):
+    """A running simulation holds HDF5's write lock: read what it flushed, with a warning."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "t.h5"
+    pos, *_ = _traj(path)
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import h5py, sys, time\nf = h5py.File(sys.argv[1], 'r+')\nprint('open', flush=True)\n"
+         "sys.stdin.read()\n", str(path)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        with pytest.warns(gr.ConcurrentWriteWarning, match=r"t\.h5: the file is open for writing by another process"):
+            src = H5MDSource(path)
+        np.testing.assert_array_equal(src.read_frame(1)["position"], pos[1])
+        src.close()
+    finally:
+        holder.communicate("")
