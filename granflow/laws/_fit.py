@@ -453,14 +453,23 @@ def select_samples(
         mask = mask & (I >= lo) & (I <= hi)
         counts["n_in_I_range"] = int(mask.sum())
     mask, *arrays = xr.broadcast(mask, *cols.values())
+    dims = mask.dims
     m = np.asarray(mask.values, dtype=bool).ravel()
     data = {}
     for name, a in zip(cols, arrays):
-        v = np.asarray(a.values, dtype=np.float64).ravel()[m]
+        v = np.asarray(a.transpose(*dims).values, dtype=np.float64).ravel()[m]
         attrs = dict(ds[name].attrs) if name in ds else {
             "units": "1", "long_name": f"effective friction ({'|tau|_J' if norm == 'jop' else '|tau|'} / p)"}
         data[name] = ("sample", v, attrs)
-    out = xr.Dataset(data)
+    # where each sample came from (time, x, z, rpm, ...): colour or group by any of them
+    where = {}
+    for k, d in enumerate(dims):
+        if d in mask.coords:
+            shape = [1] * len(dims)
+            shape[k] = mask.sizes[d]
+            full = np.broadcast_to(mask[d].values.reshape(shape), mask.shape)
+            where[d] = ("sample", full.ravel()[m], dict(mask[d].attrs))
+    out = xr.Dataset(data, coords=where)
     out.attrs.update({k: _attr(v) for k, v in {**sel, **counts}.items()})
     return out
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import xarray as xr
 from scipy import optimize
 from _law_data import FRICTION_TRUE, PACKING_TRUE, law_dataset
 
@@ -298,3 +299,17 @@ def test_fits_on_a_real_drum_run_are_physically_plausible(drum_run):
     # the flow is not everywhere coaxial: theta spreads over 0-45 deg
     th = gl.select_samples(drum_run)["coaxiality"].values
     assert 0.0 <= np.nanmin(th) and np.nanmax(th) <= 45.0 and np.nanmedian(th) > 1.0
+
+
+def test_samples_remember_where_they_came_from():
+    ds = law_dataset(8, nt=2)
+    sweep = xr.concat([ds, law_dataset(9, nt=2)], dim="rpm").assign_coords(rpm=[14, 42])
+    s = gl.select_samples(sweep)
+    assert set(s.coords) >= {"rpm", "time", "x", "z"}
+    for k in range(0, s.sizes["sample"], 17):
+        r = s.isel(sample=k)
+        src = sweep["inertial_number"].sel(rpm=r.rpm, time=r.time, x=r.x, z=r.z)
+        assert float(src) == float(r["inertial_number"])
+    # a sweep flattens into one fit over both runs
+    fit = gl.fit_friction(sweep, "jop")
+    assert int(fit["n"]) == s.sizes["sample"]

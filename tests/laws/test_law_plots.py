@@ -91,3 +91,13 @@ def test_colinearity_hexbin_counts_every_finite_bin(ds):
     assert "Pa s" in ax.get_xlabel()
     with pytest.raises(TypeError, match=r"plot_colinearity: pass a Dataset"):
         gl.plot_colinearity(np.zeros(3))
+
+
+def test_friction_plot_coloured_by_run(ds):
+    sweep = xr.concat([ds, law_dataset(2, nt=3, mu_noise=0.01)], dim="rpm").assign_coords(rpm=[7, 63])
+    ax = gl.plot_friction(sweep, fits=None, color_by="rpm")
+    sc = ax.collections[0]
+    s = gl.select_samples(sweep)
+    ok = s["friction"].notnull() & (s["inertial_number"] > 0)
+    np.testing.assert_array_equal(np.asarray(sc.get_array()), s["rpm"].values[ok.values])
+    assert len(ax.get_lines()) == 0
