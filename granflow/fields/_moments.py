@@ -83,6 +83,20 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None)
         )
     if not np.issubdtype(arr.dtype, np.number):
         raise TypeError(f"frame_moments: {name} must be numeric; received dtype {arr.dtype}.")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+        bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+        raise ValueError(
+            f"frame_moments: {name} has {int(bad.sum())} non-finite row(s) (NaN or inf), the "
+            f"first at index {int(np.argmax(bad))}; a bin's sums would be NaN or the row would "
+            "be dropped silently. Remove or repair those rows before binning."
+        )
+    return arr
+
+
+def _positive(name: str, arr: np.ndarray) -> np.ndarray:
+    if arr.size and not (arr > 0).all():
+        k = int(np.argmax(~(arr > 0)))
+        raise ValueError(f"frame_moments: {name} must be positive; received {float(arr[k])!r} at index {k}.")
     return arr
 
 
@@ -157,7 +171,7 @@ def frame_moments(
         if has_vel else np.zeros((0, 3))
     )
     m = (
-        np.ascontiguousarray(_as_array("mass", mass, (), n), dtype=np.float64)
+        _positive("mass", np.ascontiguousarray(_as_array("mass", mass, (), n), dtype=np.float64))
         if has_mass else np.zeros(0)
     )
     per = 0.0
@@ -195,7 +209,7 @@ def frame_moments(
         out["velocity_velocity"] = qvv
 
     if radius is not None:
-        rad = np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64)
+        rad = _positive("radius", np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64))
         vol = np.zeros((nx, nz))
         tasks.append((_kernels.volume_moments, (grid.x_edges, grid.z_edges, pos, rad, vol)))
         work += n
@@ -257,17 +271,19 @@ def _virial_all(calls):
 #: below this many particles + contacts the kernels run one after the other
 CONCURRENT_WORK = 50_000
 _POOL = None
+_POOL_PID = None
 
 
 def _run(tasks, work: int) -> None:
     """Run the (nogil) kernels; on a big frame, concurrently in threads: each task
     writes only its own output arrays, so the result does not depend on the schedule."""
-    global _POOL
+    global _POOL, _POOL_PID
     if work < CONCURRENT_WORK or len(tasks) == 1 or (os.cpu_count() or 1) < 2:
         for fn, args in tasks:
             fn(*args)
         return
-    if _POOL is None:
+    if _POOL is None or _POOL_PID != os.getpid():  # a forked worker has no pool threads
+        _POOL_PID = os.getpid()
         _POOL = ThreadPoolExecutor(max_workers=min(3, os.cpu_count() or 1), thread_name_prefix="granflow-fields")
     futures = [_POOL.submit(fn, *args) for fn, args in tasks]
     for fut in futures:

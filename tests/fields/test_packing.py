@@ -119,11 +119,19 @@ def test_hypothesis_any_sphere_on_any_grid_sums_to_the_ball(cx, cz, r, nx, nz):
     assert m["volume"].min() >= 0.0 and m["volume"].max() <= BALL * r**3 * (1 + 1e-12)
 
 
-def test_sphere_outside_the_grid_and_nan_position_add_nothing():
+def test_sphere_outside_the_grid_adds_nothing_and_bad_rows_are_refused():
     grid = Grid([0.0, 1.0], [0.0, 1.0], 1.0)
-    pos = np.array([[3.0, 0.0, 0.5], [np.nan, 0.0, 0.5], [1.1, 0.0, 0.5]])
-    m = frame_moments(grid, pos, None, np.array([0.2, 0.2, 0.2]), None)
-    # only the third sphere pokes into the bin: a cap of height 0.1
+    pos = np.array([[3.0, 0.0, 0.5], [1.1, 0.0, 0.5]])
+    m = frame_moments(grid, pos, None, np.array([0.2, 0.2]), None)
+    # only the second sphere pokes into the bin: a cap of height 0.1
     h = 0.1
     assert m["volume"][0, 0] == pytest.approx(math.pi * h * h * (3 * 0.2 - h) / 3, rel=1e-12)
     assert m["count"].sum() == 0
+    # float32 input is binned in float64, identically
+    m32 = frame_moments(grid, pos.astype(np.float32), None, np.array([0.2, 0.2], np.float32), None)
+    np.testing.assert_allclose(m32["volume"], frame_moments(grid, pos.astype(np.float32).astype(float), None,
+                               np.float32(0.2) * np.ones(2), None)["volume"], rtol=1e-15)
+    with pytest.raises(ValueError, match=r"position has 1 non-finite row\(s\) \(NaN or inf\), the first at index 1"):
+        frame_moments(grid, np.array([[0.5, 0, 0.5], [np.nan, 0, 0.5]]), None, None, None)
+    with pytest.raises(ValueError, match=r"radius must be positive; received -0.1 at index 0"):
+        frame_moments(grid, pos, None, np.array([-0.1, 0.2]), None)
