@@ -474,8 +474,43 @@ def select_samples(
     return out
 
 
+def _fit_by(ds, by, func, **kw):
+    """One fit per entry of dim ``by``, stacked on it (samples dropped: they are ragged)."""
+    if by not in ds.dims:
+        raise ValueError(f"{func}: by={by!r} is not a dimension of ds; got dims {tuple(ds.dims)}.")
+    fits, errors = [], []
+    for k in range(ds.sizes[by]):
+        try:
+            f = _fit_from_ds(ds.isel({by: k}), func=func, by=None, **kw)
+            fits.append(f.drop_dims("sample"))
+            errors.append("")
+        except FitError as exc:
+            fits.append(None)
+            errors.append(str(exc))
+    good = [f for f in fits if f is not None]
+    if not good:
+        raise FitError(f"{func}: no entry of {by!r} could be fitted: " + " | ".join(errors))
+    template = good[0]
+    nan = template.copy()
+    for v in nan.data_vars:
+        nan[v] = xr.full_like(template[v], np.nan if template[v].dtype.kind == "f" else 0)
+    rows = [f if f is not None else nan for f in fits]
+    coord = ds[by] if by in ds.coords else xr.DataArray(np.arange(ds.sizes[by]), dims=by)
+    out = xr.concat(rows, dim=by, combine_attrs="drop_conflicts").assign_coords({by: coord.values})
+    out["error"] = (by, np.array(errors, dtype=object))
+    out.attrs.update(template.attrs)
+    out.attrs["by"] = by
+    for k in [k for k in out.attrs if k.startswith("n_") or k in ("dof", "sse", "nfev")]:
+        del out.attrs[k]  # per-entry numbers: see n and rmse on the dim
+    return out
+
+
 def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_only,
-                 min_count, confidence, func):
+                 min_count, confidence, func, by=None):
+    if by is not None:
+        return _fit_by(ds, by, func, law=law, kind=kind, yname=yname, norm=norm,
+                       I_range=I_range, max_coaxiality=max_coaxiality,
+                       inside_only=inside_only, min_count=min_count, confidence=confidence)
     lobj = get_law(law, kind)
     s = select_samples(ds, norm=norm, I_range=I_range, max_coaxiality=max_coaxiality,
                        inside_only=inside_only, min_count=min_count, _func=func)
@@ -509,6 +544,7 @@ def fit_friction(
     inside_only: bool = True,
     min_count: int = 10,
     confidence: float = 0.95,
+    by: str | None = None,
 ) -> xr.Dataset:
     r"""Fit a μ(I) law to the bins of a field Dataset.
 
@@ -533,6 +569,10 @@ def fit_friction(
         Drop bins with fewer particle centres (default 10).
     confidence : float
         Level of the intervals (default 0.95).
+    by : str, optional
+        Fit each entry of this dimension separately (e.g. ``"rpm"`` of
+        ``granflow.open_sweep``): the result gains that dimension, an entry that cannot be
+        fitted is NaN with its reason in ``error``, and the per-bin samples are dropped.
 
     Returns
     -------
@@ -554,7 +594,7 @@ def fit_friction(
     """
     return _fit_from_ds(ds, law, "friction", "friction", norm=norm, I_range=I_range,
                         max_coaxiality=max_coaxiality, inside_only=inside_only,
-                        min_count=min_count, confidence=confidence, func="fit_friction")
+                        min_count=min_count, confidence=confidence, func="fit_friction", by=by)
 
 
 def fit_packing(
@@ -566,6 +606,7 @@ def fit_packing(
     inside_only: bool = True,
     min_count: int = 10,
     confidence: float = 0.95,
+    by: str | None = None,
 ) -> xr.Dataset:
     """Fit a φ(I) law to the bins of a field Dataset.
 
@@ -575,7 +616,7 @@ def fit_packing(
         Fields of the contract: ``inertial_number``, ``packing_fraction``; optional
         ``coaxiality``, ``count``, coord ``inside``.
     law : {"linear", "power", "exponential"}
-    I_range, max_coaxiality, inside_only, min_count, confidence
+    I_range, max_coaxiality, inside_only, min_count, confidence, by
         As :func:`fit_friction`.
 
     Returns
@@ -586,7 +627,7 @@ def fit_packing(
     """
     return _fit_from_ds(ds, law, "packing", "packing_fraction", norm="jop", I_range=I_range,
                         max_coaxiality=max_coaxiality, inside_only=inside_only,
-                        min_count=min_count, confidence=confidence, func="fit_packing")
+                        min_count=min_count, confidence=confidence, func="fit_packing", by=by)
 
 
 # ------------------------------------------------------------------ comparison table

@@ -313,3 +313,24 @@ def test_samples_remember_where_they_came_from():
     # a sweep flattens into one fit over both runs
     fit = gl.fit_friction(sweep, "jop")
     assert int(fit["n"]) == s.sizes["sample"]
+
+
+def test_fit_by_run():
+    a = law_dataset(10, friction_law="jop", mu_noise=0.01)
+    b = law_dataset(11, friction_law="jop", mu_noise=0.01, I_range=(1e-5, 1.5e-5))  # unfittable
+    c = law_dataset(12, friction_law="linear", mu_noise=0.0)
+    sweep = xr.concat([a, b, c], dim="rpm").assign_coords(rpm=[7, 35, 63])
+    fit = gl.fit_friction(sweep, "linear", by="rpm")
+    assert fit["value"].dims == ("rpm", "param") and list(fit["rpm"].values) == [7, 35, 63]
+    for k, ds in enumerate([a, b, c]):
+        one = gl.fit_friction(ds, "linear")
+        np.testing.assert_allclose(fit["value"].isel(rpm=k).values, one["value"].values, rtol=1e-12)
+    np.testing.assert_allclose(fit["value"].sel(rpm=63).values, [0.30, 1.20], rtol=1e-9)
+    jop = gl.fit_friction(sweep, "jop", by="rpm")
+    assert np.isnan(jop["value"].sel(rpm=35)).all() and int(jop["n"].sel(rpm=35)) == 0
+    assert "not identifiable" in str(jop["error"].sel(rpm=35).values) or "bound" in str(jop["error"].sel(rpm=35).values)
+    assert str(jop["error"].sel(rpm=7).values) == ""
+    with pytest.raises(ValueError, match=r"by='speed' is not a dimension of ds"):
+        gl.fit_friction(sweep, "jop", by="speed")
+    with pytest.raises(FitError, match=r"no entry of 'rpm' could be fitted"):
+        gl.fit_packing(sweep, "power", by="rpm", I_range=(2.0, 3.0))
