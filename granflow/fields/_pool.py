@@ -165,6 +165,12 @@ def average(ds: xr.Dataset, dim: str | tuple[str, ...] = "time") -> xr.Dataset:
         than 2 windows define it; ``n_windows`` the number of windows. The ``moment_*``
         variables are dropped (a mean of pooled fields is not a pooled moment; for the
         fields of all windows pooled together use ``pool(ds, time=ds.sizes["time"])``).
+
+    Notes
+    -----
+    The standard error assumes independent windows. Snapshots of a steady flow are
+    correlated over some time; make the windows longer than that correlation time (or
+    treat ``_sem`` as a lower bound).
     """
     dims = (dim,) if isinstance(dim, str) else tuple(dim)
     for d in dims:

@@ -127,3 +127,26 @@ def test_pool_bad_input_messages():
         pool(ds)
     with pytest.raises(ValueError, match=r"no moment_\* variables"):
         pool(derive(ds)[["pressure"]], time=1)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_frames=st.integers(1, 4), reps=st.integers(1, 2))
+def test_hypothesis_pooling_any_frames_equals_binning_them_together(seed, n_frames, reps):
+    """For random frames, pooling n_frames snapshots (reps windows) equals the fields of
+    their concatenated particles and contacts, for every variable."""
+    grid, frames = _frames(n_frames * reps, seed=seed % 1000)
+    ds = moments_to_dataset([_moments(grid, f) for f in frames], grid, np.arange(n_frames * reps) * 1.0,
+                            np.arange(n_frames * reps), attrs=ATTRS)
+    pooled = pool(ds, time=n_frames)
+    for w in range(reps):
+        ref = derive(moments_to_dataset([_concatenated(grid, frames[w * n_frames:(w + 1) * n_frames])],
+                                        grid, [0.0], [0], attrs=ATTRS))
+        for name in ("count", "density", "packing_fraction", "velocity", "stress", "pressure",
+                     "velocity_gradient", "friction", "inertial_number"):
+            np.testing.assert_allclose(pooled[name].values[w], ref[name].values[0], rtol=1e-10,
+                                       atol=1e-10 * np.abs(np.nan_to_num(ref[name].values)).max(),
+                                       equal_nan=True, err_msg=name)
