@@ -234,6 +234,12 @@ def _param_vector(law: Law, params) -> np.ndarray:
                 f"evaluate: params Dataset must be a fit result with 'value' on dim 'param'; "
                 f"got variables {list(params.data_vars)}."
             )
+        extra = [d for d in params["value"].dims if d != "param"]
+        if extra:
+            raise ValueError(
+                f"evaluate: the fit has dims {extra} besides 'param' (a fit with by=); "
+                f"select one entry first, e.g. fit.sel({extra[0]}=...)."
+            )
         names = [str(p) for p in params["param"].values]
         if names != list(law.params):
             raise ValueError(

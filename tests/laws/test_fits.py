@@ -330,6 +330,10 @@ def test_fit_by_run():
     assert np.isnan(jop["value"].sel(rpm=35)).all() and int(jop["n"].sel(rpm=35)) == 0
     assert "not identifiable" in str(jop["error"].sel(rpm=35).values) or "bound" in str(jop["error"].sel(rpm=35).values)
     assert str(jop["error"].sel(rpm=7).values) == ""
+    I = np.geomspace(1e-3, 1, 5)
+    np.testing.assert_allclose(gl.evaluate(fit.sel(rpm=7), I), gl.evaluate(gl.fit_friction(a, "linear"), I))
+    with pytest.raises(ValueError, match=r"fit has dims \['rpm'\] besides 'param'.*fit.sel\(rpm=...\)"):
+        gl.evaluate(fit, I)
     with pytest.raises(ValueError, match=r"by='speed' is not a dimension of ds"):
         gl.fit_friction(sweep, "jop", by="speed")
     with pytest.raises(FitError, match=r"no entry of 'rpm' could be fitted"):
