@@ -113,6 +113,7 @@ def constitutive_misfit(
     params: Mapping[str, float] | Sequence[float] | None = None,
     norm: str = "jop",
     deviatoric: bool = False,
+    plane: str | None = None,
 ) -> xr.Dataset:
     r"""Per-bin misfit between the measured shear stress and the law's prediction.
 
@@ -122,6 +123,11 @@ def constitutive_misfit(
         As :func:`predict_shear_stress`, plus ``shear_stress`` (..., i, j) [Pa].
     fit, params, norm, deviatoric
         As :func:`predict_shear_stress`.
+    plane : {None, "xz"}
+        None: compare all nine components. "xz": only the (x, z) block, the plane of
+        rotation the reference analyses (out-of-plane normal-stress differences, which
+        Jop's law cannot produce from a planar D, then do not count). The frictions always
+        use the full τ.
 
     Returns
     -------
@@ -130,21 +136,27 @@ def constitutive_misfit(
         ``relative_misfit`` = misfit / :math:`|\tau|` [1] (0 for a perfect law, √2 for
         opposite tensors of equal size); ``friction_measured`` and ``friction_law`` [1]
         in the fit's norm and their difference ``friction_residual``; ``direction_misfit``,
-        the angle [degree] between τ and τ_pred as vectors of R^9 (0 when colinear).
+        the angle [degree] between τ and τ_pred as vectors of R^9 (R^4 with
+        ``plane="xz"``; 0 when colinear).
     """
     func = "constitutive_misfit"
     _need(ds, ["strain_rate", "pressure", "inertial_number", "shear_stress"], func)
     pred = predict_shear_stress(ds, fit, params=params, norm=norm, deviatoric=deviatoric)
-    tau = ds["shear_stress"]
-    diff = tau - pred
+    tau_full = ds["shear_stress"]
+    if plane not in (None, "xz"):
+        raise ValueError(f"{func}: plane must be None (all components) or 'xz'; got {plane!r}.")
+    block = (lambda a: a.sel(i=["x", "z"], j=["x", "z"])) if plane == "xz" else (lambda a: a)
+    tau, predb = block(tau_full), block(pred)
+    diff = tau - predb
     m = np.sqrt((diff**2).sum(("i", "j")))
     nt = np.sqrt((tau**2).sum(("i", "j")))
-    npred = np.sqrt((pred**2).sum(("i", "j")))
-    dot = (tau * pred).sum(("i", "j"))
+    npred = np.sqrt((predb**2).sum(("i", "j")))
+    dot = (tau * predb).sum(("i", "j"))
+    nt_full = np.sqrt((tau_full**2).sum(("i", "j")))
     use_norm = pred.attrs["norm"]
     k = 1.0 / np.sqrt(2.0) if use_norm == "jop" else 1.0
     p = ds["pressure"]
-    mu_meas = (k * nt / p.where(p > 0))
+    mu_meas = (k * nt_full / p.where(p > 0))
     law, params_, _ = _law_and_norm(fit, params, norm, func)
     mu_law = evaluate(law, ds["inertial_number"], params_, kind="friction")
     ok_pred = np.isfinite(npred)
@@ -165,5 +177,5 @@ def constitutive_misfit(
                 units="degree", long_name="angle between tau and tau_pred as 9-vectors"),
         }
     )
-    out.attrs.update(norm=use_norm, deviatoric=int(bool(deviatoric)))
+    out.attrs.update(norm=use_norm, deviatoric=int(bool(deviatoric)), plane=str(plane))
     return out

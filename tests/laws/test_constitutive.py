@@ -85,3 +85,19 @@ def test_errors():
         gl.predict_shear_stress(ds, fitp)
     with pytest.raises(ValueError, match=r"ds lacks \['shear_stress'\]"):
         gl.constitutive_misfit(ds.drop_vars("shear_stress"), "jop", params=FRICTION_TRUE["jop"])
+
+
+def test_in_plane_misfit_ignores_out_of_plane_components():
+    ds = law_dataset(5, friction_law="linear", nt=1)
+    # add an out-of-plane normal-stress difference the law cannot produce
+    extra = xr.zeros_like(ds["shear_stress"])
+    extra.loc[dict(i="y", j="y")] = 0.2 * ds["pressure"]
+    bumped = ds.assign(shear_stress=ds["shear_stress"] + extra)
+    full = gl.constitutive_misfit(bumped, "linear", params=FRICTION_TRUE["linear"])
+    inplane = gl.constitutive_misfit(bumped, "linear", params=FRICTION_TRUE["linear"], plane="xz")
+    # D has a small yy part, so tau_pred_yy != 0: the in-plane misfit is exactly zero only
+    # in the (x, z) block, where tau was built from the law
+    assert float(inplane["relative_misfit"].max()) < 1e-12
+    np.testing.assert_allclose(full["misfit"].values, 0.2 * ds["pressure"].values, rtol=1e-10)
+    with pytest.raises(ValueError, match=r"plane must be None .* or 'xz'; got 'xy'"):
+        gl.constitutive_misfit(ds, "linear", params=FRICTION_TRUE["linear"], plane="xy")
