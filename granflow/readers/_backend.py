@@ -166,9 +166,13 @@ class FieldSource:
         self._cache_bytes = int(cache_bytes)
         self._cached = 0
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
-        self._binned_once: set[int] = set()
+        self._budget_evicted: set[int] = set()  # frames dropped for lack of room
         self._warned = False
         self._template = self._derive_frames([], template=True)
+        #: memory of one frame's variables (moments and fields) in the cache [bytes]
+        self.frame_bytes = int(sum(v.nbytes for v in self._template.data_vars.values()))
+        self._n_vars = len(self._template.data_vars)
+        self._served: dict[int, set] = {}
 
     # -- geometry ---------------------------------------------------------------------
     def _period(self):
@@ -302,10 +306,6 @@ class FieldSource:
             self.source = H5MDSource(self.path, units=self._kwargs["units"],
                                      particle_group=self._kwargs["particle_group"])
 
-    @property
-    def frame_bytes(self) -> int:
-        """Memory of one frame's variables (moments and fields) in the cache."""
-        return int(sum(v.nbytes for v in self._template.data_vars.values()))
 
     def get(self, name: str, frames: np.ndarray) -> np.ndarray:
         """``name`` for positions ``frames`` of the time axis, shape (len(frames), ...).
@@ -323,13 +323,14 @@ class FieldSource:
             pos_of = {}
             for k, t in enumerate(order):
                 pos_of.setdefault(t, []).append(k)
-            for t in order:
+            for t in pos_of:
                 if t in self._cache:
                     out[pos_of[t]] = self._cache[t][name]
                     self._cache.move_to_end(t)
+                    self._served_from(t, name)
             for b in range(0, len(missing), BLOCK_FRAMES):
                 block = missing[b: b + BLOCK_FRAMES]
-                again = [t for t in block if t in self._binned_once]
+                again = [t for t in block if t in self._budget_evicted]
                 if again and not self._warned:
                     self._warned = True
                     warnings.warn(
@@ -345,18 +346,31 @@ class FieldSource:
                 ds = self._derive_frames(block)
                 values = {v: ds[v].values for v in ds.data_vars}
                 for k, t in enumerate(block):
-                    self._binned_once.add(t)
                     # copies, so that evicting a frame frees it (views would pin the block)
                     entry = {v: arr[k].copy() for v, arr in values.items()}
                     out[pos_of[t]] = entry[name]
                     self._cache[t] = entry
+                    self._served[t] = set()
                     self._cached += self.frame_bytes
+                    self._served_from(t, name)
                     self._evict()
             return out
 
+    def _served_from(self, t: int, name: str):
+        """Once every variable of a cached frame has been served, drop it: streaming
+        frame after frame (``ds.isel(time=t).load()``) then holds one frame, not the
+        whole budget."""
+        served = self._served[t]
+        served.add(name)
+        if len(served) == self._n_vars:
+            del self._cache[t], self._served[t]
+            self._cached -= self.frame_bytes
+
     def _evict(self):
         while self._cached > self._cache_bytes and self._cache:
-            self._cache.popitem(last=False)
+            t, _ = self._cache.popitem(last=False)
+            del self._served[t]
+            self._budget_evicted.add(t)
             self._cached -= self.frame_bytes
 
     def block(self, frames) -> dict:
@@ -374,8 +388,9 @@ class FieldSource:
     def clear_cache(self):
         with self._lock:
             self._cache.clear()
+            self._served.clear()
             self._cached = 0
-            self._binned_once.clear()
+            self._budget_evicted.clear()
 
     # -- pickling: by name and options, to one shared object per process ------------
     def registry_key(self) -> tuple:

@@ -376,3 +376,18 @@ def test_xarray_guesses_the_engine(tmp_path):
     assert xr.backends.plugins.guess_engine(str(path)) == "granflow"
     ds = xr.open_dataset(path)
     assert int(ds["count"].sum()) == 20
+
+
+def test_streaming_frames_holds_one_frame(tmp_path):
+    """ds.isel(time=t).load() frame after frame: each frame binned once, cache stays O(1)."""
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path, n_frames=30)
+    ds = granflow.open(path)
+    fs = _fs(ds)
+    ref = granflow.open(path).load()
+    peak = 0
+    for t in range(30):
+        frame = ds.isel(time=t).load()
+        peak = max(peak, len(fs._cache))
+        xr.testing.assert_identical(frame, ref.isel(time=t))
+    assert fs.n_binned == 30 and peak <= 1 and fs._cached == 0
