@@ -59,7 +59,7 @@ stress is not the stress of a dense flow, no ``stress``, ``pressure``, ``shear_s
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import xarray as xr
@@ -328,7 +328,7 @@ def derive(
     if kinetic:
         outputs += ["velocity", "stress_kinetic"]
     elif "mass" in have:
-        _add_note(attrs, "velocity, stress_kinetic, velocity_gradient: absent, the file gives no velocities.")
+        _add_note(attrs, "velocity, stress_kinetic: absent, the file gives no velocities.")
     stress = False
     if "virial" in have:
         outputs.append("stress_contact")
@@ -347,6 +347,9 @@ def derive(
     regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
     if regress:
         outputs += ["velocity_gradient", "velocity_gradient_stderr", "strain_rate", "divergence", "shear_rate"]
+    else:
+        _add_note(attrs, "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
+                         "coaxiality: absent, the file gives no velocities.")
     inertial = stress and regress and d is not None and rho_p is not None
     if inertial:
         outputs.append("inertial_number")
