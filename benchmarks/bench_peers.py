@@ -419,10 +419,10 @@ def _accuracy(args, engines, gfw) -> dict:
                          phases=len(rs)))
     _log(f"\nrealised restitution e and contact duration vs requested (tc = {TC:g} s); median over "
          f"{args.phases} contact phases")
-    _log(f"{'engine':<28} {'contact':<10} {'tc/dt':>6} {'en':>5} {'e':>7} {'e err':>7} "
+    _log(f"{'engine':<31} {'contact':<10} {'tc/dt':>6} {'en':>5} {'e':>7} {'e err':>7} "
          f"{'duration':>10} {'tc err':>7}")
     for r in rows:
-        _log(f"{r['engine']:<28} {r['kind']:<10} {r['tc_over_dt']:>6.1f} {r['en']:>5.2f} {r['e']:>7.4f} "
+        _log(f"{r['engine']:<31} {r['kind']:<10} {r['tc_over_dt']:>6.1f} {r['en']:>5.2f} {r['e']:>7.4f} "
              f"{100 * r['e_err']:>+6.1f}% {r['tc']:>10.4e} {100 * r['tc_err']:>+6.1f}%")
     return {"rows": rows}
 

@@ -391,8 +391,9 @@ class TrajectoryWriter:
             self._file.flush()
             tmp_ok = True
         finally:
-            if not tmp_ok:
+            if not tmp_ok:  # a half-made file would block the next try: remove it
                 self._file.close()
+                self.path.unlink(missing_ok=True)
         self.n_frames = 0
         self.last_step: int | None = None
         self.last_time: float | None = None

@@ -240,6 +240,8 @@ def test_constructor_validation(tmp_path):
         _writer(tmp_path / "a.h5", compression="zstd")
     with pytest.raises(TypeError, match=r"parameters\['bad'\] = .* cannot be stored"):
         _writer(tmp_path / "b.h5", parameters={"bad": {"a": 1}})
+    assert not (tmp_path / "b.h5").exists()  # no half-made file left to block a retry
+    assert not (tmp_path / "a.h5").exists()
 
 
 @pytest.mark.parametrize("compression", ["none", "lzf", ("gzip", 4)])
