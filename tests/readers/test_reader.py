@@ -213,3 +213,33 @@ def test_file_held_open_for_writing_by_another_process(tmp_path):
         src.close()
     finally:
         holder.communicate("")
+
+
+def test_foreign_h5md_fixed_step_and_box(tmp_path):
+    """H5MD's other forms: a group not called beads, fixed-interval step/time, a fixed box."""
+    path = tmp_path / "other.h5"
+    rng = np.random.default_rng(9)
+    T, n = 3, 8
+    pos_nm = rng.uniform(0, 5, (T, n, 3))
+    with h5py.File(path, "w") as f:
+        f.create_group("h5md").attrs["version"] = [1, 1]
+        g = f.create_group("particles/all")
+        box = g.create_group("box")
+        box.attrs["dimension"] = 3
+        box.attrs["boundary"] = np.array(["periodic"] * 3, dtype="S8")
+        box.create_dataset("edges", data=[5.0, 5.0, 5.0]).attrs["unit"] = "nm"
+        p = g.create_group("position")
+        p.create_dataset("step", data=10)  # every 10 steps
+        p["step"].attrs["offset"] = 100
+        p.create_dataset("time", data=0.5)  # every 0.5 ps
+        p["time"].attrs["unit"] = "ps"
+        p.create_dataset("value", data=pos_nm).attrs["unit"] = "nm"
+    src = H5MDSource(path)
+    assert src.particle_group == "all" and src.n_frames == T
+    np.testing.assert_array_equal(src.step, [100, 110, 120])
+    np.testing.assert_allclose(src.time, [0.0, 0.5e-12, 1.0e-12])
+    np.testing.assert_allclose(src.box(2), [5e-9] * 3)
+    np.testing.assert_allclose(src.read_frame(1)["position"], pos_nm[1] * 1e-9, rtol=1e-15)
+    u = gr.universe(path)
+    np.testing.assert_allclose(u.trajectory[2].dimensions, [5e-9, 5e-9, 5e-9, 90, 90, 90], rtol=1e-6)
+    assert u.trajectory.ts.data["step"] == 120
