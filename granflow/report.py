@@ -101,10 +101,11 @@ class _Context:
         has_moments = any(str(v).startswith("moment_") for v in ds.data_vars)
         n = ds.sizes.get("time", 1)
         if not has_moments or n < 2 or self.window <= 1:
-            return ds
+            return ds.load()
         from granflow import fields
 
-        return fields.pool(ds, time=min(self.window, n))
+        # pooled windows are small (windows x bins): load once, every figure reuses them
+        return fields.pool(ds, time=min(self.window, n)).load()
 
     def runs(self) -> list[tuple[Any, xr.Dataset]]:
         """(rpm or None, pooled Dataset of that run) for each run."""
@@ -124,49 +125,87 @@ class _Context:
         return out
 
 
-def _open(source, *, bin_size: float, first_frame: int | None, chunks=None):
-    """(Dataset, [(rpm, observables)]) for a path, several paths, a folder or a Dataset."""
-    from granflow.plot import read_observables
+def _series(path) -> xr.Dataset:
+    """Head, shoulder and centre-of-mass series of a run (granflow.laws.settling)."""
+    from granflow import laws
 
+    series = laws.settling(path)
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            series.attrs.setdefault("drum_rpm", float(f["parameters"].attrs["drum_rpm"]))
+    except Exception:  # noqa: BLE001 - the speed only labels the panel
+        pass
+    return series
+
+
+def _steady_frame(series: xr.Dataset) -> tuple[int, str]:
+    """First steady frame by granflow.laws.steady_state, and a line saying how it was chosen."""
+    from granflow import laws
+
+    try:
+        st = laws.steady_state(series)
+    except Exception as exc:  # noqa: BLE001 - analyse every frame, and say why
+        return 0, f"all frames (no steady state detected: {exc})"
+    first = int(st["first_frame"])
+    return first, f"from frame {first} (t = {float(st['first_time']):.4g} s, steady_state)"
+
+
+def _paths(source) -> list[pathlib.Path] | None:
+    """The run files of a path, folder or sequence source (None for a Dataset)."""
     if isinstance(source, xr.Dataset):
-        return source, []
-    if isinstance(source, (str, os.PathLike)) and pathlib.Path(source).is_dir():
-        paths = sorted(pathlib.Path(source).glob("*.h5"))
-        if not paths:
-            raise FileNotFoundError(
-                f"{source}: no .h5 run files in this folder; expected the runs of a "
-                "`granflow sweep` (rpm*.h5) or pass the run file itself"
-            )
-        source = paths
+        return None
     if isinstance(source, (str, os.PathLike)):
-        path = pathlib.Path(source)
-        if not path.is_file():
+        p = pathlib.Path(source)
+        if p.is_dir():
+            from granflow.sweep import _sweep_paths
+
+            return _sweep_paths(p)
+        if not p.is_file():
             raise FileNotFoundError(
-                f"{path}: no such run file; expected an H5MD file written by "
-                "granflow.simulate (granflow simulate ... -o run.h5)"
+                f"{p}: no such run file; expected an H5MD file written by granflow.simulate "
+                "(granflow simulate ... -o run.h5) or a sweep folder"
             )
-        import granflow
+        return [p]
+    return [pathlib.Path(q) for q in source]
 
-        frames = None if not first_frame else slice(first_frame, None)
-        ds = granflow.open(path, bin_size=bin_size, frames=frames, chunks=chunks)
-        obs = []
-        try:
-            obs.append((ds.attrs.get("drum_rpm"), read_observables(path)))
-        except Exception:  # noqa: BLE001 - the settling figure will say it is missing
-            pass
-        return ds, obs
-    paths = [pathlib.Path(p) for p in source]
-    from granflow.sweep import open_sweep
 
-    ds = open_sweep(paths, bin_size=bin_size, first_frame=first_frame, chunks=chunks)
+def _open(source, *, bin_size: float, first_frame, chunks=None):
+    """(Dataset, [(rpm, series)], how the frames were chosen) for any report source."""
+    paths = _paths(source)
+    if paths is None:
+        ds = source
+        first = 0 if first_frame in (None, "auto") else int(first_frame)
+        if first:
+            ds = ds.isel(time=slice(first, None))
+        return ds, [], ("all frames" if not first else f"from frame {first}")
     obs = []
     for p in paths:
         try:
-            o = read_observables(p)
-            obs.append((o.attrs.get("drum_rpm"), o))
-        except Exception:  # noqa: BLE001
-            pass
-    return ds, obs
+            series = _series(p)
+            obs.append((series.attrs.get("drum_rpm"), series))
+        except Exception:  # noqa: BLE001 - the settling figure says it is missing
+            obs.append((None, None))
+    if first_frame == "auto":
+        chosen = [_steady_frame(o) for _, o in obs if o is not None]
+        first = max((c[0] for c in chosen), default=0)
+        how = "; ".join(c[1] for c in chosen) if len(chosen) == 1 else (
+            f"from frame {first} (latest steady frame over the runs)")
+    else:
+        first = int(first_frame or 0)
+        how = f"from frame {first}" if first else "all frames"
+    obs = [(r, o) for r, o in obs if o is not None]
+    frames = slice(first, None) if first else None
+    if len(paths) == 1:
+        import granflow
+
+        ds = granflow.open(paths[0], bin_size=bin_size, frames=frames, chunks=chunks)
+    else:
+        from granflow.sweep import open_sweep
+
+        ds = open_sweep(paths, bin_size=bin_size, first_frame=first or None, chunks=chunks)
+    return ds, obs, how
 
 
 # ---------------------------------------------------------------------------------------
@@ -226,212 +265,121 @@ def _map_figure(quantity_name: str):
     return draw
 
 
-def _surfaces(ctx: _Context, rpm, ds):
+def _features(ctx: _Context, rpm, ds):
+    """Free and equilibrium surfaces and the centre of circulation of one run (cached)."""
     from granflow import laws
 
     def compute():
-        mean = ctx.steady(ds)
-        return laws.equilibrium_surface(mean), laws.free_surface(mean)
+        free = laws.free_surface(ds)
+        eq = laws.equilibrium_surface(ds, free=free)
+        try:
+            centre = laws.centre_of_circulation(ds, equilibrium=eq)
+        except Exception:  # noqa: BLE001 - the surfaces are drawn without it
+            centre = None
+        return free, eq, centre
 
-    return ctx.cached(f"surfaces:{rpm}", compute)
-
-
-def _xz(obj) -> tuple[np.ndarray, np.ndarray]:
-    """x and z arrays (m) of a surface or curve object of granflow.laws."""
-    if isinstance(obj, xr.Dataset):
-        return np.asarray(obj["x"].values, float), np.asarray(obj["z"].values, float)
-    if isinstance(obj, xr.DataArray):
-        if "z" in obj.coords and obj.ndim == 1:
-            return np.asarray(obj["x"].values, float), np.asarray(obj.values, float)
-    raise TypeError(f"cannot read x, z points from a {type(obj).__name__}")
-
-
-def _axes_grid(n: int, size=3.2):
-    plt = _plt()
-    ncols = min(3, n)
-    nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(size * ncols + 0.6, size * nrows),
-                             squeeze=False, layout="constrained")
-    for ax in list(axes.flat)[n:]:
-        ax.set_visible(False)
-    return fig, list(axes.flat)[:n]
-
-
-def _speed_background(ax, ds, ctx):
-    from granflow import plot
-
-    mean = ctx.steady(ds)
-    plot.map(plot.quantity(mean, "speed"), ax, drum_radius=ds.attrs.get("drum_radius"),
-             colorbar=False)
-
-
-def _draw_surfaces(ctx: _Context):
-    runs = ctx.runs()
-    fig, axes = _axes_grid(len(runs))
-    for ax, (rpm, ds) in zip(axes, runs):
-        eq, free = _surfaces(ctx, rpm, ds)
-        _speed_background(ax, ds, ctx)
-        ax.plot(*_xz(eq), "w-", lw=2, label="equilibrium surface")
-        ax.plot(*_xz(free), "r--", lw=2, label="free surface")
-        if rpm is not None:
-            ax.set_title(f"{rpm:g} rpm")
-    axes[0].legend(loc="lower left", fontsize="x-small")
-    return fig
+    return ctx.cached(f"features:{rpm}", compute)
 
 
 def _slices(ctx: _Context, rpm, ds):
     from granflow import laws
 
-    return ctx.cached(f"slices:{rpm}", lambda: laws.slices(ctx.steady(ds), s=10, n=20,
-                                                          normal_to="free"))
+    def compute():
+        free, eq, _ = _features(ctx, rpm, ds)
+        return laws.slices(ds, s=10, n=20, normal_to="free", free=free, equilibrium=eq)
+
+    return ctx.cached(f"slices:{rpm}", compute)
 
 
-def _draw_slices(ctx: _Context):
+def _axes_grid(n: int):
+    plt = _plt()
+    if n == 1:
+        fig, ax = plt.subplots(figsize=(6.4, 5.6), layout="constrained")
+        return fig, [ax]
+    ncols = min(3, n)
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.8 * nrows), squeeze=False,
+                             layout="constrained")
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat)[:n]
+
+
+def _title(ax, rpm, extra: str = ""):
+    parts = [f"{float(rpm):g} rpm"] if rpm is not None else []
+    if extra:
+        parts.append(extra)
+    if parts:
+        ax.set_title(", ".join(parts), fontsize="medium")
+
+
+def _draw_surfaces(ctx: _Context):
+    from granflow import laws
+
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
-    for ax, (rpm, ds) in zip(axes, runs):
-        sl = _slices(ctx, rpm, ds)
-        _speed_background(ax, ds, ctx)
-        _plot_slice_segments(ax, sl)
-        if rpm is not None:
-            ax.set_title(f"{rpm:g} rpm")
+    for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
+        free, eq, centre = _features(ctx, rpm, ds)
+        feats = [eq, free] + ([centre] if centre is not None else [])
+        laws.plot_features(ds, *feats, ax=ax, legend=(k == 0))
+        _title(ax, rpm)
     return fig
 
 
-def _plot_slice_segments(ax, sl: xr.Dataset):
-    names = [("x_start", "z_start", "x_end", "z_end"), ("x0", "z0", "x1", "z1")]
-    for a, b, c, d in names:
-        if all(n in sl for n in (a, b, c, d)):
-            for k in range(sl.sizes["slice"]):
-                ax.plot([float(sl[a][k]), float(sl[c][k])], [float(sl[b][k]), float(sl[d][k])],
-                        "w-", lw=1)
-            return
-    raise KeyError(
-        "slices Dataset has no segment end points (expected x_start, z_start, x_end, z_end "
-        f"on dim 'slice'); got {list(sl.data_vars)}"
-    )
+def _draw_slices(ctx: _Context):
+    from granflow import laws
 
-
-def _scatter_data(ctx: _Context, yname: str):
-    """Per run: (rpm, I, y, θ) of the finite bins inside the drum, over all windows."""
-    out = []
-    for rpm, ds in ctx.runs():
-        sel = ds
-        if "inside" in sel.coords:
-            sel = sel.where(sel["inside"])
-        I = np.asarray(sel["inertial_number"].values, float).ravel()
-        y = np.asarray(sel[yname].values, float).ravel()
-        th = (np.asarray(sel["coaxiality"].values, float).ravel() if "coaxiality" in sel
-              else np.full_like(I, np.nan))
-        ok = np.isfinite(I) & np.isfinite(y) & (I > 0)
-        out.append((rpm, I[ok], y[ok], th[ok]))
-    return out
-
-
-def _evaluate(law_family: str, law: str, params: dict[str, float], I: np.ndarray):
-    try:  # the laws engineer's evaluation, when it exists
-        from granflow.laws import evaluate
-
-        return np.asarray(evaluate(law, I, params), float)
-    except (ImportError, TypeError, KeyError, ValueError):
-        pass
-    p = params
-    if law_family == "friction":
-        if law == "linear":
-            return p["mu_min"] + p["b"] * I
-        if law == "jop":
-            return p["mu1"] + (p["mu2"] - p["mu1"]) / (p["I0"] / I + 1.0)
-        if law == "loglinear":
-            return p["c"] + p["d"] * np.log(I) + p["e"] * I
-    else:
-        if law == "linear":
-            return p["phi_max"] - p["a"] * I
-        if law == "power":
-            return p["phi_max"] - p["b"] * I ** p["c"]
-        if law == "exponential":
-            return p["phi_max"] * np.exp(-p["d"] * I ** p["f"])
-    raise KeyError(f"unknown {law_family} law {law!r}")
-
-
-def _fit_params(fit: xr.Dataset) -> dict[str, float]:
-    return {str(k): float(v) for k, v in zip(fit["param"].values, fit["value"].values)}
+    runs = ctx.runs()
+    fig, axes = _axes_grid(len(runs))
+    for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
+        free, eq, _ = _features(ctx, rpm, ds)
+        laws.plot_features(ds, free, eq, _slices(ctx, rpm, ds), ax=ax, legend=(k == 0))
+        _title(ax, rpm)
+    return fig
 
 
 def _draw_law(ctx: _Context, family: str):
+    """μ(I) or φ(I) of every bin and window with every law that could be fitted."""
     from granflow import laws
 
     plt = _plt()
-    yname = "friction" if family == "friction" else "packing_fraction"
-    law_names = ("linear", "jop", "loglinear") if family == "friction" else (
-        "linear", "power", "exponential")
     fitter = laws.fit_friction if family == "friction" else laws.fit_packing
-    data = _scatter_data(ctx, yname)
-    n_points = sum(len(d[1]) for d in data)
-    if n_points == 0:
-        raise ValueError(f"no bin has both a finite inertial number and {yname}")
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
-    if ctx.sweep:
-        cmap = plt.get_cmap("viridis", len(data))
-        for k, (rpm, I, y, _) in enumerate(data):
-            ax.scatter(I, y, s=4, color=cmap(k), alpha=0.5, label=f"{rpm:g} rpm")
-    else:
-        rpm, I, y, th = data[0]
-        sc = ax.scatter(I, y, s=5, c=th, cmap="cividis", vmin=0, vmax=45, alpha=0.7)
-        fig.colorbar(sc, ax=ax, label="coaxiality θ (degree)")
-    allI = np.concatenate([d[1] for d in data])
-    grid = np.geomspace(max(allI.min(), 1e-8), allI.max(), 200)
-    fits_text = []
-    failures = []
-    for law, style in zip(law_names, ("--", "-", ":")):
+    fits, failures = {}, []
+    for law in laws.law_names(family):
         try:
-            fit = fitter(ctx.pooled, law=law)
-        except Exception as exc:  # noqa: BLE001 - one failed law is a legend entry
-            failures.append(f"{law}: {exc}")
-            continue
-        params = _fit_params(fit)
-        rmse = float(fit["rmse"]) if "rmse" in fit else float("nan")
-        label = f"{law}: " + ", ".join(f"{k}={v:.3g}" for k, v in params.items())
-        ax.plot(grid, _evaluate(family, law, params, grid), style, color="k", lw=1.5,
-                label=f"{label} (RMSE {rmse:.3g})")
-        fits_text.append(label)
-    if not fits_text:
-        plt.close(fig)
-        raise ValueError("every fit failed: " + "; ".join(failures))
-    ax.set_xscale("log")
-    ax.set_xlabel("inertial number I")
-    ax.set_ylabel("effective friction μ = |τ|_J / p" if family == "friction"
-                  else "packing fraction φ")
-    ax.legend(fontsize="x-small", loc="best")
+            fits[law] = fitter(ctx.pooled, law=law)
+        except Exception as exc:  # noqa: BLE001 - one failed law is named in the title
+            failures.append(f"{law} ({exc})")
+    if not fits:
+        raise ValueError(f"no {family} law could be fitted: " + "; ".join(failures))
+    fig, ax = plt.subplots(figsize=(7.0, 4.8), layout="constrained")
+    plot = laws.plot_friction if family == "friction" else laws.plot_packing
+    plot(ctx.pooled, fits=fits, ax=ax)
     if failures:
-        ax.set_title("not fitted: " + "; ".join(f.split(":")[0] for f in failures),
-                     fontsize="small")
+        ax.set_title("not fitted: " + "; ".join(failures), fontsize="x-small", wrap=True)
     return fig
 
 
 def _draw_coaxiality_histogram(ctx: _Context):
+    from granflow import laws
+
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
-    bins = np.geomspace(1e-2, 45.0, 31)
-    drawn = 0
-    for rpm, ds in ctx.runs():
-        th = ds["coaxiality"]
-        if "inside" in th.coords:
-            th = th.where(th["inside"])
-        th = np.asarray(th.values, float).ravel()
-        th = th[np.isfinite(th)]
-        if th.size == 0:
-            continue
-        ax.hist(np.clip(th, bins[0], bins[-1]), bins=bins, histtype="step", lw=1.5,
-                density=False, label=f"{rpm:g} rpm" if rpm is not None else None)
-        drawn += 1
-    if not drawn:
-        plt.close(fig)
+    if ctx.sweep:
+        fig, ax = plt.subplots(figsize=(7.0, 4.6), layout="constrained")
+        laws.plot_coaxiality_histograms(ctx.pooled, ax=ax, dim="rpm")
+        return fig
+    H = laws.coaxiality_histograms({"run": ctx.pooled})
+    frac = np.asarray(H.values[0], float)
+    if not np.isfinite(frac).any():
         raise ValueError("no bin has a defined coaxiality (all NaN)")
+    edges = np.asarray(H.attrs["theta_edges"], float)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
+    ax.stairs(frac, edges, fill=True, alpha=0.4)
+    ax.stairs(frac, edges, lw=1.5)
     ax.set_xscale("log")
     ax.set_xlabel("coaxiality θ (degree)")
-    ax.set_ylabel("bins × windows")
-    if any(r is not None for r, _ in ctx.runs()):
-        ax.legend(fontsize="x-small")
+    ax.set_ylabel("fraction of bins × windows")
+    _title(ax, ctx.raw.attrs.get("drum_rpm"))
     return fig
 
 
@@ -439,27 +387,32 @@ def _draw_scaling(ctx: _Context):
     from granflow import laws
 
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
     runs = ctx.runs()
-    cmap = plt.get_cmap("viridis", max(len(runs), 2))
-    for k, (rpm, ds) in enumerate(runs):
+    sls, fits = [], []
+    for rpm, ds in runs:
         sl = _slices(ctx, rpm, ds)
-        fit = laws.fit_scaling(sl)
-        d = float(ds.attrs.get("bead_diameter", 1.0))
-        h = np.asarray(sl["thickness"].values, float) / d
-        q = np.sqrt(np.asarray(sl["flux"].values, float))
-        color = cmap(k) if ctx.sweep else "C0"
-        p = _fit_params(fit)
-        ax.loglog(h, q, "o", color=color, ms=4)
-        hh = np.geomspace(np.nanmin(h), np.nanmax(h), 50)
-        m = p["m"]
-        ci = (f" [{float(fit['ci_low'].sel(param='m')):.2f}, "
-              f"{float(fit['ci_high'].sel(param='m')):.2f}]") if "ci_low" in fit else ""
-        lab = f"{rpm:g} rpm: " if rpm is not None else ""
-        ax.loglog(hh, p["a"] * hh**m, "-", color=color, label=f"{lab}m = {m:.2f}{ci}")
-    ax.set_xlabel("layer thickness h / d")
-    ax.set_ylabel("√Q*,  Q* = ⟨v_t⟩ h / (d √(g d))")
-    ax.legend(fontsize="x-small")
+        sls.append(sl)
+        fits.append(laws.fit_scaling(sl))
+    if not ctx.sweep:
+        fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+        laws.plot_scaling(sls[0], fits[0], ax=ax)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        m = fits[0]["value"].sel(param="m")
+        lo, hi = (float(fits[0][k].sel(param="m")) for k in ("ci_low", "ci_high"))
+        _title(ax, runs[0][0], f"m = {float(m):.2f} (95 % CI {lo:.2f} – {hi:.2f})")
+        return fig
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    laws.plot_scaling(sls, laws.fit_scaling(sls), ax=ax)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    rpm = [r for r, _ in runs]
+    m = np.array([float(f["value"].sel(param="m")) for f in fits])
+    lo = np.array([float(f["ci_low"].sel(param="m")) for f in fits])
+    hi = np.array([float(f["ci_high"].sel(param="m")) for f in fits])
+    ax2.errorbar(rpm, m, yerr=[m - lo, hi - m], fmt="o-", capsize=3)
+    ax2.set_xlabel("drum speed (rpm)")
+    ax2.set_ylabel("exponent m of √Q* = a (h/d)^m")
     return fig
 
 
@@ -468,45 +421,30 @@ def _draw_ellipse(ctx: _Context):
 
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
-    for ax, (rpm, ds) in zip(axes, runs):
-        eq, _ = _surfaces(ctx, rpm, ds)
-        x, z = _xz(eq)
-        ok = np.isfinite(x) & np.isfinite(z)
-        ell = laws.fit_ellipse(x[ok], z[ok])
-        _speed_background(ax, ds, ctx)
-        ax.plot(x, z, "w.", ms=4, label="equilibrium surface")
-        t = np.linspace(0, 2 * np.pi, 200)
-        a, b = float(ell["semi_major"]), float(ell["semi_minor"])
-        ang = np.radians(float(ell["angle"]))
-        cx, cz = float(ell["center_x"]), float(ell["center_z"])
-        ex = cx + a * np.cos(t) * np.cos(ang) - b * np.sin(t) * np.sin(ang)
-        ez = cz + a * np.cos(t) * np.sin(ang) + b * np.sin(t) * np.cos(ang)
-        ax.plot(ex, ez, "r-", lw=1.2, label="fitted ellipse")
-        ax.plot([cx - a * np.cos(ang), cx + a * np.cos(ang)],
-                [cz - a * np.sin(ang), cz + a * np.sin(ang)], "r--", lw=1)
-        title = f"repose {abs(np.degrees(ang)) % 180:.1f}°"
-        ax.set_title(f"{rpm:g} rpm, {title}" if rpm is not None else title)
-    axes[0].legend(loc="lower left", fontsize="x-small")
+    for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
+        _, eq, _ = _features(ctx, rpm, ds)
+        rep = laws.dynamic_repose(eq)
+        laws.plot_features(ds, eq, rep, ax=ax, legend=(k == 0))
+        _title(ax, rpm, f"repose {abs(float(rep['angle'])):.1f}°")
     return fig
 
 
 def _draw_series(ctx: _Context):
-    from granflow import plot
+    from granflow import laws
 
     if not ctx.observables:
         raise KeyError("no /observables series in the run file(s) (head, shoulder, "
                        "centre_of_mass)")
-    if len(ctx.observables) == 1:
-        ax = plot.series(ctx.observables[0][1])
-        rpm = ctx.observables[0][0]
-        if rpm is not None:
-            ax.set_title(f"{float(rpm):g} rpm")
-        return ax.figure
     fig, axes = _axes_grid(len(ctx.observables))
     for ax, (rpm, obs) in zip(axes, ctx.observables):
-        plot.series(obs, ax)
-        if rpm is not None:
-            ax.set_title(f"{float(rpm):g} rpm")
+        try:
+            steady = laws.steady_state(obs)
+        except Exception:  # noqa: BLE001 - a run still settling: no marker
+            steady = None
+        laws.plot_settling(obs, steady, ax=ax)
+        _title(ax, rpm)
+    if len(axes) == 1:
+        fig.set_size_inches(6.4, 4.2)
     return fig
 
 
@@ -579,7 +517,7 @@ def _html(title: str, info: dict[str, str], figures: list[Figure], out_dir: path
     )
 
 
-def _info(ds: xr.Dataset, window: int) -> dict[str, str]:
+def _info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
     info = {}
     a = ds.attrs
     if "rpm" in ds.dims:
@@ -595,6 +533,7 @@ def _info(ds: xr.Dataset, window: int) -> dict[str, str]:
     if "time" in ds.dims:
         t = ds["time"].values
         info["snapshots"] = f"{ds.sizes['time']} ({float(np.min(t)):.4g} s – {float(np.max(t)):.4g} s)"
+    info["frames analysed"] = frames_how
     info["pooling"] = f"windows of {window} snapshots"
     if "x" in ds.dims and len(ds["x"]) > 1:
         info["bin size"] = f"{float(ds['x'][1] - ds['x'][0]) * 1e3:.3g} mm"
@@ -616,7 +555,7 @@ def report(
     *,
     bin_size: float = 2.5,
     window: int = 10,
-    first_frame: int | None = None,
+    first_frame: int | str | None = "auto",
     observables: xr.Dataset | None = None,
     title: str | None = None,
     dpi: int = 100,
@@ -640,8 +579,11 @@ def report(
         Snapshots pooled exactly into each window before fields are derived (the
         reference: 10). The maps show the mean over windows; the scatter plots every bin
         of every window.
-    first_frame : int, optional
-        First snapshot to analyse (skip the settling transient); default all.
+    first_frame : int, "auto" or None
+        First snapshot to analyse. ``"auto"`` (default): the first steady frame that
+        :func:`granflow.laws.steady_state` proposes from the run's head, shoulder and
+        centre-of-mass series (all frames, with a line on the page saying why, when it
+        finds none); None or 0: every frame.
     observables : xarray.Dataset, optional
         Settling series for a Dataset ``source`` (see :func:`granflow.plot.read_observables`).
     title : str, optional
@@ -682,9 +624,7 @@ def report(
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    ds, obs = _open(source, bin_size=bin_size, first_frame=first_frame)
-    if isinstance(source, xr.Dataset) and first_frame:
-        ds = ds.isel(time=slice(first_frame, None))
+    ds, obs, frames_how = _open(source, bin_size=bin_size, first_frame=first_frame)
     if observables is not None:
         obs = [(observables.attrs.get("drum_rpm"), observables)]
     ctx = _Context(ds, obs, window)
@@ -721,7 +661,7 @@ def report(
             print(f"  {name:<30s} {entry.seconds:6.2f} s  {state}", flush=True)
 
     index = out_dir / "index.html"
-    index.write_text(_html(title, _info(ds, window), figures, out_dir), encoding="utf-8")
+    index.write_text(_html(title, _info(ds, window, frames_how), figures, out_dir), encoding="utf-8")
     return Report(index=index, figures=figures)
 
 
@@ -730,9 +670,17 @@ def _command(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     source = args.runs[0] if len(args.runs) == 1 else args.runs
+    first = args.first_frame
+    if first != "auto":
+        try:
+            first = int(first)
+        except ValueError:
+            print(f"granflow report: error: --first-frame {first!r}: expected 'auto' or a "
+                  "frame index (an integer)")
+            return 1
     try:
         rep = report(source, args.output, bin_size=args.bin_size, window=args.window,
-                     first_frame=args.first_frame, progress=not args.quiet)
+                     first_frame=first, progress=not args.quiet)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         print(f"granflow report: error: {exc}")
         return 1
@@ -755,7 +703,8 @@ def add_parser(subparsers) -> None:
                         help="bin edge in bead diameters (default 2.5)")
     parser.add_argument("--window", type=int, default=10,
                         help="snapshots pooled per window (default 10)")
-    parser.add_argument("--first-frame", type=int, default=None,
-                        help="first snapshot to analyse (skip the settling transient)")
+    parser.add_argument("--first-frame", default="auto",
+                        help="first snapshot to analyse: 'auto' (default, the steady state "
+                             "granflow.laws.steady_state detects) or a frame index")
     parser.add_argument("-q", "--quiet", action="store_true", help="no per-figure lines")
     parser.set_defaults(func=_command)

@@ -168,11 +168,10 @@ def plan(
 def run_complete(path: str | os.PathLike, duration: float) -> bool:
     """Whether the run file at ``path`` holds a finished run of ``duration`` seconds.
 
-    A run is finished when its last complete snapshot is the last one a run of that
-    duration writes: ``step_last - step_first >= floor(n_steps / every) * every`` with
-    ``n_steps = duration / dt`` (``dt`` from ``/parameters``, the snapshot interval from
-    the file's steps). A killed run misses at least one snapshot, so it is never taken
-    for a finished one; a missing or unreadable file is not finished.
+    :func:`granflow.simulate` writes a frame at step 0, every ``snapshot_every`` steps and
+    at the last step ``round(duration / dt)``; a run is finished when its last complete
+    frame (``len(position/step)`` frames, a partial trailing frame never counts) is at that
+    step. A killed run stops short of it; a missing or unreadable file is not finished.
     """
     import h5py
 
@@ -183,20 +182,11 @@ def run_complete(path: str | os.PathLike, duration: float) -> bool:
         with h5py.File(p, "r") as f:
             step = f["particles/beads/position/step"][()]
             dt = float(f["parameters"].attrs["dt"])
-            every = f["parameters"].attrs.get("snapshot_every")
     except (OSError, KeyError, ValueError):
         return False
     if step.size == 0:
         return False
-    if every is None:
-        if step.size < 2:
-            return False
-        every = int(step[1] - step[0])
-    every = int(every)
-    n_steps = int(round(duration / dt))
-    last = (n_steps // every) * every
-    first = 0 if step[0] % every == 0 and step[0] <= every else int(step[0])
-    return int(step[-1]) - first >= last
+    return int(step[-1]) >= int(round(duration / dt))
 
 
 def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: int) -> str:
@@ -219,9 +209,8 @@ def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: 
                 has_frames = False
             if has_frames:
                 raise
-            path.unlink()
     gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
-                progress=False, threads=spec.threads)
+                progress=False, threads=spec.threads, overwrite=True)
     return str(path)
 
 
