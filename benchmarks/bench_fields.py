@@ -235,6 +235,30 @@ def bench_memory(path, grid, frames_list):
     return out, frame_mb, grid_mb
 
 
+def bench_memory_open(path, frames_list):
+    """Peak traced memory of the end-to-end lazy path: pool all frames of the file in
+    one window through dask chunks of one frame (the reader's streaming route)."""
+    out = []
+    for n in frames_list:
+        try:
+            import dask
+
+            import granflow
+            from granflow.fields import pool
+
+            tracemalloc.start()
+            ds = granflow.open(path, chunks={"time": 1}).isel(time=slice(0, n))
+            with dask.config.set(scheduler="synchronous"):
+                pool(ds, time=n)["pressure"].values
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+            out.append((n, peak / 2**20))
+        except Exception:
+            tracemalloc.stop()
+            out.append((n, float("nan")))
+    return out
+
+
 def _l_error(ds, mask):
     """rms |L - L_true|_F / ω over the bins in mask, and mean divergence / ω."""
     L = ds.velocity_gradient.values
@@ -360,6 +384,9 @@ def main(argv=None) -> int:
           f"(one frame's raw data {frame_mb:.1f} MB, one frame's moments {grid_mb:.1f} MB)")
     for n, mb in mem:
         print(f"   {n:4d} frames: peak {mb:7.1f} MB")
+    for n, mb in bench_memory_open(path, [max(2, args.frames // 2), args.frames]):
+        print(f"   granflow.open(path, chunks={{'time': 1}}) -> pool(time=n).pressure, n = {n:3d}: "
+              f"peak {mb:7.1f} MB" if np.isfinite(mb) else f"   granflow.open: unavailable")
 
     pos, zs = synthetic_bed(rng)
     pairs, force, branch = contacts(pos)
