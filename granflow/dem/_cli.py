@@ -243,6 +243,7 @@ def run(args: argparse.Namespace) -> int:
             target = args.resume
             if "duration" not in kw:
                 kw["duration"] = _stored_duration(target)
+            print(f"resuming {target} up to t = {kw['duration']:g} s", flush=True)
             result = simulate(None, target, resume=True, **kw)
         else:
             scene = build_scene(args)
@@ -257,6 +258,8 @@ def run(args: argparse.Namespace) -> int:
                     kw["overwrite"] = True
                 else:
                     target.unlink()
+            duration = kw.get("duration", _default(simulate, "duration"))
+            print(f"simulating {scene!r} for {duration} s into {target}", flush=True)
             result = simulate(scene, target, **kw)
     except KeyboardInterrupt:
         where = args.resume or args.output
@@ -282,6 +285,15 @@ def _accepts(func, name: str) -> bool:
     except (TypeError, ValueError):
         return False
     return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def _default(func, name: str):
+    import inspect
+
+    try:
+        return inspect.signature(func).parameters[name].default
+    except (TypeError, ValueError, KeyError):
+        return "?"
 
 
 def _stored_duration(path: pathlib.Path) -> float:
