@@ -71,7 +71,7 @@ def rising_flux(
     free: xr.Dataset | None = None,
     equilibrium: xr.Dataset | None = None,
     centre: xr.Dataset | None = None,
-    min_count: float = 1.0,
+    min_count: float | None = None,
     inside_only: bool = True,
 ) -> xr.Dataset:
     """Scaled rising flux ``Q_u`` (and the falling flux ``Q_d``) through the centre of circulation.
@@ -129,7 +129,9 @@ def rising_flux(
     sig = np.linspace(0, line.length, 2000)
     pts = line.at(sig)
     k = int(np.argmin(np.hypot(*(pts - c).T)))
-    t = line.tangent(sig[k], 2 * field.bin_size)  # downhill, head to toe
+    # downhill tangent (head to toe), over +-4 bins: the line's direction must not follow
+    # the staircase of an occupied-bin surface
+    t = line.tangent(sig[k], 4 * field.bin_size)
     down = np.array([-t[1], t[0]])
     if down[1] > 0:
         down = -down

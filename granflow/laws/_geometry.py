@@ -11,7 +11,13 @@ velocity is averaged over ``time`` with the density as weight (the mass-weighted
 exact for bins of equal volume), ``count`` and ``packing_fraction`` are time means. A bin is
 *occupied* when its mean count per time entry is at least ``min_count`` (and, with
 ``inside_only``, when it lies entirely inside the drum); unoccupied bins are NaN for the
-velocity, whatever the Dataset holds there.
+velocity, whatever the Dataset holds there. The default ``min_count`` is 5 % of a full
+bin's count (the 95th percentile of the mean counts of the bins inside the drum): an
+absolute number of beads would mean a different occupancy at every bin size, and a bin
+visited only by airborne beads (a few % of the time) is not bed. On a 35 rpm run with bins
+of 0.75-2 d this threshold balanced the rising and falling fluxes within 9 %, where one
+bead per frame lost the dilute top of the flowing layer at small bins (up to 43 % short)
+and 1 % of a full bin let airborne bins distort the surfaces.
 
 Interpolation
 -------------
@@ -31,7 +37,11 @@ import xarray as xr
 
 from ._errors import FeatureError
 
+#: default occupancy threshold, as a fraction of the mean count of a full bin
+MIN_FILL = 0.05
+
 __all__ = [
+    "MIN_FILL",
     "Field",
     "steady_field",
     "bilinear",
@@ -92,7 +102,7 @@ def steady_field(
     ds: xr.Dataset,
     *,
     who: str,
-    min_count: float = 1.0,
+    min_count: float | None = None,
     inside_only: bool = True,
     need_velocity: bool = True,
     drum_radius: float | None = None,
@@ -152,6 +162,11 @@ def steady_field(
         far = np.max([np.hypot(X - centre[0] + sx * hx, Z - centre[1] + sz * hz)
                       for sx in (-1, 1) for sz in (-1, 1)], axis=0)
         inside = far <= R
+    if min_count is None:
+        # 5 % of a full bin: the 95th percentile of the mean counts of the inside bins
+        filled = cnt_mean[inside & (cnt_mean > 0)]
+        full = float(np.quantile(filled, 0.95)) if filled.size else 0.0
+        min_count = max(MIN_FILL * full, 1e-12)
     occupied = cnt_mean >= min_count
     if inside_only:
         occupied &= inside

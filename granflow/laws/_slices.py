@@ -66,7 +66,7 @@ def slices(
     free: xr.Dataset | None = None,
     equilibrium: xr.Dataset | None = None,
     min_thickness: float | None = None,
-    min_count: float = 1.0,
+    min_count: float | None = None,
     inside_only: bool = True,
 ) -> xr.Dataset:
     """Thickness, velocity and scaled flux along slices through the flowing layer.

@@ -15,7 +15,8 @@ the head end to the toe end, with variables ``x`` and ``z`` in metres.
 Algorithms
 ----------
 Free surface, ``method="occupied"`` (the reference's): the centres of the occupied bins
-(mean count per time entry >= ``min_count``, inside the drum, largest 8-connected group, so
+(mean count per time entry >= ``min_count``, by default 5 % of a full bin's, inside the
+drum, largest 8-connected group, so
 that airborne beads are left out) are triangulated (:class:`scipy.spatial.Delaunay`);
 triangles with an edge longer than 1.5 bin sides are dropped (they bridge gaps, as the
 convex hull would); the boundary edges whose outward normal points up and whose two end
@@ -205,8 +206,8 @@ def free_surface(
     ds: xr.Dataset,
     method: str = "occupied",
     *,
-    smooth: int = 3,
-    min_count: float = 1.0,
+    smooth: int | None = None,
+    min_count: float | None = None,
     level: float | None = None,
     inside_only: bool = True,
 ) -> xr.Dataset:
@@ -221,10 +222,12 @@ def free_surface(
         ``"occupied"``: upper edges of the Delaunay triangulation of the occupied bin
         centres (the reference's method). ``"packing"``: the iso-line of the packing
         fraction at ``level``. See the module docstring.
-    smooth : int
+    smooth : int, optional
         Odd window (points) of the centred moving average applied to the points; 1: none.
-    min_count : float
-        A bin is occupied when its mean count per time entry is at least this.
+        Default 5 for ``"occupied"`` (a staircase of bin centres), 3 for ``"packing"``.
+    min_count : float, optional
+        A bin is occupied when its mean count per time entry is at least this; default 5 %
+        of a full bin's mean count (see ``granflow.laws._geometry``).
     level : float, optional
         Packing fraction of the iso-line; default half the bulk packing fraction.
     inside_only : bool
@@ -249,9 +252,12 @@ def free_surface(
     if method not in ("occupied", "packing"):
         raise FeatureError(f"free_surface: method must be 'occupied' or 'packing', "
                            f"received {method!r}")
+    if smooth is None:
+        smooth = 5 if method == "occupied" else 3
     field = steady_field(ds, who="free_surface", min_count=min_count, inside_only=inside_only,
                          need_velocity=False)
-    attrs = {"method": method, "smooth": int(smooth), "min_count": float(min_count)}
+    attrs = {"method": method, "smooth": int(smooth),
+             "min_count": "5% of a full bin" if min_count is None else float(min_count)}
     if method == "occupied":
         pts = _occupied_surface(field)
     else:
@@ -346,7 +352,7 @@ def equilibrium_surface(
     *,
     free: xr.Dataset | None = None,
     beyond: float = 0.05,
-    min_count: float = 1.0,
+    min_count: float | None = None,
     static_speed: float = 1e-6,
     inside_only: bool = True,
 ) -> xr.Dataset:
@@ -365,8 +371,9 @@ def equilibrium_surface(
         The free surface giving head and toe; default ``free_surface(ds)``.
     beyond : float
         The anchor of the lines lies ``(1 + beyond)`` drum radii from the axis.
-    min_count : float
-        Bins with a smaller mean count are treated as empty.
+    min_count : float, optional
+        Bins with a smaller mean count are treated as empty (default as
+        :func:`free_surface`).
     static_speed : float
         m s-1. A bed whose largest bin speed is at most this is static: no equilibrium
         surface (FeatureError).
@@ -494,7 +501,7 @@ def centre_of_circulation(
     ds: xr.Dataset,
     *,
     equilibrium: xr.Dataset | None = None,
-    min_count: float = 1.0,
+    min_count: float | None = None,
     inside_only: bool = True,
 ) -> xr.Dataset:
     """The centre of circulation: the stationary point of the bed.

@@ -21,9 +21,14 @@ from granflow.laws import FeatureError
 @pytest.mark.parametrize("ratio", [1.0, 4.0, 9.0])
 def test_rising_flux_as_built_and_balanced(ratio):
     ds, tr = drum(ratio=ratio)
-    rf = gl.rising_flux(ds)
+    rf = gl.rising_flux(ds, free=gl.free_surface(ds, method="packing"))
     assert float(rf.rising_flux) == pytest.approx(tr.rising_flux, rel=0.02)
     assert float(rf.falling_flux) == pytest.approx(float(rf.rising_flux), rel=0.02)
+    # the default (occupied-bin) free surface sits up to half a bin off: the falling layer
+    # of 30-60 mm is then measured within 6 %; the rising side does not depend on it
+    rf_occ = gl.rising_flux(ds)
+    assert float(rf_occ.falling_flux) == pytest.approx(float(rf.falling_flux), rel=0.06)
+    assert float(rf_occ.rising_flux) == pytest.approx(tr.rising_flux, rel=0.02)
     assert float(rf.rising_thickness) == pytest.approx(tr.h_rising, abs=0.6 * 7.5e-3)
     # the line is perpendicular to the free surface, pointing down into the bed
     np.testing.assert_allclose([float(rf.normal_x), float(rf.normal_z)], -tr.nrm, atol=0.02)

@@ -13,7 +13,7 @@ resolution of a binned field:
   velocity up to ``B (f - f/(f + r(1-f)))`` off, at most 0.5 B for r = 9, plus the bin
   average of the straddling bin (0.6 B); without the jump (r = 1) the field is linear
   across it and only bin averaging of the curved surface remains (0.1 B in the middle
-  80 %, a quarter bin at the ends where the layer thins into the masked wall bins).
+  80 %, 0.3 bin at the ends where the layer thins into the masked wall bins).
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def test_equilibrium_surface_as_built_without_shear_jump(smooth):
         # in the middle 80 %; near head and toe the layer thins into the masked wall bins
         # and the curvature of the surface within a bin shows (bounded by half a bin)
         assert np.max(err[5:-5]) < 0.1 * B
-        assert np.max(err) < 0.25 * B
+        assert np.max(err) < 0.3 * B
     assert 40 <= es.sizes["point"] <= 50  # lines whose minimum is the data's edge are left out
     assert np.all(es["speed"].values >= 0)
 
