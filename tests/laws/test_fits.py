@@ -338,3 +338,32 @@ def test_fit_by_run():
         gl.fit_friction(sweep, "jop", by="speed")
     with pytest.raises(FitError, match=r"no entry of 'rpm' could be fitted"):
         gl.fit_packing(sweep, "power", by="rpm", I_range=(2.0, 3.0))
+
+
+@pytest.mark.slow
+def test_whole_assessment_runs_on_the_real_drum(drum_run):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granflow.fields import tensor_measures
+
+    m = tensor_measures(drum_run["shear_stress"], drum_run["strain_rate"])
+    ins = drum_run["inside"] & (drum_run["count"] >= 10)
+    th = m["coaxiality"].where(ins)
+    # the derived field of granflow.open is this function's answer
+    np.testing.assert_array_equal(np.isnan(th.values), np.isnan(drum_run["coaxiality"].where(ins).values))
+    np.testing.assert_allclose(th.values, drum_run["coaxiality"].where(ins).values, atol=1e-9, equal_nan=True)
+    # shear stress and strain rate of a sheared bed have opposite-signed in-plane values
+    assert float(m["stress_uniqueness"].where(ins).median()) > 0.9
+    assert float(m["strain_rate_uniqueness"].where(ins).median()) > 0.9
+    tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0))
+    assert np.all(np.isfinite(tab["rmse"].values)), gl.format_comparison(tab)
+    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0)))
+    assert np.isfinite(cmp["rmse_on_data"].sel(source="jop_2005"))
+    for ax in (gl.plot_friction(drum_run), gl.plot_packing(drum_run, xscale="linear"),
+               gl.plot_coaxiality_vs_inertial(drum_run), gl.plot_coaxiality_histograms([drum_run]),
+               gl.plot_colinearity(drum_run)):
+        assert ax.figure is not None
+    plt.close("all")
