@@ -45,7 +45,7 @@ from ._ellipse import dynamic_repose, fit_ellipse  # noqa: E402
 from ._errors import FeatureError  # noqa: E402
 from ._feature_plots import plot_feature, plot_features, plot_scaling, plot_settling  # noqa: E402
 from ._flux import rising_flux  # noqa: E402
-from ._scaling import fit_power_law, fit_scaling, scaling_table  # noqa: E402
+from ._scaling import fit_power_law, fit_scaling, format_scaling_table, scaling_table  # noqa: E402
 from ._settling import settling, settling_from_positions, steady_state  # noqa: E402
 from ._slices import slices  # noqa: E402
 from ._surfaces import (  # noqa: E402
@@ -57,7 +57,8 @@ from ._surfaces import (  # noqa: E402
 
 _FEATURE_NAMES = [
     "FeatureError", "centre_of_circulation", "dynamic_repose", "equilibrium_surface",
-    "fit_ellipse", "fit_power_law", "fit_scaling", "free_surface", "head_and_toe",
+    "fit_ellipse", "fit_power_law", "fit_scaling", "format_scaling_table", "free_surface",
+    "head_and_toe",
     "plot_feature", "plot_features", "plot_scaling", "plot_settling", "rising_flux",
     "scaling_table", "settling", "settling_from_positions", "slices", "steady_state",
 ]

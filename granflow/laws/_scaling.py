@@ -33,7 +33,7 @@ from ._errors import FeatureError
 from ._slices import ALLOWED_S, slices
 from ._surfaces import equilibrium_surface, free_surface
 
-__all__ = ["fit_power_law", "fit_scaling", "scaling_table"]
+__all__ = ["fit_power_law", "fit_scaling", "scaling_table", "format_scaling_table"]
 
 _VELOCITY = {"tangential": "flux", "total": "flux_total"}
 
@@ -270,3 +270,35 @@ def scaling_table(
                "per_run": bool(per_run)},
     )
     return out
+
+
+def format_scaling_table(table: xr.Dataset) -> str:
+    """The scaling table as text, one row per scenario, like the reference's Table 7.1.
+
+    Columns: slices relative to surface, velocity component, s, m with the half-width of
+    its interval, a, rmse, n (and rpm for a per-run table).
+
+    Examples
+    --------
+    >>> print(format_scaling_table(scaling_table(runs)))         # doctest: +SKIP
+    """
+    per_run = "rpm" in table.dims
+    head = f"{'surface':12s} {'velocity':10s} {'s':>3s} " + (f"{'rpm':>6s} " if per_run else "")
+    head += f"{'m':>14s} {'a':>9s} {'rmse':>8s} {'n':>4s}"
+    lines = [head, "-" * len(head)]
+    pct = f"{table.attrs.get('confidence', 0.95):.0%}"
+    for nt in table["normal_to"].values:
+        for vel in table["velocity"].values:
+            for sv in table["s"].values:
+                rows = table.sel(normal_to=nt, velocity=vel, s=sv)
+                for r in (rows["rpm"].values if per_run else [None]):
+                    row = rows.sel(rpm=r) if per_run else rows
+                    m = float(row["value"].sel(param="m"))
+                    hw = 0.5 * float(row["ci_high"].sel(param="m") - row["ci_low"].sel(param="m"))
+                    a = float(row["value"].sel(param="a"))
+                    text = f"{nt:12s} {vel:10s} {int(sv):3d} " + (f"{r:6g} " if per_run else "")
+                    text += f"{m:7.2f} ± {hw:4.2f} {a:9.3g} {float(row['rmse']):8.3f} " \
+                            f"{int(row['n']):4d}"
+                    lines.append(text)
+    lines.append(f"m with the half-width of its {pct} interval; sqrt(Q*) = a (h/d)^m")
+    return "\n".join(lines)

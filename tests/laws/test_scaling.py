@@ -99,3 +99,17 @@ def test_scaling_table_shape_and_rpm_invariance():
     stacked = xr.concat(runs, dim=xr.DataArray(list(rpms), dims="rpm", name="rpm"))
     again = gl.scaling_table(stacked, s=(10,), normal_to=("free",), velocity=("total",))
     np.testing.assert_allclose(again.value, pooled.value, rtol=1e-12)
+
+
+def test_format_scaling_table_rows_carry_the_fitted_values():
+    runs = [drum(rpm=r)[0] for r in (14.0, 35.0)]
+    tab = gl.scaling_table(runs, s=(10, 20), normal_to=("free",), velocity=("tangential",))
+    text = gl.format_scaling_table(tab)
+    lines = text.splitlines()
+    assert len(lines) == 2 + 2 + 1  # header, rule, two scenarios, footnote
+    for line, sv in zip(lines[2:4], (10, 20)):
+        row = tab.sel(normal_to="free", velocity="tangential", s=sv)
+        m = float(row.value.sel(param="m"))
+        hw = 0.5 * float(row.ci_high.sel(param="m") - row.ci_low.sel(param="m"))
+        assert line.split()[:3] == ["free", "tangential", str(sv)]
+        assert f"{m:.2f} ± {hw:.2f}" in line
