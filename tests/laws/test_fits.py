@@ -367,3 +367,21 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
                gl.plot_colinearity(drum_run)):
         assert ax.figure is not None
     plt.close("all")
+
+
+def test_non_convergence_is_reported(monkeypatch):
+    """An optimiser that stops at its evaluation limit (status 0) gives a FitError, not its x."""
+    from granflow.laws import _fit
+
+    real = _fit.optimize.least_squares
+
+    def stalled(*args, **kwargs):
+        kwargs["max_nfev"] = 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(_fit.optimize, "least_squares", stalled)
+    rng = np.random.default_rng(0)
+    I = 10 ** rng.uniform(-4, 0, 200)
+    y = evaluate("power", I, PACKING_TRUE["power"], kind="packing") + 0.003 * rng.normal(size=200)
+    with pytest.raises(FitError, match=r"did not converge \(.*1 evaluations\).*restrict I_range"):
+        fit_law("power", I, y, kind="packing")
