@@ -78,6 +78,12 @@ def predict_shear_stress(
     xarray.DataArray
         :math:`\tau_{pred}` [Pa], dims of ``strain_rate``; NaN where D = 0, p ≤ 0 or μ(I)
         is undefined.
+
+    Examples
+    --------
+    >>> pooled = gf.fields.pool(gf.open("run.h5"), time=10)         # doctest: +SKIP
+    >>> fit = gf.laws.fit_friction(pooled, "jop", max_coaxiality=10)  # doctest: +SKIP
+    >>> tau_pred = gf.laws.predict_shear_stress(pooled, fit)          # doctest: +SKIP
     """
     func = "predict_shear_stress"
     _need(ds, ["strain_rate", "pressure", "inertial_number"], func)
@@ -138,6 +144,11 @@ def constitutive_misfit(
         in the fit's norm and their difference ``friction_residual``; ``direction_misfit``,
         the angle [degree] between τ and τ_pred as vectors of R^9 (R^4 with
         ``plane="xz"``; 0 when colinear).
+
+    Examples
+    --------
+    >>> mis = gf.laws.constitutive_misfit(pooled, fit, plane="xz")   # doctest: +SKIP
+    >>> mis["relative_misfit"].where(pooled.inside).median()          # doctest: +SKIP
     """
     func = "constitutive_misfit"
     _need(ds, ["strain_rate", "pressure", "inertial_number", "shear_stress"], func)

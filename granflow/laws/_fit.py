@@ -657,6 +657,11 @@ def comparison_table(
         ``stderr``, ``ci_low``, ``ci_high`` (NaN where a law has no such parameter),
         ``rmse``, ``n`` and ``formula`` on ``law``; a law that failed has NaN everywhere
         and its reason in ``error``. :func:`format_comparison` renders it as text.
+
+    Examples
+    --------
+    >>> table = gf.laws.comparison_table(pooled, "friction", max_coaxiality=10)  # doctest: +SKIP
+    >>> print(gf.laws.format_comparison(table))                                # doctest: +SKIP
     """
     names = list(laws) if laws is not None else law_names(kind)
     fitter = fit_friction if kind == "friction" else fit_packing

@@ -121,6 +121,11 @@ def plot_friction(
     Returns
     -------
     matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> ax = gf.laws.plot_friction(pooled, xscale="log")               # doctest: +SKIP
+    >>> ax = gf.laws.plot_friction(sweep, fits=None, color_by="rpm")   # doctest: +SKIP
     """
     ylabel = "friction μ = |τ|_J / p" if norm == "jop" else "friction μ = |τ| / p"
     return _scatter_vs_I(ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection, norm)
@@ -257,6 +262,10 @@ def plot_coaxiality_histograms(runs, *, ax=None, dim: str = "rpm", bins: int = 5
     """One row per run, θ on log bins, colour = normalised frequency (Figure 6.8).
 
     Parameters are those of :func:`coaxiality_histograms`; returns the Axes.
+
+    Examples
+    --------
+    >>> ax = gf.laws.plot_coaxiality_histograms(gf.open_sweep("sweep/"))  # doctest: +SKIP
     """
     H = coaxiality_histograms(runs, dim=dim, bins=bins, theta_range=theta_range, **kwargs)
     ax = _axes(ax)
