@@ -12,15 +12,16 @@ from ._h5md_reader import Contacts, GranflowReader, H5MDSource
 __all__ = ["contacts", "Contacts"]
 
 
-def contacts(universe_or_path, frame: int) -> Contacts:
+def contacts(universe_or_path, frame: int | None = None) -> Contacts:
     """The bead-bead and bead-wall contacts of one frame, in SI units.
 
     Parameters
     ----------
     universe_or_path : MDAnalysis.Universe, H5MDSource or str
         A Universe from :func:`granflow.readers.universe`, or the H5MD file.
-    frame : int
-        Frame index (negative counts from the end).
+    frame : int, optional
+        Frame index (negative counts from the end). Default: the Universe's current
+        frame; required with a path.
 
     Returns
     -------
@@ -47,7 +48,12 @@ def contacts(universe_or_path, frame: int) -> Contacts:
                 f"one's trajectory reader is {type(reader).__name__}. Fix: open it with "
                 "granflow.readers.universe(path)."
             )
-        return _checked(reader.source, frame)
+        return _checked(reader.source, reader.frame if frame is None else frame)
+    if frame is None:
+        raise TypeError(
+            "contacts(path, frame): give the frame index when reading from a file (only a "
+            "Universe has a current frame)."
+        )
     if isinstance(universe_or_path, H5MDSource):
         return _checked(universe_or_path, frame)
     with H5MDSource(os.fspath(universe_or_path)) as src:

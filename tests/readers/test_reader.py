@@ -79,6 +79,9 @@ def test_contacts_alongside_timestep_and_accessor(tmp_path):
     assert c.n_pairs == 4 and u.trajectory.frame == 1  # accessor does not move the frame
     c2 = gr.contacts(path, -1)
     np.testing.assert_array_equal(c2.force, c.force)
+    assert gr.contacts(u).frame == 1  # default: the Universe's current frame
+    with pytest.raises(TypeError, match=r"give the frame index when reading from a file"):
+        gr.contacts(path)
 
 
 def test_mdanalysis_format_strings_and_analyses_run_unchanged(tmp_path):
