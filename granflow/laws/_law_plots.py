@@ -6,7 +6,7 @@ when None) and returns the matplotlib Axes; matplotlib is imported only when dra
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 import xarray as xr

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-from _law_data import FRICTION_TRUE, law_dataset, rot_xz
+from _law_data import FRICTION_TRUE, law_dataset
 
 import granflow.laws as gl
 from granflow.fields import coaxiality
