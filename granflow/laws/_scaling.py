@@ -159,6 +159,14 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
     if d is None:
         raise FeatureError("fit_scaling: the slices have no 'bead_diameter' attribute to scale "
                            "h by; pass the output of granflow.laws.slices")
+    if "resolved" in ds and int(ds["resolved"].sum()) < 3:
+        hmin = ds.attrs.get("min_thickness", np.nan)
+        raise FeatureError(
+            f"fit_scaling: only {int(ds['resolved'].sum())} of {ds['resolved'].size} slices "
+            f"are resolved (thicker than min_thickness = {hmin:.3g} m, two bin sides by "
+            "default, with velocity data); need at least 3: use smaller bins or pass "
+            "min_thickness to slices"
+        )
     hd = np.asarray(ds["thickness"].values, dtype=float) / float(d)
     q = np.asarray(ds[_VELOCITY[velocity]].values, dtype=float)
     with np.errstate(invalid="ignore"):

@@ -23,9 +23,13 @@ when fewer than half of them have it. Tangents are central differences over two 
 of arc length either side.
 
 Degenerate slices: a slice that misses the other surface, or whose surfaces cross
-(negative thickness), is NaN throughout; a slice thinner than ``min_thickness`` (default
-one bin side, the resolution of the binned field) keeps its thickness but its velocities
-and fluxes are NaN, and ``resolved`` is False.
+(negative thickness), is NaN throughout; a slice thinner than ``min_thickness`` keeps its
+thickness but its velocities and fluxes are NaN, and ``resolved`` is False. The default is
+two bin sides: where the shear rate jumps across the equilibrium surface (a thin, fast
+layer over a slow bed), linear interpolation between bin centres places the zero of the
+velocity up to one bin off (the bound ``B (f - f / (f + r (1 - f)))`` tends to B as the
+shear-rate ratio r grows), so a layer thinner than two bins is not resolved; a thin layer
+is measured about one bin thick whatever its true thickness.
 """
 
 from __future__ import annotations
@@ -87,7 +91,8 @@ def slices(
         Precomputed surfaces; default :func:`free_surface` and
         :func:`equilibrium_surface` with their defaults.
     min_thickness : float, optional
-        m. Thinner slices are unresolved (velocity and flux NaN); default one bin side.
+        m. Thinner slices are unresolved (velocity and flux NaN); default two bin sides
+        (see the module docstring).
     min_count, inside_only
         As for :func:`free_surface`.
 
@@ -128,7 +133,7 @@ def slices(
     chosen, other = (fl, el) if normal_to == "free" else (el, fl)
     d, g = field.bead_diameter, field.gravity
     bsz = field.bin_size
-    hmin = bsz if min_thickness is None else float(min_thickness)
+    hmin = 2.0 * bsz if min_thickness is None else float(min_thickness)
 
     n = int(n)
     frac = np.array([0.5]) if n == 1 else s / 100 + (1 - 2 * s / 100) * np.arange(n) / (n - 1)

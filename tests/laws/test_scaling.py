@@ -113,3 +113,21 @@ def test_format_scaling_table_rows_carry_the_fitted_values():
         hw = 0.5 * float(row.ci_high.sel(param="m") - row.ci_low.sel(param="m"))
         assert line.split()[:3] == ["free", "tangential", str(sv)]
         assert f"{m:.2f} ± {hw:.2f}" in line
+
+
+def test_plot_scaling_draws_the_slices_and_the_law():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds, _ = drum()
+    sl = gl.slices(ds)
+    fit = gl.fit_scaling(sl)
+    ax = gl.plot_scaling(sl, fit)
+    pts, law = ax.get_lines()[0], ax.get_lines()[-1]
+    np.testing.assert_allclose(pts.get_xdata(), sl.thickness / sl.attrs["bead_diameter"])
+    np.testing.assert_allclose(pts.get_ydata(), np.sqrt(sl.flux))
+    a, m = fit.value.values
+    np.testing.assert_allclose(law.get_ydata(), a * law.get_xdata() ** m, rtol=1e-12)
+    plt.close("all")

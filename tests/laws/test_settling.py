@@ -157,3 +157,18 @@ def test_steady_state_takes_the_latest_series_and_skips_nan():
     assert ss.attrs["skipped"] == "shoulder"
     assert int(ss.first_frame) == int(ss.series_first_frame.max())
     assert int(ss.series_first_frame[1]) > int(ss.series_first_frame[0])
+
+
+def test_plot_settling_marks_the_steady_start():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds = _relaxing(2.0, 0)
+    ss = gl.steady_state(ds, names=["head"])
+    ax = gl.plot_settling(ds, ss)
+    lines = ax.get_lines()
+    np.testing.assert_array_equal(lines[0].get_ydata(), ds["head"].values)
+    assert lines[-1].get_xdata()[0] == pytest.approx(float(ss.first_time))
+    plt.close("all")

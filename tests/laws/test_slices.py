@@ -108,7 +108,7 @@ def test_layer_thinner_than_min_thickness_is_unresolved(kinked):
     sl = gl.slices(ds, free=fs, equilibrium=es, min_thickness=1.0)
     assert not np.any(sl.resolved)
     assert np.all(np.isnan(sl.flux)) and np.all(np.isfinite(sl.thickness))
-    with pytest.raises(FeatureError, match="need at least 3 points.*received 0 \\(of 20\\)"):
+    with pytest.raises(FeatureError, match="only 0 of 20 slices are resolved"):
         gl.fit_scaling(sl)
 
 
@@ -122,3 +122,17 @@ def test_slice_arguments_are_checked(kinked):
         gl.slices(ds, n=0)
     with pytest.raises(FeatureError, match="free must be a surface Dataset"):
         gl.slices(ds, free=ds["count"], equilibrium=es)
+
+
+def test_layer_thinner_than_two_bins_is_unresolved():
+    """gdot / Omega = 400: the layer is at most 6 mm thick, less than one 7.5 mm bin; the
+    binned field cannot place its base (the interpolated zero of v is up to a bin deep),
+    so every slice is unresolved and the scaling fit refuses, with the reason."""
+    ds, tr = drum(ratio=400.0)
+    assert tr.thickness(0.0) < B
+    sl = gl.slices(ds, free=gl.free_surface(ds, method="packing"))
+    assert not np.any(sl.resolved) and sl.attrs["min_thickness"] == pytest.approx(2 * B)
+    assert np.all(sl.thickness < 2 * B)
+    with pytest.raises(FeatureError, match=r"only 0 of 20 slices are resolved \(thicker than "
+                                           r"min_thickness = 0.015 m"):
+        gl.fit_scaling(sl)
