@@ -663,8 +663,9 @@ class GranflowReader(H5MDReader):
     SI units are accepted (and any H5MD unit is converted to SI: lengths in m, time in s,
     velocities in m s-1, forces in N; ``reader.units`` says so), the particle group is
     granflow's ``beads`` (or ``trajectory``, or the first group with positions), a
-    trailing partial frame is ignored, and each frame's contacts are in
-    ``ts.data["contacts"]`` (a :class:`Contacts`) when the file has them.
+    trailing partial frame is ignored, each frame's contacts are in
+    ``ts.data["contacts"]`` (a :class:`Contacts`) when the file has them, and angular
+    velocities [rad s-1] in ``ts.data["angular_velocity"]`` (float64, (N, 3)).
 
     Box: a granflow drum is periodic along y only, but MDAnalysis knows only fully
     periodic or open boxes. For a mixed boundary, ``ts.dimensions`` holds the periodic
@@ -767,6 +768,8 @@ class GranflowReader(H5MDReader):
             ts.velocities[:] = data["velocity"]
         if self._has["force"]:
             ts.forces[:] = data["force"]
+        if "angular_velocity" in src.elements:  # MDAnalysis has no slot for it
+            ts.data["angular_velocity"] = src.read("angular_velocity", frame)
         ts.dimensions = self._dimensions(frame, data.get("position"))
         if self._read_contacts and (src.has_contacts or src.has_wall_contacts):
             ts.data["contacts"] = src.read_contacts(frame)

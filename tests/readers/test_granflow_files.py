@@ -105,4 +105,10 @@ def test_tiny_simulation_opens(tmp_path):
     last = ds.isel(time=-1).load()
     u = gr.universe(out)
     assert int(last["count"].sum()) == len(u.atoms)
+    import h5py
+
+    with h5py.File(out) as f:
+        if "angular_velocity" in f["particles/beads"]:  # scenes with friction
+            np.testing.assert_array_equal(u.trajectory[-1].data["angular_velocity"],
+                                          f["particles/beads/angular_velocity/value"][len(ds.time) - 1])
     np.testing.assert_allclose((last.density * last.bin_volume).sum().item(), u.atoms.masses.sum(), rtol=1e-12)
