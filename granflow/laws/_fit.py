@@ -48,7 +48,16 @@ _GRID = 97
 
 
 class FitError(ValueError):
-    """A law could not be fitted; the message says why and what to change."""
+    """A law could not be fitted; the message says why and what to change.
+
+    ``reason`` names the failure for programs: ``"too_few_bins"``, ``"no_spread"``,
+    ``"invalid_data"``, ``"at_bound"``, ``"not_identifiable"``, ``"not_converged"``,
+    ``"no_start"`` or ``"all_failed"`` (every entry of a ``by=`` fit).
+    """
+
+    def __init__(self, message: str, reason: str = "unspecified"):
+        super().__init__(message)
+        self.reason = reason
 
 
 # ------------------------------------------------------------------ starts
@@ -110,7 +119,8 @@ def _start(law: Law, I: np.ndarray, y: np.ndarray) -> np.ndarray:
     else:  # pragma: no cover - every law with log-parameters has a start above
         raise NotImplementedError(key)
     if best is None:
-        raise FitError(f"{law.kind} law {law.name!r}: no finite start value on the grid.")
+        raise FitError(f"{law.kind} law {law.name!r}: no finite start value on the grid.",
+                       reason="no_start")
     return best
 
 
@@ -191,14 +201,16 @@ def fit_law(
         need = "I > 0" if law.needs_positive_I else "I >= 0"
         raise ValueError(f"{where}: the law needs {need}; got min(I) = {I.min():.3g}.")
     if kind == "packing" and law.name == "exponential" and np.any(y <= 0):
-        raise FitError(f"{where}: the exponential law needs phi > 0; got min(phi) = {y.min():.3g}.")
+        raise FitError(f"{where}: the exponential law needs phi > 0; got min(phi) = {y.min():.3g}.",
+                       reason="invalid_data")
     n, p = I.size, law.n_params
     sel_txt = _selection_text(selection)
     if n <= p:
         raise FitError(
             f"{where}: too few bins: {n} selected{sel_txt}, need at least {p + 1} for "
             f"{p} parameters and an error estimate. Fix: relax the selection (I_range, "
-            "max_coaxiality, min_count) or pool fewer snapshots per window."
+            "max_coaxiality, min_count) or pool fewer snapshots per window.",
+            reason="too_few_bins",
         )
     distinct = np.unique(I).size
     span = float(I.max() - I.min())
@@ -206,7 +218,8 @@ def fit_law(
         raise FitError(
             f"{where}: no spread in I: {distinct} distinct value(s) of I in [{I.min():.3g}, "
             f"{I.max():.3g}] among {n} bins, but the law has {p} parameters. Fix: widen "
-            "I_range or combine runs at several drum speeds."
+            "I_range or combine runs at several drum speeds.",
+            reason="no_spread",
         )
     x0 = _start(law, I, y)
     idx, lo, hi = _internal(law)
@@ -230,7 +243,8 @@ def fit_law(
     if res.status <= 0 or not np.all(np.isfinite(res.x)):
         raise FitError(
             f"{where}: did not converge ({res.message}; {res.nfev} evaluations). Fix: "
-            "restrict I_range to where the law applies, or try another law."
+            "restrict I_range to where the law applies, or try another law.",
+            reason="not_converged",
         )
     q = res.x
     for k in np.flatnonzero(idx):
@@ -240,7 +254,8 @@ def fit_law(
             raise FitError(
                 f"{where}: parameter {law.params[k]} ran to its bound ({np.exp(q[k]):.3g}, bounds "
                 f"{b[0]:g}..{b[1]:g}): the data in I = [{I.min():.3g}, {I.max():.3g}] do not "
-                "constrain it. Fix: widen I_range or use a law with fewer parameters."
+                "constrain it. Fix: widen I_range or use a law with fewer parameters.",
+                reason="at_bound",
             )
     values = nat(q)
     J = jac(q)
@@ -252,7 +267,8 @@ def fit_law(
     if not np.all(np.isfinite(S)) or S[-1] <= S[0] * 1e-12 * np.sqrt(n):
         raise FitError(
             f"{where}: parameters not identifiable from these bins (singular values of the "
-            f"Jacobian {S[0]:.3g} ... {S[-1]:.3g}). Fix: widen I_range or fit a simpler law."
+            f"Jacobian {S[0]:.3g} ... {S[-1]:.3g}). Fix: widen I_range or fit a simpler law.",
+            reason="not_identifiable",
         )
     cov_int = (Vt.T / S**2) @ Vt * s2
     g = np.where(idx, values, 1.0)
@@ -489,7 +505,8 @@ def _fit_by(ds, by, func, **kw):
             errors.append(str(exc))
     good = [f for f in fits if f is not None]
     if not good:
-        raise FitError(f"{func}: no entry of {by!r} could be fitted: " + " | ".join(errors))
+        raise FitError(f"{func}: no entry of {by!r} could be fitted: " + " | ".join(errors),
+                       reason="all_failed")
     template = good[0]
     nan = template.copy()
     for v in nan.data_vars:

@@ -185,15 +185,18 @@ def test_recovers_law_from_dataset_with_misaligned_bins_cut():
 
 def test_failures_say_why():
     I = np.geomspace(1e-3, 1, 3)
-    with pytest.raises(FitError, match=r"too few bins: 3 selected.*need at least 4 for 3 parameters"):
+    with pytest.raises(FitError, match=r"too few bins: 3 selected.*need at least 4 for 3 parameters") as e:
         fit_law("jop", I, 0.4 + I)
-    with pytest.raises(FitError, match=r"no spread in I: 1 distinct value"):
+    assert e.value.reason == "too_few_bins"
+    with pytest.raises(FitError, match=r"no spread in I: 1 distinct value") as e:
         fit_law("linear", np.full(20, 0.1), np.linspace(0.3, 0.4, 20))
+    assert e.value.reason == "no_spread"
     with pytest.raises(FitError, match=r"no spread in I: 2 distinct value.*3 parameters"):
         fit_law("power", np.repeat([0.1, 0.2], 10), np.linspace(0.5, 0.6, 20), kind="packing")
     I = np.geomspace(1e-6, 1e-4, 40)  # far below I0: the sigmoid's I0 is not constrained
-    with pytest.raises(FitError, match=r"parameter I0 ran to its bound|not identifiable"):
+    with pytest.raises(FitError, match=r"parameter I0 ran to its bound|not identifiable") as e:
         fit_law("jop", I, 0.4 + 0.5 * I)
+    assert e.value.reason in ("at_bound", "not_identifiable")
     with pytest.raises(ValueError, match=r"I and y must be finite; got 1 non-finite I"):
         fit_law("linear", [0.1, np.nan, 0.3], [1, 2, 3])
     with pytest.raises(ValueError, match=r"the law needs I > 0"):
@@ -383,5 +386,6 @@ def test_non_convergence_is_reported(monkeypatch):
     rng = np.random.default_rng(0)
     I = 10 ** rng.uniform(-4, 0, 200)
     y = evaluate("power", I, PACKING_TRUE["power"], kind="packing") + 0.003 * rng.normal(size=200)
-    with pytest.raises(FitError, match=r"did not converge \(.*1 evaluations\).*restrict I_range"):
+    with pytest.raises(FitError, match=r"did not converge \(.*1 evaluations\).*restrict I_range") as e:
         fit_law("power", I, y, kind="packing")
+    assert e.value.reason == "not_converged"
