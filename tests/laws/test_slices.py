@@ -136,3 +136,40 @@ def test_layer_thinner_than_two_bins_is_unresolved():
     with pytest.raises(FeatureError, match=r"only 0 of 20 slices are resolved \(thicker than "
                                            r"min_thickness = 0.015 m"):
         gl.fit_scaling(sl)
+
+
+# ------------------------------------------------ the interpolation and ray helpers
+def test_bilinear_is_exact_for_linear_fields_and_convex_near_gaps():
+    from granflow.laws._geometry import bilinear
+
+    rng = np.random.default_rng(0)
+    x = np.linspace(-1, 1, 9)
+    z = np.linspace(0, 2, 7) ** 1.3  # non-uniform
+    X, Z = np.meshgrid(x, z, indexing="ij")
+    f = np.stack([1.5 + 2 * X - 3 * Z, -X + 0.5 * Z], axis=-1)
+    px, pz = rng.uniform(-1, 1, 500), rng.uniform(z[0], z[-1], 500)
+    got = bilinear(x, z, f, px, pz)
+    np.testing.assert_allclose(got[:, 0], 1.5 + 2 * px - 3 * pz, atol=1e-12)
+    np.testing.assert_allclose(got[:, 1], -px + 0.5 * pz, atol=1e-12)
+    assert np.all(np.isnan(bilinear(x, z, f, [1.01, 0.0], [1.0, -0.1])))
+    # a missing corner: weighted mean of the finite ones where their weight is >= 1/2
+    g = f[..., 0].copy()
+    g[4, 3] = np.nan
+    cx, cz = x[4], z[3]
+    near = bilinear(x, z, g, cx + 0.1 * (x[5] - cx), cz + 0.1 * (z[4] - cz))  # weight 0.81 missing
+    assert np.isnan(near)
+    far = bilinear(x, z, g, cx + 0.9 * (x[5] - cx), cz + 0.9 * (z[4] - cz))
+    corners = [g[5, 3], g[4, 4], g[5, 4]]
+    assert min(corners) <= far <= max(corners)
+
+
+def test_ray_polyline_against_the_analytic_crossing():
+    from granflow.laws._geometry import Polyline, ray_polyline
+
+    line = Polyline(np.array([[-1.0, 1.0], [0.0, 0.5], [1.0, 0.0]]))  # z = 0.5 - x / 2
+    o = np.array([[0.2, -1.0], [0.0, 2.0], [5.0, 5.0]])
+    dvec = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0]])
+    r, sig = ray_polyline(o, dvec, line)
+    assert r[0] == pytest.approx(1.4) and r[1] == pytest.approx(1.5)
+    assert np.isnan(r[2])  # misses
+    assert sig[1] == pytest.approx(np.hypot(1.0, 0.5))  # the middle vertex
