@@ -136,6 +136,12 @@ def compare_with_literature(fit: xr.Dataset) -> xr.Dataset:
             "compare_with_literature: pass a fit result of fit_friction/fit_packing "
             f"(a Dataset with 'value' on 'param' and attrs 'law', 'kind'); got {type(fit).__name__}."
         )
+    extra = [d for d in fit["value"].dims if d != "param"]
+    if extra:
+        raise ValueError(
+            f"compare_with_literature: the fit has dims {extra} besides 'param' (a fit with "
+            f"by=); compare one entry, e.g. fit.sel({extra[0]}=...)."
+        )
     norm = fit.attrs.get("norm", "jop")
     lit = literature(fit.attrs["law"], fit.attrs["kind"], norm=norm if norm != "none" else "jop")
     v = fit["value"].values

@@ -337,6 +337,10 @@ def test_fit_by_run():
     np.testing.assert_allclose(gl.evaluate(fit.sel(rpm=7), I), gl.evaluate(gl.fit_friction(a, "linear"), I))
     with pytest.raises(ValueError, match=r"fit has dims \['rpm'\] besides 'param'.*fit.sel\(rpm=...\)"):
         gl.evaluate(fit, I)
+    cmp = gl.compare_with_literature(fit.sel(rpm=63))
+    assert bool(cmp["within_ci"].sel(source="da_cruz_2005").any()) is False  # 0.30 vs 0.25, exact data
+    with pytest.raises(ValueError, match=r"compare_with_literature: the fit has dims \['rpm'\]"):
+        gl.compare_with_literature(fit)
     with pytest.raises(ValueError, match=r"by='speed' is not a dimension of ds"):
         gl.fit_friction(sweep, "jop", by="speed")
     with pytest.raises(FitError, match=r"no entry of 'rpm' could be fitted"):
