@@ -64,6 +64,8 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
+from . import _kernels
+
 __all__ = ["derive", "FIELD_ATTRS", "FIELD_NAMES"]
 
 #: field -> (units, long_name)
@@ -93,74 +95,26 @@ _DET_TOL = 1e-10   # relative det(Sxx) below which positions are taken as coplan
 _VAR_TOL = 1e-12   # centred second moment below this fraction of the raw one: no spread
 
 
-def _adjugate_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of stacked 3x3 matrices by the adjugate (never raises) and the determinant."""
-    c = np.empty_like(a)
-    c[..., 0, 0] = a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1]
-    c[..., 0, 1] = a[..., 0, 2] * a[..., 2, 1] - a[..., 0, 1] * a[..., 2, 2]
-    c[..., 0, 2] = a[..., 0, 1] * a[..., 1, 2] - a[..., 0, 2] * a[..., 1, 1]
-    c[..., 1, 0] = a[..., 1, 2] * a[..., 2, 0] - a[..., 1, 0] * a[..., 2, 2]
-    c[..., 1, 1] = a[..., 0, 0] * a[..., 2, 2] - a[..., 0, 2] * a[..., 2, 0]
-    c[..., 1, 2] = a[..., 0, 2] * a[..., 1, 0] - a[..., 0, 0] * a[..., 1, 2]
-    c[..., 2, 0] = a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]
-    c[..., 2, 1] = a[..., 0, 1] * a[..., 2, 0] - a[..., 0, 0] * a[..., 2, 1]
-    c[..., 2, 2] = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    det = a[..., 0, 0] * c[..., 0, 0] + a[..., 0, 1] * c[..., 1, 0] + a[..., 0, 2] * c[..., 2, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = c / det[..., None, None]
-    return inv, det
-
-
 def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int = 4):
-    """Velocity gradient and its standard error from the regression moments (numpy).
+    """Velocity gradient and its standard error from the regression moments.
 
     Plain stacked arrays: ``n`` (...), ``s1`` (..., 3), ``s2`` (..., 3, 3), ``u1`` (..., 3),
     ``cvx`` (..., 3, 3) = Σ v_i x̂_j, ``qvv`` (..., 3, 3). Returns ``(L, stderr)``, each
     (..., 3, 3), NaN where undefined (see the module notes). Never raises on degenerate
-    input.
+    input. The work is a numba kernel (:func:`granflow.fields._kernels.regression_bins`).
     """
+    if method not in ("full", "componentwise"):
+        raise ValueError(f"derive: method must be 'full' or 'componentwise'; received {method!r}.")
     n = np.asarray(n, dtype=np.float64)
-    s1, s2, u1, cvx, qvv = (np.asarray(a, dtype=np.float64) for a in (s1, s2, u1, cvx, qvv))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        nn = n[..., None, None]
-        sxx = s2 - s1[..., :, None] * s1[..., None, :] / nn
-        svx = cvx - u1[..., :, None] * s1[..., None, :] / nn
-        svv = np.diagonal(qvv, axis1=-2, axis2=-1) - u1 * u1 / n[..., None]
-        raw = np.diagonal(s2, axis1=-2, axis2=-1)
-        sjj = np.diagonal(sxx, axis1=-2, axis2=-1)
-        enough = n >= max(int(min_count), 1)
-        if method == "full":
-            # an axis along which the positions have no spread (e.g. a flat, 2-D set) is
-            # not a regressor: its row/column of Sxx is replaced by the mean live variance
-            # (keeping the determinant test scale-free), its column of L is NaN
-            live = (sjj > _VAR_TOL * raw) & (sjj > 0)
-            nlive = live.sum(-1)
-            scale = np.where(nlive > 0, np.where(live, sjj, 0.0).sum(-1) / np.maximum(nlive, 1), 1.0)
-            keep = live[..., :, None] & live[..., None, :]
-            sxx_r = np.where(keep, sxx, 0.0) + (~live)[..., None, :] * np.eye(3) * scale[..., None, None]
-            svx_r = np.where(live[..., None, :], svx, 0.0)
-            inv, det = _adjugate_inverse(sxx_r)
-            ok = enough & (nlive >= 1) & (n >= nlive + 1) & (det > _DET_TOL * scale**3)
-            lg = np.einsum("...ik,...kj->...ij", svx_r, inv)
-            rss = np.maximum(svv - np.einsum("...ij,...ij->...i", lg, svx_r), 0.0)
-            dof = (n - 1.0 - nlive)[..., None]
-            s2res = np.where(dof > 0, rss / np.where(dof > 0, dof, 1.0), np.nan)
-            se = np.sqrt(s2res[..., :, None] * np.diagonal(inv, axis1=-2, axis2=-1)[..., None, :])
-            bad = ~(ok[..., None, None] & live[..., None, :])
-            lg = np.where(bad, np.nan, lg)
-            se = np.where(bad, np.nan, se)
-        elif method == "componentwise":
-            okj = enough[..., None] & (n[..., None] >= 2) & (sjj > _VAR_TOL * raw) & (sjj > 0)
-            d = np.where(okj, sjj, np.nan)[..., None, :]
-            lg = svx / d
-            rss = np.maximum(svv[..., :, None] - lg * svx, 0.0)
-            dof = (n - 2.0)[..., None, None]
-            se = np.where(dof > 0, np.sqrt(rss / (np.where(dof > 0, dof, 1.0) * d)), np.nan)
-            lg = np.where(np.isfinite(d), lg, np.nan)
-        else:
-            raise ValueError(
-                f"derive: method must be 'full' or 'componentwise'; received {method!r}."
-            )
+    lead = n.shape
+    flat = lambda a, tail: np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape((-1,) + tail))
+    lg = np.empty(lead + (3, 3))
+    se = np.empty(lead + (3, 3))
+    _kernels.regression_bins(
+        flat(n, ()), flat(s1, (3,)), flat(s2, (3, 3)), flat(u1, (3,)), flat(cvx, (3, 3)),
+        flat(qvv, (3, 3)), method == "full", float(max(int(min_count), 1)), _VAR_TOL, _DET_TOL,
+        lg.reshape(-1, 3, 3), se.reshape(-1, 3, 3),
+    )
     return lg, se
 
 

@@ -329,3 +329,117 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
                         fa = w * force[k, a]
                         for b in range(3):
                             out[i, j, a, b] += fa * branch[k, b]
+
+
+@njit(cache=True, nogil=True)
+def _inverse3(a, out):
+    """Inverse of a 3x3 matrix by the adjugate into ``out``; returns the determinant."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+    c02 = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+    c10 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c11 = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    c12 = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
+    c20 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    c21 = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c10 + a[0, 2] * c20
+    if det != 0.0:
+        inv = 1.0 / det
+        out[0, 0] = c00 * inv
+        out[0, 1] = c01 * inv
+        out[0, 2] = c02 * inv
+        out[1, 0] = c10 * inv
+        out[1, 1] = c11 * inv
+        out[1, 2] = c12 * inv
+        out[2, 0] = c20 * inv
+        out[2, 1] = c21 * inv
+        out[2, 2] = c22 * inv
+    return det
+
+
+@njit(cache=True, nogil=True)
+def regression_bins(n, s1, s2, u1, cvx, qvv, full, min_count, var_tol, det_tol, lg, se):
+    """Velocity gradient and standard error of B bins from their regression moments.
+
+    ``n`` (B,), ``s1`` (B, 3) = Σx̂, ``s2`` (B, 3, 3) = Σx̂x̂ᵀ, ``u1`` (B, 3) = Σv,
+    ``cvx`` (B, 3, 3) = Σ v_i x̂_j, ``qvv`` (B, 3, 3) = Σ v vᵀ; ``lg``, ``se`` (B, 3, 3) are
+    overwritten (NaN where undefined). ``full``: multivariate least squares on the axes
+    with spread (an axis without spread is dropped: NaN column); else the nine 1-D
+    regressions. See granflow.fields._derive for the formulas.
+    """
+    nan = np.nan
+    sxx = np.empty((3, 3))
+    svx = np.empty((3, 3))
+    red = np.empty((3, 3))
+    inv = np.empty((3, 3))
+    svv = np.empty(3)
+    live = np.empty(3, dtype=np.bool_)
+    for b in range(n.shape[0]):
+        nb = n[b]
+        for i in range(3):
+            for j in range(3):
+                lg[b, i, j] = nan
+                se[b, i, j] = nan
+        if nb < min_count or nb < 2.0:
+            continue
+        for i in range(3):
+            svv[i] = qvv[b, i, i] - u1[b, i] * u1[b, i] / nb
+            for j in range(3):
+                sxx[i, j] = s2[b, i, j] - s1[b, i] * s1[b, j] / nb
+                svx[i, j] = cvx[b, i, j] - u1[b, i] * s1[b, j] / nb
+        nlive = 0
+        scale = 0.0
+        for j in range(3):
+            live[j] = sxx[j, j] > var_tol * s2[b, j, j] and sxx[j, j] > 0.0
+            if live[j]:
+                nlive += 1
+                scale += sxx[j, j]
+        if nlive == 0:
+            continue
+        if full:
+            scale /= nlive
+            if nb < nlive + 1.0:
+                continue
+            for i in range(3):
+                for j in range(3):
+                    if live[i] and live[j]:
+                        red[i, j] = sxx[i, j]
+                    elif i == j:
+                        red[i, j] = scale
+                    else:
+                        red[i, j] = 0.0
+            det = _inverse3(red, inv)
+            if not (det > det_tol * scale * scale * scale):
+                continue
+            dof = nb - 1.0 - nlive
+            for i in range(3):
+                rss = svv[i]
+                li = np.zeros(3)
+                for j in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        if live[k]:
+                            acc += svx[i, k] * inv[k, j]
+                    li[j] = acc
+                    if live[j]:
+                        rss -= acc * svx[i, j]
+                if rss < 0.0:
+                    rss = 0.0
+                for j in range(3):
+                    if live[j]:
+                        lg[b, i, j] = li[j]
+                        if dof > 0.0:
+                            se[b, i, j] = math.sqrt(rss / dof * inv[j, j])
+        else:
+            for j in range(3):
+                if not live[j]:
+                    continue
+                for i in range(3):
+                    l_ij = svx[i, j] / sxx[j, j]
+                    lg[b, i, j] = l_ij
+                    if nb > 2.0:
+                        rss = svv[i] - l_ij * svx[i, j]
+                        if rss < 0.0:
+                            rss = 0.0
+                        se[b, i, j] = math.sqrt(rss / ((nb - 2.0) * sxx[j, j]))
