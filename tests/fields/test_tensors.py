@@ -329,3 +329,16 @@ def test_error_messages_name_the_argument_and_the_fix():
     plane_only = xr.DataArray(np.eye(2), dims=("i", "j"), coords={"i": ["x", "z"], "j": ["x", "z"]})
     with pytest.raises(ValueError, match=r"compressibility: D coordinate 'i' must contain \['x', 'y', 'z'\]"):
         gff.compressibility(plane_only)
+
+
+@settings(max_examples=40, deadline=None)
+@given(_angle, _angle, _val, _val, st.floats(-0.9, 0.9), st.floats(-0.9, 0.9))
+def test_symmetry_of_the_measures(alpha, beta, a, b, ra, rb):
+    """theta(tau, D) = theta(D, tau) in [0, 45]; the signed angle changes sign (mod 180)."""
+    ta = labelled(_general(alpha, a, ra * a, 0.0, 0.0), lead=())
+    db = labelled(_general(beta, b, rb * b, 0.0, 0.0), lead=())
+    t1, t2 = float(gff.coaxiality(ta, db)), float(gff.coaxiality(db, ta))
+    assert t1 == pytest.approx(t2, abs=1e-12) and 0.0 <= t1 <= 45.0
+    s1, s2 = float(gff.major_axis_angle(ta, db)), float(gff.major_axis_angle(db, ta))
+    d = (s1 + s2) % 180.0
+    assert min(d, 180.0 - d) < 1e-9
