@@ -238,8 +238,7 @@ def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
     Parameters
     ----------
     series : xarray.Dataset
-        From :func:`settling` (any Dataset of series on ``time``); ``centre_of_mass`` is
-        tested by its z component.
+        From :func:`settling` (any Dataset of series on ``time``).
     window : int
         Frames per window.
     z : float
@@ -256,8 +255,11 @@ def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
         ``first_frame`` (int) and ``first_time`` (s), the latest over the series, and
         ``series_first_frame`` on dim ``series``; attrs the criterion.
 
-    Series with NaN values (a shoulder in frames where no bead touches the drum) are
-    skipped and listed in ``attrs["skipped"]``.
+    A vector series (``centre_of_mass``) is tested by its x and z components (the x shift
+    of the centre of mass is how the bed's tilt settles; y is the periodic axis). NaN values
+    at the start of a series (a shoulder before any bead touches the drum) count as
+    transient; a series with NaN values later on is skipped and listed in
+    ``attrs["skipped"]``.
 
     Raises
     ------
@@ -272,16 +274,23 @@ def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
     if not names:
         raise FeatureError("steady_state: none of the series head, shoulder, centre_of_mass "
                            "is in the Dataset; pass names=[...]")
-    firsts, used, skipped = [], [], []
+    items = []
     for nm in names:
         y = series[nm]
-        if "i" in y.dims:
-            y = y.sel(i="z")
-        yv = np.asarray(y.values, float)
-        if not np.all(np.isfinite(yv)):
-            skipped.append(nm)  # e.g. a shoulder in frames where no bead touches the drum
+        if "i" in y.dims:  # a vector series: its x and z components (y is the drum axis)
+            items += [(f"{nm}_{c}", np.asarray(y.sel(i=c).values, float))
+                      for c in ("x", "z") if c in y["i"].values]
+        else:
+            items.append((nm, np.asarray(y.values, float)))
+    firsts, used, skipped = [], [], []
+    for nm, yv in items:
+        fin = np.isfinite(yv)
+        lead = int(np.argmax(fin)) if fin.any() else yv.size
+        if not fin[lead:].all() or lead == yv.size:
+            skipped.append(nm)  # NaN inside the run: not a usable series
             continue
-        firsts.append(_first_steady(yv, int(window), float(z), float(tail), nm))
+        # NaN only at the start (a shoulder before any bead touches the drum): transient
+        firsts.append(lead + _first_steady(yv[lead:], int(window), float(z), float(tail), nm))
         used.append(nm)
     if not used:
         raise FeatureError(f"steady_state: every series tested ({names}) has NaN values")

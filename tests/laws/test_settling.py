@@ -153,10 +153,25 @@ def test_steady_state_takes_the_latest_series_and_skips_nan():
                                         np.stack([b["head"] * 0, b["head"] * 0, b["head"]], axis=1))},
                     coords={"time": a.time, "i": ["x", "y", "z"]})
     ss = gl.steady_state(ds)
-    assert list(ss.series.values) == ["head", "centre_of_mass"]
+    assert list(ss.series.values) == ["head", "centre_of_mass_x", "centre_of_mass_z"]
     assert ss.attrs["skipped"] == "shoulder"
     assert int(ss.first_frame) == int(ss.series_first_frame.max())
-    assert int(ss.series_first_frame[1]) > int(ss.series_first_frame[0])
+    assert int(ss.series_first_frame[2]) > int(ss.series_first_frame[0])
+    assert int(ss.series_first_frame[1]) == 0  # a constant x component is steady at once
+
+
+def test_leading_nan_is_transient_later_nan_skips_the_series():
+    a = _relaxing(1.0, 0)
+    y = a["head"].values.copy()
+    y[:37] = np.nan
+    lead = gl.steady_state(xr.Dataset({"shoulder": ("time", y)}, coords={"time": a.time}),
+                           names=["shoulder"])
+    assert int(lead.first_frame) >= 37
+    y = a["head"].values.copy()
+    y[200] = np.nan
+    ds = xr.Dataset({"shoulder": ("time", y), "head": a["head"]}, coords={"time": a.time})
+    ss = gl.steady_state(ds)
+    assert ss.attrs["skipped"] == "shoulder" and list(ss.series.values) == ["head"]
 
 
 def test_plot_settling_marks_the_steady_start():
