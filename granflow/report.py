@@ -114,16 +114,6 @@ class _Context:
             return [(p.attrs.get("drum_rpm"), p)]
         return [(float(r), p.sel(rpm=r)) for r in p["rpm"].values]
 
-    def steady(self, ds: xr.Dataset) -> xr.Dataset:
-        """Mean over the pooled windows (fields of the whole steady run)."""
-        if "time" not in ds.dims:
-            return ds
-        with np.errstate(invalid="ignore"):
-            out = ds.mean("time", skipna=True, keep_attrs=True)
-        for name in ds.data_vars:
-            out[name].attrs = ds[name].attrs
-        return out
-
 
 def _series(path) -> xr.Dataset:
     """Head, shoulder and centre-of-mass series of a run (granflow.laws.settling)."""

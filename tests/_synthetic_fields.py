@@ -58,7 +58,7 @@ def drum_dataset(
     rpm: float = 35.0,
     beta_deg: float = 30.0,
     surface_offset: float = -0.012,
-    delta: float = 0.012,
+    delta: float = 0.021,
     flow_speed: float = 0.4,
     particle_density: float = 2500.0,
     noise: float = 0.02,

@@ -1,0 +1,214 @@
+"""granflow report: every figure of the reference's set, as a non-blank PNG on a page that
+a real browser (headless Chromium) loads completely.
+
+The synthetic drum Dataset (tests/_synthetic_fields.py) has a well-formed bed and flowing
+layer, so every analysis must succeed on it and every figure must be written; a Dataset
+where a fit cannot succeed must give a captioned note instead of a crash; a real (tiny)
+simulated run must give the full page through the command line.
+"""
+
+from __future__ import annotations
+
+import html.parser
+import pathlib
+import shutil
+import subprocess
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.image as mpimg  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from granflow.report import FIGURES, report  # noqa: E402
+from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _observables() -> xr.Dataset:
+    """Settling series relaxing exponentially to a steady level (analytic)."""
+    t = np.linspace(0.0, 1.0, 101)
+    relax = np.exp(-t / 0.1)
+    com = np.column_stack([0.0 * t, 0.006 + 0.0 * t, -0.03 + 0.01 * relax])
+    return xr.Dataset(
+        {"head": ("time", 0.02 + 0.02 * relax, {"units": "m"}),
+         "shoulder": ("time", 0.015 + 0.02 * relax, {"units": "m"}),
+         "centre_of_mass": (("time", "i"), com, {"units": "m"})},
+        coords={"time": ("time", t, {"units": "s"}), "i": ["x", "y", "z"]},
+        attrs={"drum_rpm": 35.0},
+    )
+
+
+def pixel_std(path: pathlib.Path) -> float:
+    """Standard deviation of the grey levels (0..1) of a PNG: 0 for a blank image."""
+    img = mpimg.imread(path)
+    grey = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
+    return float(grey.std())
+
+
+class _Page(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.images, self.notes, self.captions, self.body = [], [], [], {}
+        self._in_caption = False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.images.append(a["src"])
+        if tag == "figure" and "note" in (a.get("class") or ""):
+            self.notes.append(a["id"])
+        if tag == "figcaption":
+            self._in_caption = True
+            self.captions.append("")
+        if tag == "body":
+            self.body = a
+
+    def handle_endtag(self, tag):
+        if tag == "figcaption":
+            self._in_caption = False
+
+    def handle_data(self, data):
+        if self._in_caption:
+            self.captions[-1] += data
+
+
+def parse(text: str) -> _Page:
+    page = _Page()
+    page.feed(text)
+    return page
+
+
+_CHECK = """<script>
+window.addEventListener("load", function () {
+  var im = document.images, ok = 0, bad = [];
+  for (var k = 0; k < im.length; k++) {
+    if (im[k].complete && im[k].naturalWidth > 0) { ok++; } else { bad.push(im[k].getAttribute("src")); }
+  }
+  document.body.setAttribute("data-total", im.length);
+  document.body.setAttribute("data-loaded", ok);
+  document.body.setAttribute("data-broken", bad.join(" "));
+});
+</script></body>"""
+
+
+def browser_check(index: pathlib.Path, tmp_path: pathlib.Path) -> dict:
+    """Load ``index`` in headless Chromium; return the body attributes its script set."""
+    page = index.with_name("_browser_check.html")  # same folder: same relative image paths
+    page.write_text(index.read_text(encoding="utf-8").replace("</body>", _CHECK), "utf-8")
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           "--no-first-run", f"--user-data-dir={tmp_path / 'chromium-profile'}",
+           "--allow-file-access-from-files", "--virtual-time-budget=10000", "--dump-dom",
+           page.as_uri()]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    body = parse(out.stdout).body
+    assert body, f"chromium printed no page (rc {out.returncode}): {out.stderr[-2000:]}"
+    return body
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    return report(drum_dataset(n_time=4), out, observables=_observables())
+
+
+def test_every_figure_is_written_and_not_blank(synthetic):
+    assert [f.name for f in synthetic.figures] == list(FIGURES)
+    assert not synthetic.notes, {f.name: f.note for f in synthetic.notes}
+    for f in synthetic.figures:
+        assert f.path == synthetic.index.parent / f"{f.name}.png" and f.path.is_file()
+        # a blank (single-colour) PNG has std 0; a drawn map or plot is well above 0.02
+        assert pixel_std(f.path) > 0.02, f.name
+
+
+def test_index_shows_every_figure_with_its_caption(synthetic):
+    page = parse(synthetic.index.read_text(encoding="utf-8"))
+    assert page.images == [f"{name}.png" for name in FIGURES]
+    assert page.notes == []
+    assert len(page.captions) == len(FIGURES)
+    assert "Fig. 5.2" in page.captions[0] and "Coaxiality" in page.captions[11]
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (apt-get install chromium)")
+def test_chromium_loads_every_image_and_notices_a_missing_one(synthetic, tmp_path):
+    body = browser_check(synthetic.index, tmp_path)
+    assert int(body["data-total"]) == len(FIGURES)
+    assert int(body["data-loaded"]) == len(FIGURES), body.get("data-broken")
+    # the check can fail: a missing PNG is reported as not loaded
+    gone = synthetic.index.parent / "map_pressure.png"
+    saved = gone.read_bytes()
+    gone.unlink()
+    try:
+        body = browser_check(synthetic.index, tmp_path)
+    finally:
+        gone.write_bytes(saved)
+    assert int(body["data-loaded"]) == len(FIGURES) - 1
+    assert body["data-broken"] == "map_pressure.png"
+
+
+def test_a_failing_analysis_becomes_a_captioned_note(tmp_path):
+    ds = drum_dataset(n_time=2)
+    # one bin of one snapshot keeps an inertial number: no law can be fitted to one point
+    keep = xr.zeros_like(ds.inertial_number, dtype=bool)
+    keep[0, 8, 6] = True
+    ds["inertial_number"] = ds.inertial_number.where(keep)
+    rep = report(ds, tmp_path, only=["map_pressure", "friction_law"])
+    assert [f.name for f in rep.written] == ["map_pressure"]
+    (note,) = rep.notes
+    assert note.name == "friction_law" and note.note.startswith(
+        "ValueError: no friction law could be fitted: linear (")
+    assert "too few bi" in note.note  # the laws' own reason is kept
+    page = parse(rep.index.read_text(encoding="utf-8"))
+    assert page.images == ["map_pressure.png"] and page.notes == ["friction_law"]
+    assert "Not drawn for this data" in rep.index.read_text(encoding="utf-8")
+
+
+def test_a_sweep_gets_the_panel_layout(tmp_path):
+    rpms = (7, 14, 21, 28, 35, 42, 49, 56, 63)
+    rep = report(sweep_dataset(rpms=rpms), tmp_path / "sweep", only=["map_speed", "surfaces"])
+    single = report(drum_dataset(), tmp_path / "one", only=["map_speed"])
+    assert not rep.notes, {f.name: f.note for f in rep.notes}
+    wide = mpimg.imread(rep.written[0].path).shape
+    narrow = mpimg.imread(single.written[0].path).shape
+    # 3 x 3 panels of 3 in plus a colour bar, against one 5.2 in map
+    assert wide[1] > 1.8 * narrow[1] and wide[0] > 1.8 * narrow[0]
+    html_text = rep.index.read_text(encoding="utf-8")
+    assert "7, 14, 21, 28, 35, 42, 49, 56, 63 rpm" in html_text
+
+
+def test_report_input_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"no-such\.h5: no such run file"):
+        report(tmp_path / "no-such.h5", tmp_path)
+    with pytest.raises(ValueError, match="window must be a positive number of snapshots, got 0"):
+        report(drum_dataset(), tmp_path, window=0)
+    with pytest.raises(ValueError, match=r"unknown figure name\(s\) \['map_sped'\]"):
+        report(drum_dataset(), tmp_path, only=["map_sped"])
+
+
+def test_cli_report_of_a_real_run(tmp_path, capsys):
+    import granflow as gf
+    from granflow.cli import main
+
+    scene = gf.Scene.drum(rpm=35, drum_diameter=0.048, drum_length=0.009, fill=0.35, seed=1)
+    run = tmp_path / "run.h5"
+    gf.simulate(scene, run, duration=0.04, snapshot_every=1000, progress=False)
+    out = tmp_path / "rep"
+    assert main(["report", str(run), "-o", str(out), "--window", "5", "-q"]) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed[-1] == str(out / "index.html")
+    page = parse((out / "index.html").read_text(encoding="utf-8"))
+    # every figure is on the page: as an image, or as a note saying why not
+    names = [s.removesuffix(".png") for s in page.images] + page.notes
+    assert sorted(names) == sorted(FIGURES)
+    for name in FIGURES:
+        if name.startswith("map_") or name == "settling":
+            assert f"{name}.png" in page.images, name  # real data always gives these
+        if f"{name}.png" in page.images:
+            assert pixel_std(out / f"{name}.png") > 0.02, name
+    assert main(["report", str(tmp_path / "missing.h5")]) == 1
+    assert "granflow report: error:" in capsys.readouterr().out
