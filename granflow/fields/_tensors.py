@@ -487,8 +487,8 @@ def compressibility(D: xr.DataArray, *, tol: float = DEFAULT_TOL) -> xr.DataArra
 
 
 def tensor_measures(
-    tau: xr.DataArray,
-    D: xr.DataArray,
+    tau: xr.DataArray | xr.Dataset,
+    D: xr.DataArray | None = None,
     *,
     deviatoric: bool = False,
     tol: float = DEFAULT_TOL,
@@ -498,7 +498,9 @@ def tensor_measures(
     Parameters
     ----------
     tau, D : xarray.DataArray
-        As :func:`coaxiality`; ``D`` needs all of x, y, z for the compressibility.
+        As :func:`coaxiality`; ``D`` needs all of x, y, z for the compressibility. A field
+        Dataset as ``tau`` (with ``D`` None) means its ``shear_stress`` and
+        ``strain_rate``.
     deviatoric : bool
         Use :math:`D_{dev}` for the D-based measures (the reference's appendix B).
     tol : float
@@ -510,7 +512,24 @@ def tensor_measures(
         ``coaxiality`` [degree], ``major_axis_angle`` [degree], ``stress_uniqueness``
         (ζΔ) [1], ``strain_rate_uniqueness`` (δΔ) [1], ``colinearity`` (..., k) (ζk/δk),
         ``compressibility`` [1].
+
+    Examples
+    --------
+    >>> m = tensor_measures(gf.open("run.h5"))        # doctest: +SKIP
+    >>> m["coaxiality"].where(m.inside).median()       # doctest: +SKIP
     """
+    if isinstance(tau, xr.Dataset):
+        if D is not None:
+            raise TypeError("tensor_measures: pass a field Dataset alone, or tau and D as DataArrays.")
+        missing = [v for v in ("shear_stress", "strain_rate") if v not in tau]
+        if missing:
+            raise ValueError(
+                f"tensor_measures: the Dataset lacks {missing}; got variables "
+                f"{sorted(tau.data_vars)}. Fix: pass the Dataset of granflow.open."
+            )
+        tau, D = tau["shear_stress"], tau["strain_rate"]
+    if D is None:
+        raise TypeError("tensor_measures: D is missing; pass tau and D, or a field Dataset.")
     ds = xr.Dataset(
         {
             "coaxiality": coaxiality(tau, D, deviatoric=deviatoric, tol=tol),

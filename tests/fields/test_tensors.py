@@ -114,6 +114,10 @@ def test_dask_backed_equals_numpy_backed_and_stays_lazy():
     for name in eager.data_vars:
         assert lazy[name].chunks is not None, name
         np.testing.assert_array_equal(lazy[name].values, eager[name].values)
+    both = xr.Dataset({"shear_stress": t, "strain_rate": d})
+    np.testing.assert_array_equal(gff.tensor_measures(both)["coaxiality"].values, eager["coaxiality"].values)
+    with pytest.raises(ValueError, match=r"the Dataset lacks \['strain_rate'\]"):
+        gff.tensor_measures(both.drop_vars("strain_rate"))
     p_eager = gff.principal(t, plane=None)
     p_lazy = gff.principal(t.chunk(n=16), plane=None)
     assert p_lazy["value"].chunks is not None
