@@ -4,8 +4,10 @@ One step (``granflow.dem._simulate.Engine.step``)::
 
     drift:  v += dt/2 (f/m + g); w += dt/2 T/I; x += dt v     (per bead)
     [rebuild the neighbour list if a bead moved more than skin/2]
-    pairs:  per neighbour entry (i, j): overlap, normal + tangential force, history
-    finish: per bead: gather its pair forces in a fixed order, add drum / wall contacts,
+    pairs:  per neighbour entry (i, j): overlap, normal + tangential force, history;
+            bead i's own row summed on the fly
+    finish: per bead: add the entries where it is the second bead (fixed order), the drum
+            and wall contacts,
             v += dt/2 (f/m + g); w += dt/2 T/I
 
 Forces are evaluated with the half-step velocities (the usual DEM velocity Verlet, as in
@@ -43,7 +45,7 @@ from numba import njit, prange
 TWO_SEVENTHS = 2.0 / 7.0
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _onset_weight(was, delta, vn, dt):
     """Weight of the dashpot in the first step of a contact.
 
@@ -65,7 +67,7 @@ def _onset_weight(was, delta, vn, dt):
     return s + 0.5
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _separation_damping(delta, vn, gf, dt):
     """Mass-free normal force of the step in which a contact ended (overlap delta <= 0).
 
@@ -111,8 +113,12 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref):
 
 @njit(parallel=True, fastmath=True, cache=True)
 def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, no_tension,
-                       dt):
-    """Normal forces only (bead-bead friction zero): no history, no torques."""
+                       dt, f):
+    """Normal forces only (bead-bead friction zero): no history, no torques.
+
+    ``f[i]`` gets the sum over bead i's own row (the first-bead side); :func:`finish`
+    adds the second-bead side and the walls.
+    """
     n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
@@ -125,6 +131,9 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
         vzi = v[i, 2]
         ri = rad[i]
         mi = mass[i]
+        sfx = 0.0
+        sfy = 0.0
+        sfz = 0.0
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             dx = x[j, 0] - xi
@@ -162,12 +171,21 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
             fpair[k, 0] = -fn * nx
             fpair[k, 1] = -fn * ny
             fpair[k, 2] = -fn * nz
+            sfx -= fn * nx
+            sfy -= fn * ny
+            sfz -= fn * nz
+        f[i, 0] = sfx
+        f[i, 1] = sfy
+        f[i, 2] = sfz
 
 
 @njit(parallel=True, fastmath=True, cache=True)
 def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, period,
-                     coef, no_tension, dt):
-    """Normal and tangential forces with spring history and the Coulomb cap."""
+                     coef, no_tension, dt, f, tq):
+    """Normal and tangential forces with spring history and the Coulomb cap.
+
+    ``f[i]``, ``tq[i]`` get the sums over bead i's own row; :func:`finish` adds the rest.
+    """
     n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
@@ -186,6 +204,12 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
         wxi = ri * w[i, 0]
         wyi = ri * w[i, 1]
         wzi = ri * w[i, 2]
+        sfx = 0.0
+        sfy = 0.0
+        sfz = 0.0
+        scx = 0.0
+        scy = 0.0
+        scz = 0.0
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             dx = x[j, 0] - xi
@@ -226,6 +250,9 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
                     fpair[k, 0] = -fn * nx
                     fpair[k, 1] = -fn * ny
                     fpair[k, 2] = -fn * nz
+                    sfx -= fn * nx
+                    sfy -= fn * ny
+                    sfz -= fn * nz
                     touch[k] = 2
                 else:
                     touch[k] = 0
@@ -297,16 +324,34 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
             hist[k, 1] = hy
             hist[k, 2] = hz
             touch[k] = 1
-            fpair[k, 0] = -(fn * nx + ftx)
-            fpair[k, 1] = -(fn * ny + fty)
-            fpair[k, 2] = -(fn * nz + ftz)
+            fix = -(fn * nx + ftx)
+            fiy = -(fn * ny + fty)
+            fiz = -(fn * nz + ftz)
+            fpair[k, 0] = fix
+            fpair[k, 1] = fiy
+            fpair[k, 2] = fiz
             # cpair = -(n x ft)
-            cpair[k, 0] = -(ny * ftz - nz * fty)
-            cpair[k, 1] = -(nz * ftx - nx * ftz)
-            cpair[k, 2] = -(nx * fty - ny * ftx)
+            cx = -(ny * ftz - nz * fty)
+            cy = -(nz * ftx - nx * ftz)
+            cz = -(nx * fty - ny * ftx)
+            cpair[k, 0] = cx
+            cpair[k, 1] = cy
+            cpair[k, 2] = cz
+            sfx += fix
+            sfy += fiy
+            sfz += fiz
+            scx += cx
+            scy += cy
+            scz += cz
+        f[i, 0] = sfx
+        f[i, 1] = sfy
+        f[i, 2] = sfz
+        tq[i, 0] = ri * scx
+        tq[i, 1] = ri * scy
+        tq[i, 2] = ri * scz
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, wz, m,
                   hist, ih, coef, rot, no_tension, dt, was):
     """Force on a bead by a wall (body j: infinite mass, surface velocity vw).
@@ -406,34 +451,34 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
     nwall = wall_p.shape[0]
     for i in prange(n):
         ri = rad[i]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
+        # own row: summed by the pair kernel; then the entries where i is the second bead
+        fx = f[i, 0]
+        fy = f[i, 1]
+        fz = f[i, 2]
         tx = 0.0
         ty = 0.0
         tz = 0.0
-        for k in range(start[i], start[i + 1]):
-            fx += fpair[k, 0]
-            fy += fpair[k, 1]
-            fz += fpair[k, 2]
-        for q in range(tstart[i], tstart[i + 1]):
-            k = tidx[q]
-            fx -= fpair[k, 0]
-            fy -= fpair[k, 1]
-            fz -= fpair[k, 2]
         if rot and fric_pairs:
-            for k in range(start[i], start[i + 1]):
-                tx += cpair[k, 0]
-                ty += cpair[k, 1]
-                tz += cpair[k, 2]
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
             for q in range(tstart[i], tstart[i + 1]):
                 k = tidx[q]
-                tx += cpair[k, 0]
-                ty += cpair[k, 1]
-                tz += cpair[k, 2]
-            tx *= ri
-            ty *= ri
-            tz *= ri
+                fx -= fpair[k, 0]
+                fy -= fpair[k, 1]
+                fz -= fpair[k, 2]
+                cx += cpair[k, 0]
+                cy += cpair[k, 1]
+                cz += cpair[k, 2]
+            tx = tq[i, 0] + ri * cx
+            ty = tq[i, 1] + ri * cy
+            tz = tq[i, 2] + ri * cz
+        else:
+            for q in range(tstart[i], tstart[i + 1]):
+                k = tidx[q]
+                fx -= fpair[k, 0]
+                fy -= fpair[k, 1]
+                fz -= fpair[k, 2]
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]

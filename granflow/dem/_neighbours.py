@@ -236,25 +236,3 @@ def carry_history(old_start, old_nbr, old_hist, old_touch, start, nbr, hist, tou
                 touch[k] = 0
                 for c in range(hist.shape[1]):
                     hist[k, c] = 0.0
-
-
-@njit(cache=True)
-def naive_pairs(x, rad, gap, period):
-    """All pairs i < j with surface gap < ``gap``, by brute force (tests, validation of small scenes)."""
-    n = x.shape[0]
-    out = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            if period > 0.0:
-                dy -= period * np.floor(dy / period + 0.5)
-            cut = rad[i] + rad[j] + gap
-            if dx * dx + dy * dy + dz * dz < cut * cut:
-                out.append((i, j))
-    res = np.empty((len(out), 2), np.int64)
-    for k in range(len(out)):
-        res[k, 0] = out[k][0]
-        res[k, 1] = out[k][1]
-    return res

@@ -316,11 +316,11 @@ class Engine:
         if self.bead_friction and self.rot:
             K.pairs_frictional(self.x, self.v, self.w, self.rad, self.mass, self.start, self.nbr,
                                self.hist, self.fpair, self.cpair, self.touch, self.period,
-                               self.coef_bb, self.no_tension, self.dt)
+                               self.coef_bb, self.no_tension, self.dt, self.f, self.tq)
         else:
             K.pairs_frictionless(self.x, self.v, self.rad, self.mass, self.start, self.nbr,
                                  self.fpair, self.touch, self.period, self.coef_bb,
-                                 self.no_tension, self.dt)
+                                 self.no_tension, self.dt, self.f)
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0

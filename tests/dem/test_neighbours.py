@@ -18,7 +18,12 @@ def test_verlet_list_equals_brute_force(period):
     skin = 0.0003
     start, nbr = NB.build_list(x, rad, skin, period)
     got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
-    want = {tuple(p) for p in NB.naive_pairs(x, rad, skin, period).tolist()}
+    # brute force in numpy: all pairs, minimum image along y
+    d = x[None, :, :] - x[:, None, :]
+    if period:
+        d[..., 1] -= period * np.floor(d[..., 1] / period + 0.5)
+    close = np.linalg.norm(d, axis=2) < rad[:, None] + rad[None, :] + skin
+    want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(close, 1)))}
     assert got == want and len(want) > 50
     # rows are sorted (the canonical order that makes results grid-independent)
     for i in range(n):

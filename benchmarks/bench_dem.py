@@ -1,0 +1,223 @@
+"""granflow bench dem: DEM speed on the scaled drum, and the cost of accuracy.
+
+Speed: particle-steps per second on the scaled drum of the peers benchmark (drum 150 mm,
+beads 3 mm, period 24 mm, 7320 beads, 35 rpm, dt = 1.23e-6 s, full physics: friction,
+tangential history, rotating drum wall) from a flowing state, with 1 and 2 threads. The
+flowing state is made once (settle + spin, ~0.25 s simulated) and cached under
+``benchmarks/results/`` (git-ignored).
+
+Accuracy: realised restitution and contact duration of two-body collisions (bead-bead,
+bead-flat wall, bead-drum; linear and no-tension laws) against the requested en and tc,
+for tc/dt = 10, 20, 50, 100.
+
+Memory: peak resident memory of constructing and stepping the reference's full scene
+(65 863 beads, 450 mm drum), in a subprocess (``--memory``).
+
+``measure(threads, n_steps)`` is the entry point the peers benchmark calls.
+
+Usage::
+
+    granflow bench dem [--steps 2000] [--threads 1 2] [--repeats 3] [--no-accuracy] [--memory]
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+STATE = RESULTS / "dem_flowing_state.npz"
+DT = 1.23e-6
+SETTLE_TIME = 0.25  # s of simulated time to go from the initial grid to a flowing bed
+
+
+def _scene():
+    import granflow as gf
+
+    return gf.Scene.drum(rpm=35, drum_diameter=0.15, drum_length=0.024, bead_diameter=0.003,
+                         fill=0.4, seed=0)
+
+
+def flowing_scene(verbose: bool = True):
+    """The scaled drum in a flowing state (made once, then read from the cache)."""
+    import granflow as gf
+
+    scene = _scene()
+    if STATE.is_file():
+        data = np.load(STATE)
+        if data["x"].shape[0] == scene.n_beads:
+            return scene.replace(positions=data["x"], velocities=data["v"],
+                                 angular_velocities=data["w"])
+    if verbose:
+        print(f"making the flowing state ({SETTLE_TIME} s simulated, cached in {STATE}) ...",
+              flush=True)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # settle at tc/25 (accuracy does not matter here), then the benchmark's dt takes over
+        e = gf.dem.Engine(scene, dt=4e-6, threads=1)
+    e.step(int(SETTLE_TIME / e.dt))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    np.savez(STATE, x=e.wrapped_positions(), v=e.v, w=e.w)
+    if verbose:
+        print(f"  done in {time.perf_counter() - t0:.0f} s", flush=True)
+    return scene.replace(positions=e.wrapped_positions(), velocities=e.v, angular_velocities=e.w)
+
+
+_ENGINE_CACHE: dict = {}
+
+
+def measure(threads: int, n_steps: int) -> float:
+    """Particle-steps per second of ``n_steps`` steps of the flowing scaled drum.
+
+    Full physics (friction, history, rotating drum), dt = 1.23e-6 s, the given number of
+    numba threads, neighbour-list rebuilds included, no output. A fresh engine from the
+    cached flowing state each call (so calls are comparable), after a 100-step warm-up.
+    """
+    import granflow as gf
+
+    scene = _ENGINE_CACHE.get("scene")
+    if scene is None:
+        scene = _ENGINE_CACHE["scene"] = flowing_scene()
+    e = gf.dem.Engine(scene, dt=DT, threads=int(threads))
+    e.step(100)
+    t0 = time.perf_counter()
+    e.step(int(n_steps))
+    return e.n * int(n_steps) / (time.perf_counter() - t0)
+
+
+def _profile(n_steps: int) -> dict:
+    """Time per kernel (1 thread) and the contact counts of the flowing state."""
+    import granflow as gf
+    from granflow.dem import _kernels as K
+
+    e = gf.dem.Engine(_ENGINE_CACHE.get("scene") or flowing_scene(), dt=DT, threads=1)
+    e.step(50)
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t = {}
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            K.drift(e.x, e.v, e.f, e.w, e.tq, e.inv_m, e.inv_i, e.g, e.dt, e.x_ref)
+        t["drift"] = (time.perf_counter() - t0) / n_steps
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            e._pairs()
+        t["pairs"] = (time.perf_counter() - t0) / n_steps
+        t0 = time.perf_counter()
+        for _ in range(n_steps):  # finish needs the pair kernel's row sums of the same step
+            e._pairs()
+            e._finish(kick=False)
+        t["finish"] = (time.perf_counter() - t0) / n_steps - t["pairs"]
+        t0 = time.perf_counter()
+        for _ in range(5):
+            e._rebuild()
+        t["rebuild"] = (time.perf_counter() - t0) / 5
+    finally:
+        numba.set_num_threads(old)
+    t["contacts"] = int(np.count_nonzero(e.touch == 1))
+    t["list"] = int(e.nbr.size)
+    t["wall"] = int(np.count_nonzero(e.drum_touch == 1))
+    return t
+
+
+def accuracy_table(ratios=(10, 20, 50, 100)) -> list[tuple]:
+    """(contact, law, tc/dt, e, e error, tc error) rows of the two-body collisions."""
+    import granflow as gf
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "tests" / "dem"))
+    from dem_helpers import GLASS0, STEEL0, drum_collision, pair_collision, wall_collision
+
+    rows = []
+    cases = [("bead-bead", pair_collision, GLASS0), ("bead-wall", wall_collision, STEEL0),
+             ("bead-drum", drum_collision, STEEL0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", gf.dem.TimeStepWarning)
+        for name, fn, mat in cases:
+            for law, nt in (("linear", False), ("no-tension", True)):
+                for r in ratios:
+                    e, tc = fn(no_tension=nt, dt=mat.contact_duration / r)
+                    rows.append((name, law, r, e, e / mat.restitution_normal - 1,
+                                 tc / mat.contact_duration - 1))
+    return rows
+
+
+def memory_full_scene() -> float:
+    """Peak resident memory [MB] of building and stepping the 65 863-bead reference scene."""
+    code = (
+        "import resource, granflow as gf\n"
+        "s = gf.Scene.drum(drum_diameter=0.45)\n"
+        "e = gf.dem.Engine(s, dt=1.23e-6)\n"
+        "e.step(20)\n"
+        "print(s.n_beads, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    n, mb = out.stdout.split()
+    return int(n), float(mb)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="granflow bench dem", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=2000, help="timed steps per measurement")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--repeats", type=int, default=3, help="alternating rounds")
+    parser.add_argument("--no-accuracy", action="store_true")
+    parser.add_argument("--no-profile", action="store_true")
+    parser.add_argument("--memory", action="store_true", help="also the full reference scene")
+    args = parser.parse_args(argv)
+
+    import os
+
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float("nan")
+    scene = _ENGINE_CACHE["scene"] = flowing_scene()
+    print(f"scaled drum: {scene.n_beads} beads, dt = {DT} s, load average {load:.1f} "
+          f"on {os.cpu_count()} cores")
+    measure(1, 50)  # compile
+    rates: dict[int, list[float]] = {t: [] for t in args.threads}
+    for _ in range(args.repeats):  # alternate, so that load changes hit all settings alike
+        for t in args.threads:
+            rates[t].append(measure(t, args.steps))
+    base = np.median(rates[args.threads[0]])
+    print("\nthreads | particle-steps/s (median) | range | vs first")
+    for t in args.threads:
+        r = np.array(rates[t])
+        print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
+              f"{np.median(r) / base:.2f}x")
+    print("(LAMMPS on this kind of machine, one core: 5.4e6 - 6.9e6; see docs/benchmarks/peers.rst)")
+
+    if not args.no_profile:
+        p = _profile(200)
+        step = p["drift"] + p["pairs"] + p["finish"]
+        print(f"\nprofile (1 thread): {p['contacts']} bead contacts, {p['wall']} drum contacts, "
+              f"{p['list']} list entries")
+        for k in ("drift", "pairs", "finish"):
+            print(f"  {k:7s} {p[k] * 1e6:8.1f} us/step  ({p[k] / step:.0%})")
+        print(f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; "
+              f"pairs per list entry {p['pairs'] / p['list'] * 1e9:.1f} ns")
+
+    if not args.no_accuracy:
+        print("\ncontact | law | tc/dt | e | e error | tc error")
+        for name, law, r, e, de, dtc in accuracy_table():
+            print(f"{name} | {law} | {r} | {e:.4f} | {de:+.2%} | {dtc:+.2%}")
+
+    if args.memory:
+        n, mb = memory_full_scene()
+        print(f"\nfull reference scene: {n} beads, peak resident memory {mb:.0f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
