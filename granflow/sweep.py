@@ -68,7 +68,10 @@ def parse_rpm(text: str | Sequence[float]) -> list[float]:
         When the text is not a range or list of positive numbers.
     """
     if not isinstance(text, str):
-        values = [float(v) for v in text]
+        try:
+            values = [float(v) for v in text]
+        except (TypeError, ValueError):
+            raise SweepError(f"rpm {text!r}: expected speeds in rpm (numbers)") from None
     else:
         t = text.strip()
         try:
@@ -132,7 +135,7 @@ def plan(
 
     See :func:`sweep` for the parameters.
     """
-    rpms = parse_rpm(list(rpm))
+    rpms = parse_rpm(rpm if isinstance(rpm, str) else list(rpm))
     out = pathlib.Path(out_dir)
     if settle <= 0 or duration <= 0:
         raise SweepError(f"settle and duration must be positive (s); got settle={settle}, "
@@ -476,8 +479,8 @@ def open_sweep(
     xarray.Dataset
         The contract Dataset of each run stacked on ``rpm`` (sorted, units ``rpm``). Its
         ``time`` coordinate is the time since each run's first kept snapshot (s), the same
-        for every speed; each run's own times are the coordinate ``run_time``
-        (rpm, time). Runs of different lengths are padded with NaN (xarray outer join).
+        for every speed; each run's own times are the coordinate ``run_time`` (on
+        (rpm, time) when they differ between runs, on time alone when they agree). Runs of different lengths are padded with NaN (xarray outer join).
 
     Raises
     ------

@@ -1,0 +1,159 @@
+"""granflow sweep: the test space as chains of dask tasks, resumable, and open_sweep.
+
+The end-to-end test runs a tiny three-speed sweep on a real dask.distributed LocalCluster
+of two worker processes (through the command line), then kills one run and deletes
+another and runs the sweep again on an existing cluster (``--scheduler``). The invariants:
+each speed starts exactly from the last frame of the next slower speed's settling run,
+each production run from its own settling run, finished files are reused untouched, and
+a resumed or recomputed run equals the uninterrupted one bit for bit (the engine is
+deterministic and resumes from its checkpoint).
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+import granflow as gf
+from granflow.sweep import (
+    SweepError,
+    _check_manifest,
+    open_sweep,
+    parse_rpm,
+    plan,
+    run_complete,
+)
+
+TINY = {"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35}
+
+
+def _frames(path):
+    with h5py.File(path, "r") as f:
+        n = f["particles/beads/position/step"].shape[0]
+        return (f["particles/beads/position/value"][:n], f["particles/beads/velocity/value"][:n],
+                float(f["parameters"].attrs["drum_rpm"]))
+
+
+def test_parse_rpm_ranges_include_the_stop():
+    assert parse_rpm("7:63:7") == [7, 14, 21, 28, 35, 42, 49, 56, 63]
+    assert parse_rpm("35,7, 63") == [7, 35, 63]
+    assert parse_rpm([21, 7.5]) == [7.5, 21]
+    with pytest.raises(SweepError, match=r"--rpm '7:63': expected start:stop:step"):
+        parse_rpm("7:63")
+    with pytest.raises(SweepError, match=r"expected at least one positive speed in rpm"):
+        parse_rpm("0,7")
+    with pytest.raises(SweepError, match=r"speeds repeat"):
+        parse_rpm("7,7")
+
+
+def test_plan_chains_and_folders(tmp_path):
+    (one,) = plan("7:21:7", tmp_path, scene=TINY)
+    assert [s.rpm for s in one] == [7, 14, 21]
+    assert one[1].settle_path == str(tmp_path / "settle" / "rpm014.h5")
+    assert one[1].run_path == str(tmp_path / "rpm014.h5")
+    two = plan([7, 14], tmp_path, seeds=(0, 3))
+    assert two[1][0].run_path == str(tmp_path / "seed3" / "rpm007.h5")
+    with pytest.raises(SweepError, match=r"scene parameters \['rpm'\] are set by the sweep"):
+        plan([7], tmp_path, scene={"rpm": 5})
+    with pytest.raises(SweepError, match="settle and duration must be positive"):
+        plan([7], tmp_path, duration=0)
+
+
+def test_manifest_refuses_another_sweep_in_the_same_folder(tmp_path):
+    old = {"scene": TINY, "settle": 0.01, "duration": 0.01, "snapshot_every": 1000,
+           "settle_snapshot_every": 1000, "dt": None}
+    (tmp_path / "sweep.json").write_text(json.dumps(old))
+    _check_manifest(tmp_path / "sweep.json", dict(old))  # same parameters: resumes
+    with pytest.raises(SweepError, match=r"holds a sweep with other parameters \(duration: "
+                                         r"0.01 there, 0.02 now\); resume it with the same"):
+        _check_manifest(tmp_path / "sweep.json", {**old, "duration": 0.02})
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """A three-speed sweep through the CLI on a LocalCluster of 2 worker processes."""
+    from granflow.cli import main
+
+    out = tmp_path_factory.mktemp("sweep")
+    argv = ["sweep", "--rpm", "20:60:20", "-o", str(out), "--settle", "0.004",
+            "--duration", "0.004", "--snapshot-every", "500", "--workers", "2",
+            "--threads", "1", "--drum-diameter", "0.048", "--drum-length", "0.009",
+            "--fill", "0.35", "--seeds", "2"]
+    assert main(argv) == 0
+    return out
+
+
+def test_each_speed_starts_from_the_settled_state_of_the_next_slower(swept):
+    speeds = [20, 40, 60]
+    for k, rpm in enumerate(speeds):
+        settle = swept / "settle" / f"rpm{rpm:03d}.h5"
+        run = swept / f"rpm{rpm:03d}.h5"
+        assert run_complete(settle, 0.004) and run_complete(run, 0.004)
+        pos_s, vel_s, rpm_s = _frames(settle)
+        pos_r, vel_r, rpm_r = _frames(run)
+        assert rpm_s == rpm_r == rpm
+        # the production run starts exactly where its settling run ended
+        np.testing.assert_array_equal(pos_r[0], pos_s[-1])
+        np.testing.assert_array_equal(vel_r[0], vel_s[-1])
+        if k:
+            prev, prev_vel, _ = _frames(swept / "settle" / f"rpm{speeds[k - 1]:03d}.h5")
+            np.testing.assert_array_equal(pos_s[0], prev[-1])
+            np.testing.assert_array_equal(vel_s[0], prev_vel[-1])
+    first, _, _ = _frames(swept / "settle" / "rpm020.h5")
+    grid = gf.Scene.drum(rpm=20, seed=2, **TINY)
+    np.testing.assert_array_equal(first[0], grid.positions)  # the chain starts on the grid
+    manifest = json.loads((swept / "sweep.json").read_text())
+    assert manifest["rpm"] == speeds and manifest["seeds"] == [2] and manifest["scene"] == TINY
+
+
+def test_open_sweep_stacks_the_speeds(swept):
+    ds = open_sweep(swept, bin_size=2.5)
+    assert list(ds["rpm"].values) == [20, 40, 60] and ds["rpm"].attrs["units"] == "rpm"
+    assert ds["pressure"].dims[:2] == ("rpm", "time")
+    # each run's own times: one coordinate, as every run here starts at t = 0
+    assert float(ds["time"][0]) == 0.0 and ds["run_time"].dims == ("time",)
+    for rpm in (20, 40, 60):
+        one = gf.open(swept / f"rpm{rpm:03d}.h5", bin_size=2.5)
+        np.testing.assert_array_equal(ds["count"].sel(rpm=rpm).values, one["count"].values)
+    with pytest.raises(SweepError, match=r"runs share the speed\(s\) \[20.0\] rpm"):
+        open_sweep([swept / "rpm020.h5", swept / "rpm020.h5"])
+
+
+def test_a_killed_sweep_resumes_and_loses_nothing(swept):
+    from distributed import LocalCluster
+
+    from granflow.cli import main
+
+    keep = swept / "rpm020.h5"
+    killed = swept / "rpm040.h5"
+    deleted = swept / "rpm060.h5"
+    before = {p: _frames(p) for p in (keep, killed, deleted)}
+    mtime = keep.stat().st_mtime_ns
+    # a kill in the middle: the run file holds only its first part
+    gf.simulate(gf.Scene.from_run(swept / "settle" / "rpm040.h5"), killed, duration=0.002,
+                snapshot_every=500, progress=False, overwrite=True)
+    assert not run_complete(killed, 0.004)
+    deleted.unlink()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        argv = ["sweep", "--rpm", "20:60:20", "-o", str(swept), "--settle", "0.004",
+                "--duration", "0.004", "--snapshot-every", "500", "--threads", "1",
+                "--drum-diameter", "0.048", "--drum-length", "0.009", "--fill", "0.35",
+                "--seeds", "2", "--scheduler", cluster.scheduler_address]
+        assert main(argv) == 0
+    assert keep.stat().st_mtime_ns == mtime  # finished: reused untouched
+    for p in (killed, deleted):
+        pos, vel, rpm = _frames(p)
+        np.testing.assert_array_equal(pos, before[p][0])
+        np.testing.assert_array_equal(vel, before[p][1])
+    # other parameters in the same folder are refused, through the CLI as a one-line error
+    assert main(["sweep", "--rpm", "20:60:20", "-o", str(swept), "--duration", "1"]) == 1
+
+
+def test_run_complete_rules(tmp_path):
+    assert not run_complete(tmp_path / "missing.h5", 1.0)
+    (tmp_path / "junk.h5").write_text("not hdf5")
+    assert not run_complete(tmp_path / "junk.h5", 1.0)
