@@ -66,7 +66,6 @@ __all__ = [
     "centre_of_circulation",
 ]
 
-_M = {"units": "m"}
 
 
 def _points_dataset(points: np.ndarray, feature: str, attrs: dict,
