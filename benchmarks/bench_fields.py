@@ -322,6 +322,7 @@ def bench_windows(ds, grid, zs, windows):
 
     rows = []
     full, _ = _classes(grid, zs, None)
+    pool(ds.isel(time=slice(0, 2)), time=1, bead_diameter=D, particle_density=RHO)  # warm
     for w in windows:
         if w > ds.sizes["time"]:
             continue

@@ -128,7 +128,7 @@ def pool(
             "time_first": ("time", tcoarse.min().values, {"units": "s", "long_name": "first snapshot time of the window"}),
             "time_last": ("time", tcoarse.max().values, {"units": "s", "long_name": "last snapshot time of the window"}),
         }
-    summed = sub.coarsen(windows, boundary="trim", coord_func=coord_func or "mean").sum()
+    summed = sub.coarsen(windows, boundary="trim", coord_func=coord_func or "mean").reduce(np.sum)  # no NaN scan
     if extra:
         summed = summed.assign_coords(extra)
     for v in moments:
