@@ -62,4 +62,5 @@ _FEATURE_NAMES = [
     "plot_feature", "plot_features", "plot_scaling", "plot_settling", "rising_flux",
     "scaling_table", "settling", "settling_from_positions", "slices", "steady_state",
 ]
+__all__ += _FEATURE_NAMES
 # --- end flow features ---
