@@ -21,8 +21,8 @@ import time as _time
 
 __all__ = ["DEMO", "EXAMPLES", "demo", "example_run", "add_parser"]
 
-#: the demo: the default scene; 1.2 s simulated, frames every 0.01 s, the report from 0.5 s
-DEMO = {"scene": {}, "duration": 1.2, "snapshot_every": 5000, "settle": 0.5}
+#: the demo: the default scene; 1.0 s simulated, frames every 0.01 s, the report from 0.5 s
+DEMO = {"scene": {}, "duration": 1.0, "snapshot_every": 5000, "settle": 0.5}
 
 #: small runs of the gallery: name -> Scene.drum arguments, duration (s), snapshot_every,
 #: settle (s, the transient the examples skip)
@@ -106,7 +106,7 @@ def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
     out_dir : path
         Folder for ``run.h5`` and ``report/``.
     duration : float, optional
-        Simulated seconds (default :data:`DEMO` ``duration``, 1.2 s).
+        Simulated seconds (default :data:`DEMO` ``duration``, 1.0 s).
     settle : float, optional
         Seconds of the settling transient left out of the report (default 0.5 s).
     threads : int, optional

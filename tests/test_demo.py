@@ -1,0 +1,72 @@
+"""granflow demo and the cached example runs of the gallery.
+
+The fast tests run the demo pipeline (simulate, then report, then print the paths) on a
+tiny drum; the slow one runs ``granflow demo`` itself on the default scaled drum, as
+``make demo`` does.
+"""
+
+from __future__ import annotations
+
+import h5py
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+import granflow._demo as demo_mod  # noqa: E402
+from granflow.cli import build_parser, main  # noqa: E402
+from granflow.report import FIGURES  # noqa: E402
+from granflow.sweep import run_complete  # noqa: E402
+
+TINY = {"rpm": 35, "drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35, "seed": 0}
+
+
+def test_demo_pipeline_on_a_tiny_drum(tmp_path):
+    run, index = demo_mod.demo(tmp_path / "demo", scene=TINY, duration=0.03, settle=0.01,
+                               snapshot_every=500, progress=False)
+    assert run == tmp_path / "demo" / "run.h5" and run_complete(run, 0.03)
+    assert index == tmp_path / "demo" / "report" / "index.html" and index.is_file()
+    with h5py.File(run, "r") as f:
+        t = f["particles/beads/position/time"][()]
+    first = demo_mod.settle_frame(run, 0.01)
+    assert t[first] >= 0.01 - 1e-12 and t[first - 1] < 0.01  # the transient is left out
+    text = index.read_text(encoding="utf-8")
+    assert f"from frame {first}" in text
+    for name in FIGURES:  # every figure is on the page, as an image or a note
+        assert f'id="{name}"' in text
+    with pytest.raises(ValueError, match=r"settle \(0.05 s\) must be in \[0, duration = "
+                                         r"0.03 s\)"):
+        demo_mod.demo(tmp_path / "x", scene=TINY, duration=0.03, settle=0.05, progress=False)
+
+
+def test_demo_command_line():
+    args = build_parser().parse_args(["demo", "-o", "out", "--duration", "0.5", "-q"])
+    assert (args.output, args.duration, args.quiet) == ("out", 0.5, True)
+    assert args.func is demo_mod._command
+
+
+def test_example_run_is_simulated_once_and_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANFLOW_EXAMPLE_CACHE", str(tmp_path))
+    monkeypatch.setitem(demo_mod.EXAMPLES, "tiny", {"scene": TINY, "duration": 0.004,
+                                                    "snapshot_every": 500, "settle": 0.0})
+    path = demo_mod.example_run("tiny")
+    assert path.parent == tmp_path and run_complete(path, 0.004)
+    mtime = path.stat().st_mtime_ns
+    assert demo_mod.example_run("tiny") == path and path.stat().st_mtime_ns == mtime
+    monkeypatch.setitem(demo_mod.EXAMPLES, "tiny", {"scene": TINY, "duration": 0.006,
+                                                    "snapshot_every": 500, "settle": 0.0})
+    other = demo_mod.example_run("tiny")  # a changed preset is a new run
+    assert other != path and run_complete(other, 0.006)
+    with pytest.raises(KeyError, match=r"unknown example run 'nope'; expected one of"):
+        demo_mod.example_run("nope")
+
+
+@pytest.mark.slow
+def test_granflow_demo_default_scene(tmp_path, capsys):
+    """``make demo``: the default drum end to end (minutes on 2 cores)."""
+    assert main(["demo", "-o", str(tmp_path), "-q"]) == 0
+    run, index = capsys.readouterr().out.strip().splitlines()[-2:]
+    assert run == str((tmp_path / "run.h5").resolve()) and run_complete(run, 1.0)
+    text = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
+    assert index == str((tmp_path / "report" / "index.html").resolve())
+    assert 'class="note"' not in text  # every figure drawn on the default drum
