@@ -179,6 +179,12 @@ def frame_moments(
         per = float(period)
         if not (np.isfinite(per) and per > 0):
             raise ValueError(f"frame_moments: period must be a positive length (m) or None; received {period!r}.")
+        if abs(per - grid.length_y) > 1e-9 * grid.length_y:
+            raise ValueError(
+                f"frame_moments: period {per!r} m differs from the length the grid's bins span, "
+                f"grid.length_y = {grid.length_y!r} m; build the grid with the scene's period "
+                "(Grid.for_drum(radius, period, bin_size))."
+            )
 
     out: dict[str, np.ndarray] = {
         "snapshots": np.ones((nx, nz), dtype=np.int64),

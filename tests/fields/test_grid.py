@@ -76,3 +76,9 @@ def test_bad_grid_messages():
         import xarray as xr
 
         Grid.from_dataset(xr.Dataset())
+
+
+def test_period_must_match_the_grid():
+    g = Grid.for_drum(0.05, 0.01, 0.01)
+    with pytest.raises(ValueError, match=r"period 0.02 m differs from the length the grid's bins span"):
+        frame_moments(g, np.zeros((1, 3)), None, None, None, period=0.02)
