@@ -3,7 +3,7 @@
 Speed: particle-steps per second on the scaled drum of the peers benchmark (drum 150 mm,
 beads 3 mm, period 24 mm, 7320 beads, 35 rpm, dt = 1.23e-6 s, full physics: friction,
 tangential history, rotating drum wall) from a flowing state, with 1 and 2 threads. The
-flowing state is made once (settle + spin, ~0.25 s simulated) and cached under
+flowing state is made once (0.6 s simulated from the grid, at tc/25) and cached under
 ``benchmarks/results/`` (git-ignored).
 
 Accuracy: realised restitution and contact duration of two-body collisions (bead-bead,
@@ -34,7 +34,7 @@ import numpy as np
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 STATE = RESULTS / "dem_flowing_state.npz"
 DT = 1.23e-6
-SETTLE_TIME = 0.25  # s of simulated time to go from the initial grid to a flowing bed
+SETTLE_TIME = 0.6  # s simulated from the initial grid to a flowing bed (settle + spin up)
 
 
 def _scene():
@@ -107,7 +107,7 @@ def _profile(n_steps: int) -> dict:
         t = {}
         t0 = time.perf_counter()
         for _ in range(n_steps):
-            K.drift(e.x, e.v, e.f, e.w, e.tq, e.inv_m, e.inv_i, e.g, e.dt, e.x_ref)
+            K.drift(e.x, e.v, e.f, e.w, e.tq, e.inv_m, e.inv_i, e.g, e.dt, e.x_ref, e.vp, e.wp)
         t["drift"] = (time.perf_counter() - t0) / n_steps
         t0 = time.perf_counter()
         for _ in range(n_steps):

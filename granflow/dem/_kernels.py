@@ -10,8 +10,14 @@ One step (``granflow.dem._simulate.Engine.step``)::
             and wall contacts,
             v += dt/2 (f/m + g); w += dt/2 T/I
 
-Forces are evaluated with the half-step velocities (the usual DEM velocity Verlet, as in
-LAMMPS's ``fix nve/sphere``). Each contact is computed once (half list) and written to its
+Springs integrate the half-step velocities (the exact displacement of the drift); the
+dashpots use the predicted end-of-step velocities ``v + dt a`` (``drift`` writes them), which
+makes the dashpot second order: with the half-step velocity (LAMMPS's ``fix nve/sphere``)
+the contact is ~0.8 % short at tc/dt = 50. The dashpot force jumps at the instants a
+contact starts and ends; ``_onset_weight`` and ``_separation_damping`` give those steps
+the impulse of the part of the step actually in contact. Together: restitution within
+0.2 % and contact duration within 0.05 % of the two-body answer at tc/dt = 50
+(``benchmarks/bench_dem.py``). Each contact is computed once (half list) and written to its
 own slot; the per-bead gather reads the slots in a fixed order, so results do not depend
 on the number of threads.
 
@@ -68,7 +74,7 @@ def _onset_weight(was, delta, vn, dt):
 
 
 @njit(cache=True)
-def _separation_damping(delta, vn, gf, dt):
+def _separation_damping(delta, vn, vnp, gf, dt):
     """Mass-free normal force of the step in which a contact ended (overlap delta <= 0).
 
     The contact lasted a fraction ``u`` of the step; the dashpot force of the last
@@ -83,12 +89,17 @@ def _separation_damping(delta, vn, gf, dt):
         u = 0.0
     if u > 1.0:
         u = 1.0
-    return -gf * vn * (u - 0.5)
+    return -gf * vnp * (u - 0.5)
 
 
 @njit(parallel=True, cache=True)
-def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref):
-    """First half kick and drift. Returns the largest squared displacement since x_ref."""
+def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
+    """First half kick and drift. Returns the largest squared displacement since x_ref.
+
+    Also the predicted end-of-step velocities ``vp = v + dt a`` (``wp`` likewise) that
+    the dashpots use: damping with the half-step velocity lags by dt/2 and shortens the
+    contact by ~0.8 % at tc/dt = 50; with the prediction the error is second order.
+    """
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
@@ -97,8 +108,10 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref):
         im = inv_m[i]
         d2 = 0.0
         for a in range(3):
-            va = v[i, a] + h * (f[i, a] * im + g[a])
+            acc = h * (f[i, a] * im + g[a])
+            va = v[i, a] + acc
             v[i, a] = va
+            vp[i, a] = va + acc
             xa = x[i, a] + dt * va
             x[i, a] = xa
             dd = xa - x_ref[i, a]
@@ -107,13 +120,16 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref):
         if rot:
             ii = inv_i[i]
             for a in range(3):
-                w[i, a] += h * tq[i, a] * ii
+                dw = h * tq[i, a] * ii
+                wa = w[i, a] + dw
+                w[i, a] = wa
+                wp[i, a] = wa + dw
     return disp.max() if n > 0 else 0.0
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, no_tension,
-                       dt, f):
+def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, coef,
+                       no_tension, dt, f):
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
     ``f[i]`` gets the sum over bead i's own row (the first-bead side); :func:`finish`
@@ -122,6 +138,7 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
     n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
+    half = 0.5 * period
     for i in prange(n):
         xi = x[i, 0]
         yi = x[i, 1]
@@ -139,16 +156,20 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
             dx = x[j, 0] - xi
             dy = x[j, 1] - yi
             dz = x[j, 2] - zi
-            if period > 0.0:
-                dy -= period * math.floor(dy / period + 0.5)
+            if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                if dy > half:
+                    dy -= period
+                elif dy < -half:
+                    dy += period
             rs = ri + rad[j]
             d2 = dx * dx + dy * dy + dz * dz
             was = touch[k]
             if d2 >= rs * rs and was != 1:
-                touch[k] = 0
-                fpair[k, 0] = 0.0
-                fpair[k, 1] = 0.0
-                fpair[k, 2] = 0.0
+                if was == 2:  # apart entries keep zero forces: write only on the change
+                    touch[k] = 0
+                    fpair[k, 0] = 0.0
+                    fpair[k, 1] = 0.0
+                    fpair[k, 2] = 0.0
                 continue
             d = math.sqrt(d2)
             inv = 1.0 / d
@@ -158,13 +179,16 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
             mj = mass[j]
             meff = mi * mj / (mi + mj)
             vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
+            vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
+                   + (vp[j, 2] - vp[i, 2]) * nz)
             delta = rs - d
             if delta > 0.0:
                 wd = _onset_weight(was, delta, vn, dt)
-                fn = meff * (kf * delta - gf * vn * wd)
+                fn = meff * (kf * delta - gf * vnp * wd)
                 touch[k] = 1
             else:
-                fn = meff * _separation_damping(delta, vn, gf, dt)
+                # (no-tension: the force already reached zero before the overlap did)
+                fn = 0.0 if no_tension else meff * _separation_damping(delta, vn, vnp, gf, dt)
                 touch[k] = 2
             if no_tension and fn < 0.0:
                 fn = 0.0
@@ -180,8 +204,8 @@ def pairs_frictionless(x, v, rad, mass, start, nbr, fpair, touch, period, coef, 
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, period,
-                     coef, no_tension, dt, f, tq):
+def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, cpair, touch,
+                     period, coef, no_tension, dt, f, tq):
     """Normal and tangential forces with spring history and the Coulomb cap.
 
     ``f[i]``, ``tq[i]`` get the sums over bead i's own row; :func:`finish` adds the rest.
@@ -192,6 +216,7 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
     ktf = coef[2]
     gtf = coef[3]
     mu = coef[4]
+    half = 0.5 * period
     for i in prange(n):
         xi = x[i, 0]
         yi = x[i, 1]
@@ -204,6 +229,12 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
         wxi = ri * w[i, 0]
         wyi = ri * w[i, 1]
         wzi = ri * w[i, 2]
+        pvxi = vp[i, 0]
+        pvyi = vp[i, 1]
+        pvzi = vp[i, 2]
+        pwxi = ri * wp[i, 0]
+        pwyi = ri * wp[i, 1]
+        pwzi = ri * wp[i, 2]
         sfx = 0.0
         sfy = 0.0
         sfz = 0.0
@@ -215,13 +246,18 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
             dx = x[j, 0] - xi
             dy = x[j, 1] - yi
             dz = x[j, 2] - zi
-            if period > 0.0:
-                dy -= period * math.floor(dy / period + 0.5)
+            if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                if dy > half:
+                    dy -= period
+                elif dy < -half:
+                    dy += period
             rj = rad[j]
             rs = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
             was = touch[k]
             if d2 >= rs * rs:
+                if was == 0:  # apart entries keep zero forces and springs: no writes
+                    continue
                 hist[k, 0] = 0.0
                 hist[k, 1] = 0.0
                 hist[k, 2] = 0.0
@@ -238,15 +274,13 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
                     nz = dz * inv
                     mj = mass[j]
                     meff = mi * mj / (mi + mj)
-                    sx = wxi + rj * w[j, 0]
-                    sy = wyi + rj * w[j, 1]
-                    sz = wzi + rj * w[j, 2]
-                    vn = ((v[j, 0] - vxi + (ny * sz - nz * sy)) * nx
-                          + (v[j, 1] - vyi + (nz * sx - nx * sz)) * ny
-                          + (v[j, 2] - vzi + (nx * sy - ny * sx)) * nz)
-                    fn = meff * _separation_damping(rs - d, vn, gf, dt)
-                    if no_tension and fn < 0.0:
-                        fn = 0.0
+                    # (the spin terms are tangential: no part in the normal rate)
+                    vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
+                    vnp = ((vp[j, 0] - pvxi) * nx + (vp[j, 1] - pvyi) * ny
+                           + (vp[j, 2] - pvzi) * nz)
+                    # (no-tension: the force already reached zero before the overlap did)
+                    if not no_tension:
+                        fn = meff * _separation_damping(rs - d, vn, vnp, gf, dt)
                     fpair[k, 0] = -fn * nx
                     fpair[k, 1] = -fn * ny
                     fpair[k, 2] = -fn * nz
@@ -276,14 +310,25 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
             vcy = v[j, 1] - vyi + (nz * sx - nx * sz)
             vcz = v[j, 2] - vzi + (nx * sy - ny * sx)
             vn = vcx * nx + vcy * ny + vcz * nz
+            # the same at the predicted end-of-step velocities (dashpots)
+            psx = pwxi + rj * wp[j, 0]
+            psy = pwyi + rj * wp[j, 1]
+            psz = pwzi + rj * wp[j, 2]
+            pcx = vp[j, 0] - pvxi + (ny * psz - nz * psy)
+            pcy = vp[j, 1] - pvyi + (nz * psx - nx * psz)
+            pcz = vp[j, 2] - pvzi + (nx * psy - ny * psx)
+            vnp = pcx * nx + pcy * ny + pcz * nz
             delta = rs - d
             wd = _onset_weight(was, delta, vn, dt)
-            fn = meff * (kf * delta - gf * vn * wd)
+            fn = meff * (kf * delta - gf * vnp * wd)
             if no_tension and fn < 0.0:
                 fn = 0.0
             vtx = vcx - vn * nx
             vty = vcy - vn * ny
             vtz = vcz - vn * nz
+            ptx = pcx - vnp * nx
+            pty = pcy - vnp * ny
+            ptz = pcz - vnp * nz
             # spring: rotate onto the current tangent plane (keeping its length), integrate
             hx = hist[k, 0]
             hy = hist[k, 1]
@@ -305,9 +350,9 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
             hz -= vtz * dt
             mt = TWO_SEVENTHS * meff
             gtw = gtf * wd
-            ftx = mt * (ktf * hx - gtw * vtx)
-            fty = mt * (ktf * hy - gtw * vty)
-            ftz = mt * (ktf * hz - gtw * vtz)
+            ftx = mt * (ktf * hx - gtw * ptx)
+            fty = mt * (ktf * hy - gtw * pty)
+            ftz = mt * (ktf * hz - gtw * ptz)
             cap = mu * fn if fn > 0.0 else 0.0
             ft2 = ftx * ftx + fty * fty + ftz * ftz
             if ft2 > cap * cap:
@@ -317,9 +362,9 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
                 ftz *= s
                 # spring consistent with the capped force: ft = mt (kt h - gt vt)
                 inv_k = 1.0 / (mt * ktf)
-                hx = (ftx + mt * gtw * vtx) * inv_k
-                hy = (fty + mt * gtw * vty) * inv_k
-                hz = (ftz + mt * gtw * vtz) * inv_k
+                hx = (ftx + mt * gtw * ptx) * inv_k
+                hy = (fty + mt * gtw * pty) * inv_k
+                hz = (ftz + mt * gtw * ptz) * inv_k
             hist[k, 0] = hx
             hist[k, 1] = hy
             hist[k, 2] = hz
@@ -352,8 +397,8 @@ def pairs_frictional(x, v, w, rad, mass, start, nbr, hist, fpair, cpair, touch, 
 
 
 @njit(cache=True)
-def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, wz, m,
-                  hist, ih, coef, rot, no_tension, dt, was):
+def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, wz,
+                  pvx, pvy, pvz, pwx, pwy, pwz, m, hist, ih, coef, rot, no_tension, dt, was):
     """Force on a bead by a wall (body j: infinite mass, surface velocity vw).
 
     Returns (fx, fy, fz, tx, ty, tz): force on the bead and torque about its centre.
@@ -369,12 +414,15 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
     # the wall's surface velocity and the spin are tangential by construction: leave them
     # out of the normal rate exactly (a smooth drum's speed then cannot act at all)
     vn = -(vx * nx + vy * ny + vz * nz)
+    vnp = -(pvx * nx + pvy * ny + pvz * nz)
     wd = 1.0
     if delta > 0.0:
         wd = _onset_weight(was, delta, vn, dt)
-        fn = m * (coef[0] * delta - coef[1] * vn * wd)
+        fn = m * (coef[0] * delta - coef[1] * vnp * wd)
+    elif no_tension:  # the force reached zero before the overlap did: nothing to add
+        fn = 0.0
     else:  # the step in which the contact ended
-        fn = m * _separation_damping(delta, vn, coef[1], dt)
+        fn = m * _separation_damping(delta, vn, vnp, coef[1], dt)
     if no_tension and fn < 0.0:
         fn = 0.0
     ftx = 0.0
@@ -384,6 +432,17 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
         vtx = vcx - vn * nx
         vty = vcy - vn * ny
         vtz = vcz - vn * nz
+        # predicted contact velocity, for the dashpot
+        qx = lever * pwx
+        qy = lever * pwy
+        qz = lever * pwz
+        ptx = vwx - pvx + (ny * qz - nz * qy)
+        pty = vwy - pvy + (nz * qx - nx * qz)
+        ptz = vwz - pvz + (nx * qy - ny * qx)
+        pn = ptx * nx + pty * ny + ptz * nz
+        ptx -= pn * nx
+        pty -= pn * ny
+        ptz -= pn * nz
         hx = hist[ih, 0]
         hy = hist[ih, 1]
         hz = hist[ih, 2]
@@ -405,9 +464,9 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
         mt = TWO_SEVENTHS * m
         ktf = coef[2]
         gtf = coef[3] * wd
-        ftx = mt * (ktf * hx - gtf * vtx)
-        fty = mt * (ktf * hy - gtf * vty)
-        ftz = mt * (ktf * hz - gtf * vtz)
+        ftx = mt * (ktf * hx - gtf * ptx)
+        fty = mt * (ktf * hy - gtf * pty)
+        ftz = mt * (ktf * hz - gtf * ptz)
         cap = coef[4] * fn if fn > 0.0 else 0.0
         ft2 = ftx * ftx + fty * fty + ftz * ftz
         if ft2 > cap * cap:
@@ -416,9 +475,9 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
             fty *= s
             ftz *= s
             inv_k = 1.0 / (mt * ktf)
-            hx = (ftx + mt * gtf * vtx) * inv_k
-            hy = (fty + mt * gtf * vty) * inv_k
-            hz = (ftz + mt * gtf * vtz) * inv_k
+            hx = (ftx + mt * gtf * ptx) * inv_k
+            hy = (fty + mt * gtf * pty) * inv_k
+            hz = (ftz + mt * gtf * ptz) * inv_k
         hist[ih, 0] = hx
         hist[ih, 1] = hy
         hist[ih, 2] = hz
@@ -433,8 +492,8 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
 
 
 @njit(parallel=True, cache=True)
-def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
-           start, fpair, cpair, tstart, tidx,
+def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
+           start, fpair, cpair, tstart, tidx, touch,
            drum_radius, omega, drum_coef, drum_hist, drum_touch, drum_force,
            wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force,
            no_tension, kick):
@@ -464,6 +523,8 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
             cz = 0.0
             for q in range(tstart[i], tstart[i + 1]):
                 k = tidx[q]
+                if touch[k] == 0:
+                    continue
                 fx -= fpair[k, 0]
                 fy -= fpair[k, 1]
                 fz -= fpair[k, 2]
@@ -476,6 +537,8 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
         else:
             for q in range(tstart[i], tstart[i + 1]):
                 k = tidx[q]
+                if touch[k] == 0:
+                    continue
                 fx -= fpair[k, 0]
                 fy -= fpair[k, 1]
                 fz -= fpair[k, 2]
@@ -485,10 +548,16 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
         wx = 0.0
         wy = 0.0
         wz = 0.0
+        pwx = 0.0
+        pwy = 0.0
+        pwz = 0.0
         if rot:
             wx = w[i, 0]
             wy = w[i, 1]
             wz = w[i, 2]
+            pwx = wp[i, 0]
+            pwy = wp[i, 1]
+            pwz = wp[i, 2]
         if drum_radius > 0.0:
             r = math.sqrt(xi * xi + zi * zi)
             delta = r + ri - drum_radius
@@ -501,7 +570,8 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
                 cz = drum_radius * nz
                 a, b, c, d, e, ff = _wall_contact(
                     delta, nx, 0.0, nz, ri, omega * cz, 0.0, -omega * cx,
-                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz, mass[i],
+                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
+                    vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
                     drum_hist, i, drum_coef, rot, no_tension, dt, was)
                 drum_touch[i] = 1 if delta > 0.0 else 2
                 if delta <= 0.0 and rot:
@@ -537,7 +607,8 @@ def finish(x, v, w, f, tq, rad, mass, inv_m, inv_i, g, dt,
             if (delta > 0.0 or was == 1) and dist > 0.0:
                 a, b, c, d, e, ff = _wall_contact(
                     delta, -qx, -qy, -qz, ri, 0.0, 0.0, 0.0,
-                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz, mass[i],
+                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
+                    vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
                     wall_hist, slot, wall_coef[wk], rot, no_tension, dt, was)
                 wall_touch[slot] = 1 if delta > 0.0 else 2
                 if delta <= 0.0 and rot:

@@ -3,12 +3,13 @@
 Time step
 ---------
 The default is ``dt = tc_min / 50`` (``tc_min``: the shortest contact duration of the
-scene's materials), which realises en and tc within 1 % (``benchmarks/bench_dem.py``
-measures the error against tc/dt; the reference study used tc/81). A dt above the
+scene's materials), which realises en within 0.25 % and tc within 0.05 % in two-body
+collisions (``benchmarks/bench_dem.py`` measures the error against tc/dt; the reference
+study used tc/81). A dt above the
 stability limit of one contact, ``dt_max = 2 (sqrt(1 + zeta^2) - zeta) / w0`` (central
 differences with damping ratio ``zeta``, natural frequency ``w0 = sqrt(k/m)``, over the
 normal and tangential springs of every contact type), is refused with that limit in the
-message; a dt with ``tc/dt < 20`` gets a warning (errors of several percent).
+message; a dt with ``tc/dt < 20`` gets a warning (errors above ~1 %).
 
 Neighbour list
 --------------
@@ -236,6 +237,8 @@ class Engine:
         self.nbr = np.zeros(0, np.int64)
         self.hist = np.zeros((0, 3))
         self.touch = np.zeros(0, np.uint8)
+        self.vp = self.v.copy()
+        self.wp = self.w.copy()
         self._rebuild()
         self._mark_initial_contacts()
         self._pairs()
@@ -287,6 +290,8 @@ class Engine:
         self.n_rebuilds = int(state.get("n_rebuilds", 0))
         self.tstart, self.tidx = NB.transpose(self.start, self.nbr, self.n)
         self._alloc_pair_buffers()
+        self.vp = np.empty_like(self.v)  # set by the next drift
+        self.wp = np.empty_like(self.w)
 
     def _alloc_pair_buffers(self):
         m = self.nbr.shape[0]
@@ -314,11 +319,11 @@ class Engine:
 
     def _pairs(self):
         if self.bead_friction and self.rot:
-            K.pairs_frictional(self.x, self.v, self.w, self.rad, self.mass, self.start, self.nbr,
+            K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass, self.start, self.nbr,
                                self.hist, self.fpair, self.cpair, self.touch, self.period,
                                self.coef_bb, self.no_tension, self.dt, self.f, self.tq)
         else:
-            K.pairs_frictionless(self.x, self.v, self.rad, self.mass, self.start, self.nbr,
+            K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start, self.nbr,
                                  self.fpair, self.touch, self.period, self.coef_bb,
                                  self.no_tension, self.dt, self.f)
 
@@ -326,9 +331,9 @@ class Engine:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
 
     def _finish(self, kick: bool):
-        K.finish(self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass, self.inv_m,
+        K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass, self.inv_m,
                  self.inv_i, self.g, self.dt, self.start, self.fpair, self.cpair, self.tstart,
-                 self.tidx, self.drum_radius, self._omega(self.step_index), self.coef_drum,
+                 self.tidx, self.touch, self.drum_radius, self._omega(self.step_index), self.coef_drum,
                  self.drum_hist, self.drum_touch, self.drum_force, self.wall_p, self.wall_n,
                  self.coef_walls, self.wall_hist, self.wall_touch, self.wall_force,
                  self.no_tension, kick)
@@ -351,7 +356,7 @@ class Engine:
         half_skin2 = (0.5 * self.skin) ** 2
         for _ in range(n_steps):
             d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
-                         self.g, self.dt, self.x_ref)
+                         self.g, self.dt, self.x_ref, self.vp, self.wp)
             self.step_index += 1
             if d2 > half_skin2:
                 self._rebuild()

@@ -2,8 +2,8 @@
 
 The linear spring-dashpot's exact two-body solution has restitution en and contact
 duration tc (SCIENCE.md); the no-tension law is calibrated to the same answer. The
-integrator's error at the default dt (tc/50) is ~0.3 % in e and ~0.6 % in tc (measured,
-benchmarks/bench_dem.py), so 1 % is the issue's bound with margin.
+integrator's error at the default dt (tc/50) is <= 0.25 % in e and <= 0.05 % in tc
+(measured, benchmarks/bench_dem.py), so the issue's 1 % bound holds with margin.
 """
 
 import math
