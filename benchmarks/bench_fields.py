@@ -142,72 +142,99 @@ def _time(fn, repeat=1):
     return best, out
 
 
-def bench_io(path, n_frames, grid):
+def bench_io(path, n_frames, grid, repeat=3):
+    """Seconds per frame of each path, best of ``repeat`` passes run in rotation (so a
+    change of machine load hits every path alike)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     import h5py
 
     from granflow.fields import derive, frame_moments, moments_to_dataset
 
-    rows = []
+    def stack(moms):
+        return derive(moments_to_dataset(moms, grid, np.arange(len(moms)) * 1.0, np.arange(len(moms))),
+                      bead_diameter=D, particle_density=RHO)
+
     with h5py.File(path, "r") as f:
         consts: dict = {}
-        read_frame(f, 0, consts)  # warm: metadata, constants, numba compile below
-        p, v, pr, fo, br = read_frame(f, 0, consts)
+        p, v, pr, fo, br = read_frame(f, 0, consts)  # warm: metadata, constants, compile
         m0 = frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD)
-        derive(moments_to_dataset([m0], grid, [0.0], [0]), bead_diameter=D, particle_density=RHO)  # compile
-        t0 = time.perf_counter()
-        for t in range(n_frames):
-            read_frame(f, t, consts)
-        raw = (time.perf_counter() - t0) / n_frames
-        t0 = time.perf_counter()
-        moms = []
-        t_kern = 0.0
-        for t in range(n_frames):
-            p, v, pr, fo, br = read_frame(f, t, consts)
-            t1 = time.perf_counter()
-            moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
-            t_kern += time.perf_counter() - t1
-        t1 = time.perf_counter()
-        ds = derive(moments_to_dataset(moms, grid, np.arange(n_frames) * 1.0, np.arange(n_frames)),
-                    bead_diameter=D, particle_density=RHO)
-        t_derive = time.perf_counter() - t1
-        total = (time.perf_counter() - t0) / n_frames
-        t_one, _ = _time(lambda: derive(moments_to_dataset(moms[:1], grid, [0.0], [0]),
-                                        bead_diameter=D, particle_density=RHO), repeat=3)
-        # the same, with the read of frame t+1 overlapping the (nogil) kernels of frame t
-        from concurrent.futures import ThreadPoolExecutor
+        stack([m0])
 
-        t0 = time.perf_counter()
-        moms2 = []
-        with ThreadPoolExecutor(1) as ex:
-            nxt = ex.submit(read_frame, f, 0, consts)
+        def raw():
             for t in range(n_frames):
-                p, v, pr, fo, br = nxt.result()
-                if t + 1 < n_frames:
-                    nxt = ex.submit(read_frame, f, t + 1, consts)
-                moms2.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
-        derive(moments_to_dataset(moms2, grid, np.arange(n_frames) * 1.0, np.arange(n_frames)),
-               bead_diameter=D, particle_density=RHO)
-        piped = (time.perf_counter() - t0) / n_frames
-    rows.append(("raw h5py read (pos, vel, contacts)", raw, 1.0))
-    rows.append(("  moments (numba), per frame", t_kern / n_frames, t_kern / n_frames / raw))
-    rows.append((f"  derive, amortized over {n_frames} frames", t_derive / n_frames, t_derive / n_frames / raw))
-    rows.append(("  derive of a single frame", t_one, t_one / raw))
-    rows.append(("read + moments + derive (all fields)", total, total / raw))
-    rows.append(("  the same, read of t+1 overlapping moments of t", piped, piped / raw))
-    try:
-        import granflow
+                read_frame(f, t, consts)
 
-        t0 = time.perf_counter()
-        e2e = granflow.open(path)
-        e2e.load()
-        t_e2e = (time.perf_counter() - t0) / n_frames
-        rows.append(("granflow.open(path).load() end to end", t_e2e, t_e2e / raw))
-        same = np.allclose(e2e["pressure"].values, ds["pressure"].values, rtol=1e-10, equal_nan=True)
-        rows.append((f"  (pressure equals the direct path: {same})", float("nan"), float("nan")))
-    except Exception as err:  # the reader may not exist yet in this build
+        split = {}
+
+        def fields():
+            moms, tk = [], 0.0
+            for t in range(n_frames):
+                p, v, pr, fo, br = read_frame(f, t, consts)
+                t1 = time.perf_counter()
+                moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
+                tk += time.perf_counter() - t1
+            t1 = time.perf_counter()
+            split["ds"] = stack(moms)
+            td = time.perf_counter() - t1
+            split["kern"] = min(split.get("kern", np.inf), tk)
+            split["derive"] = min(split.get("derive", np.inf), td)
+            split["moms"] = moms
+
+        def piped():  # the read of frame t+1 overlaps the (nogil) kernels of frame t
+            moms = []
+            with ThreadPoolExecutor(1) as ex:
+                nxt = ex.submit(read_frame, f, 0, consts)
+                for t in range(n_frames):
+                    p, v, pr, fo, br = nxt.result()
+                    if t + 1 < n_frames:
+                        nxt = ex.submit(read_frame, f, t + 1, consts)
+                    moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
+            stack(moms)
+
+        e2e_state = {}
+
+        def e2e():
+            import granflow
+
+            ds = granflow.open(path)
+            ds.load()
+            e2e_state["ds"] = ds
+
+        paths = {"raw": raw, "fields": fields, "piped": piped, "e2e": e2e}
+        best = {k: np.inf for k in paths}
+        errors = {}
+        for _ in range(repeat):
+            for k, fn in paths.items():
+                if k in errors:
+                    continue
+                t0 = time.perf_counter()
+                try:
+                    fn()
+                except Exception as err:  # the reader may not exist in this build
+                    errors[k] = err
+                    continue
+                best[k] = min(best[k], (time.perf_counter() - t0) / n_frames)
+        t_one, _ = _time(lambda: stack(split["moms"][:1]), repeat=3)
+    r = best["raw"]
+    rows = [
+        ("raw h5py read (pos, vel, contacts)", r, 1.0),
+        ("  moments (numba), per frame", split["kern"] / n_frames, split["kern"] / n_frames / r),
+        (f"  derive, amortized over {n_frames} frames", split["derive"] / n_frames, split["derive"] / n_frames / r),
+        ("  derive of a single frame", t_one, t_one / r),
+        ("read + moments + derive (all fields)", best["fields"], best["fields"] / r),
+        ("  the same, read of t+1 overlapping moments of t", best["piped"], best["piped"] / r),
+    ]
+    if "e2e" in errors:
+        err = errors["e2e"]
         rows.append((f"granflow.open end to end: unavailable ({type(err).__name__}: {str(err)[:60]})",
                      float("nan"), float("nan")))
-    return rows, ds
+    else:
+        rows.append(("granflow.open(path).load() end to end", best["e2e"], best["e2e"] / r))
+        same = np.allclose(e2e_state["ds"]["pressure"].values, split["ds"]["pressure"].values,
+                           rtol=1e-10, equal_nan=True)
+        rows.append((f"  (pressure equals the direct path: {same})", float("nan"), float("nan")))
+    return rows, split["ds"]
 
 
 def bench_memory(path, grid, frames_list):
@@ -374,7 +401,7 @@ def main(argv=None) -> int:
     grid = Grid.for_drum(R_DRUM, PERIOD, 2.5 * D)
 
     rows, _ = bench_io(path, args.frames, grid)
-    print(f"\n1. cost per frame, grid {grid.nx} x {grid.nz} (2.5 d bins)")
+    print(f"\n1. cost per frame, grid {grid.nx} x {grid.nz} (2.5 d bins), best of 3 passes in rotation")
     print(f"{'path':<52} {'s/frame':>9} {'x raw':>7}")
     for name, s, r in rows:
         print(f"{name:<52} {s:9.4f} {r:7.2f}" if np.isfinite(s) else name)

@@ -303,19 +303,21 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
         dz = -branch[k, 2]
         qx = px + dx
         qz = pz + dz
-        i0 = locate(xe, min(px, qx), hx)
-        i1 = locate(xe, max(px, qx), hx)
-        j0 = locate(ze, min(pz, qz), hz)
-        j1 = locate(ze, max(pz, qz), hz)
-        if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
-            continue
-        if i0 == i1 and j0 == j1:
+        ip = locate(xe, px, hx)
+        jp = locate(ze, pz, hz)
+        if 0 <= ip < nx and 0 <= jp < nz and xe[ip] <= qx < xe[ip + 1] and ze[jp] <= qz < ze[jp + 1]:
             # both ends in one bin (the common case): the whole segment is inside, w = 1
             # (a bin is convex); the half-open rule applies to the ends as for any point
             for a in range(3):
                 fa = force[k, a]
                 for b in range(3):
-                    out[i0, j0, a, b] += fa * branch[k, b]
+                    out[ip, jp, a, b] += fa * branch[k, b]
+            continue
+        i0 = locate(xe, min(px, qx), hx)
+        i1 = locate(xe, max(px, qx), hx)
+        j0 = locate(ze, min(pz, qz), hz)
+        j1 = locate(ze, max(pz, qz), hz)
+        if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
             continue
         i0 = _clamp(i0, nx)
         i1 = _clamp(i1, nx)

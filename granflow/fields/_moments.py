@@ -83,8 +83,11 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None)
         )
     if not np.issubdtype(arr.dtype, np.number):
         raise TypeError(f"frame_moments: {name} must be numeric; received dtype {arr.dtype}.")
-    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+    # one sum is NaN/inf if any entry is (or if it overflows: then the exact check decides)
+    if np.issubdtype(arr.dtype, np.floating) and arr.size and not np.isfinite(np.add.reduce(arr, axis=None)):
         bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+        if not bad.any():
+            return arr
         raise ValueError(
             f"frame_moments: {name} has {int(bad.sum())} non-finite row(s) (NaN or inf), the "
             f"first at index {int(np.argmax(bad))}; a bin's sums would be NaN or the row would "

@@ -82,3 +82,12 @@ def test_period_must_match_the_grid():
     g = Grid.for_drum(0.05, 0.01, 0.01)
     with pytest.raises(ValueError, match=r"period 0.02 m differs from the length the grid's bins span"):
         frame_moments(g, np.zeros((1, 3)), None, None, None, period=0.02)
+
+
+def test_huge_finite_values_are_not_mistaken_for_nan():
+    """The fast finite check sums the array; an overflowing sum falls back to the exact
+    check, so finite values far from the grid are simply outside it."""
+    g = Grid([0.0, 1.0], [0.0, 1.0], 1.0)
+    pos = np.array([[1e308, 0.0, 1e308], [1e308, 0.0, 1e308], [0.5, 0.5, 0.5]])
+    m = frame_moments(g, pos, None, None, None)
+    assert m["count"].tolist() == [[1]]
