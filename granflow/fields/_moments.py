@@ -70,6 +70,11 @@ MOMENT_ATTRS: dict[str, tuple[str, str]] = {
 _INT_MOMENTS = ("snapshots", "count")
 
 
+def _finite_sum(arr: np.ndarray) -> bool:
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.add.reduce(arr, axis=None)))
+
+
 def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None) -> np.ndarray:
     arr = np.asarray(value)
     ok = arr.ndim == 1 + len(shape_tail) and arr.shape[1:] == shape_tail
@@ -84,7 +89,7 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None)
     if not np.issubdtype(arr.dtype, np.number):
         raise TypeError(f"frame_moments: {name} must be numeric; received dtype {arr.dtype}.")
     # one sum is NaN/inf if any entry is (or if it overflows: then the exact check decides)
-    if np.issubdtype(arr.dtype, np.floating) and arr.size and not np.isfinite(np.add.reduce(arr, axis=None)):
+    if np.issubdtype(arr.dtype, np.floating) and arr.size and not _finite_sum(arr):
         bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
         if not bad.any():
             return arr
