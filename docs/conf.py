@@ -29,7 +29,6 @@ release = version = granflow.__version__
 
 extensions = [
     "sphinx.ext.autodoc",
-    "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "numpydoc",
@@ -44,8 +43,6 @@ source_suffix = {".rst": "restructuredtext"}
 root_doc = "index"
 
 # -- API reference ---------------------------------------------------------------------
-autosummary_generate = True
-autosummary_imported_members = True
 autodoc_default_options = {"members": True, "inherited-members": False}
 autodoc_typehints = "none"  # numpydoc renders the types of the docstrings
 numpydoc_show_class_members = False
@@ -53,9 +50,11 @@ numpydoc_class_members_toctree = False
 numpydoc_validation_checks: set[str] = set()
 numpydoc_xref_param_type = False
 
-# Each public module gets a page listing its ``__all__`` (an autosummary table with one
-# generated page per name), written at configuration time into gen_modules/ (git-ignored),
-# so that the reference follows the code without hand-kept lists.
+# Each public module gets a page (written at configuration time into gen_modules/,
+# git-ignored): a summary table of its ``__all__`` and the full numpydoc entry of every
+# name, so that the reference follows the code without hand-kept lists. The top level
+# re-exports names documented in their home modules, so its page only links to them
+# (documenting them twice would duplicate the object descriptions).
 API_MODULES = {
     "granflow": "Top level",
     "granflow.dem": "Simulation (DEM engine)",
@@ -68,13 +67,12 @@ API_MODULES = {
 }
 
 
-def _public_names(modname: str) -> list[str]:
+def _public(modname: str) -> list[tuple[str, object]]:
     import importlib
 
     mod = importlib.import_module(modname)
     names = list(getattr(mod, "__all__", []))
     if modname == "granflow":
-        # the lazy top level: document the names, not the subpackages or the version
         names = [n for n in names if n not in granflow._SUBPACKAGES and n != "__version__"]
     out = []
     for n in names:
@@ -83,32 +81,105 @@ def _public_names(modname: str) -> list[str]:
         except Exception:  # noqa: BLE001 - a name whose module is not in this build
             continue
         if callable(obj) or isinstance(obj, type):
-            out.append(n)
+            out.append((n, obj))
     return out
 
 
+def _summary(obj) -> str:
+    """First sentence of a docstring, as safe inline rst (balanced literals, no pipes)."""
+    import inspect
+    import re
+
+    doc = inspect.getdoc(obj) or ""
+    para = " ".join(doc.strip().split("\n\n")[0].split())
+    m = re.search(r"\.(\s|$)", para)
+    first = para[: m.start() + 1] if m else para
+    if first.count("``") % 2 or first.count("`") % 2 or first.count("$") % 2:
+        first = para
+    if first.count("``") % 2 or first.count("`") % 2:
+        first = first.replace("`", "")
+    return _escape_pipes(first)
+
+
+def _home(obj, modname: str) -> str:
+    """The documented module of a re-exported top-level name."""
+    home = getattr(obj, "__module__", modname) or modname
+    for candidate in API_MODULES:
+        if candidate != "granflow" and (home == candidate or home.startswith(candidate + ".")):
+            return candidate
+    return modname
+
+
 def _write_api_pages() -> None:
+    import inspect
+
     gen = HERE / "gen_modules"
     gen.mkdir(exist_ok=True)
     for modname, title in API_MODULES.items():
-        try:
-            names = _public_names(modname)
-        except ImportError:
-            names = None
         heading = f"{title}: ``{modname}``"
         lines = [heading, "=" * len(heading), ""]
-        if names is None:
+        try:
+            members = _public(modname)
+        except ImportError:
+            members = None
+        if members is None:
             lines += [f"``{modname}`` is not part of this build.", ""]
         else:
             lines += [f".. automodule:: {modname}", "   :no-members:", "",
                       f".. currentmodule:: {modname}", ""]
-            if names:
-                lines += [".. autosummary::", "   :toctree: .", "   :nosignatures:", ""]
-                lines += [f"   {n}" for n in names] + [""]
+            if members:
+                lines += [".. list-table::", "   :widths: 30 70", ""]
+                for name, obj in members:
+                    target = (f"{_home(obj, modname)}.{name}" if modname == "granflow"
+                              else f"{modname}.{name}")
+                    lines += [f"   * - :obj:`~{target}`" if modname != "granflow"
+                              else f"   * - :obj:`granflow.{name} <{target}>`",
+                              f"     - {_summary(obj)}"]
+                lines.append("")
+            if modname != "granflow":
+                for name, obj in members:
+                    if isinstance(obj, type):
+                        lines += [f".. autoclass:: {name}", "   :members:",
+                                  "   :show-inheritance:", ""]
+                    elif inspect.isroutine(obj):
+                        lines += [f".. autofunction:: {name}", ""]
+                    else:  # a callable object that is neither: its class documents it
+                        lines += [f".. autodata:: {name}", "   :annotation:", ""]
         text = "\n".join(lines)
         path = gen / f"api_{modname.replace('.', '_')}.rst"
         if not path.is_file() or path.read_text() != text:
             path.write_text(text)
+
+
+def _escape_pipes(text: str) -> str:
+    """Escape ``|`` outside inline literals and roles: ``|v|`` is a norm, not a substitution."""
+    import re
+
+    parts = re.split(r"(``.*?``|:[a-z:]+:`[^`]*`)", text)
+    return "".join(p if i % 2 else p.replace("|", "\\|") for i, p in enumerate(parts))
+
+
+def _docstring_pipes(app, what, name, obj, options, lines):
+    """Docstrings across granflow write norms as |v| and |tau|_J; escape them for rst.
+
+    Lines of literal blocks (after ``::`` or doctest ``>>>``) and table borders are kept.
+    """
+    literal = False
+    for k, line in enumerate(lines):
+        stripped = line.strip()
+        if literal and stripped and not line.startswith((" ", "\t")):
+            literal = False
+        # doctest lines, grid-table borders and rows, rst line blocks ("| text")
+        if stripped.startswith((">>>", "...", "+-", "+=", "| ")) or literal:
+            pass
+        elif "|" in line:
+            lines[k] = _escape_pipes(line)
+        if stripped.endswith("::"):
+            literal = True
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _docstring_pipes, priority=600)
 
 
 _write_api_pages()

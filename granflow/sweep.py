@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import logging
 import math
 import os
 import pathlib
@@ -381,8 +382,10 @@ def sweep(
         n = workers or max(1, min(ncpu, 2 * len(chains)))
         spec_threads = threads or max(1, ncpu // n)
         chains = [[_with_threads(s, spec_threads) for s in c] for c in chains]
+        # worker logs would interleave with the progress lines; failures still surface
+        # through fut.result() with their tracebacks
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         client = Client(scheduler)
