@@ -102,12 +102,13 @@ def _summary(obj) -> str:
 
 
 def _home(obj, modname: str) -> str:
-    """The documented module of a re-exported top-level name."""
+    """The API module whose page documents ``obj`` (its defining package)."""
     home = getattr(obj, "__module__", modname) or modname
+    best = modname
     for candidate in API_MODULES:
         if candidate != "granflow" and (home == candidate or home.startswith(candidate + ".")):
-            return candidate
-    return modname
+            best = candidate
+    return best
 
 
 def _write_api_pages() -> None:
@@ -130,14 +131,17 @@ def _write_api_pages() -> None:
             if members:
                 lines += [".. list-table::", "   :widths: 30 70", ""]
                 for name, obj in members:
-                    target = (f"{_home(obj, modname)}.{name}" if modname == "granflow"
-                              else f"{modname}.{name}")
-                    lines += [f"   * - :obj:`~{target}`" if modname != "granflow"
-                              else f"   * - :obj:`granflow.{name} <{target}>`",
-                              f"     - {_summary(obj)}"]
+                    home = _home(obj, modname)
+                    if home == modname:
+                        lines.append(f"   * - :obj:`~{modname}.{name}`")
+                    else:  # a re-export: link to the entry in its home module
+                        lines.append(f"   * - :obj:`{modname}.{name} <{home}.{name}>`")
+                    lines.append(f"     - {_summary(obj)}")
                 lines.append("")
             if modname != "granflow":
                 for name, obj in members:
+                    if _home(obj, modname) != modname:
+                        continue
                     if isinstance(obj, type):
                         lines += [f".. autoclass:: {name}", "   :members:",
                                   "   :show-inheritance:", ""]

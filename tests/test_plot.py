@@ -59,6 +59,22 @@ def test_compressibility_is_nan_for_a_purely_volumetric_or_zero_strain_rate():
         assert np.isnan(got).all()
 
 
+def test_compressibility_agrees_with_the_tensor_module(ds):
+    # two independent implementations (this map quantity, granflow.fields.compressibility)
+    gf_fields = pytest.importorskip("granflow.fields")
+    mine = gp.quantity(ds, "compressibility").values
+    theirs = gf_fields.compressibility(ds.strain_rate).values
+    np.testing.assert_array_equal(np.isfinite(mine), np.isfinite(theirs))
+    np.testing.assert_allclose(mine, theirs, rtol=1e-12, equal_nan=True)
+
+
+def test_law_plots_are_re_exported():
+    laws = pytest.importorskip("granflow.laws")
+    for name in ("plot_friction", "plot_packing", "plot_features", "plot_scaling",
+                 "plot_settling", "plot_coaxiality_histograms"):
+        assert getattr(gp, name) is getattr(laws, name) and name in gp.__all__
+
+
 def test_norm_quantities_match_numpy(ds):
     speed = gp.quantity(ds, "speed")
     np.testing.assert_allclose(speed.values, np.linalg.norm(ds.velocity.values, axis=-1),

@@ -11,6 +11,10 @@ Figure), so it composes with a notebook's own figures::
     ds.granflow.map("speed")                 # the same by quantity name (accessor)
     gf.plot.panels(gf.plot.quantity(sweep, "speed"), "rpm")   # 3 x 3 test-space layout
 
+The plots of the laws and flow features live beside their analyses in
+:mod:`granflow.laws` and are re-exported here (``plot_friction``, ``plot_packing``,
+``plot_features``, ``plot_scaling``, ...), imported on first use.
+
 Importing this package registers the ``ds.granflow`` Dataset accessor; matplotlib is
 imported only when something is drawn.
 """
@@ -36,6 +40,29 @@ __all__ = [
     "read_observables",
     "series",
 ]
+
+# plots defined beside their analyses in granflow.laws, re-exported on first use (so that
+# importing granflow.plot stays light)
+_LAW_PLOTS = (
+    "plot_friction",
+    "plot_packing",
+    "plot_coaxiality_vs_inertial",
+    "plot_coaxiality_histograms",
+    "plot_colinearity",
+    "plot_features",
+    "plot_feature",
+    "plot_scaling",
+    "plot_settling",
+)
+__all__ += list(_LAW_PLOTS)
+
+
+def __getattr__(name: str):
+    if name in _LAW_PLOTS:
+        from granflow import laws
+
+        return getattr(laws, name)
+    raise AttributeError(f"module 'granflow.plot' has no attribute {name!r}")
 
 
 @xr.register_dataset_accessor("granflow")
