@@ -36,7 +36,16 @@ __all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_li
 
 
 def _configure_threading():
-    """Prefer numba's OpenMP threading layer (1.7x faster than TBB at two threads here)."""
+    """Prefer numba's OpenMP threading layer (1.7x faster than TBB at two threads here).
+
+    Also ``OMP_WAIT_POLICY=PASSIVE`` unless set: idle OpenMP workers sleep instead of
+    spinning. On a shared, oversubscribed machine spinning workers steal the cores the
+    busy ones need: two threads measured 0.56x one thread with spinning and 0.95x with
+    passive waiting at load average 5 on 2 cores; the wake-up cost (microseconds per
+    parallel region, three regions per step) is negligible against a step of the scaled
+    drum (~1 ms).
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if "NUMBA_THREADING_LAYER" in os.environ:
         return
     import numba
