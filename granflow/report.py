@@ -242,7 +242,7 @@ def _map_figure(quantity_name: str):
         from granflow import plot
 
         ds = ctx.pooled
-        da = plot.quantity(ds, quantity_name)
+        da = plot.occupied(ds, plot.quantity(ds, quantity_name))  # empty bins blank
         radius = ds.attrs.get("drum_radius")
         if ctx.sweep:
             return plot.panels(da, "rpm", drum_radius=radius)

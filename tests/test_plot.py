@@ -189,3 +189,18 @@ def test_read_observables_and_series(tmp_path):
         with h5py.File(tmp_path / "empty.h5", "w"):
             pass
         gp.read_observables(tmp_path / "empty.h5")
+
+
+def test_accessor_blanks_empty_bins(ds):
+    # sums over no particle give p = 0 in an empty bin: no material, so no map value
+    zero_filled = ds.assign(pressure=ds.pressure.fillna(0.0).assign_attrs(ds.pressure.attrs))
+    empty = (ds["count"] == 0).all("time").values & ds.inside.values
+    assert empty.any()
+    raw = gp.map(zero_filled.pressure).collections[0].get_array()
+    shown = zero_filled.granflow.map("pressure").collections[0].get_array()
+    shape = (ds.sizes["z"], ds.sizes["x"])
+    raw = np.ma.filled(raw.reshape(shape).astype(float), np.nan).T
+    shown = np.ma.filled(shown.reshape(shape).astype(float), np.nan).T
+    assert (raw[empty] == 0).all() and np.isnan(shown[empty]).all()
+    occupied = ~empty & ds.inside.values
+    np.testing.assert_allclose(shown[occupied], raw[occupied])

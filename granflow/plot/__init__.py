@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import xarray as xr
 
-from ._maps import drum_outline, map, panels, quantity_map, quantity_panels
+from ._maps import drum_outline, map, occupied, panels, quantity_map, quantity_panels
 from ._quantities import QUANTITIES, Quantity, quantity
 from ._series import read_observables, series
 
@@ -33,6 +33,7 @@ __all__ = [
     "GranflowAccessor",
     "drum_outline",
     "map",
+    "occupied",
     "panels",
     "quantity",
     "quantity_map",

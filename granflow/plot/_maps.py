@@ -302,17 +302,33 @@ def panels(
     return fig
 
 
-def quantity_map(ds: xr.Dataset, name: str, ax=None, **kwargs):
+def occupied(ds: xr.Dataset, da: xr.DataArray) -> xr.DataArray:
+    """``da`` blank (NaN) where the bin holds no particle centre (``ds["count"] == 0``).
+
+    An empty bin has no material: its stresses and pressure are 0 by the sums, not a
+    measurement, and would otherwise paint the space above the bed as "zero stress".
+    """
+    if "count" not in ds.variables:
+        return da
+    attrs = dict(da.attrs)
+    return da.where(ds["count"] > 0).assign_attrs(attrs)
+
+
+def quantity_map(ds: xr.Dataset, name: str, ax=None, *, occupied_only: bool = True, **kwargs):
     """Map of a quantity of ``ds`` by name (see :func:`granflow.plot.quantity`).
 
     Keyword arguments are those of :func:`map`; the drum outline comes from
-    ``ds.attrs["drum_radius"]``.
+    ``ds.attrs["drum_radius"]``. With ``occupied_only`` (default) bins (and windows)
+    without particles are blank.
     """
     kwargs.setdefault("drum_radius", ds.attrs.get("drum_radius"))
-    return map(quantity(ds, name), ax, **kwargs)
+    da = quantity(ds, name)
+    return map(occupied(ds, da) if occupied_only else da, ax, **kwargs)
 
 
-def quantity_panels(ds: xr.Dataset, name: str, dim: str = "rpm", **kwargs):
+def quantity_panels(ds: xr.Dataset, name: str, dim: str = "rpm", *,
+                    occupied_only: bool = True, **kwargs):
     """Panel layout of a quantity of ``ds`` by name (see :func:`panels`)."""
     kwargs.setdefault("drum_radius", ds.attrs.get("drum_radius"))
-    return panels(quantity(ds, name), dim, **kwargs)
+    da = quantity(ds, name)
+    return panels(occupied(ds, da) if occupied_only else da, dim, **kwargs)
