@@ -212,3 +212,21 @@ def test_cli_report_of_a_real_run(tmp_path, capsys):
             assert pixel_std(out / f"{name}.png") > 0.02, name
     assert main(["report", str(tmp_path / "missing.h5")]) == 1
     assert "granflow report: error:" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_report_of_a_flowing_run_draws_every_figure(tmp_path):
+    """The gallery's drum run (simulated once, ~1-3 min): no figure becomes a note.
+
+    Its flowing layer is ~4 beads thick, so bins of 1.5 d resolve the slices.
+    """
+    from granflow._demo import example_run
+
+    rep = report(example_run("drum"), tmp_path, bin_size=1.5)
+    assert not rep.notes, {f.name: f.note for f in rep.notes}
+    assert all(pixel_std(f.path) > 0.02 for f in rep.figures)
+    text = rep.index.read_text(encoding="utf-8")
+    assert "steady_state)" in text  # the transient was detected and left out
+    if CHROMIUM is not None:
+        body = browser_check(rep.index, tmp_path)
+        assert int(body["data-loaded"]) == int(body["data-total"]) == len(FIGURES)
