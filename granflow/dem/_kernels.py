@@ -129,86 +129,96 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
 
 @njit(parallel=True, fastmath=True, cache=True)
 def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, coef,
-                       no_tension, dt, f):
+                       no_tension, dt, f, chunks, fbuf):
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
-    ``f[i]`` gets the sum over bead i's own row (the first-bead side); :func:`finish`
-    adds the second-bead side and the walls.
+    Rows (first beads) are split in fixed chunks ``chunks`` (by entry count, independent of
+    the thread count). ``f[i]`` gets the sum over bead i's own row; the forces on the second
+    beads go to the chunk's private buffer ``fbuf[c]``, which :func:`finish` adds in chunk
+    order: no races, and the same sums whatever the number of threads.
     """
     n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
     half = 0.5 * period
-    for i in prange(n):
-        xi = x[i, 0]
-        yi = x[i, 1]
-        zi = x[i, 2]
-        vxi = v[i, 0]
-        vyi = v[i, 1]
-        vzi = v[i, 2]
-        ri = rad[i]
-        mi = mass[i]
-        sfx = 0.0
-        sfy = 0.0
-        sfz = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            dx = x[j, 0] - xi
-            dy = x[j, 1] - yi
-            dz = x[j, 2] - zi
-            if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
-                if dy > half:
-                    dy -= period
-                elif dy < -half:
-                    dy += period
-            rs = ri + rad[j]
-            d2 = dx * dx + dy * dy + dz * dz
-            was = touch[k]
-            if d2 >= rs * rs and was != 1:
-                if was == 2:  # apart entries keep zero forces: write only on the change
-                    touch[k] = 0
-                    fpair[k, 0] = 0.0
-                    fpair[k, 1] = 0.0
-                    fpair[k, 2] = 0.0
-                continue
-            d = math.sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            mj = mass[j]
-            meff = mi * mj / (mi + mj)
-            vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
-            vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
-                   + (vp[j, 2] - vp[i, 2]) * nz)
-            delta = rs - d
-            if delta > 0.0:
-                wd = _onset_weight(was, delta, vn, dt)
-                fn = meff * (kf * delta - gf * vnp * wd)
-                touch[k] = 1
-            else:
-                # (no-tension: the force already reached zero before the overlap did)
-                fn = 0.0 if no_tension else meff * _separation_damping(delta, vn, vnp, gf, dt)
-                touch[k] = 2
-            if no_tension and fn < 0.0:
-                fn = 0.0
-            fpair[k, 0] = -fn * nx
-            fpair[k, 1] = -fn * ny
-            fpair[k, 2] = -fn * nz
-            sfx -= fn * nx
-            sfy -= fn * ny
-            sfz -= fn * nz
-        f[i, 0] = sfx
-        f[i, 1] = sfy
-        f[i, 2] = sfz
+    nchunk = chunks.shape[0] - 1
+    for c in prange(nchunk):
+        fb = fbuf[c]
+        fb[:, :] = 0.0
+        for i in range(chunks[c], chunks[c + 1]):
+            xi = x[i, 0]
+            yi = x[i, 1]
+            zi = x[i, 2]
+            vxi = v[i, 0]
+            vyi = v[i, 1]
+            vzi = v[i, 2]
+            ri = rad[i]
+            mi = mass[i]
+            sfx = 0.0
+            sfy = 0.0
+            sfz = 0.0
+            for k in range(start[i], start[i + 1]):
+                j = nbr[k]
+                dx = x[j, 0] - xi
+                dy = x[j, 1] - yi
+                dz = x[j, 2] - zi
+                if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                    if dy > half:
+                        dy -= period
+                    elif dy < -half:
+                        dy += period
+                rs = ri + rad[j]
+                d2 = dx * dx + dy * dy + dz * dz
+                was = touch[k]
+                if d2 >= rs * rs and was != 1:
+                    if was == 2:  # apart entries keep zero forces: write only on the change
+                        touch[k] = 0
+                        fpair[k, 0] = 0.0
+                        fpair[k, 1] = 0.0
+                        fpair[k, 2] = 0.0
+                    continue
+                d = math.sqrt(d2)
+                inv = 1.0 / d
+                nx = dx * inv
+                ny = dy * inv
+                nz = dz * inv
+                mj = mass[j]
+                meff = mi * mj / (mi + mj)
+                vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
+                vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
+                       + (vp[j, 2] - vp[i, 2]) * nz)
+                delta = rs - d
+                if delta > 0.0:
+                    wd = _onset_weight(was, delta, vn, dt)
+                    fn = meff * (kf * delta - gf * vnp * wd)
+                    touch[k] = 1
+                else:
+                    # (no-tension: the force already reached zero before the overlap did)
+                    fn = 0.0 if no_tension else meff * _separation_damping(delta, vn, vnp, gf, dt)
+                    touch[k] = 2
+                if no_tension and fn < 0.0:
+                    fn = 0.0
+                fpair[k, 0] = -fn * nx
+                fpair[k, 1] = -fn * ny
+                fpair[k, 2] = -fn * nz
+                sfx -= fn * nx
+                sfy -= fn * ny
+                sfz -= fn * nz
+                fb[j, 0] += fn * nx
+                fb[j, 1] += fn * ny
+                fb[j, 2] += fn * nz
+            f[i, 0] = sfx
+            f[i, 1] = sfy
+            f[i, 2] = sfz
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, cpair, touch,
-                     period, coef, no_tension, dt, f, tq):
+def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
+                     period, coef, no_tension, dt, f, tq, chunks, fbuf, tbuf):
     """Normal and tangential forces with spring history and the Coulomb cap.
 
-    ``f[i]``, ``tq[i]`` get the sums over bead i's own row; :func:`finish` adds the rest.
+    ``f[i]``, ``tq[i]`` get the sums over bead i's own row; the second beads' forces and
+    torques go to the chunk buffers ``fbuf[c]``, ``tbuf[c]`` (see :func:`pairs_frictionless`).
     """
     n = x.shape[0]
     kf = coef[0]
@@ -217,183 +227,192 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, cpair,
     gtf = coef[3]
     mu = coef[4]
     half = 0.5 * period
-    for i in prange(n):
-        xi = x[i, 0]
-        yi = x[i, 1]
-        zi = x[i, 2]
-        vxi = v[i, 0]
-        vyi = v[i, 1]
-        vzi = v[i, 2]
-        ri = rad[i]
-        mi = mass[i]
-        wxi = ri * w[i, 0]
-        wyi = ri * w[i, 1]
-        wzi = ri * w[i, 2]
-        pvxi = vp[i, 0]
-        pvyi = vp[i, 1]
-        pvzi = vp[i, 2]
-        pwxi = ri * wp[i, 0]
-        pwyi = ri * wp[i, 1]
-        pwzi = ri * wp[i, 2]
-        sfx = 0.0
-        sfy = 0.0
-        sfz = 0.0
-        scx = 0.0
-        scy = 0.0
-        scz = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            dx = x[j, 0] - xi
-            dy = x[j, 1] - yi
-            dz = x[j, 2] - zi
-            if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
-                if dy > half:
-                    dy -= period
-                elif dy < -half:
-                    dy += period
-            rj = rad[j]
-            rs = ri + rj
-            d2 = dx * dx + dy * dy + dz * dz
-            was = touch[k]
-            if d2 >= rs * rs:
-                if was == 0:  # apart entries keep zero forces and springs: no writes
+    nchunk = chunks.shape[0] - 1
+    for c in prange(nchunk):
+        fb = fbuf[c]
+        fb[:, :] = 0.0
+        tb = tbuf[c]
+        tb[:, :] = 0.0
+        for i in range(chunks[c], chunks[c + 1]):
+            xi = x[i, 0]
+            yi = x[i, 1]
+            zi = x[i, 2]
+            vxi = v[i, 0]
+            vyi = v[i, 1]
+            vzi = v[i, 2]
+            ri = rad[i]
+            mi = mass[i]
+            wxi = ri * w[i, 0]
+            wyi = ri * w[i, 1]
+            wzi = ri * w[i, 2]
+            pvxi = vp[i, 0]
+            pvyi = vp[i, 1]
+            pvzi = vp[i, 2]
+            pwxi = ri * wp[i, 0]
+            pwyi = ri * wp[i, 1]
+            pwzi = ri * wp[i, 2]
+            sfx = 0.0
+            sfy = 0.0
+            sfz = 0.0
+            scx = 0.0
+            scy = 0.0
+            scz = 0.0
+            for k in range(start[i], start[i + 1]):
+                j = nbr[k]
+                dx = x[j, 0] - xi
+                dy = x[j, 1] - yi
+                dz = x[j, 2] - zi
+                if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                    if dy > half:
+                        dy -= period
+                    elif dy < -half:
+                        dy += period
+                rj = rad[j]
+                rs = ri + rj
+                d2 = dx * dx + dy * dy + dz * dz
+                was = touch[k]
+                if d2 >= rs * rs:
+                    if was == 0:  # apart entries keep zero forces and springs: no writes
+                        continue
+                    hist[k, 0] = 0.0
+                    hist[k, 1] = 0.0
+                    hist[k, 2] = 0.0
+                    fn = 0.0
+                    if was == 1:
+                        # the step in which the contact ended: the dashpot's share
+                        d = math.sqrt(d2)
+                        inv = 1.0 / d
+                        nx = dx * inv
+                        ny = dy * inv
+                        nz = dz * inv
+                        mj = mass[j]
+                        meff = mi * mj / (mi + mj)
+                        # (the spin terms are tangential: no part in the normal rate)
+                        vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
+                        vnp = ((vp[j, 0] - pvxi) * nx + (vp[j, 1] - pvyi) * ny
+                               + (vp[j, 2] - pvzi) * nz)
+                        # (no-tension: the force already reached zero before the overlap did)
+                        if not no_tension:
+                            fn = meff * _separation_damping(rs - d, vn, vnp, gf, dt)
+                        fpair[k, 0] = -fn * nx
+                        fpair[k, 1] = -fn * ny
+                        fpair[k, 2] = -fn * nz
+                        sfx -= fn * nx
+                        sfy -= fn * ny
+                        sfz -= fn * nz
+                        fb[j, 0] += fn * nx
+                        fb[j, 1] += fn * ny
+                        fb[j, 2] += fn * nz
+                        touch[k] = 2
+                    else:
+                        touch[k] = 0
+                        fpair[k, 0] = 0.0
+                        fpair[k, 1] = 0.0
+                        fpair[k, 2] = 0.0
                     continue
-                hist[k, 0] = 0.0
-                hist[k, 1] = 0.0
-                hist[k, 2] = 0.0
-                cpair[k, 0] = 0.0
-                cpair[k, 1] = 0.0
-                cpair[k, 2] = 0.0
-                fn = 0.0
-                if was == 1:
-                    # the step in which the contact ended: the dashpot's share
-                    d = math.sqrt(d2)
-                    inv = 1.0 / d
-                    nx = dx * inv
-                    ny = dy * inv
-                    nz = dz * inv
-                    mj = mass[j]
-                    meff = mi * mj / (mi + mj)
-                    # (the spin terms are tangential: no part in the normal rate)
-                    vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
-                    vnp = ((vp[j, 0] - pvxi) * nx + (vp[j, 1] - pvyi) * ny
-                           + (vp[j, 2] - pvzi) * nz)
-                    # (no-tension: the force already reached zero before the overlap did)
-                    if not no_tension:
-                        fn = meff * _separation_damping(rs - d, vn, vnp, gf, dt)
-                    fpair[k, 0] = -fn * nx
-                    fpair[k, 1] = -fn * ny
-                    fpair[k, 2] = -fn * nz
-                    sfx -= fn * nx
-                    sfy -= fn * ny
-                    sfz -= fn * nz
-                    touch[k] = 2
-                else:
-                    touch[k] = 0
-                    fpair[k, 0] = 0.0
-                    fpair[k, 1] = 0.0
-                    fpair[k, 2] = 0.0
-                continue
-            d = math.sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            mj = mass[j]
-            meff = mi * mj / (mi + mj)
-            # R_i w_i + R_j w_j
-            sx = wxi + rj * w[j, 0]
-            sy = wyi + rj * w[j, 1]
-            sz = wzi + rj * w[j, 2]
-            # v_c = v_j - v_i + n x s
-            vcx = v[j, 0] - vxi + (ny * sz - nz * sy)
-            vcy = v[j, 1] - vyi + (nz * sx - nx * sz)
-            vcz = v[j, 2] - vzi + (nx * sy - ny * sx)
-            vn = vcx * nx + vcy * ny + vcz * nz
-            # the same at the predicted end-of-step velocities (dashpots)
-            psx = pwxi + rj * wp[j, 0]
-            psy = pwyi + rj * wp[j, 1]
-            psz = pwzi + rj * wp[j, 2]
-            pcx = vp[j, 0] - pvxi + (ny * psz - nz * psy)
-            pcy = vp[j, 1] - pvyi + (nz * psx - nx * psz)
-            pcz = vp[j, 2] - pvzi + (nx * psy - ny * psx)
-            vnp = pcx * nx + pcy * ny + pcz * nz
-            delta = rs - d
-            wd = _onset_weight(was, delta, vn, dt)
-            fn = meff * (kf * delta - gf * vnp * wd)
-            if no_tension and fn < 0.0:
-                fn = 0.0
-            vtx = vcx - vn * nx
-            vty = vcy - vn * ny
-            vtz = vcz - vn * nz
-            ptx = pcx - vnp * nx
-            pty = pcy - vnp * ny
-            ptz = pcz - vnp * nz
-            # spring: rotate onto the current tangent plane (keeping its length), integrate
-            hx = hist[k, 0]
-            hy = hist[k, 1]
-            hz = hist[k, 2]
-            h2 = hx * hx + hy * hy + hz * hz
-            if h2 > 0.0:
-                hn = hx * nx + hy * ny + hz * nz
-                hx -= hn * nx
-                hy -= hn * ny
-                hz -= hn * nz
-                p2 = hx * hx + hy * hy + hz * hz
-                if p2 > 0.0:
-                    sc = math.sqrt(h2 / p2)
-                    hx *= sc
-                    hy *= sc
-                    hz *= sc
-            hx -= vtx * dt
-            hy -= vty * dt
-            hz -= vtz * dt
-            mt = TWO_SEVENTHS * meff
-            gtw = gtf * wd
-            ftx = mt * (ktf * hx - gtw * ptx)
-            fty = mt * (ktf * hy - gtw * pty)
-            ftz = mt * (ktf * hz - gtw * ptz)
-            cap = mu * fn if fn > 0.0 else 0.0
-            ft2 = ftx * ftx + fty * fty + ftz * ftz
-            if ft2 > cap * cap:
-                s = cap / math.sqrt(ft2)
-                ftx *= s
-                fty *= s
-                ftz *= s
-                # spring consistent with the capped force: ft = mt (kt h - gt vt)
-                inv_k = 1.0 / (mt * ktf)
-                hx = (ftx + mt * gtw * ptx) * inv_k
-                hy = (fty + mt * gtw * pty) * inv_k
-                hz = (ftz + mt * gtw * ptz) * inv_k
-            hist[k, 0] = hx
-            hist[k, 1] = hy
-            hist[k, 2] = hz
-            touch[k] = 1
-            fix = -(fn * nx + ftx)
-            fiy = -(fn * ny + fty)
-            fiz = -(fn * nz + ftz)
-            fpair[k, 0] = fix
-            fpair[k, 1] = fiy
-            fpair[k, 2] = fiz
-            # cpair = -(n x ft)
-            cx = -(ny * ftz - nz * fty)
-            cy = -(nz * ftx - nx * ftz)
-            cz = -(nx * fty - ny * ftx)
-            cpair[k, 0] = cx
-            cpair[k, 1] = cy
-            cpair[k, 2] = cz
-            sfx += fix
-            sfy += fiy
-            sfz += fiz
-            scx += cx
-            scy += cy
-            scz += cz
-        f[i, 0] = sfx
-        f[i, 1] = sfy
-        f[i, 2] = sfz
-        tq[i, 0] = ri * scx
-        tq[i, 1] = ri * scy
-        tq[i, 2] = ri * scz
+                d = math.sqrt(d2)
+                inv = 1.0 / d
+                nx = dx * inv
+                ny = dy * inv
+                nz = dz * inv
+                mj = mass[j]
+                meff = mi * mj / (mi + mj)
+                # R_i w_i + R_j w_j
+                sx = wxi + rj * w[j, 0]
+                sy = wyi + rj * w[j, 1]
+                sz = wzi + rj * w[j, 2]
+                # v_c = v_j - v_i + n x s
+                vcx = v[j, 0] - vxi + (ny * sz - nz * sy)
+                vcy = v[j, 1] - vyi + (nz * sx - nx * sz)
+                vcz = v[j, 2] - vzi + (nx * sy - ny * sx)
+                vn = vcx * nx + vcy * ny + vcz * nz
+                # the same at the predicted end-of-step velocities (dashpots)
+                psx = pwxi + rj * wp[j, 0]
+                psy = pwyi + rj * wp[j, 1]
+                psz = pwzi + rj * wp[j, 2]
+                pcx = vp[j, 0] - pvxi + (ny * psz - nz * psy)
+                pcy = vp[j, 1] - pvyi + (nz * psx - nx * psz)
+                pcz = vp[j, 2] - pvzi + (nx * psy - ny * psx)
+                vnp = pcx * nx + pcy * ny + pcz * nz
+                delta = rs - d
+                wd = _onset_weight(was, delta, vn, dt)
+                fn = meff * (kf * delta - gf * vnp * wd)
+                if no_tension and fn < 0.0:
+                    fn = 0.0
+                vtx = vcx - vn * nx
+                vty = vcy - vn * ny
+                vtz = vcz - vn * nz
+                ptx = pcx - vnp * nx
+                pty = pcy - vnp * ny
+                ptz = pcz - vnp * nz
+                # spring: rotate onto the current tangent plane (keeping its length), integrate
+                hx = hist[k, 0]
+                hy = hist[k, 1]
+                hz = hist[k, 2]
+                h2 = hx * hx + hy * hy + hz * hz
+                if h2 > 0.0:
+                    hn = hx * nx + hy * ny + hz * nz
+                    hx -= hn * nx
+                    hy -= hn * ny
+                    hz -= hn * nz
+                    p2 = hx * hx + hy * hy + hz * hz
+                    if p2 > 0.0:
+                        sc = math.sqrt(h2 / p2)
+                        hx *= sc
+                        hy *= sc
+                        hz *= sc
+                hx -= vtx * dt
+                hy -= vty * dt
+                hz -= vtz * dt
+                mt = TWO_SEVENTHS * meff
+                gtw = gtf * wd
+                ftx = mt * (ktf * hx - gtw * ptx)
+                fty = mt * (ktf * hy - gtw * pty)
+                ftz = mt * (ktf * hz - gtw * ptz)
+                cap = mu * fn if fn > 0.0 else 0.0
+                ft2 = ftx * ftx + fty * fty + ftz * ftz
+                if ft2 > cap * cap:
+                    s = cap / math.sqrt(ft2)
+                    ftx *= s
+                    fty *= s
+                    ftz *= s
+                    # spring consistent with the capped force: ft = mt (kt h - gt vt)
+                    inv_k = 1.0 / (mt * ktf)
+                    hx = (ftx + mt * gtw * ptx) * inv_k
+                    hy = (fty + mt * gtw * pty) * inv_k
+                    hz = (ftz + mt * gtw * ptz) * inv_k
+                hist[k, 0] = hx
+                hist[k, 1] = hy
+                hist[k, 2] = hz
+                touch[k] = 1
+                fix = -(fn * nx + ftx)
+                fiy = -(fn * ny + fty)
+                fiz = -(fn * nz + ftz)
+                fpair[k, 0] = fix
+                fpair[k, 1] = fiy
+                fpair[k, 2] = fiz
+                # cpair = -(n x ft)
+                cx = -(ny * ftz - nz * fty)
+                cy = -(nz * ftx - nx * ftz)
+                cz = -(nx * fty - ny * ftx)
+                fb[j, 0] -= fix
+                fb[j, 1] -= fiy
+                fb[j, 2] -= fiz
+                tb[j, 0] += rj * cx
+                tb[j, 1] += rj * cy
+                tb[j, 2] += rj * cz
+                sfx += fix
+                sfy += fiy
+                sfz += fiz
+                scx += cx
+                scy += cy
+                scz += cz
+            f[i, 0] = sfx
+            f[i, 1] = sfy
+            f[i, 2] = sfz
+            tq[i, 0] = ri * scx
+            tq[i, 1] = ri * scy
+            tq[i, 2] = ri * scz
 
 
 @njit(cache=True)
@@ -492,8 +511,7 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
 
 
 @njit(parallel=True, cache=True)
-def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
-           start, fpair, cpair, tstart, tidx, touch,
+def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
            drum_radius, omega, drum_coef, drum_hist, drum_touch, drum_force,
            wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force,
            no_tension, kick):
@@ -506,42 +524,30 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
-    fric_pairs = cpair.shape[0] == fpair.shape[0]
+    fric_pairs = tbuf.shape[1] == n
+    nchunk = fbuf.shape[0]
     nwall = wall_p.shape[0]
     for i in prange(n):
         ri = rad[i]
-        # own row: summed by the pair kernel; then the entries where i is the second bead
+        # own row: summed by the pair kernel; then the chunk buffers, in chunk order
         fx = f[i, 0]
         fy = f[i, 1]
         fz = f[i, 2]
+        for c in range(nchunk):
+            fx += fbuf[c, i, 0]
+            fy += fbuf[c, i, 1]
+            fz += fbuf[c, i, 2]
         tx = 0.0
         ty = 0.0
         tz = 0.0
         if rot and fric_pairs:
-            cx = 0.0
-            cy = 0.0
-            cz = 0.0
-            for q in range(tstart[i], tstart[i + 1]):
-                k = tidx[q]
-                if touch[k] == 0:
-                    continue
-                fx -= fpair[k, 0]
-                fy -= fpair[k, 1]
-                fz -= fpair[k, 2]
-                cx += cpair[k, 0]
-                cy += cpair[k, 1]
-                cz += cpair[k, 2]
-            tx = tq[i, 0] + ri * cx
-            ty = tq[i, 1] + ri * cy
-            tz = tq[i, 2] + ri * cz
-        else:
-            for q in range(tstart[i], tstart[i + 1]):
-                k = tidx[q]
-                if touch[k] == 0:
-                    continue
-                fx -= fpair[k, 0]
-                fy -= fpair[k, 1]
-                fz -= fpair[k, 2]
+            tx = tq[i, 0]
+            ty = tq[i, 1]
+            tz = tq[i, 2]
+            for c in range(nchunk):
+                tx += tbuf[c, i, 0]
+                ty += tbuf[c, i, 1]
+                tz += tbuf[c, i, 2]
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]

@@ -69,6 +69,17 @@ DT_FRACTION = 1.0 / 50.0
 WARN_TC_OVER_DT = 20.0
 
 
+#: Fixed number of work chunks of the pair loop (each with a private buffer for the forces
+#: on second beads): at most this many threads share the pair loop, and the sums do not
+#: depend on the thread count. numba's thread pool size, capped at 8 (buffer cost).
+def _n_chunks() -> int:
+    import numba
+
+    return max(1, min(8, int(numba.config.NUMBA_NUM_THREADS)))
+
+
+N_CHUNKS = _n_chunks()
+
 #: Scenes with fewer beads run on one thread unless threads are given: the per-step work is
 #: too small to pay for the threads' launch (3-5x slower on two busy cores at 146 beads).
 AUTO_SERIAL_BELOW = 2000
@@ -297,7 +308,6 @@ class Engine:
         self.step_index = int(state["step"])
         self.skin = float(state.get("skin", self.skin))
         self.n_rebuilds = int(state.get("n_rebuilds", 0))
-        self.tstart, self.tidx = NB.transpose(self.start, self.nbr, self.n)
         self._alloc_pair_buffers()
         self.vp = np.empty_like(self.v)  # set by the next drift
         self.wp = np.empty_like(self.w)
@@ -305,9 +315,20 @@ class Engine:
     def _alloc_pair_buffers(self):
         m = self.nbr.shape[0]
         self.fpair = np.zeros((m, 3))
-        self.cpair = np.zeros((m, 3)) if self.bead_friction and self.rot else np.zeros((0, 3))
         if self.hist.shape[0] != m:
             self.hist = np.zeros((m if self.bead_friction and self.rot else 0, 3))
+        # fixed chunks of rows with equal entry counts: the unit of parallel work, and of the
+        # private second-bead buffers (their number does not depend on the thread count)
+        nchunk = max(1, min(N_CHUNKS, self.n))
+        counts = self.start
+        targets = np.linspace(0, m, nchunk + 1)
+        chunks = np.searchsorted(counts, targets, side="left").astype(np.int64)
+        chunks[0], chunks[-1] = 0, self.n
+        self.chunks = np.maximum.accumulate(chunks)
+        if getattr(self, "fbuf", None) is None or self.fbuf.shape[0] != nchunk:
+            self.fbuf = np.zeros((nchunk, self.n, 3))
+            fric = self.bead_friction and self.rot
+            self.tbuf = np.zeros((nchunk, self.n if fric else 0, 3))
 
     # ------------------------------------------------------------------ kernels
     def _rebuild(self):
@@ -321,28 +342,28 @@ class Engine:
         if fric:
             NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
         self.start, self.nbr, self.hist, self.touch = start, nbr, hist, touch
-        self.tstart, self.tidx = NB.transpose(start, nbr, self.n)
         self._alloc_pair_buffers()
         self.x_ref = self.x.copy()
         self.n_rebuilds += 1
 
     def _pairs(self):
         if self.bead_friction and self.rot:
-            K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass, self.start, self.nbr,
-                               self.hist, self.fpair, self.cpair, self.touch, self.period,
-                               self.coef_bb, self.no_tension, self.dt, self.f, self.tq)
+            K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass,
+                               self.start, self.nbr, self.hist, self.fpair, self.touch,
+                               self.period, self.coef_bb, self.no_tension, self.dt, self.f,
+                               self.tq, self.chunks, self.fbuf, self.tbuf)
         else:
-            K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start, self.nbr,
-                                 self.fpair, self.touch, self.period, self.coef_bb,
-                                 self.no_tension, self.dt, self.f)
+            K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
+                                 self.nbr, self.fpair, self.touch, self.period, self.coef_bb,
+                                 self.no_tension, self.dt, self.f, self.chunks, self.fbuf)
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
 
     def _finish(self, kick: bool):
-        K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass, self.inv_m,
-                 self.inv_i, self.g, self.dt, self.start, self.fpair, self.cpair, self.tstart,
-                 self.tidx, self.touch, self.drum_radius, self._omega(self.step_index), self.coef_drum,
+        K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass,
+                 self.inv_m, self.inv_i, self.g, self.dt, self.fbuf, self.tbuf,
+                 self.drum_radius, self._omega(self.step_index), self.coef_drum,
                  self.drum_hist, self.drum_touch, self.drum_force, self.wall_p, self.wall_n,
                  self.coef_walls, self.wall_hist, self.wall_touch, self.wall_force,
                  self.no_tension, kick)
