@@ -157,3 +157,17 @@ def test_run_complete_rules(tmp_path):
     assert not run_complete(tmp_path / "missing.h5", 1.0)
     (tmp_path / "junk.h5").write_text("not hdf5")
     assert not run_complete(tmp_path / "junk.h5", 1.0)
+
+
+def test_report_of_a_sweep_folder(swept, tmp_path):
+    from granflow.cli import main
+    from granflow.report import FIGURES
+
+    out = tmp_path / "report"
+    assert main(["report", str(swept), "-o", str(out), "-q", "--first-frame", "0",
+                 "--window", "3"]) == 0
+    text = (out / "index.html").read_text(encoding="utf-8")
+    assert "20, 40, 60 rpm" in text
+    for name in FIGURES:
+        assert f'id="{name}"' in text  # an image or a note for every figure
+    assert (out / "map_speed.png").is_file() and (out / "settling.png").is_file()
