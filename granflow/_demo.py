@@ -27,9 +27,9 @@ DEMO = {"scene": {}, "duration": 1.0, "snapshot_every": 5000, "settle": 0.5}
 #: small runs of the gallery: name -> Scene.drum arguments, duration (s), snapshot_every,
 #: settle (s, the transient the examples skip)
 EXAMPLES: dict[str, dict] = {
-    "drum": {"scene": {"rpm": 35, "drum_diameter": 0.09, "drum_length": 0.012, "fill": 0.4,
+    "drum": {"scene": {"rpm": 35, "drum_diameter": 0.075, "drum_length": 0.012, "fill": 0.4,
                        "seed": 0},
-             "duration": 1.0, "snapshot_every": 2500, "settle": 0.4},
+             "duration": 1.2, "snapshot_every": 5000, "settle": 0.6},
 }
 
 
@@ -65,8 +65,8 @@ def example_run(name: str = "drum", *, progress: bool = False) -> pathlib.Path:
     Parameters
     ----------
     name : str
-        A key of :data:`EXAMPLES` (``"drum"``: a 90 mm drum of ~1300 beads of 3 mm at
-        35 rpm, 1 s simulated, frames every 5 ms).
+        A key of :data:`EXAMPLES` (``"drum"``: a 75 mm drum, 12 mm long, of ~900 beads of
+        3 mm at 35 rpm; 1.2 s simulated, frames every 10 ms, steady after ~0.6 s).
     progress : bool
         Show the simulation's progress bar.
 
