@@ -87,6 +87,32 @@ def _workdir(name: str, files) -> pathlib.Path:
     return work
 
 
+def _machine_busy() -> float:
+    """Busy CPU seconds of the whole machine so far (/proc/stat), NaN where unavailable."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except OSError:
+        return math.nan
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu() -> float:
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _timed(fn, *a) -> dict:
+    """Run a timing and record how many cores other processes kept busy meanwhile."""
+    m0, c0, t0 = _machine_busy(), _own_cpu(), time.perf_counter()
+    row = fn(*a)
+    m1, c1, t1 = _machine_busy(), _own_cpu(), time.perf_counter()
+    row["others_cores"] = max(0.0, (m1 - m0) - (c1 - c0)) / (t1 - t0)
+    return row
+
+
 def _median(xs):
     xs = [x for x in xs if x is not None and math.isfinite(x)]
     return statistics.median(xs) if xs else math.nan
@@ -232,11 +258,13 @@ class Granflow:
 
         self.version = granflow.__version__
         self._measure = None
+        self._module = None
         path = HERE / "bench_dem.py"
         if path.is_file():
             spec = importlib.util.spec_from_file_location("granflow_bench_dem", path)
             module = importlib.util.module_from_spec(spec)
             spec.loader.exec_module(module)
+            self._module = module
             self._measure = getattr(module, "measure", None)
 
     @property
@@ -250,7 +278,10 @@ class Granflow:
             n = r.get("n_beads", r.get("n", math.nan))
             wall = r.get("wall_s", r.get("seconds", math.nan))
         else:
-            rate, n, wall = float(r), math.nan, math.nan
+            rate = float(r)
+            scene = getattr(self._module, "_ENGINE_CACHE", {}).get("scene")
+            n = scene.n_beads if scene is not None else math.nan
+            wall = n * steps / rate
         return dict(engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall,
                     rate=float(rate))
 
@@ -362,15 +393,18 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
     for rnd in range(args.rounds):
         _log(f"round {rnd + 1}/{args.rounds}")
         if "lammps" in engines:
-            runs.append(dict(engines["lammps"].speed(args.lammps_steps), round=rnd))
-            _log(f"  LAMMPS 1 rank        {runs[-1]['rate']:.3e} particle-steps/s")
+            runs.append(dict(_timed(engines["lammps"].speed, args.lammps_steps), round=rnd))
+            _log(f"  LAMMPS 1 rank        {runs[-1]['rate']:.3e} particle-steps/s  "
+                 f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
         for th in threads:
             if "yade" in engines:
-                runs.append(dict(engines["yade"].speed(args.yade_steps, th), round=rnd))
-                _log(f"  YADE -j{th}             {runs[-1]['rate']:.3e} particle-steps/s")
+                runs.append(dict(_timed(engines["yade"].speed, args.yade_steps, th), round=rnd))
+                _log(f"  YADE -j{th}             {runs[-1]['rate']:.3e} particle-steps/s  "
+                     f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
             if gfw.can_time:
-                runs.append(dict(gfw.speed(args.granflow_steps, th), round=rnd))
-                _log(f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s")
+                runs.append(dict(_timed(gfw.speed, args.granflow_steps, th), round=rnd))
+                _log(f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s  "
+                     f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
     keys = sorted({(r["engine"], r["threads"]) for r in runs}, key=lambda k: (k[0] != "granflow", k))
     table = []
     lmp_by_round = {r["round"]: r["rate"] for r in runs if r["engine"] == "LAMMPS"}
@@ -379,13 +413,18 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
         rates = [r["rate"] for r in rs]
         ratio = _median([r["rate"] / lmp_by_round[r["round"]] for r in rs if r["round"] in lmp_by_round])
         table.append(dict(engine=eng, threads=th, n_beads=rs[0]["n_beads"], median=_median(rates),
-                          low=min(rates), high=max(rates), vs_lammps=ratio, runs=len(rs)))
+                          low=min(rates), high=max(rates), vs_lammps=ratio, runs=len(rs),
+                          others_cores=_median([r["others_cores"] for r in rs])))
     _log("\nspeed on the scaled drum (dt = 1.23e-6 s), particle-steps/s; ratio to LAMMPS's 1 rank "
          "of the same round (median over rounds)")
-    _log(f"{'engine':<10} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9}")
+    _log(f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
+         "during the runs, median)")
+    _log(f"{'engine':<10} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
+         f"{'others':>7}")
     for row in table:
         _log(f"{row['engine']:<10} {row['threads']:>7} {row['n_beads']:>6} {row['median']:>10.3e} "
-             f"{row['low']:>10.3e}-{row['high']:<10.3e} {row['vs_lammps']:>9.2f}")
+             f"{row['low']:>10.3e}-{row['high']:<10.3e} {row['vs_lammps']:>9.2f} "
+             f"{row['others_cores']:>7.1f}")
     return {"runs": runs, "table": table}
 
 
