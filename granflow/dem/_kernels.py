@@ -127,7 +127,7 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     return disp.max() if n > 0 else 0.0
 
 
-@njit(parallel=True, fastmath=True, cache=True)
+@njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, coef,
                        no_tension, dt, f, chunks, fbuf):
     """Normal forces only (bead-bead friction zero): no history, no torques.
@@ -212,7 +212,7 @@ def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, co
             f[i, 2] = sfz
 
 
-@njit(parallel=True, fastmath=True, cache=True)
+@njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
                      period, coef, no_tension, dt, f, tq, chunks, fbuf, tbuf):
     """Normal and tangential forces with spring history and the Coulomb cap.
