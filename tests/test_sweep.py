@@ -171,3 +171,43 @@ def test_report_of_a_sweep_folder(swept, tmp_path):
     for name in FIGURES:
         assert f'id="{name}"' in text  # an image or a note for every figure
     assert (out / "map_speed.png").is_file() and (out / "settling.png").is_file()
+
+
+def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp_path):
+    """Kill the whole `granflow sweep` process (SIGKILL) once its first production run is
+    done, run the same command again: every run completes and equals, bit for bit, the
+    runs of a sweep that was never interrupted."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from granflow.cli import main
+
+    def argv(out):
+        return ["sweep", "--rpm", "20:60:20", "-o", str(out), "--settle", "0.01",
+                "--duration", "0.04", "--snapshot-every", "500", "--workers", "2",
+                "--threads", "1", "--drum-diameter", "0.048", "--drum-length", "0.009",
+                "--fill", "0.35"]
+
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "granflow.cli", *argv(killed)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if "run 20 rpm" in line:
+                break
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+    runs = [killed / f"rpm{r:03d}.h5" for r in (20, 40, 60)]
+    settles = [killed / "settle" / f"rpm{r:03d}.h5" for r in (20, 40, 60)]
+    done = [run_complete(p, 0.04) for p in runs] + [run_complete(p, 0.01) for p in settles]
+    assert done[0] and not all(done)  # killed mid-sweep, the first run finished
+    assert main(argv(killed)) == 0
+    fresh = tmp_path / "fresh"
+    assert main(argv(fresh)) == 0
+    for p in runs + settles:
+        q = fresh / p.relative_to(killed)
+        for a, b in zip(_frames(p)[:2], _frames(q)[:2]):
+            np.testing.assert_array_equal(a, b)
