@@ -5,9 +5,9 @@ One step (``granflow.dem._simulate.Engine.step``)::
     drift:  v += dt/2 (f/m + g); w += dt/2 T/I; x += dt v     (per bead)
     [rebuild the neighbour list if a bead moved more than skin/2]
     pairs:  per neighbour entry (i, j): overlap, normal + tangential force, history;
-            bead i's own row summed on the fly
-    finish: per bead: add the entries where it is the second bead (fixed order), the drum
-            and wall contacts,
+            bead i's own row summed on the fly, the force on j added to the private
+            buffer of the row's chunk
+    finish: per bead: add the chunk buffers in chunk order, the drum and wall contacts,
             v += dt/2 (f/m + g); w += dt/2 T/I
 
 Springs integrate the half-step velocities (the exact displacement of the drift); the
@@ -17,9 +17,11 @@ the contact is ~0.8 % short at tc/dt = 50. The dashpot force jumps at the instan
 contact starts and ends; ``_onset_weight`` and ``_separation_damping`` give those steps
 the impulse of the part of the step actually in contact. Together: restitution within
 0.2 % and contact duration within 0.05 % of the two-body answer at tc/dt = 50
-(``benchmarks/bench_dem.py``). Each contact is computed once (half list) and written to its
-own slot; the per-bead gather reads the slots in a fixed order, so results do not depend
-on the number of threads.
+(``benchmarks/bench_dem.py``). Each contact is computed once (half list). The rows are cut
+into a fixed number of chunks (``Engine.chunks``, by entry count, independent of the
+thread count); a chunk is one unit of parallel work with its own buffer for the forces on
+second beads, and the buffers are summed in chunk order: the results are the same bit
+for bit whatever the number of threads, without atomics or a serial reduction.
 
 Sign conventions (SCIENCE.md): for the pair (i, j), ``n = (x_j - x_i)/|x_j - x_i|``,
 overlap ``delta = R_i + R_j - |x_j - x_i|``, contact-point velocity of j relative to i
@@ -27,18 +29,20 @@ overlap ``delta = R_i + R_j - |x_j - x_i|``, contact-point velocity of j relativ
 ``(kn delta - gamma_n v_c.n) n``; the tangential spring ``xi_t`` integrates ``-v_t`` and
 the tangential force on j is ``kt xi_t - gamma_t v_t``, capped at ``mu |f_n|`` with the
 spring rescaled to match the cap (consistent sliding). Stored per entry: ``fpair`` = the
-force on i (``-(f_n n + f_t)``) and ``cpair = -(n x f_t)``, so that the torque on i is
-``R_i cpair`` and on j ``R_j cpair``. A wall is body j with infinite mass, zero radius and
-the velocity of its surface (the drum: ``Omega y x r``).
+force on i (``-(f_n n + f_t)``, for the snapshot's contact list); with
+``c = -(n x f_t)`` the torque on i is ``R_i c`` and on j ``R_j c``. A wall is body j with
+infinite mass, zero radius and the velocity of its surface (the drum: ``Omega y x r``).
 
 Contact flags (``touch``): 0 apart, 1 in contact, 2 the step in which a contact ended;
 that step still carries the dashpot's share of the last step (``_separation_damping``), so
 it is listed with the contacts of a snapshot, and the force per bead is exactly the sum of
 the listed contact forces.
 
-Model only what the scene needs: frictionless bead-bead contacts use a kernel with no
-tangential terms; without friction anywhere there are no angular velocities at all; the
-drum and wall terms and the gravity term are skipped when absent.
+Model only what the scene needs: frictionless bead-bead contacts use a separate kernel
+with no tangential terms, history or torques; without friction anywhere there are no
+angular velocities at all (zero-length arrays, no rotation work); the drum and flat-wall
+terms are skipped when the scene has none (branches on the drum radius and the wall
+count, outside the pair loop). Gravity is a constant added per bead (free when zero).
 """
 
 from __future__ import annotations
@@ -391,7 +395,7 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
                 fpair[k, 0] = fix
                 fpair[k, 1] = fiy
                 fpair[k, 2] = fiz
-                # cpair = -(n x ft)
+                # c = -(n x ft): torque R_i c on i, R_j c on j
                 cx = -(ny * ftz - nz * fty)
                 cy = -(nz * ftx - nx * ftz)
                 cz = -(nx * fty - ny * ftx)

@@ -6,9 +6,8 @@ until some bead has moved more than ``skin / 2`` since it was built. On a rebuil
 tangential spring of each pair is copied from the old list (a search in bead i's old
 row), so history survives rebuilds for the life of the contact.
 
-A transposed index (``tstart``, ``tidx``: the entries in which bead j is the second
-bead) lets the force gather run per bead in a fixed order, which makes the forces
-independent of the number of threads bit for bit.
+``transpose`` gives the entries in which each bead is the second bead (a per-bead view
+of the list, for analysis; the kernels use fixed chunks with private buffers instead).
 
 Cells: cubic-ish boxes of edge >= cutoff over the beads' bounding box in x and z, and
 over the periodic length in y (wrapped). Their number is capped so that a scattered
