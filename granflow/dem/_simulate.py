@@ -203,7 +203,7 @@ class Engine:
     >>> s = Scene([[0, 0, 0], [0.0031, 0, 0]], 0.0015,
     ...           velocities=[[0.05, 0, 0], [-0.05, 0, 0]], gravity=(0, 0, 0))
     >>> e = Engine(s)
-    >>> e.step(400)
+    >>> e.step(1000)
     >>> bool(e.v[0, 0] < 0)   # rebounded
     True
     """
