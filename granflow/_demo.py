@@ -21,8 +21,9 @@ import time as _time
 
 __all__ = ["DEMO", "EXAMPLES", "demo", "example_run", "add_parser"]
 
-#: the demo: the default scene; 1.0 s simulated, frames every 0.01 s, the report from 0.5 s
-DEMO = {"scene": {}, "duration": 1.0, "snapshot_every": 5000, "settle": 0.5}
+#: the demo: the default scene (~7300 beads); 0.8 s simulated (2.9e9 particle-steps at the
+#: default dt of 2 us), frames every 8 ms, the report from 0.4 s (5 windows of 10 frames)
+DEMO = {"scene": {}, "duration": 0.8, "snapshot_every": 4000, "settle": 0.4}
 
 #: small runs of the gallery: name -> Scene.drum arguments, duration (s), snapshot_every,
 #: settle (s, the transient the examples skip)
@@ -98,7 +99,8 @@ def settle_frame(path: str | os.PathLike, settle: float) -> int:
 
 def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
          settle: float | None = None, threads: int | None = None, progress: bool = True,
-         scene: dict | None = None, snapshot_every: int | None = None):
+         scene: dict | None = None, snapshot_every: int | None = None,
+         overwrite: bool = False):
     """Simulate the default drum, write its report, return (run path, index.html path).
 
     Parameters
@@ -106,9 +108,9 @@ def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
     out_dir : path
         Folder for ``run.h5`` and ``report/``.
     duration : float, optional
-        Simulated seconds (default :data:`DEMO` ``duration``, 1.0 s).
+        Simulated seconds (default :data:`DEMO` ``duration``, 0.8 s).
     settle : float, optional
-        Seconds of the settling transient left out of the report (default 0.5 s).
+        Seconds of the settling transient left out of the report (default 0.4 s).
     threads : int, optional
         numba threads (default: all).
     progress : bool
@@ -116,7 +118,10 @@ def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
     scene : dict, optional
         :meth:`granflow.Scene.drum` arguments (default: its defaults, the scaled drum).
     snapshot_every : int, optional
-        Steps between frames (default 5000, 0.01 s at the default time step).
+        Steps between frames (default 4000, 8 ms at the default time step).
+    overwrite : bool
+        Simulate anew even when ``DIR/run.h5`` exists. By default a finished run there is
+        reused and a partial one (an interrupted demo) is resumed.
     """
     from granflow.report import report
 
@@ -127,6 +132,8 @@ def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
         raise ValueError(f"settle ({settle} s) must be in [0, duration = {duration} s): the "
                          "report needs frames after the settling transient")
     t0 = _time.perf_counter()
+    if overwrite and (out / "run.h5").exists():
+        (out / "run.h5").unlink()
     run = _run(dict(DEMO["scene"] if scene is None else scene), out / "run.h5", duration,
                snapshot_every or DEMO["snapshot_every"], threads, progress)
     t1 = _time.perf_counter()
@@ -143,7 +150,7 @@ def _command(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     run, index = demo(args.output, duration=args.duration, settle=args.settle,
-                      threads=args.threads, progress=not args.quiet)
+                      threads=args.threads, progress=not args.quiet, overwrite=args.overwrite)
     print(run.resolve())
     print(index.resolve())
     return 0
@@ -160,5 +167,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--settle", type=float, default=None,
                         help=f"settling seconds left out of the report (default {DEMO['settle']})")
     parser.add_argument("--threads", type=int, default=None, help="numba threads (default all)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="simulate anew (default: reuse DIR/run.h5, resume it if partial)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     parser.set_defaults(func=_command)

@@ -34,14 +34,23 @@ def test_demo_pipeline_on_a_tiny_drum(tmp_path):
     assert f"from frame {first}" in text
     for name in FIGURES:  # every figure is on the page, as an image or a note
         assert f'id="{name}"' in text
+    # a second demo reuses the finished run; overwrite=True simulates it anew
+    mtime = run.stat().st_mtime_ns
+    demo_mod.demo(tmp_path / "demo", scene=TINY, duration=0.03, settle=0.01,
+                  snapshot_every=500, progress=False)
+    assert run.stat().st_mtime_ns == mtime
+    demo_mod.demo(tmp_path / "demo", scene=TINY, duration=0.03, settle=0.01,
+                  snapshot_every=500, progress=False, overwrite=True)
+    assert run.stat().st_mtime_ns != mtime
     with pytest.raises(ValueError, match=r"settle \(0.05 s\) must be in \[0, duration = "
                                          r"0.03 s\)"):
         demo_mod.demo(tmp_path / "x", scene=TINY, duration=0.03, settle=0.05, progress=False)
 
 
 def test_demo_command_line():
-    args = build_parser().parse_args(["demo", "-o", "out", "--duration", "0.5", "-q"])
-    assert (args.output, args.duration, args.quiet) == ("out", 0.5, True)
+    args = build_parser().parse_args(["demo", "-o", "out", "--duration", "0.5", "-q",
+                                      "--overwrite"])
+    assert (args.output, args.duration, args.quiet, args.overwrite) == ("out", 0.5, True, True)
     assert args.func is demo_mod._command
 
 
@@ -66,7 +75,7 @@ def test_granflow_demo_default_scene(tmp_path, capsys):
     """``make demo``: the default drum end to end (minutes on 2 cores)."""
     assert main(["demo", "-o", str(tmp_path), "-q"]) == 0
     run, index = capsys.readouterr().out.strip().splitlines()[-2:]
-    assert run == str((tmp_path / "run.h5").resolve()) and run_complete(run, 1.0)
+    assert run == str((tmp_path / "run.h5").resolve()) and run_complete(run, demo_mod.DEMO["duration"])
     text = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
     assert index == str((tmp_path / "report" / "index.html").resolve())
     assert 'class="note"' not in text  # every figure drawn on the default drum
