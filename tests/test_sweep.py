@@ -110,7 +110,8 @@ def test_each_speed_starts_from_the_settled_state_of_the_next_slower(swept):
 
 
 def test_open_sweep_stacks_the_speeds(swept):
-    ds = open_sweep(swept, bin_size=2.5)
+    assert gf.open_sweep is open_sweep  # the lazy top-level name
+    ds = gf.open_sweep(swept, bin_size=2.5)
     assert list(ds["rpm"].values) == [20, 40, 60] and ds["rpm"].attrs["units"] == "rpm"
     assert ds["pressure"].dims[:2] == ("rpm", "time")
     # each run's own times: one coordinate, as every run here starts at t = 0
