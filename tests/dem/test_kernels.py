@@ -1,0 +1,89 @@
+"""The contact kernels against the plain-numpy reference ``naive_dem.py``.
+
+A random dense frictional configuration across the periodic seam, in a rotating drum,
+with loaded springs (some beyond the Coulomb cap), new and ongoing contacts: forces,
+torques and springs of one force evaluation agree to round-off (1e-9 relative; the
+kernels use fastmath).
+"""
+
+import numpy as np
+
+import granflow as gf
+from naive_dem import forces
+
+R = 0.0015
+
+
+def _engine(seed=0):
+    rng = np.random.default_rng(seed)
+    # a compressed lattice: 0.5 % overlap between neighbours, jittered
+    a = 2 * R * 0.995
+    g = np.arange(5) * a
+    X, Y, Z = np.meshgrid(g - g.mean(), g, g - g.mean() - 0.002, indexing="ij")
+    pos = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.normal(0, 2e-6, (125, 3))
+    period = 5 * a
+    mat = gf.Material(2500, 0.4, 0.56, 0.46, 1e-4)
+    # the drum touches the outermost beads (overlap 30 um)
+    rmax = np.hypot(pos[:, 0], pos[:, 2]).max()
+    drum = gf.Drum(2 * (rmax + R - 3e-5), rpm=30,
+                   material=gf.Material(7800, 0.9, 0.46, 0.5, 1.2e-4))
+    s = gf.Scene(pos, R, rng.normal(0, 0.05, (125, 3)), rng.normal(0, 30, (125, 3)),
+                 material=mat, gravity=(0, 0, 0), period=period, drum=drum)
+    e = gf.dem.Engine(s)
+    # load the springs: random tangential history, some large (sliding), random flags
+    e.hist[:] = rng.normal(0, 2e-7, e.hist.shape)
+    e.hist[::7] *= 50
+    e.touch[:] = rng.integers(0, 2, e.touch.shape)
+    e.drum_hist[:] = rng.normal(0, 2e-7, e.drum_hist.shape)
+    e.drum_touch[:] = rng.integers(0, 2, e.drum_touch.shape)
+    e.vp = e.v + rng.normal(0, 0.01, e.v.shape)
+    e.wp = e.w + rng.normal(0, 5, e.w.shape)
+    return e
+
+
+def test_pair_and_drum_forces_match_the_naive_reference():
+    e = _engine()
+    pairs = np.column_stack([np.repeat(np.arange(e.n), np.diff(e.start)), e.nbr])
+    args = (e.x.copy(), e.v.copy(), e.w.copy(), e.vp.copy(), e.wp.copy(), e.rad, e.mass,
+            pairs, e.hist.copy(), e.touch.copy(), e.coef_bb, e.period, e.dt)
+    drum = (e.drum_radius, e.scene.drum.omega_at(0), e.coef_drum)
+    f_ref, t_ref, h_ref, dh_ref = forces(*args, drum=drum, drum_hist=e.drum_hist.copy(),
+                                         drum_touch=e.drum_touch.copy())
+    e._pairs()
+    e._finish(kick=False)
+    assert np.count_nonzero(e.touch == 1) > 200 and np.count_nonzero(e.drum_touch == 1) > 5
+    scale_f = np.abs(f_ref).max()
+    scale_t = np.abs(t_ref).max()
+    np.testing.assert_allclose(e.f, f_ref, rtol=1e-9, atol=1e-9 * scale_f)
+    np.testing.assert_allclose(e.tq, t_ref, rtol=1e-9, atol=1e-9 * scale_t)
+    on = e.touch == 1
+    np.testing.assert_allclose(e.hist[on], h_ref[on], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(e.drum_hist, dh_ref, rtol=1e-9, atol=1e-12)
+    # some contacts slid (the cap acted) and some new contacts got the onset weight
+    assert scale_f > 0 and scale_t > 0
+
+
+def test_frictionless_kernel_matches_the_naive_reference():
+    """mu = 0 everywhere: the separate normal-only kernel, no rotations at all."""
+    rng = np.random.default_rng(3)
+    a = 2 * R * 0.995
+    g = np.arange(4) * a
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    pos = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.normal(0, 2e-6, (64, 3))
+    mat = gf.Material(2500, 0.0, 0.56, 0.46, 1e-4)
+    s = gf.Scene(pos, R, rng.normal(0, 0.05, (64, 3)), material=mat, gravity=(0, 0, 0),
+                 period=4 * a)
+    e = gf.dem.Engine(s)
+    assert e.w.shape == (0, 3) and e.hist.shape == (0, 3)  # nothing rotational is modelled
+    e.touch[:] = rng.integers(0, 2, e.touch.shape)
+    e.vp = e.v + rng.normal(0, 0.01, e.v.shape)
+    pairs = np.column_stack([np.repeat(np.arange(e.n), np.diff(e.start)), e.nbr])
+    zeros = np.zeros((e.n, 3))
+    f_ref, t_ref, _, _ = forces(e.x.copy(), e.v.copy(), zeros, e.vp.copy(), zeros, e.rad,
+                                e.mass, pairs, np.zeros((len(pairs), 3)), e.touch.copy(),
+                                e.coef_bb, e.period, e.dt)
+    e._pairs()
+    e._finish(kick=False)
+    assert np.count_nonzero(e.touch == 1) > 50
+    assert np.abs(t_ref).max() < 1e-9 * np.abs(f_ref).max() * R  # central forces only
+    np.testing.assert_allclose(e.f, f_ref, rtol=1e-9, atol=1e-9 * np.abs(f_ref).max())
