@@ -10,6 +10,8 @@ for a few hundredths of a second each — the command line for the real test spa
 ``granflow sweep --rpm 7:63:7 -o sweep/``.
 """
 
+import hashlib
+import json
 import os
 import pathlib
 
@@ -20,9 +22,12 @@ import granflow.plot
 from granflow.sweep import sweep
 
 cache = pathlib.Path(os.environ.get("GRANFLOW_EXAMPLE_CACHE", "."))
-result = sweep([20, 40, 60], cache / "sweep", workers=2, threads=1, progress=False,
-               scene={"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35},
-               settle=0.05, duration=0.05, snapshot_every=1000)
+params = dict(scene={"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35},
+              settle=0.05, duration=0.05, snapshot_every=1000)
+# the folder is named after the parameters: a sweep folder resumes only the same sweep
+folder = cache / ("sweep-" + hashlib.sha1(json.dumps(params, sort_keys=True).encode())
+                  .hexdigest()[:8])
+result = sweep([20, 40, 60], folder, workers=2, threads=1, progress=False, **params)
 print(f"{len(result.rpm)} speeds in {result.seconds:.1f} s, "
       f"{len(result.reused)} run files reused from a previous build")
 
