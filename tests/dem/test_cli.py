@@ -293,3 +293,46 @@ def test_end_to_end_engine_refusal_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("granflow simulate: error: ") and err.count("\n") == 1
     assert "stability" in err
+
+
+def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
+    """Kill `granflow simulate` (SIGKILL) mid-run; `--resume` completes it, bit for bit."""
+    pytest.importorskip("granflow.dem._simulate")
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import h5py
+
+    args = ["--drum-diameter", "0.03", "--drum-length", "0.012", "--fill", "0.3",
+            "--snapshot-every", "100", "--duration", "0.01", "--no-progress"]
+    part, whole = tmp_path / "part.h5", tmp_path / "whole.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "granflow.cli", "simulate", *args,
+                             "-o", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        frames = 0
+        while frames < 4 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+            try:
+                with h5py.File(part, "r", locking=False) as f:
+                    frames = f["particles/beads/position/step"].shape[0]
+            except (OSError, KeyError):
+                continue
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    with h5py.File(part) as f:
+        killed_at = f["particles/beads/position/step"].shape[0]
+    assert 4 <= killed_at < 51, "the run must be killed mid-way for this test to mean anything"
+    assert main(["simulate", "--resume", str(part), "--duration", "0.01", "--no-progress"]) == 0
+    assert main(["simulate", *args, "-o", str(whole)]) == 0
+    with h5py.File(part) as a, h5py.File(whole) as b:
+        for name in ("particles/beads/position/step", "particles/beads/position/value",
+                     "particles/beads/velocity/value", "particles/beads/angular_velocity/value",
+                     "contacts/bead_bead/pairs", "contacts/bead_bead/force",
+                     "contacts/bead_wall/offset", "observables/kinetic_energy/value"):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        assert a["particles/beads/position/step"].shape[0] == 51
