@@ -324,6 +324,11 @@ def _report(path: pathlib.Path, result) -> None:
         frames = n_frames(path)
     except (TrajectoryFormatError, FileNotFoundError, OSError):
         frames = None
+    if getattr(result, "steps_run", None) == 0:
+        t = getattr(result, "steps", 0) * getattr(result, "dt", float("nan"))
+        print(f"nothing to run: {path} is already at t = {t:g} s (step {result.steps}); give a "
+              "longer --duration (the total simulated time) to continue it")
+        return
     size = path.stat().st_size / 1e6 if path.is_file() else float("nan")
     extra = f"{frames} snapshots, " if frames is not None else ""
     print(f"wrote {path.resolve()} ({extra}{size:.1f} MB)")

@@ -336,3 +336,13 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
                      "contacts/bead_wall/offset", "observables/kinetic_energy/value"):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
         assert a["particles/beads/position/step"].shape[0] == 51
+
+
+def test_end_to_end_resume_past_the_end_says_so(tmp_path, capsys):
+    pytest.importorskip("granflow.dem._simulate")
+    run = tmp_path / "run.h5"
+    assert main(["simulate", *_TINY, "--duration", "0.0005", "-o", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["simulate", "--resume", str(run), "--duration", "0.0002", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "nothing to run:" in out and "already at t = 0.0005 s (step 250)" in out
