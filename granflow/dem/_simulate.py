@@ -638,40 +638,38 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     path = pathlib.Path(path)
     t0 = _time.perf_counter()
     threads = _check_threads(threads)
-    if True:  # one block for the resume and the fresh run
-        if resume:
-            if not path.is_file():
-                raise FileNotFoundError(f"{path}: no run to resume (file not found)")
-            writer = TrajectoryWriter.resume(path)
-            try:
-                scene = Scene.from_json(writer.scene_json)
-                state = writer.checkpoint
-                engine = Engine(scene, float(state["dt"]), state=state, threads=threads)
-                params = getattr(writer, "parameters", None) or {}
-                snapshot_every = int(params.get("snapshot_every", snapshot_every))
-                return _run(engine, writer, duration, snapshot_every, progress, t0)
-            finally:
-                writer.close()
-        if not isinstance(scene, Scene):
-            raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
-        engine = Engine(scene, dt, skin=skin, threads=threads)
-        box = None
-        if scene.drum is not None:
-            box = [scene.drum.diameter, scene.period or 0.0, scene.drum.diameter]
-            if scene.period is None:
-                box = None
-        kwargs = {} if compression is None else {"compression": compression}
-        writer = TrajectoryWriter(
-            path, radius=engine.rad, mass=engine.mass, species=np.zeros(engine.n, np.int32),
-            scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt, snapshot_every,
-                                                               engine.skin),
-            period=scene.period, box_edges=box, angular_velocity=engine.rot,
-            overwrite=overwrite, **kwargs)
+    if resume:
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no run to resume (file not found)")
+        writer = TrajectoryWriter.resume(path)
         try:
-            _append(writer, engine)
+            scene = Scene.from_json(writer.scene_json)
+            state = writer.checkpoint
+            engine = Engine(scene, float(state["dt"]), state=state, threads=threads)
+            params = getattr(writer, "parameters", None) or {}
+            snapshot_every = int(params.get("snapshot_every", snapshot_every))
             return _run(engine, writer, duration, snapshot_every, progress, t0)
         finally:
             writer.close()
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
+    engine = Engine(scene, dt, skin=skin, threads=threads)
+    # box edges: the drum's x and z extent and the period (else the beads' extent per frame)
+    box = None
+    if scene.drum is not None and scene.period is not None:
+        box = [scene.drum.diameter, scene.period, scene.drum.diameter]
+    kwargs = {} if compression is None else {"compression": compression}
+    writer = TrajectoryWriter(
+        path, radius=engine.rad, mass=engine.mass, species=np.zeros(engine.n, np.int32),
+        scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt, snapshot_every,
+                                                           engine.skin),
+        period=scene.period, box_edges=box, angular_velocity=engine.rot,
+        overwrite=overwrite, **kwargs)
+    try:
+        _append(writer, engine)
+        return _run(engine, writer, duration, snapshot_every, progress, t0)
+    finally:
+        writer.close()
 
 
 def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress: bool,
