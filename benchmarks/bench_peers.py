@@ -7,7 +7,10 @@ Speed: the scaled drum of the reference study (drum radius 75 mm, 3 mm beads, pe
 
 * LAMMPS (Debian ``lmp``, one MPI rank): ``N x nbench / Loop time`` of ``in.drum.bench``;
 * YADE (Debian ``yade``, ``-j1`` and ``-j2``): ``drum_bench.py``'s figure;
-* granflow (1 and 2 threads): ``measure(threads, n_steps)`` of ``benchmarks/bench_dem.py``.
+* granflow (1 and 2 threads): ``measure(threads, n_steps)`` of ``benchmarks/bench_dem.py``
+  (granflow's own flowing bed), and ``granflow*``: the same engine stepping LAMMPS's
+  spinning bed read from its data file (the same 7308 beads, positions and velocities, so
+  the contact network is the one LAMMPS is timed on; ``--no-same-bed`` skips it).
 
 They run in alternating rounds in one invocation, so a neighbour's load hits all of them
 alike; ratios are taken round by round and the median is reported. The peers' settled,
@@ -132,6 +135,32 @@ def _crossings(t, overlap):
 
 
 # ------------------------------------------------------------------------- LAMMPS
+def read_lammps_data(path: pathlib.Path):
+    """Positions [m], radii [m], velocities [m s-1], angular velocities [rad s-1] of a
+    LAMMPS ``atom_style sphere`` data file (``write_data``), ordered by atom id."""
+    import numpy as np
+
+    lines = pathlib.Path(path).read_text().splitlines()
+
+    def section(name):
+        start = next((k for k, line in enumerate(lines) if line.strip().startswith(name)), None)
+        if start is None:
+            raise ValueError(f"{path}: no '{name}' section (not a LAMMPS sphere data file)")
+        rows = []
+        for line in lines[start + 1:]:
+            if not line.strip():
+                if rows:
+                    break
+                continue
+            rows.append([float(v) for v in line.split()[:7]])
+        return np.array(rows)
+
+    atoms, vel = section("Atoms"), section("Velocities")
+    atoms, vel = atoms[np.argsort(atoms[:, 0])], vel[np.argsort(vel[:, 0])]
+    # Atoms (sphere): id type diameter density x y z; Velocities: id vx vy vz wx wy wz
+    return atoms[:, 4:7], atoms[:, 2] / 2, vel[:, 1:4], vel[:, 4:7]
+
+
 class Lammps:
     name = "LAMMPS"
 
@@ -259,6 +288,7 @@ class Granflow:
         self.version = granflow.__version__
         self._measure = None
         self._module = None
+        self._lammps_scene: dict = {}
         path = HERE / "bench_dem.py"
         if path.is_file():
             spec = importlib.util.spec_from_file_location("granflow_bench_dem", path)
@@ -284,6 +314,23 @@ class Granflow:
             wall = n * steps / rate
         return dict(engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall,
                     rate=float(rate))
+
+    def speed_same_bed(self, data_file: pathlib.Path, steps: int, threads: int) -> dict:
+        """granflow stepping LAMMPS's own spinning bed (same 7308 beads, positions, velocities)."""
+        import granflow as gf
+
+        scene = self._lammps_scene.get(data_file)
+        if scene is None:
+            x, r, v, w = read_lammps_data(data_file)
+            scene = gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+            self._lammps_scene[data_file] = scene
+        e = gf.dem.Engine(scene, dt=DT_BENCH, threads=int(threads))
+        e.step(100)
+        t0 = time.perf_counter()
+        e.step(int(steps))
+        wall = time.perf_counter() - t0
+        return dict(engine="granflow*", threads=threads, n_beads=e.n, steps=steps, wall_s=wall,
+                    rate=e.n * steps / wall)
 
     def collision(self, kind: str, dt: float | None, phase: float, no_tension: bool) -> dict:
         import h5py
@@ -338,6 +385,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--phases", type=int, default=4, help="contact phases per collision (default 4)")
     p.add_argument("--no-speed", action="store_true", help="skip the timings")
     p.add_argument("--no-accuracy", action="store_true", help="skip the two-body collisions")
+    p.add_argument("--no-same-bed", action="store_true",
+                   help="do not also time granflow on LAMMPS's own spinning bed (granflow*)")
     p.add_argument("--fresh", action="store_true", help="rebuild the peers' cached drum states")
     p.add_argument("--lammps-settle", type=int, default=40000, help="LAMMPS settle steps (5e-6 s)")
     p.add_argument("--lammps-spin", type=int, default=40000, help="LAMMPS spin-up steps (5e-6 s)")
@@ -405,7 +454,13 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
                 runs.append(dict(_timed(gfw.speed, args.granflow_steps, th), round=rnd))
                 _log(f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s  "
                      f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
-    keys = sorted({(r["engine"], r["threads"]) for r in runs}, key=lambda k: (k[0] != "granflow", k))
+            if "lammps" in engines and not args.no_same_bed:
+                data = engines["lammps"].work / "data.drum.spun"
+                runs.append(dict(_timed(gfw.speed_same_bed, data, args.granflow_steps, th), round=rnd))
+                _log(f"  granflow* {th} thread(s) {runs[-1]['rate']:.3e} particle-steps/s  "
+                     f"(other processes: {runs[-1]['others_cores']:.1f} cores; LAMMPS's bed)")
+    keys = sorted({(r["engine"], r["threads"]) for r in runs},
+                  key=lambda k: (not k[0].startswith("granflow"), k))
     table = []
     lmp_by_round = {r["round"]: r["rate"] for r in runs if r["engine"] == "LAMMPS"}
     for eng, th in keys:
@@ -418,7 +473,7 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
     _log("\nspeed on the scaled drum (dt = 1.23e-6 s), particle-steps/s; ratio to LAMMPS's 1 rank "
          "of the same round (median over rounds)")
     _log(f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
-         "during the runs, median)")
+         "during the runs, median; granflow*: granflow stepping LAMMPS's bed)")
     _log(f"{'engine':<10} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
          f"{'others':>7}")
     for row in table:
