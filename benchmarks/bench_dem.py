@@ -74,11 +74,17 @@ _ENGINE_CACHE: dict = {}
 
 
 def measure(threads: int, n_steps: int) -> float:
+    """Particle-steps per second (wall clock); see :func:`measure_both`."""
+    return measure_both(threads, n_steps)[0]
+
+
+def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     """Particle-steps per second of ``n_steps`` steps of the flowing scaled drum.
 
     Full physics (friction, history, rotating drum), dt = 1.23e-6 s, the given number of
     numba threads, neighbour-list rebuilds included, no output. A fresh engine from the
     cached flowing state each call (so calls are comparable), after a 100-step warm-up.
+    Returns (wall-clock rate, rate per CPU-second of this process).
     """
     import granflow as gf
 
@@ -88,8 +94,12 @@ def measure(threads: int, n_steps: int) -> float:
     e = gf.dem.Engine(scene, dt=DT, threads=int(threads))
     e.step(100)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     e.step(int(n_steps))
-    return e.n * int(n_steps) / (time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    # per CPU-second: with one thread, the speed the code would have on an idle core
+    return e.n * int(n_steps) / wall, e.n * int(n_steps) / cpu
 
 
 def _profile(n_steps: int) -> dict:
@@ -187,15 +197,18 @@ def main(argv=None) -> int:
           f"on {os.cpu_count()} cores")
     measure(1, 50)  # compile
     rates: dict[int, list[float]] = {t: [] for t in args.threads}
+    cpu_rates: dict[int, list[float]] = {t: [] for t in args.threads}
     for _ in range(args.repeats):  # alternate, so that load changes hit all settings alike
         for t in args.threads:
-            rates[t].append(measure(t, args.steps))
+            wall, cpu = measure_both(t, args.steps)
+            rates[t].append(wall)
+            cpu_rates[t].append(cpu)
     base = np.median(rates[args.threads[0]])
-    print("\nthreads | particle-steps/s (median) | range | vs first")
+    print("\nthreads | particle-steps/s wall (median) | range | vs first | per CPU-second")
     for t in args.threads:
         r = np.array(rates[t])
         print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
-              f"{np.median(r) / base:.2f}x")
+              f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g}")
     print("(LAMMPS on this kind of machine, one core: 5.4e6 - 6.9e6; see docs/benchmarks/peers.rst)")
 
     if not args.no_profile:
