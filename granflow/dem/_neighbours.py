@@ -10,8 +10,8 @@ row), so history survives rebuilds for the life of the contact.
 of the list, for analysis; the kernels use fixed chunks with private buffers instead).
 
 Cells: cubic-ish boxes of edge >= cutoff over the beads' bounding box in x and z, and
-over the periodic length in y (wrapped). Their number is capped so that a scattered
-scene cannot allocate a huge grid.
+over the periodic length in y (wrapped). Their number is capped at ~8 per bead, so that a
+scattered scene cannot allocate a huge grid (cells then grow; the list is unchanged).
 """
 
 from __future__ import annotations
@@ -55,8 +55,10 @@ def _grid(x, cutoff, period):
                 d = 1
             dims[a] = d
             size[a] = max(cutoff, ext / d * 1.000001 + 1e-300)
-    # cap the total number of cells (scattered scenes)
-    while dims[0] * dims[1] * dims[2] > _MAX_CELLS:
+    # cap the total number of cells at ~8 per bead (scattered scenes: beads far apart would
+    # otherwise make a huge, nearly empty grid at every rebuild)
+    cap = min(_MAX_CELLS, max(4096, 8 * n))
+    while dims[0] * dims[1] * dims[2] > cap:
         for a in range(3):
             if a == 1 and period > 0.0:
                 if dims[a] > 1:

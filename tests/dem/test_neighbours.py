@@ -68,3 +68,17 @@ def test_history_survives_rebuild():
     c.hist[:] = 0.0
     c.step(30)
     assert not np.allclose(c.v, a.v, rtol=1e-6, atol=0)
+
+
+def test_scattered_beads_capped_grid_still_exact():
+    """Beads metres apart: the cell grid is capped (cells grow) and the list stays exact."""
+    rng = np.random.default_rng(4)
+    x = np.vstack([rng.uniform(0, 0.01, (300, 3)), [[10.0, 0, 0], [0, 0, -7.0], [10.001, 0, 0.002]]])
+    rad = np.full(len(x), 0.001)
+    lo, size, dims, cstart, cbeads = NB.build_cells(x, 0.0023, 0.0)
+    assert dims.prod() <= max(4096, 8 * len(x))
+    start, nbr = NB.build_list(x, rad, 0.0003, 0.0)
+    d = np.linalg.norm(x[None] - x[:, None], axis=2)
+    want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(d < 0.0023, 1)))}
+    got = {(i, int(j)) for i in range(len(x)) for j in nbr[start[i]:start[i + 1]]}
+    assert got == want and (300, 302) in want
