@@ -128,7 +128,14 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
                 wa = w[i, a] + dw
                 w[i, a] = wa
                 wp[i, a] = wa + dw
-    return disp.max() if n > 0 else 0.0
+    worst = 0.0
+    for i in range(n):  # NaN (a blown-up run) must come out as inf, not be skipped
+        d2 = disp[i]
+        if d2 != d2:
+            return np.inf
+        if d2 > worst:
+            worst = d2
+    return worst
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)

@@ -389,7 +389,20 @@ class Engine:
                          self.g, self.dt, self.x_ref, self.vp, self.wp)
             self.step_index += 1
             if d2 > half_skin2:
+                if not math.isfinite(d2):
+                    raise FloatingPointError(
+                        f"the run became unstable at step {self.step_index} (t = {self.time:.6g} s): "
+                        "positions are no longer finite. The time step "
+                        f"{self.dt:.4g} s is too large for the contacts of this packing "
+                        f"(one-contact limit {stability_limit(self.scene):.4g} s; dense "
+                        "packings need a margin): lower dt"
+                    )
                 self._rebuild()
+            elif d2 != d2:  # NaN compares False
+                raise FloatingPointError(
+                    f"the run became unstable at step {self.step_index} (t = {self.time:.6g} s): "
+                    f"positions are NaN; lower dt (now {self.dt:.4g} s)"
+                )
             self._pairs()
             self._finish(kick=True)
 

@@ -128,3 +128,17 @@ def test_unknown_scene_change():
         s.replace(rpm=3)
     with pytest.raises(SceneError, match=r"rpm_final=28.0 needs ramp_steps > 0"):
         gf.Drum(0.45, rpm=21, rpm_final=28)
+
+
+def test_blow_up_is_reported_not_propagated():
+    """An unstable run stops with a clear error instead of writing NaN frames."""
+    import warnings
+
+    elastic = gf.Material(2500, 0.0, 1.0, 1.0, 1e-4)
+    s = gf.Scene([[0, 0, 0], [2 * R - 2e-5, 0, 0]], R, gravity=(0, 0, 0), material=elastic)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TimeStepWarning)
+        e = gf.dem.Engine(s, dt=1e-5)
+    e.v[0, 0] = np.nan  # what an explosion leaves behind
+    with pytest.raises(FloatingPointError, match=r"the run became unstable at step 1 .* lower dt"):
+        e.step(5)
