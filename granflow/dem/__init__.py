@@ -4,12 +4,36 @@ Linear spring-dashpot contacts (Pournin parameters from tc, en, et), tangential 
 history with a Coulomb cap, a rotating cylindrical drum and flat walls, a periodic axis,
 velocity Verlet with cell/Verlet neighbour lists, and H5MD output (``docs/h5md.rst``).
 
+Scenes
+    :class:`Scene` holds beads, materials, gravity, the periodic length, walls and the
+    drum, validates itself (:class:`SceneError`) and round-trips through JSON/TOML.
+    :meth:`Scene.drum` builds the reference study's drum (scaled by default: 150 mm,
+    7320 beads; ``drum_diameter=0.45``: 65 880 beads); :meth:`Scene.from_run` restarts from
+    a frame of an earlier run with changes (``rpm=42``); ``Drum(rpm=21, rpm_final=28,
+    ramp_steps=...)`` ramps the speed linearly.
+Runs
+    :func:`simulate` writes the trajectory (frames at step 0, every ``snapshot_every``
+    steps and at the last step, a checkpoint after each) and continues a killed run with
+    ``resume=True``, bit for bit. :class:`Engine` is the integrator itself, for stepping in
+    a notebook or a test.
+Time step
+    Default ``tc/50`` (:func:`default_dt`): restitution within 0.25 % and contact duration
+    within 0.05 % of the two-body answer; refused above :func:`stability_limit`
+    (:class:`TimeStepError`), warned below tc/20 (:class:`TimeStepWarning`).
+Contact laws
+    ``Scene(..., no_tension=False)``: the linear law, exact en and tc; ``no_tension=True``:
+    the normal force never pulls, damping and stiffness recalibrated so that en and tc
+    are still realised.
+Threads
+    numba's OpenMP layer; ``threads=`` per run (results do not depend on it); scenes under
+    2000 beads run on one thread.
+
 Examples
 --------
 >>> import granflow as gf
->>> scene = gf.Scene.drum(rpm=35)          # the scaled drum: 150 mm, 3 mm beads, ~7300 beads
->>> scene.n_beads > 7000
-True
+>>> scene = gf.Scene.drum(rpm=35)          # the scaled drum: 150 mm, 3 mm beads
+>>> scene.n_beads
+7320
 """
 
 from ._materials import GLASS, STEEL, Material
