@@ -341,6 +341,9 @@ class Engine:
         hist = np.zeros((m if fric else 0, 3))
         if fric:
             NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
+        else:  # no springs, but the contact flags (dashpot onset/separation) carry over too
+            NB.carry_history(self.start, self.nbr, np.zeros((self.nbr.shape[0], 0)), self.touch,
+                             start, nbr, np.zeros((m, 0)), touch)
         self.start, self.nbr, self.hist, self.touch = start, nbr, hist, touch
         self._alloc_pair_buffers()
         self.x_ref = self.x.copy()

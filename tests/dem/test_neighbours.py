@@ -82,3 +82,23 @@ def test_scattered_beads_capped_grid_still_exact():
     want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(d < 0.0023, 1)))}
     got = {(i, int(j)) for i in range(len(x)) for j in nbr[start[i]:start[i + 1]]}
     assert got == want and (300, 302) in want
+
+
+def test_contact_flags_survive_rebuild_without_friction():
+    """Frictionless scenes keep no springs, but a rebuild in mid-contact must not make an
+    ongoing contact look new (its dashpot would get the first-step weight again)."""
+    from dem_helpers import GLASS0, R as R0
+
+    def scene():
+        return gf.Scene([[-R0 - 5e-6, 0, 0], [R0 + 5e-6, 0, 0]], R0,
+                        velocities=[[0.05, 0, 0], [-0.05, 0, 0]], gravity=(0, 0, 0),
+                        material=GLASS0)
+
+    a, b = gf.dem.Engine(scene()), gf.dem.Engine(scene())
+    a.step(70)
+    b.step(70)
+    assert a.touch.tolist() == [1]  # in contact now (from step ~50 to ~100)
+    b._rebuild()
+    a.step(60)
+    b.step(60)
+    np.testing.assert_array_equal(a.v, b.v)
