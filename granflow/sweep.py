@@ -289,6 +289,16 @@ def _check_manifest(path: pathlib.Path, new: dict) -> None:
             f"{path.parent} holds a sweep with other parameters ({detail}); resume it with "
             "the same parameters, or write the new sweep to another folder (-o)"
         )
+    # each speed starts from the next slower one: the chains must agree on their common
+    # speeds, so a new list may only extend (or shorten) the old one at the fast end
+    old_rpm, new_rpm = list(old.get("rpm", [])), list(new.get("rpm", []))
+    n = min(len(old_rpm), len(new_rpm))
+    if old_rpm[:n] != new_rpm[:n]:
+        raise SweepError(
+            f"{path.parent} holds a sweep of {old_rpm} rpm; {new_rpm} rpm would change the "
+            "starting state of runs already there (each speed starts from the next slower "
+            "one). Add speeds only above the fastest, or use another folder (-o)"
+        )
 
 
 def sweep(

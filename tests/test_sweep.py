@@ -64,12 +64,17 @@ def test_plan_chains_and_folders(tmp_path):
 
 def test_manifest_refuses_another_sweep_in_the_same_folder(tmp_path):
     old = {"scene": TINY, "settle": 0.01, "duration": 0.01, "snapshot_every": 1000,
-           "settle_snapshot_every": 1000, "dt": None}
+           "settle_snapshot_every": 1000, "dt": None, "rpm": [7, 14]}
     (tmp_path / "sweep.json").write_text(json.dumps(old))
     _check_manifest(tmp_path / "sweep.json", dict(old))  # same parameters: resumes
     with pytest.raises(SweepError, match=r"holds a sweep with other parameters \(duration: "
                                          r"0.01 there, 0.02 now\); resume it with the same"):
         _check_manifest(tmp_path / "sweep.json", {**old, "duration": 0.02})
+    _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 14, 21]})  # extends: fine
+    _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7]})
+    with pytest.raises(SweepError, match=r"holds a sweep of \[7, 14\] rpm; \[7, 10, 14\] rpm "
+                                         r"would change the starting state"):
+        _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 10, 14]})
 
 
 @pytest.fixture(scope="module")
