@@ -82,15 +82,19 @@ def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     """Particle-steps per second of ``n_steps`` steps of the flowing scaled drum.
 
     Full physics (friction, history, rotating drum), dt = 1.23e-6 s, the given number of
-    numba threads, neighbour-list rebuilds included, no output. A fresh engine from the
-    cached flowing state each call (so calls are comparable), after a 100-step warm-up.
+    numba threads, neighbour-list rebuilds included, no output, beads in cell order as
+    :func:`granflow.simulate` steps them. A fresh engine from the cached flowing state each
+    call (so calls are comparable), after a 100-step warm-up.
     Returns (wall-clock rate, rate per CPU-second of this process).
     """
     import granflow as gf
 
-    scene = _ENGINE_CACHE.get("scene")
-    if scene is None:
-        scene = _ENGINE_CACHE["scene"] = flowing_scene()
+    from granflow.dem._simulate import _permuted, cell_order
+
+    scene = _ENGINE_CACHE.get("sorted")
+    if scene is None:  # beads in cell order, as simulate() steps them
+        flowing = _ENGINE_CACHE.get("scene") or flowing_scene()
+        scene = _ENGINE_CACHE["sorted"] = _permuted(flowing, cell_order(flowing))
     e = gf.dem.Engine(scene, dt=DT, threads=int(threads))
     e.step(100)
     t0 = time.perf_counter()

@@ -169,3 +169,20 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch):
     assert 0 < res.steps_run < 2000
     np.testing.assert_array_equal(_frames(cut), _frames(full))
     np.testing.assert_array_equal(_frames(cut, "velocity"), _frames(full, "velocity"))
+
+
+def test_bead_sorting_is_invisible_in_the_file(tmp_path):
+    """simulate steps the beads in cell order; the file is in the scene's order and holds
+    the same run as unsorted stepping, to round-off (the sums differ only in order)."""
+    order = gf.dem._simulate.cell_order(_scene())
+    assert not np.array_equal(order, np.arange(order.size))  # a real permutation
+    a, b = tmp_path / "sorted.h5", tmp_path / "plain.h5"
+    gf.simulate(_scene(), a, duration=0.002, snapshot_every=500, progress=False)
+    gf.simulate(_scene(), b, duration=0.002, snapshot_every=500, progress=False,
+                sort_beads=False)
+    np.testing.assert_allclose(_frames(a), _frames(b), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_frames(a, "velocity"), _frames(b, "velocity"), rtol=0, atol=1e-9)
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        for name in ("pairs", "force"):
+            np.testing.assert_allclose(fa[f"contacts/bead_bead/{name}"][()],
+                                       fb[f"contacts/bead_bead/{name}"][()], atol=1e-9)
