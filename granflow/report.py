@@ -39,6 +39,7 @@ class Figure:
     caption: str
     path: pathlib.Path | None = None
     note: str | None = None
+    details: str | None = None
     seconds: float = 0.0
 
     @property
@@ -346,8 +347,16 @@ def _draw_law(ctx: _Context, family: str):
     plot = laws.plot_friction if family == "friction" else laws.plot_packing
     plot(ctx.pooled, fits=fits, ax=ax)
     if failures:
-        ax.set_title("not fitted: " + "; ".join(failures), fontsize="x-small", wrap=True)
-    return fig
+        ax.set_title("not fitted: " + ", ".join(f.split(" (")[0] for f in failures),
+                     fontsize="small")
+    lines = []
+    for law, fit in fits.items():
+        pars = ", ".join(
+            f"{p} = {float(v):.4g} ± {float(e):.2g}"
+            for p, v, e in zip(fit["param"].values, fit["value"].values, fit["stderr"].values))
+        lines.append(f"{law:<12s} {pars}   RMSE {float(fit['rmse']):.4g}, n = {int(fit['n'])}")
+    lines += [f"{f.split(' (')[0]:<12s} not fitted: {f.split(' (', 1)[1][:-1]}" for f in failures]
+    return fig, "\n".join(lines)
 
 
 def _draw_coaxiality_histogram(ctx: _Context):
@@ -391,7 +400,7 @@ def _draw_scaling(ctx: _Context):
         m = fits[0]["value"].sel(param="m")
         lo, hi = (float(fits[0][k].sel(param="m")) for k in ("ci_low", "ci_high"))
         _title(ax, runs[0][0], f"m = {float(m):.2f} (95 % CI {lo:.2f} – {hi:.2f})")
-        return fig
+        return fig, _scaling_lines(runs, fits)
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     laws.plot_scaling(sls, laws.fit_scaling(sls), ax=ax)
     ax.set_xscale("log")
@@ -403,7 +412,18 @@ def _draw_scaling(ctx: _Context):
     ax2.errorbar(rpm, m, yerr=[m - lo, hi - m], fmt="o-", capsize=3)
     ax2.set_xlabel("drum speed (rpm)")
     ax2.set_ylabel("exponent m of √Q* = a (h/d)^m")
-    return fig
+    return fig, _scaling_lines(runs, fits)
+
+
+def _scaling_lines(runs, fits) -> str:
+    lines = []
+    for (rpm, _), fit in zip(runs, fits):
+        v = {str(p): float(x) for p, x in zip(fit["param"].values, fit["value"].values)}
+        lo, hi = (float(fit[k].sel(param="m")) for k in ("ci_low", "ci_high"))
+        head = f"{rpm:g} rpm: " if rpm is not None else ""
+        lines.append(f"{head}m = {v['m']:.3f} (95 % CI {lo:.3f} – {hi:.3f}), a = {v['a']:.3g}, "
+                     f"<v_t> ~ h^{2 * v['m'] - 1:.2f}, n = {int(fit['n'])} slices")
+    return "\n".join(lines)
 
 
 def _draw_ellipse(ctx: _Context):
@@ -411,12 +431,17 @@ def _draw_ellipse(ctx: _Context):
 
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
+    lines = []
     for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
         _, eq, _ = _features(ctx, rpm, ds)
         rep = laws.dynamic_repose(eq)
         laws.plot_features(ds, eq, rep, ax=ax, legend=(k == 0))
-        _title(ax, rpm, f"repose {abs(float(rep['angle'])):.1f}°")
-    return fig
+        angle = abs(float(rep["angle"]))
+        _title(ax, rpm, f"repose {angle:.1f}°")
+        head = f"{rpm:g} rpm: " if rpm is not None else ""
+        lines.append(f"{head}dynamic angle of repose {angle:.2f}°, semi-axes "
+                     f"{float(rep['semi_major']) * 1e3:.1f} mm × {float(rep['semi_minor']) * 1e3:.1f} mm")
+    return fig, "\n".join(lines)
 
 
 def _draw_series(ctx: _Context):
@@ -426,16 +451,21 @@ def _draw_series(ctx: _Context):
         raise KeyError("no /observables series in the run file(s) (head, shoulder, "
                        "centre_of_mass)")
     fig, axes = _axes_grid(len(ctx.observables))
+    lines = []
     for ax, (rpm, obs) in zip(axes, ctx.observables):
+        head = f"{float(rpm):g} rpm: " if rpm is not None else ""
         try:
             steady = laws.steady_state(obs)
-        except Exception:  # noqa: BLE001 - a run still settling: no marker
+            lines.append(f"{head}steady from frame {int(steady['first_frame'])} "
+                         f"(t = {float(steady['first_time']):.4g} s)")
+        except Exception as exc:  # noqa: BLE001 - a run still settling: no marker
             steady = None
+            lines.append(f"{head}no steady state detected: {exc}")
         laws.plot_settling(obs, steady, ax=ax)
         _title(ax, rpm)
     if len(axes) == 1:
         fig.set_size_inches(6.4, 4.2)
-    return fig
+    return fig, "\n".join(lines)
 
 
 def _figure_specs() -> list[tuple[str, str, Callable[[_Context], Any]]]:
@@ -482,6 +512,7 @@ figure img { width: 100%; height: auto; border: 1px solid #eee; }
 figcaption { font-size: 0.9em; margin-top: 0.3em; }
 .note { background: #fff6e0; border: 1px solid #e8c872; padding: 0.8em; }
 .note code { white-space: pre-wrap; font-size: 0.85em; }
+pre.details { font-size: 0.8em; background: #f6f6f6; padding: 0.5em; white-space: pre-wrap; }
 """
 
 
@@ -493,8 +524,11 @@ def _html(title: str, info: dict[str, str], figures: list[Figure], out_dir: path
         cap = html.escape(f.caption)
         if f.ok:
             src = html.escape(f.path.relative_to(out_dir).as_posix())
+            details = (f'<pre class="details">{html.escape(f.details)}</pre>'
+                       if f.details else "")
             items.append(f'<figure id="{f.name}"><img src="{src}" alt="{html.escape(f.name)}">'
-                         f"<figcaption><b>{html.escape(f.name)}</b>. {cap}</figcaption></figure>")
+                         f"<figcaption><b>{html.escape(f.name)}</b>. {cap}</figcaption>"
+                         f"{details}</figure>")
         else:
             items.append(f'<figure id="{f.name}" class="note"><figcaption><b>{html.escape(f.name)}'
                          f"</b>. {cap}</figcaption><p>Not drawn for this data: "
@@ -632,6 +666,8 @@ def report(
         before = set(plt.get_fignums())
         try:
             fig = draw(ctx)
+            if isinstance(fig, tuple):  # (figure, numbers for the page)
+                fig, entry.details = fig
             path = out_dir / f"{name}.png"
             fig.savefig(path, dpi=dpi)
             entry.path = path

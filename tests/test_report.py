@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import html.parser
 import pathlib
+import re
 import shutil
 import subprocess
 
@@ -132,6 +133,17 @@ def test_index_shows_every_figure_with_its_caption(synthetic):
     assert page.notes == []
     assert len(page.captions) == len(FIGURES)
     assert "Fig. 5.2" in page.captions[0] and "Coaxiality" in page.captions[11]
+    # the fitted numbers are on the page; the synthetic friction follows Jop's law exactly
+    # (tests/_synthetic_fields.py), so its fit must find the constants it was built with
+    fric = next(f for f in synthetic.figures if f.name == "friction_law").details
+    jop = next(line for line in fric.splitlines() if line.startswith("jop"))
+    got = {k: float(v) for k, v in re.findall(r"(mu1|mu2|I0) = ([-+.\deE]+) ±", jop)}
+    want = {"mu1": np.tan(np.radians(20.9)), "mu2": np.tan(np.radians(32.76)), "I0": 0.279}
+    assert got.keys() == want.keys()
+    for k in want:  # printed to 4 significant digits
+        assert got[k] == pytest.approx(want[k], rel=1e-3), k
+    text = synthetic.index.read_text(encoding="utf-8")
+    assert text.count('<pre class="details">') >= 5 and "RMSE" in text
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (apt-get install chromium)")
