@@ -342,7 +342,9 @@ def sweep(
         Time step (s); default the engine's rule from the contact duration.
     scheduler : str, optional
         Address of an existing dask scheduler (``tcp://host:8786``); default a
-        ``LocalCluster`` of ``workers`` processes started for the sweep.
+        ``LocalCluster`` of ``workers`` processes started for the sweep. The workers
+        of an existing cluster must see ``out_dir`` at the same path (a shared file
+        system) and have granflow installed.
     workers : int, optional
         Worker processes of the LocalCluster (default: as many as the chains can use,
         at most the CPU count).
