@@ -10,10 +10,12 @@ existing cluster the same way.
 
 import logging
 
+import matplotlib.pyplot as plt
 import numpy as np
 from distributed import Client, LocalCluster
 
 import granflow as gf
+import granflow.plot
 from granflow._demo import example_run
 
 path = example_run("drum")
@@ -29,3 +31,9 @@ serial = gf.fields.pool(gf.open(path), time=10).load()
 diff = np.nanmax(np.abs(on_cluster.pressure.values - serial.pressure.values))
 print(f"largest difference of the pooled pressure, cluster vs serial: {diff:.3g} Pa "
       f"(pressure up to {float(serial.pressure.max()):.3g} Pa)")
+
+# %%
+# The pooled pressure computed on the cluster, mean over the windows
+# -------------------------------------------------------------------
+on_cluster.granflow.map("pressure")
+plt.show()
