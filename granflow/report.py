@@ -558,7 +558,10 @@ def _info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
         t = ds["time"].values
         info["snapshots"] = f"{ds.sizes['time']} ({float(np.min(t)):.4g} s – {float(np.max(t)):.4g} s)"
     info["frames analysed"] = frames_how
-    info["pooling"] = f"windows of {window} snapshots"
+    if any(str(v).startswith("moment_") for v in ds.data_vars):
+        info["pooling"] = f"windows of {window} snapshots (moments summed exactly)"
+    else:
+        info["pooling"] = "none: the Dataset has no moment_* variables, fields as given"
     if "x" in ds.dims and len(ds["x"]) > 1:
         info["bin size"] = f"{float(ds['x'][1] - ds['x'][0]) * 1e3:.3g} mm"
     if a.get("notes"):
