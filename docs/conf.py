@@ -182,8 +182,30 @@ def _docstring_pipes(app, what, name, obj, options, lines):
             literal = True
 
 
+def _example_report(app, exception):
+    """Write ``granflow report`` of the gallery's run into the HTML output (report-example/)."""
+    if exception is not None or app.builder.format != "html":
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from granflow._demo import example_run
+    from granflow.report import report
+
+    # the gallery's drum has a ~4-bead flowing layer: bins of 1.5 d resolve its slices
+    rep = report(example_run("drum"), pathlib.Path(app.outdir) / "report-example",
+                 bin_size=1.5, title="granflow report of the gallery's drum run")
+    if rep.notes:
+        from sphinx.util import logging
+
+        logging.getLogger(__name__).warning(
+            "example report: %d figure(s) not drawn: %s", len(rep.notes),
+            "; ".join(f"{f.name}: {f.note}" for f in rep.notes))
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _docstring_pipes, priority=600)
+    app.connect("build-finished", _example_report)
 
 
 _write_api_pages()
