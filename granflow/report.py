@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import html
+import json
 import os
 import pathlib
 import time as _time
@@ -626,7 +627,8 @@ def report(
     -------
     Report
         ``index`` (the path of ``index.html``) and one :class:`Figure` per figure: its PNG
-        path, or the note that replaced it.
+        path, or the note that replaced it. ``report.json`` beside the page holds the
+        same entries (and the fitted numbers) as data.
 
     Examples
     --------
@@ -689,8 +691,15 @@ def report(
             state = "ok" if entry.ok else f"note: {entry.note}"
             print(f"  {name:<30s} {entry.seconds:6.2f} s  {state}", flush=True)
 
+    info = _info(ds, window, frames_how)
     index = out_dir / "index.html"
-    index.write_text(_html(title, _info(ds, window, frames_how), figures, out_dir), encoding="utf-8")
+    index.write_text(_html(title, info, figures, out_dir), encoding="utf-8")
+    # the same page as data, for scripts comparing runs
+    summary = {"title": title, "info": info, "figures": [
+        {"name": f.name, "caption": f.caption, "png": f.path.name if f.ok else None,
+         "note": f.note, "details": f.details} for f in figures]}
+    (out_dir / "report.json").write_text(json.dumps(summary, indent=1, ensure_ascii=False),
+                                         encoding="utf-8")
     return Report(index=index, figures=figures)
 
 

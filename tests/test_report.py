@@ -10,6 +10,7 @@ simulated run must give the full page through the command line.
 from __future__ import annotations
 
 import html.parser
+import json
 import pathlib
 import re
 import shutil
@@ -144,6 +145,10 @@ def test_index_shows_every_figure_with_its_caption(synthetic):
         assert got[k] == pytest.approx(want[k], rel=1e-3), k
     text = synthetic.index.read_text(encoding="utf-8")
     assert text.count('<pre class="details">') >= 5 and "RMSE" in text
+    data = json.loads((synthetic.index.parent / "report.json").read_text(encoding="utf-8"))
+    assert [f["name"] for f in data["figures"]] == list(FIGURES)
+    assert [f["png"] for f in data["figures"]] == [f"{n}.png" for n in FIGURES]
+    assert data["figures"][FIGURES.index("friction_law")]["details"] == fric
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (apt-get install chromium)")
