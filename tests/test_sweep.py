@@ -217,3 +217,16 @@ def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp
         q = fresh / p.relative_to(killed)
         for a, b in zip(_frames(p)[:2], _frames(q)[:2]):
             np.testing.assert_array_equal(a, b)
+
+
+def test_open_sweep_pads_a_shorter_run_with_nan(swept, tmp_path):
+    short = tmp_path / "rpm050.h5"
+    gf.simulate(gf.Scene.from_run(swept / "settle" / "rpm040.h5", rpm=50), short,
+                duration=0.002, snapshot_every=500, progress=False)
+    ds = open_sweep([swept / "rpm020.h5", short])
+    n_long = gf.open(swept / "rpm020.h5").sizes["time"]
+    n_short = gf.open(short).sizes["time"]
+    assert n_short < n_long and ds.sizes["time"] == n_long
+    density = ds["density"].sel(rpm=50)
+    assert density.isel(time=slice(n_short, None)).isnull().all()
+    assert density.isel(time=slice(0, n_short)).notnull().any()
