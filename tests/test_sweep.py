@@ -230,3 +230,13 @@ def test_open_sweep_pads_a_shorter_run_with_nan(swept, tmp_path):
     density = ds["density"].sel(rpm=50)
     assert density.isel(time=slice(n_short, None)).isnull().all()
     assert density.isel(time=slice(0, n_short)).notnull().any()
+
+
+def test_open_sweep_refuses_runs_of_different_drums(swept, tmp_path):
+    other = tmp_path / "rpm030.h5"
+    gf.simulate(gf.Scene.drum(rpm=30, drum_diameter=0.06, drum_length=0.009, fill=0.3),
+                other, duration=0.001, snapshot_every=500, progress=False)
+    with pytest.raises(SweepError, match=r"rpm030\.h5: its bin grid along x differs from .*"
+                                         r"rpm020\.h5's \(\d+ vs \d+ bins\); a sweep needs runs "
+                                         r"of the same drum"):
+        open_sweep([swept / "rpm020.h5", other])
