@@ -18,6 +18,9 @@ flushes:
   ``time`` and flushes again. The number of frames is ``len(step)``; a series longer than
   that holds a partial trailing frame, which readers ignore and :meth:`TrajectoryWriter.resume`
   truncates.
+* **Metadata reaches the file only at those flushes.** HDF5's metadata cache normally
+  writes dirty entries whenever it fills; the writer turns evictions off, so the on-disk
+  structures change only at the ordered flushes.
 * **No compressed chunk is ever rewritten.** Per-frame datasets have one frame per chunk,
   written once. The ragged contact lists pack several snapshots into a chunk that is
   rewritten as it fills, so they are stored uncompressed: a compressed chunk that grows is
@@ -190,6 +193,26 @@ def _decode(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def _metadata_only_at_flush(f: h5py.File) -> None:
+    """Keep HDF5 from writing metadata between our flushes (no metadata cache evictions).
+
+    By default HDF5 evicts dirty metadata (chunk indices, object headers) whenever its
+    cache fills, so a kill between two flushes could leave on disk a mix of new structures
+    and an old superblock. With evictions off, metadata reaches the file only at our
+    ordered flushes. The cache then keeps all of the file's metadata in memory: a few kB
+    per snapshot.
+    """
+    try:
+        config = f.id.get_mdc_config()
+        config.incr_mode = 0  # H5C_incr__off
+        config.decr_mode = 0  # H5C_decr__off
+        config.flash_incr_mode = 0  # H5C_flash_incr__off
+        config.evictions_enabled = False
+        f.id.set_mdc_config(config)
+    except (AttributeError, ValueError, RuntimeError):  # an HDF5 without the knobs: flushes only
+        pass
 
 
 def _open_existing(path: pathlib.Path, mode: str) -> h5py.File:
@@ -386,6 +409,7 @@ class TrajectoryWriter:
 
         tmp_ok = False
         self._file = h5py.File(self.path, "w")
+        _metadata_only_at_flush(self._file)
         try:
             self._create_layout(radius, mass, species, scene_json, self.parameters, author)
             self._file.flush()
@@ -561,7 +585,8 @@ class TrajectoryWriter:
             [rad s-1]; required exactly when the writer was created with
             ``angular_velocity=True``.
         pairs : array_like of int, shape (M, 2)
-            Touching bead pairs (alpha, beta), alpha < beta.
+            Bead pairs (alpha, beta) with alpha < beta that exerted a force in the step,
+            sorted by (alpha, beta), each once.
         pair_force, pair_branch : array_like, shape (M, 3)
             Force on alpha by beta [N]; ``x_alpha - x_beta`` (minimum image) [m].
         wall_bead, wall_id : array_like of int, shape (K,)
@@ -621,6 +646,16 @@ class TrajectoryWriter:
                 f"pairs row {bad[0]} is {pairs[bad[0]].tolist()}: each pair must be listed "
                 f"once as (alpha, beta) with alpha < beta ({bad.size} row(s) are not)"
             )
+        if m > 1:
+            a, b = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+            key = a * n + b
+            if not (key[1:] > key[:-1]).all():
+                k = int(np.flatnonzero(key[1:] <= key[:-1])[0])
+                raise ValueError(
+                    f"pairs rows {k} and {k + 1} ({pairs[k].tolist()}, {pairs[k + 1].tolist()}) "
+                    "are out of order or repeated; the layout lists pairs sorted by (alpha, "
+                    "beta), each once: sort them (numpy.lexsort((beta, alpha)))"
+                )
         pair_force = _as_array(f"pair_force (for {m} pairs)", pair_force, (m, 3), "f")
         pair_branch = _as_array(f"pair_branch (for {m} pairs)", pair_branch, (m, 3), "f")
         wall_bead = _check_indices("wall_bead", _as_array("wall_bead", wall_bead, (None,), "i"), 0, n)
@@ -867,6 +902,7 @@ class TrajectoryWriter:
     def _bind(self, path: pathlib.Path, f: h5py.File) -> None:
         self.path = path
         self._file = f
+        _metadata_only_at_flush(f)
         try:
             beads = f[PARTICLES]
             self._series_step = (beads["position/step"], beads["position/time"])

@@ -24,11 +24,11 @@ from granflow.dem._h5md import (
 N = 6
 
 
-def _writer(path, **kw):
+def _writer(path, n=N, **kw):
     args = dict(
-        radius=np.full(N, 1.5e-3),
-        mass=np.full(N, 3.5e-5),
-        species=np.zeros(N, dtype=np.int32),
+        radius=np.full(n, 1.5e-3),
+        mass=np.full(n, 3.5e-5),
+        species=np.zeros(n, dtype=np.int32),
         scene_json=json.dumps({"kind": "test", "n": N}),
         parameters={"dt": 1.23e-6, "bead_diameter": 3e-3, "gravity": [0.0, 0.0, -9.81],
                     "drum_radius": None},
@@ -40,23 +40,23 @@ def _writer(path, **kw):
     return TrajectoryWriter(path, **args)
 
 
-def _frame(k, n_pairs=None, n_wall=None):
-    """Deterministic snapshot k: positions etc. are functions of k, contact counts vary."""
+def _frame(k, n_pairs=None, n_wall=None, n=N):
+    """Deterministic snapshot k of n beads: arrays are functions of k, contact counts vary."""
     rng = np.random.default_rng(k)
     m = (k % 4) + 1 if n_pairs is None else n_pairs
     kw = (k % 3) if n_wall is None else n_wall
-    x = rng.normal(size=(N, 3))
-    alpha = rng.integers(0, N - 1, m)
-    pairs = np.stack([alpha, rng.integers(alpha + 1, N)], axis=1).astype(np.int32)
+    x = rng.normal(size=(n, 3))
+    every = np.array([(a, b) for a in range(n) for b in range(a + 1, n)], dtype=np.int32)
+    pairs = every[np.sort(rng.choice(len(every), size=m, replace=False))]  # sorted, unique
     return dict(
         position=x,
-        velocity=rng.normal(size=(N, 3)),
-        force=rng.normal(size=(N, 3)),
-        angular_velocity=rng.normal(size=(N, 3)),
+        velocity=rng.normal(size=(n, 3)),
+        force=rng.normal(size=(n, 3)),
+        angular_velocity=rng.normal(size=(n, 3)),
         pairs=pairs,
         pair_force=rng.normal(size=(m, 3)),
         pair_branch=x[pairs[:, 0]] - x[pairs[:, 1]],
-        wall_bead=rng.integers(0, N, kw),
+        wall_bead=rng.integers(0, n, kw),
         wall_id=np.full(kw, -1),
         wall_force=rng.normal(size=(kw, 3)),
         wall_branch=rng.normal(size=(kw, 3)),
@@ -177,6 +177,8 @@ def test_refuses_to_overwrite(tmp_path):
         (dict(pairs=np.array([[0, N]])), ValueError, r"pairs holds 1 value\(s\) outside \[0, 6\)"),
         (dict(pairs=np.zeros((2, 2), float) + 0.5), TypeError, "pairs has dtype float64; expected an integer"),
         (dict(pairs=np.array([[0, 1], [3, 2]])), ValueError, r"pairs row 1 is \[3, 2\]: each pair must be listed once"),
+        (dict(pairs=np.array([[0, 2], [0, 1]])), ValueError, r"pairs rows 0 and 1 \(\[0, 2\], \[0, 1\]\) are out of order"),
+        (dict(pairs=np.array([[1, 2], [1, 2]])), ValueError, r"are out of order or repeated"),
         (dict(force=np.full((N, 3), np.nan)), ValueError, "force at step 0 is not finite for 6 bead"),
         (dict(pair_force=np.zeros((9, 3))), ValueError, r"pair_force \(for \d pairs\) has shape \(9, 3\)"),
         (dict(wall_id=np.full(5, -2)), ValueError, r"wall_id \(for \d wall contacts\) has shape \(5,\)"),
@@ -342,10 +344,10 @@ _KILLED_WRITER = textwrap.dedent(
     import sys, numpy as np
     sys.path.insert(0, {tests!r})
     from test_h5md import _writer, _frame
-    w = _writer(sys.argv[1], overwrite=True)
+    w = _writer(sys.argv[1], n=64, overwrite=True)
     k = 0
     while True:
-        fr = _frame(k % 7, n_pairs=500 + 37 * (k % 5), n_wall=50)
+        fr = _frame(k % 7, n_pairs=500 + 37 * (k % 5), n_wall=50, n=64)
         w.append(100 * k, 1e-4 * k, **fr)
         w.write_checkpoint({{"step": 100 * k, "k": k, "x": fr["position"],
                             "pairs": fr["pairs"]}})
@@ -380,7 +382,7 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
         off, cnt = f["contacts/bead_bead/offset"][:t], f["contacts/bead_bead/count"][:t]
         assert f["contacts/bead_bead/pairs"].shape[0] >= off[-1] + cnt[-1]
         for k in range(t):
-            ref = _frame(k % 7, n_pairs=500 + 37 * (k % 5), n_wall=50)
+            ref = _frame(k % 7, n_pairs=500 + 37 * (k % 5), n_wall=50, n=64)
             np.testing.assert_array_equal(f["particles/beads/position/value"][k], ref["position"])
             np.testing.assert_array_equal(
                 f["contacts/bead_bead/pairs"][off[k]:off[k] + cnt[k]], ref["pairs"])
@@ -388,8 +390,8 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
     try:
         k = w.checkpoint["k"]
         assert w.n_frames == k + 1 and w.last_step == 100 * k and w.n_frames in (t - 1, t)
-        np.testing.assert_array_equal(w.checkpoint["x"], _frame(k % 7)["position"])
-        fr = _frame((k + 1) % 7, n_pairs=500 + 37 * ((k + 1) % 5), n_wall=50)
+        np.testing.assert_array_equal(w.checkpoint["x"], _frame(k % 7, n=64)["position"])
+        fr = _frame((k + 1) % 7, n_pairs=500 + 37 * ((k + 1) % 5), n_wall=50, n=64)
         w.append(100 * (k + 1), 1e-4 * (k + 1), **fr)
         w.write_checkpoint({"step": 100 * (k + 1), "k": k + 1, "x": fr["position"], "pairs": fr["pairs"]})
     finally:
