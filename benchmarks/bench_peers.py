@@ -309,7 +309,8 @@ class Granflow:
             wall = r.get("wall_s", r.get("seconds", math.nan))
         else:
             rate = float(r)
-            scene = getattr(self._module, "_ENGINE_CACHE", {}).get("scene")
+            cache = getattr(self._module, "_ENGINE_CACHE", {})
+            scene = cache.get("sorted") or cache.get("scene")
             n = scene.n_beads if scene is not None else math.nan
             wall = n * steps / rate
         return dict(engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall,
@@ -323,6 +324,12 @@ class Granflow:
         if scene is None:
             x, r, v, w = read_lammps_data(data_file)
             scene = gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+            try:  # beads in cell order, as simulate() steps them (and measure() times them)
+                from granflow.dem._simulate import _permuted, cell_order
+
+                scene = _permuted(scene, cell_order(scene))
+            except ImportError:
+                pass
             self._lammps_scene[data_file] = scene
         e = gf.dem.Engine(scene, dt=DT_BENCH, threads=int(threads))
         e.step(100)
