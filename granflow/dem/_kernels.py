@@ -96,6 +96,16 @@ def _separation_damping(delta, vn, vnp, gf, dt):
     return -gf * vnp * (u - 0.5)
 
 
+@njit(cache=True)
+def _longest_row(start, i0, i1):
+    m = 0
+    for i in range(i0, i1):
+        r = start[i + 1] - start[i]
+        if r > m:
+            m = r
+    return m
+
+
 @njit(parallel=True, cache=True)
 def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     """First half kick and drift. Returns the largest squared displacement since x_ref.
@@ -155,7 +165,13 @@ def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, co
     nchunk = chunks.shape[0] - 1
     for c in prange(nchunk):
         fb = fbuf[c]
-        fb[:, :] = 0.0
+        longest = _longest_row(start, chunks[c], chunks[c + 1])
+        sel = np.empty(longest, np.int64)
+        selj = np.empty(longest, np.int64)
+        sdx = np.empty(longest)
+        sdy = np.empty(longest)
+        sdz = np.empty(longest)
+        sd2 = np.empty(longest)
         for i in range(chunks[c], chunks[c + 1]):
             xi = x[i, 0]
             yi = x[i, 1]
@@ -168,18 +184,34 @@ def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, co
             sfx = 0.0
             sfy = 0.0
             sfz = 0.0
+            m = 0  # pass 1 (branch-free): the entries that touch or touched, in row order
             for k in range(start[i], start[i + 1]):
                 j = nbr[k]
                 dx = x[j, 0] - xi
                 dy = x[j, 1] - yi
                 dz = x[j, 2] - zi
-                if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                if period > 0.0:
                     if dy > half:
                         dy -= period
                     elif dy < -half:
                         dy += period
                 rs = ri + rad[j]
                 d2 = dx * dx + dy * dy + dz * dz
+                sel[m] = k
+                selj[m] = j
+                sdx[m] = dx
+                sdy[m] = dy
+                sdz[m] = dz
+                sd2[m] = d2
+                m += (d2 < rs * rs) | (touch[k] != 0)
+            for q in range(m):  # pass 2: the contacts (geometry from pass 1)
+                k = sel[q]
+                j = selj[q]
+                dx = sdx[q]
+                dy = sdy[q]
+                dz = sdz[q]
+                d2 = sd2[q]
+                rs = ri + rad[j]
                 was = touch[k]
                 if d2 >= rs * rs and was != 1:
                     if was == 2:  # apart entries keep zero forces: write only on the change
@@ -241,9 +273,14 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
     nchunk = chunks.shape[0] - 1
     for c in prange(nchunk):
         fb = fbuf[c]
-        fb[:, :] = 0.0
         tb = tbuf[c]
-        tb[:, :] = 0.0
+        longest = _longest_row(start, chunks[c], chunks[c + 1])
+        sel = np.empty(longest, np.int64)
+        selj = np.empty(longest, np.int64)
+        sdx = np.empty(longest)
+        sdy = np.empty(longest)
+        sdz = np.empty(longest)
+        sd2 = np.empty(longest)
         for i in range(chunks[c], chunks[c + 1]):
             xi = x[i, 0]
             yi = x[i, 1]
@@ -268,19 +305,35 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
             scx = 0.0
             scy = 0.0
             scz = 0.0
+            m = 0  # pass 1 (branch-free): the entries that touch or touched, in row order
             for k in range(start[i], start[i + 1]):
                 j = nbr[k]
                 dx = x[j, 0] - xi
                 dy = x[j, 1] - yi
                 dz = x[j, 2] - zi
-                if period > 0.0:  # |dy| < period + skin: one conditional shift is the minimum image
+                if period > 0.0:
                     if dy > half:
                         dy -= period
                     elif dy < -half:
                         dy += period
+                rs = ri + rad[j]
+                d2 = dx * dx + dy * dy + dz * dz
+                sel[m] = k
+                selj[m] = j
+                sdx[m] = dx
+                sdy[m] = dy
+                sdz[m] = dz
+                sd2[m] = d2
+                m += (d2 < rs * rs) | (touch[k] != 0)
+            for q in range(m):  # pass 2: the contacts (geometry from pass 1)
+                k = sel[q]
+                j = selj[q]
+                dx = sdx[q]
+                dy = sdy[q]
+                dz = sdz[q]
+                d2 = sd2[q]
                 rj = rad[j]
                 rs = ri + rj
-                d2 = dx * dx + dy * dy + dz * dz
                 was = touch[k]
                 if d2 >= rs * rs:
                     if was == 0:  # apart entries keep zero forces and springs: no writes
@@ -525,12 +578,18 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
 def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
            drum_radius, omega, drum_coef, drum_hist, drum_touch, drum_force,
            wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force,
-           no_tension, kick):
+           no_tension, kick, x_ref, drift_next):
     """Gather pair forces per bead (fixed order), add drum and flat-wall contacts, kick.
 
     ``drum_radius <= 0`` means no drum; ``wall_p.shape[0] == 0`` means no flat walls.
     ``w.shape[0] == 0`` means no rotations (frictionless scene). With ``kick`` False the
     forces are computed but the velocities left alone (the initial force evaluation).
+    The chunk buffers are zeroed as they are read (ready for the next pair pass).
+
+    With ``drift_next`` (needs ``kick``) the next step's :func:`drift` follows per bead in
+    the same pass (the same operations in the same order, so the same bits; one pass over
+    the beads and one parallel region fewer per step), and the largest squared
+    displacement since ``x_ref`` is returned as :func:`drift` returns it (else 0).
     """
     n = x.shape[0]
     h = 0.5 * dt
@@ -538,6 +597,7 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
     fric_pairs = tbuf.shape[1] == n
     nchunk = fbuf.shape[0]
     nwall = wall_p.shape[0]
+    disp = np.empty(n if drift_next else 0)
     for i in prange(n):
         ri = rad[i]
         # own row: summed by the pair kernel; then the chunk buffers, in chunk order
@@ -548,6 +608,9 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
             fx += fbuf[c, i, 0]
             fy += fbuf[c, i, 1]
             fz += fbuf[c, i, 2]
+            fbuf[c, i, 0] = 0.0
+            fbuf[c, i, 1] = 0.0
+            fbuf[c, i, 2] = 0.0
         tx = 0.0
         ty = 0.0
         tz = 0.0
@@ -559,6 +622,9 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
                 tx += tbuf[c, i, 0]
                 ty += tbuf[c, i, 1]
                 tz += tbuf[c, i, 2]
+                tbuf[c, i, 0] = 0.0
+                tbuf[c, i, 1] = 0.0
+                tbuf[c, i, 2] = 0.0
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]
@@ -664,3 +730,31 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
                 w[i, 0] += h * tx * ii
                 w[i, 1] += h * ty * ii
                 w[i, 2] += h * tz * ii
+        if drift_next:  # the next step's drift of this bead (as in drift())
+            im = inv_m[i]
+            d2 = 0.0
+            for a in range(3):
+                acc = h * (f[i, a] * im + g[a])
+                va = v[i, a] + acc
+                v[i, a] = va
+                vp[i, a] = va + acc
+                xa = x[i, a] + dt * va
+                x[i, a] = xa
+                dd = xa - x_ref[i, a]
+                d2 += dd * dd
+            disp[i] = d2
+            if rot:
+                ii = inv_i[i]
+                for a in range(3):
+                    dw = h * tq[i, a] * ii
+                    wa = w[i, a] + dw
+                    w[i, a] = wa
+                    wp[i, a] = wa + dw
+    worst = 0.0
+    for i in range(disp.shape[0]):  # NaN (a blown-up run) must come out as inf
+        d2 = disp[i]
+        if d2 != d2:
+            return np.inf
+        if d2 > worst:
+            worst = d2
+    return worst

@@ -363,13 +363,15 @@ class Engine:
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
 
-    def _finish(self, kick: bool):
-        K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass,
-                 self.inv_m, self.inv_i, self.g, self.dt, self.fbuf, self.tbuf,
-                 self.drum_radius, self._omega(self.step_index), self.coef_drum,
-                 self.drum_hist, self.drum_touch, self.drum_force, self.wall_p, self.wall_n,
-                 self.coef_walls, self.wall_hist, self.wall_touch, self.wall_force,
-                 self.no_tension, kick)
+    def _finish(self, kick: bool, drift_next: bool = False) -> float:
+        """Forces, kick; with ``drift_next`` also the next step's drift (returns its d2)."""
+        return K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad,
+                        self.mass, self.inv_m, self.inv_i, self.g, self.dt, self.fbuf,
+                        self.tbuf, self.drum_radius, self._omega(self.step_index),
+                        self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
+                        self.wall_p, self.wall_n, self.coef_walls, self.wall_hist,
+                        self.wall_touch, self.wall_force, self.no_tension, kick, self.x_ref,
+                        drift_next)
 
     def step(self, n_steps: int = 1) -> None:
         """Advance ``n_steps`` velocity-Verlet steps."""
@@ -387,9 +389,12 @@ class Engine:
 
     def _step(self, n_steps: int) -> None:
         half_skin2 = (0.5 * self.skin) ** 2
-        for _ in range(n_steps):
-            d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
-                         self.g, self.dt, self.x_ref, self.vp, self.wp)
+        if n_steps <= 0:
+            return
+        d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
+                     self.g, self.dt, self.x_ref, self.vp, self.wp)
+        for s in range(n_steps):
+            # (the drift of this step is done: above for the first, else by the last finish)
             self.step_index += 1
             if d2 > half_skin2:
                 if not math.isfinite(d2):
@@ -407,7 +412,8 @@ class Engine:
                     f"positions are NaN; lower dt (now {self.dt:.4g} s)"
                 )
             self._pairs()
-            self._finish(kick=True)
+            # the kick of this step fused with the next step's drift (one pass per bead)
+            d2 = self._finish(kick=True, drift_next=s + 1 < n_steps)
 
     # ------------------------------------------------------------------ observation
     def wrapped_positions(self) -> np.ndarray:
