@@ -128,6 +128,37 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 # ----------------------------------------------------------------------------- run
+def _command_line(args: argparse.Namespace) -> str:
+    """The command, rebuilt from the parsed arguments (recorded in /parameters)."""
+    import shlex
+
+    words = ["granflow", "simulate"]
+    if args.scene is not None:
+        words.append(str(args.scene))
+    for flag, dest in (("--from-run", "from_run"), ("--frame", "frame")):
+        value = getattr(args, dest)
+        if value is not None and not (dest == "frame" and value == -1):
+            words += [flag, str(value)]
+    for flag, dest, _, _ in _DRUM_FLAGS + _SPEED_FLAGS:
+        if getattr(args, dest) is not None:
+            words += [flag, repr(getattr(args, dest))]
+    for flag, dest in (("--duration", "duration"), ("--dt", "dt"),
+                       ("--snapshot-every", "snapshot_every"), ("--threads", "threads"),
+                       ("--skin", "skin"), ("--compression", "compression")):
+        if getattr(args, dest) is not None:
+            words += [flag, str(getattr(args, dest))]
+    if args.no_tension:
+        words.append("--no-tension")
+    words += ["-o", str(args.output)]
+    return shlex.join(words)
+
+
+def run_annotations(**attrs):
+    from ._h5md import run_annotations as annotate
+
+    return annotate(**{k: v for k, v in attrs.items() if v is not None})
+
+
 def _api():
     """The engine's public API (imported late: parsing never compiles numba kernels)."""
     from granflow.dem import Scene, simulate
@@ -244,7 +275,8 @@ def run(args: argparse.Namespace) -> int:
             if "duration" not in kw:
                 kw["duration"] = _stored_duration(target)
             print(f"resuming {target} up to t = {kw['duration']:g} s", flush=True)
-            result = simulate(None, target, resume=True, **kw)
+            with run_annotations(duration=kw["duration"]):
+                result = simulate(None, target, resume=True, **kw)
         else:
             scene = build_scene(args)
             if args.write_scene is not None:
@@ -260,7 +292,10 @@ def run(args: argparse.Namespace) -> int:
                     target.unlink()
             duration = kw.get("duration", _default(simulate, "duration"))
             print(f"simulating {scene!r} for {duration} s into {target}", flush=True)
-            result = simulate(scene, target, **kw)
+            command = _command_line(args)
+            with run_annotations(duration=duration if duration != "?" else None,
+                                 command=command):
+                result = simulate(scene, target, **kw)
     except KeyboardInterrupt:
         where = args.resume or args.output
         print(f"\ninterrupted; the snapshots written so far are in {where}; continue with: "

@@ -46,10 +46,12 @@ the file) and measured sizes and speeds are in ``docs/h5md.rst`` (section *Write
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import os
 import pathlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import h5py
@@ -57,6 +59,7 @@ import numpy as np
 
 __all__ = [
     "TrajectoryWriter",
+    "run_annotations",
     "TrajectoryFormatError",
     "read_checkpoint",
     "n_frames",
@@ -97,6 +100,30 @@ REQUIRED_OBSERVABLES = tuple(OBSERVABLE_UNITS)
 _OBSERVABLE_SHAPES = {"centre_of_mass": (3,)}
 
 _SERIES_CHUNK = 1024  # frames per chunk of scalar/small time series (step, observables)
+
+
+_ANNOTATIONS: contextvars.ContextVar[dict] = contextvars.ContextVar("granflow_run_annotations",
+                                                                   default={})
+
+
+@contextlib.contextmanager
+def run_annotations(**attrs) -> Iterator[None]:
+    """Extra ``/parameters`` attributes for the trajectories written (or resumed) inside.
+
+    The command line uses it to record what started a run (``duration``, ``command``), so
+    that ``granflow simulate --resume run.h5`` knows how long the run is meant to be. The
+    engine's own parameters take precedence over annotations of the same name.
+
+    Examples
+    --------
+    >>> with run_annotations(duration=2.0):
+    ...     pass
+    """
+    token = _ANNOTATIONS.set({**_ANNOTATIONS.get(), **attrs})
+    try:
+        yield
+    finally:
+        _ANNOTATIONS.reset(token)
 
 
 class TrajectoryFormatError(ValueError):
@@ -404,7 +431,7 @@ class TrajectoryWriter:
         self._observable_units = dict(OBSERVABLE_UNITS)
         self._observable_units.update(observable_units or {})
         self.scene_json = scene_json
-        self.parameters = dict(parameters)
+        self.parameters = {**_ANNOTATIONS.get(), **dict(parameters)}
         self.checkpoint: dict[str, Any] | None = None
 
         tmp_ok = False
@@ -923,6 +950,9 @@ class TrajectoryWriter:
                 f"{path}: lacks a dataset of the granflow layout ({exc}); the file was not "
                 "written by granflow.simulate or was damaged"
             ) from None
+        for key, value in _ANNOTATIONS.get().items():  # e.g. a longer duration asked on resume
+            if value is not None:
+                f["parameters"].attrs[key] = _attr_value(key, value)
         self.parameters = {k: _decode(v) for k, v in f["parameters"].attrs.items()}
         self.n_atoms = int(self._radius.shape[0])
         self.angular_velocity = "angular_velocity" in self._values

@@ -338,6 +338,38 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
         assert a["particles/beads/position/step"].shape[0] == 51
 
 
+def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
+    """The CLI records the duration (and the command) so that a bare --resume knows the end."""
+    pytest.importorskip("granflow.dem._simulate")
+    import h5py
+
+    from granflow.dem._h5md import TrajectoryWriter
+
+    run = tmp_path / "run.h5"
+    assert main(["simulate", *_TINY, "--duration", "0.001", "-o", str(run)]) == 0
+    with h5py.File(run) as f:
+        assert f["parameters"].attrs["duration"] == 0.001
+        command = f["parameters"].attrs["command"]
+    assert command.startswith("granflow simulate --drum-diameter 0.03") and "--duration 0.001" in command
+    # emulate a run killed after its second snapshot: frames and checkpoint of step 250
+    w = TrajectoryWriter.resume(run)
+    w._truncate_partial(2)
+    w.close()
+    with h5py.File(run, "r+") as f:
+        for slot in ("granflow/checkpoint_a", "granflow/checkpoint_b"):
+            if f[slot].attrs["checkpoint_step"] > 250:
+                f[slot].attrs["complete"] = False
+    assert main(["simulate", "--resume", str(run), "--no-progress"]) == 0
+    assert "up to t = 0.001 s" in capsys.readouterr().out
+    with h5py.File(run) as f:
+        assert f["particles/beads/position/step"][()].tolist() == [0, 250, 500]
+    # a longer --duration on resume becomes the run's recorded duration
+    assert main(["simulate", "--resume", str(run), "--duration", "0.0015", "--no-progress"]) == 0
+    with h5py.File(run) as f:
+        assert f["parameters"].attrs["duration"] == 0.0015
+        assert f["particles/beads/position/step"][()].tolist() == [0, 250, 500, 750]
+
+
 def test_end_to_end_resume_past_the_end_says_so(tmp_path, capsys):
     pytest.importorskip("granflow.dem._simulate")
     run = tmp_path / "run.h5"
