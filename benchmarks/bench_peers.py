@@ -24,8 +24,9 @@ step. Realised restitution ``e = -v_out / v_in`` (relative normal velocity) and 
 duration (zero crossings of the geometric overlap, linearly interpolated between steps)
 against the requested en and tc. LAMMPS: ``peers/lammps/in.collision`` (pair gran/hooke/history
 and fix wall/gran with the drum's constants); YADE: ``peers/yade/collision.py``
-(ViscElMat, facet wall); granflow: :func:`granflow.simulate` on a two-bead scene (and a
-bead and a flat :class:`granflow.Wall`), in both normal-force modes.
+(ViscElMat, facet wall); granflow: :func:`granflow.simulate` on a two-bead scene, a bead
+and a flat :class:`granflow.Wall`, and a bead moving radially onto the (still) drum of the
+scaled scene, in both normal-force modes.
 
 A peer that is not installed is skipped with a note (``apt-get install -y lammps yade``).
 """
@@ -57,6 +58,7 @@ DENSITY = 2500.0
 EN_BB, EN_BW, ET = 0.56, 0.46, 0.46
 MU_BB, MU_BW = 0.5, 0.95
 V_IN = 1.0  # relative normal approach speed [m s-1]
+DRUM_R = 0.075  # drum radius of the scaled scene [m]
 GAP0 = 2e-6  # initial surface gap [m]
 
 LAMMPS_FILES = ("in.drum.bench", "in.drum.common", "in.drum.setup", "in.drum.spin",
@@ -356,11 +358,16 @@ class Granflow:
             scene = gf.Scene([[0, 0, 0], [2 * RADIUS + gap, 0, 0]], RADIUS,
                              velocities=[[V_IN / 2, 0, 0], [-V_IN / 2, 0, 0]], material=glass,
                              gravity=(0, 0, 0), no_tension=no_tension)
-        else:
+        elif kind == "bead-wall":
             wall = gf.Wall(point=(0, 0, 0), normal=(1, 0, 0), material=steel)
             scene = gf.Scene([[RADIUS + gap, 0, 0]], RADIUS, velocities=[[-V_IN, 0, 0]],
                              material=glass, gravity=(0, 0, 0), walls=(wall,),
                              no_tension=no_tension)
+        else:  # bead-drum: radially onto the (still) drum of the scaled scene, D = 0.15 m
+            drum = gf.Drum(diameter=2 * DRUM_R, rpm=0.0, material=steel)
+            scene = gf.Scene([[DRUM_R - RADIUS - gap, 0.012, 0]], RADIUS,
+                             velocities=[[V_IN, 0, 0]], material=glass, gravity=(0, 0, 0),
+                             period=0.024, drum=drum, no_tension=no_tension)
         with tempfile.TemporaryDirectory() as tmp:
             path = pathlib.Path(tmp) / "collision.h5"
             # one thread: two beads do not pay for numba's parallel launch
@@ -373,9 +380,12 @@ class Granflow:
         if kind == "bead-bead":
             overlap = 2 * RADIUS - (x[:, 1] - x[:, 0])
             v_in, v_out = v[0, 1] - v[0, 0], v[-1, 1] - v[-1, 0]
-        else:
+        elif kind == "bead-wall":
             overlap = RADIUS - x[:, 0]
             v_in, v_out = v[0, 0], v[-1, 0]
+        else:
+            overlap = x[:, 0] + RADIUS - DRUM_R
+            v_in, v_out = -v[0, 0], -v[-1, 0]
         return dict(e=float(-v_out / v_in), tc=_crossings(list(t), list(np.asarray(overlap))),
                     dt=step)
 
@@ -505,13 +515,13 @@ def _accuracy(args, engines, gfw) -> dict:
                 cases[("LAMMPS", kind, dt)] = [engines["lammps"].collision(kind, dt, ph) for ph in phases]
     _log("two-body collisions: granflow ...")
     for label, no_tension in (("granflow", False), ("granflow no-tension", True)):
-        for kind in ("bead-bead", "bead-wall"):
+        for kind in ("bead-bead", "bead-wall", "bead-drum"):
             for dt in (DT_BENCH, None):
                 rs = [gfw.collision(kind, dt, ph, no_tension) for ph in phases]
                 cases[(label + ("" if dt else " default dt"), kind, rs[0]["dt"])] = rs
     rows = []
     for (eng, kind, dt), rs in cases.items():
-        en = EN_BB if kind == "bead-bead" else EN_BW
+        en = EN_BB if kind == "bead-bead" else EN_BW  # bead-wall and bead-drum: the drum's
         e, tc = _median([r["e"] for r in rs]), _median([r["tc"] for r in rs])
         tcs = [r["tc"] for r in rs if r["tc"] is not None]
         rows.append(dict(engine=eng, kind=kind, dt=dt, tc_over_dt=TC / dt, en=en, e=e,
