@@ -36,6 +36,7 @@ Examples
 7320
 """
 
+from ._h5md import TrajectoryFormatError, TrajectoryWriter, read_checkpoint
 from ._materials import GLASS, STEEL, Material
 from ._scene import RANDOM_PACKING, Drum, Scene, SceneError, Wall
 from ._simulate import (
@@ -64,4 +65,7 @@ __all__ = [
     "GLASS",
     "STEEL",
     "RANDOM_PACKING",
+    "TrajectoryWriter",
+    "TrajectoryFormatError",
+    "read_checkpoint",
 ]
