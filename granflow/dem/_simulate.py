@@ -38,14 +38,17 @@ __all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_li
 def _configure_threading():
     """Prefer numba's OpenMP threading layer (1.7x faster than TBB at two threads here).
 
-    Also ``OMP_WAIT_POLICY=PASSIVE`` unless set: idle OpenMP workers sleep instead of
-    spinning. On a shared, oversubscribed machine spinning workers steal the cores the
-    busy ones need: two threads measured 0.56x one thread with spinning and 0.95x with
-    passive waiting at load average 5 on 2 cores; the wake-up cost (microseconds per
-    parallel region, three regions per step) is negligible against a step of the scaled
-    drum (~1 ms).
+    Also, unless ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` is set, ``GOMP_SPINCOUNT=3000``:
+    an idle OpenMP worker spins briefly (a few hundred microseconds at most), then sleeps.
+    Unbounded spinning (``OMP_WAIT_POLICY=ACTIVE``) steals the cores of an oversubscribed
+    machine (two threads measured 0.56x one thread at load average 5 on 2 cores);
+    ``PASSIVE`` (sleep at once) pays a wake-up in every parallel region, which cost 30 %
+    at two threads on a quiet machine (scaled drum: 1.25e7 -> 1.77e7 particle-steps/s with
+    the bounded spin), and the bounded spin was no slower than ``PASSIVE`` with two
+    busy-looping processes on the same 2 cores (docs/benchmarks/dem.rst).
     """
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if "OMP_WAIT_POLICY" not in os.environ:
+        os.environ.setdefault("GOMP_SPINCOUNT", "3000")
     if "NUMBA_THREADING_LAYER" in os.environ:
         return
     import numba
