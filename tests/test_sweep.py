@@ -128,6 +128,18 @@ def test_open_sweep_stacks_the_speeds(swept):
         open_sweep([swept / "rpm020.h5", swept / "rpm020.h5"])
 
 
+def test_open_of_several_runs_is_open_sweep(swept):
+    paths = [swept / f"rpm{rpm:03d}.h5" for rpm in (60, 20, 40)]
+    several = gf.open(paths, bin_size=2.5)
+    stacked = gf.open_sweep(paths, bin_size=2.5)
+    assert list(several["rpm"].values) == [20, 40, 60]
+    np.testing.assert_array_equal(several["count"].values, stacked["count"].values)
+    # the accessor is there without importing granflow.plot by hand
+    assert several.granflow.quantity("speed").dims[:2] == ("rpm", "time")
+    with pytest.raises(TypeError, match=r"frames= selects snapshots of one run"):
+        gf.open(paths, frames=[0])
+
+
 def test_a_killed_sweep_resumes_and_loses_nothing(swept):
     from distributed import LocalCluster
 

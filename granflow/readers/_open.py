@@ -6,11 +6,11 @@ import os
 
 import xarray as xr
 
+import granflow.plot  # noqa: F401  (registers the ds.granflow accessor; light, no matplotlib)
+
 from ._backend import DEFAULT_CACHE_BYTES, dataset_from_source, open_field_source
 
 __all__ = ["open"]
-
-
 
 def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float | None = None,
          particle_density: float | None = None, frames=None, chunks=None,
@@ -30,9 +30,11 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
 
     Parameters
     ----------
-    path : str or os.PathLike
+    path : str, os.PathLike or a list of them
         An H5MD trajectory: granflow's (docs/h5md.rst) or another writer's (MDAnalysis's
-        H5MDWriter, ...), converted to SI from its ``unit`` attributes.
+        H5MDWriter, ...), converted to SI from its ``unit`` attributes. A list or tuple of
+        runs at different speeds of one drum opens as one Dataset with an ``rpm``
+        dimension (:func:`granflow.open_sweep`).
     bin_size : float
         Bin edge along x and z in bead diameters (default 2.5, the reference's); bins span
         the periodic length along y.
@@ -82,6 +84,20 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
     >>> ds = granflow.open("mda.h5md", bead_diameter=3e-3,             # doctest: +SKIP
     ...                    particle_density=2500.0, chunks={"time": 10})
     """
+    if isinstance(path, (list, tuple)):
+        from granflow.sweep import open_sweep
+
+        if frames is not None:
+            raise TypeError(
+                "frames= selects snapshots of one run; for several runs use "
+                "granflow.open_sweep(paths, first_frame=K) to skip a transient"
+            )
+        return open_sweep(
+            path, bin_size=bin_size, chunks=chunks, bead_diameter=bead_diameter,
+            particle_density=particle_density, method=method,
+            min_count=min_count, units=units, particle_group=particle_group, extent=extent,
+            wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+        )
     kwargs = dict(
         bin_size=bin_size, bead_diameter=bead_diameter, particle_density=particle_density,
         frames=frames, method=method, min_count=min_count, units=units,
