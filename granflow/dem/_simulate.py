@@ -690,7 +690,7 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     >>> res.n_frames
     3
     """
-    from ._h5md import TrajectoryWriter
+    from ._h5md import TrajectoryWriter, run_annotations
 
     try:
         snapshot_every = int(snapshot_every)
@@ -710,7 +710,8 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     if resume:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no run to resume (file not found)")
-        writer = TrajectoryWriter.resume(path)
+        with run_annotations(duration=duration):  # the total this run is now meant to reach
+            writer = TrajectoryWriter.resume(path)
         try:
             scene = Scene.from_json(writer.scene_json)
             state = writer.checkpoint
@@ -731,12 +732,14 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     if scene.drum is not None and scene.period is not None:
         box = [scene.drum.diameter, scene.period, scene.drum.diameter]
     kwargs = {} if compression is None else {"compression": compression}
-    writer = TrajectoryWriter(
-        path, radius=scene.radii, mass=scene.masses, species=np.zeros(engine.n, np.int32),
-        scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt, snapshot_every,
-                                                           engine.skin),
-        period=scene.period, box_edges=box, angular_velocity=engine.rot,
-        overwrite=overwrite, **kwargs)
+    # the duration is recorded so that a bare `granflow simulate --resume` knows the total
+    with run_annotations(duration=duration):
+        writer = TrajectoryWriter(
+            path, radius=scene.radii, mass=scene.masses, species=np.zeros(engine.n, np.int32),
+            scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt,
+                                                               snapshot_every, engine.skin),
+            period=scene.period, box_edges=box, angular_velocity=engine.rot,
+            overwrite=overwrite, **kwargs)
     try:
         _append(writer, engine, order)
         return _run(engine, writer, duration, snapshot_every, progress, t0, order)
@@ -766,7 +769,9 @@ def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress:
             if engine.step_index % snapshot_every == 0 or engine.step_index == total:
                 _append(writer, engine, order)
             if bar is not None:
-                bar.update(n * engine.dt)
+                # from the integer step count: summing n * dt would overshoot the total
+                bar.n = (engine.step_index - first) * engine.dt
+                bar.refresh()
                 el = _time.perf_counter() - t_step
                 if el > 0:
                     rate = engine.n * (engine.step_index - first) / el

@@ -378,3 +378,22 @@ def test_end_to_end_resume_past_the_end_says_so(tmp_path, capsys):
     assert main(["simulate", "--resume", str(run), "--duration", "0.0002", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "nothing to run:" in out and "already at t = 0.0005 s (step 250)" in out
+
+
+def test_python_simulate_records_the_duration_for_a_bare_resume(tmp_path, capsys):
+    """Runs started from Python record their duration too, so the CLI can finish them."""
+    import h5py
+
+    import granflow as gf
+
+    run = tmp_path / "run.h5"
+    scene = gf.Scene.drum(rpm=35, drum_diameter=0.03, drum_length=0.012, fill=0.3, seed=1)
+    gf.simulate(scene, run, duration=0.0005, snapshot_every=125, progress=False)
+    with h5py.File(run) as f:
+        assert f["parameters"].attrs["duration"] == 0.0005
+    gf.simulate(None, run, duration=0.00075, resume=True, progress=False)
+    with h5py.File(run) as f:
+        assert f["parameters"].attrs["duration"] == 0.00075
+        assert f["particles/beads/position/step"][()].tolist() == [0, 125, 250, 375]
+    assert main(["simulate", "--resume", str(run), "--no-progress"]) == 0
+    assert "up to t = 0.00075 s" in capsys.readouterr().out
