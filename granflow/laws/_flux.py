@@ -29,7 +29,7 @@ import xarray as xr
 
 from ._errors import FeatureError
 from ._geometry import Polyline, bilinear, circle_exit, ray_polyline, steady_field
-from ._surfaces import centre_of_circulation, equilibrium_surface, free_surface
+from ._surfaces import both_surfaces, centre_of_circulation
 
 __all__ = ["rising_flux"]
 
@@ -102,15 +102,10 @@ def rising_flux(
     FeatureError
         When the centre of circulation is undefined (NaN) or outside the drum.
     """
-    if normal_to not in ("free", "equilibrium"):
-        raise FeatureError(f"rising_flux: normal_to must be 'free' or 'equilibrium', "
-                           f"received {normal_to!r}")
     field = steady_field(ds, who="rising_flux", min_count=min_count, inside_only=inside_only)
-    if free is None:
-        free = free_surface(ds, min_count=min_count, inside_only=inside_only)
-    if equilibrium is None:
-        equilibrium = equilibrium_surface(ds, free=free, min_count=min_count,
-                                          inside_only=inside_only)
+    free, equilibrium = both_surfaces(ds, free, equilibrium, normal_to=normal_to,
+                                      who="rising_flux", min_count=min_count,
+                                      inside_only=inside_only)
     if centre is None:
         centre = centre_of_circulation(ds, equilibrium=equilibrium, min_count=min_count,
                                        inside_only=inside_only)

@@ -39,7 +39,7 @@ import xarray as xr
 
 from ._errors import FeatureError
 from ._geometry import Polyline, bilinear, ray_polyline, steady_field
-from ._surfaces import equilibrium_surface, free_surface
+from ._surfaces import both_surfaces
 
 __all__ = ["slices", "ALLOWED_S"]
 
@@ -120,15 +120,10 @@ def slices(
                            f"received {s!r}")
     if int(n) < 1:
         raise FeatureError(f"slices: n must be a positive number of slices, received {n}")
-    if normal_to not in ("free", "equilibrium"):
-        raise FeatureError(f"slices: normal_to must be 'free' or 'equilibrium', "
-                           f"received {normal_to!r}")
     field = steady_field(ds, who="slices", min_count=min_count, inside_only=inside_only)
-    if free is None:
-        free = free_surface(ds, min_count=min_count, inside_only=inside_only)
-    if equilibrium is None:
-        equilibrium = equilibrium_surface(ds, free=free, min_count=min_count,
-                                          inside_only=inside_only)
+    free, equilibrium = both_surfaces(ds, free, equilibrium, normal_to=normal_to,
+                                      who="slices", min_count=min_count,
+                                      inside_only=inside_only)
     fl, el = _polyline(free, "free"), _polyline(equilibrium, "equilibrium")
     chosen, other = (fl, el) if normal_to == "free" else (el, fl)
     d, g = field.bead_diameter, field.gravity

@@ -446,6 +446,26 @@ def equilibrium_surface(
     return out
 
 
+def both_surfaces(ds: xr.Dataset, free: xr.Dataset | None, equilibrium: xr.Dataset | None,
+                  *, normal_to: str, who: str, min_count: float | None,
+                  inside_only: bool) -> tuple[xr.Dataset, xr.Dataset]:
+    """The free and equilibrium surfaces of ``ds``, computing those not given.
+
+    ``normal_to`` (the surface a caller measures across) is checked here, once for the
+    analyses that need both surfaces (:func:`~granflow.laws.slices`,
+    :func:`~granflow.laws.rising_flux`); ``who`` names the caller in the message.
+    """
+    if normal_to not in ("free", "equilibrium"):
+        raise FeatureError(f"{who}: normal_to must be 'free' or 'equilibrium', "
+                           f"received {normal_to!r}")
+    if free is None:
+        free = free_surface(ds, min_count=min_count, inside_only=inside_only)
+    if equilibrium is None:
+        equilibrium = equilibrium_surface(ds, free=free, min_count=min_count,
+                                          inside_only=inside_only)
+    return free, equilibrium
+
+
 def _newton_cells(x, z, vx, vz):
     """Zeros of the bilinear interpolant of (vx, vz) in every candidate cell."""
     roots = []
