@@ -85,6 +85,7 @@ def contacts(pos, reach=1.15 * D):
     shifted[:, 1] %= PERIOD
     tree = cKDTree(shifted, boxsize=[4.0, PERIOD, 4.0])
     pairs = tree.query_pairs(reach, output_type="ndarray").astype(np.int32)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]  # the H5MD layout's order
     branch = pos[pairs[:, 0]] - pos[pairs[:, 1]]
     branch[:, 1] -= PERIOD * np.round(branch[:, 1] / PERIOD)
     # repulsive force along the branch, of the order of the hydrostatic load
@@ -150,6 +151,7 @@ def bench_io(path, n_frames, grid, repeat=3):
     import h5py
 
     from granflow.fields import derive, frame_moments, moments_to_dataset
+    from granflow.fields._moments import frame_moments_start
 
     def stack(moms):
         return derive(moments_to_dataset(moms, grid, np.arange(len(moms)) * 1.0, np.arange(len(moms))),
@@ -192,6 +194,16 @@ def bench_io(path, n_frames, grid, repeat=3):
                     moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
             stack(moms)
 
+        def overlap():  # the caller reads frame t+1 while the pool threads bin frame t
+            moms, pend = [], None
+            for t in range(n_frames):
+                p, v, pr, fo, br = read_frame(f, t, consts)
+                if pend is not None:
+                    moms.append(pend.result())
+                pend = frame_moments_start(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD)
+            moms.append(pend.result())
+            split["ds_overlap"] = stack(moms)
+
         e2e_state = {}
 
         def e2e():
@@ -201,7 +213,7 @@ def bench_io(path, n_frames, grid, repeat=3):
             ds.load()
             e2e_state["ds"] = ds
 
-        paths = {"raw": raw, "fields": fields, "piped": piped, "e2e": e2e}
+        paths = {"raw": raw, "fields": fields, "piped": piped, "overlap": overlap, "e2e": e2e}
         best = {k: np.inf for k in paths}
         errors = {}
         for _ in range(repeat):
@@ -223,7 +235,8 @@ def bench_io(path, n_frames, grid, repeat=3):
         (f"  derive, amortized over {n_frames} frames", split["derive"] / n_frames, split["derive"] / n_frames / r),
         ("  derive of a single frame", t_one, t_one / r),
         ("read + moments + derive (all fields)", best["fields"], best["fields"] / r),
-        ("  the same, read of t+1 overlapping moments of t", best["piped"], best["piped"] / r),
+        ("  the same, a reader thread reads t+1 (no gain)", best["piped"], best["piped"] / r),
+        ("  the same, caller reads t+1, pool bins t", best["overlap"], best["overlap"] / r),
     ]
     if "e2e" in errors:
         err = errors["e2e"]

@@ -166,6 +166,67 @@ def frame_moments(
     >>> int(m["count"][0, 0]), int(m["count"].sum())
     (1, 1)
     """
+    tasks, work, out = _prepare(
+        grid, position, velocity, radius, mass, pairs, pair_force, pair_branch, period,
+        wall_bead=wall_bead, wall_force=wall_force, wall_branch=wall_branch,
+    )
+    _run(tasks, work)
+    return out
+
+
+class PendingMoments:
+    """Moments whose kernels are running in the pool threads (:func:`frame_moments_start`).
+
+    ``result()`` waits for them and returns the dict :func:`frame_moments` would have.
+    """
+
+    __slots__ = ("_futures", "_out")
+
+    def __init__(self, futures, out):
+        self._futures = futures
+        self._out = out
+
+    def result(self) -> dict[str, np.ndarray]:
+        for fut in self._futures:
+            fut.result()
+        self._futures = ()
+        return self._out
+
+
+def frame_moments_start(grid: Grid, *args, **kwargs) -> PendingMoments:
+    """:func:`frame_moments`, but return as soon as the kernels are started.
+
+    Validation (and any error) happens here, in the caller's thread; on a big frame the
+    nogil kernels then run in the pool threads while the caller does something else:
+    :func:`granflow.open` reads the next frame from HDF5 meanwhile. h5py holds the GIL
+    for a whole dataset read, so the reading must be the *caller's* work and the kernels
+    the threads' (the other way round each Python step between kernels waits for a read).
+    Results are identical to :func:`frame_moments` (each kernel writes its own arrays).
+    """
+    tasks, work, out = _prepare(grid, *args, **kwargs)
+    if not _concurrent(tasks, work):
+        _run(tasks, work)
+        return PendingMoments((), out)
+    pool = _pool()
+    return PendingMoments([pool.submit(fn, *a) for fn, a in tasks], out)
+
+
+def _prepare(
+    grid: Grid,
+    position: np.ndarray,
+    velocity: np.ndarray | None,
+    radius: np.ndarray | None,
+    mass: np.ndarray | None,
+    pairs: np.ndarray | None = None,
+    pair_force: np.ndarray | None = None,
+    pair_branch: np.ndarray | None = None,
+    period: float | None = None,
+    *,
+    wall_bead: np.ndarray | None = None,
+    wall_force: np.ndarray | None = None,
+    wall_branch: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Validate the inputs; the kernel tasks, their work and the output arrays."""
     if not isinstance(grid, Grid):
         raise TypeError(f"frame_moments: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
     pos = _as_array("position", position, (3,), None)
@@ -272,8 +333,7 @@ def frame_moments(
             work += mw
         tasks.append((_virial_all, (virial_calls,)))
         out["virial"] = virial
-    _run(tasks, work)
-    return out
+    return tasks, work, out
 
 
 def _virial_all(calls):
@@ -288,18 +348,27 @@ _POOL = None
 _POOL_PID = None
 
 
+def _concurrent(tasks, work: int) -> bool:
+    return work >= CONCURRENT_WORK and len(tasks) > 1 and (os.cpu_count() or 1) >= 2
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL, _POOL_PID
+    if _POOL is None or _POOL_PID != os.getpid():  # a forked worker has no pool threads
+        _POOL_PID = os.getpid()
+        # three workers, one per kernel, even on two cores: the caller is busy reading
+        _POOL = ThreadPoolExecutor(max_workers=3, thread_name_prefix="granflow-fields")
+    return _POOL
+
+
 def _run(tasks, work: int) -> None:
     """Run the (nogil) kernels; on a big frame, concurrently in threads: each task
     writes only its own output arrays, so the result does not depend on the schedule."""
-    global _POOL, _POOL_PID
-    if work < CONCURRENT_WORK or len(tasks) == 1 or (os.cpu_count() or 1) < 2:
+    if not _concurrent(tasks, work):
         for fn, args in tasks:
             fn(*args)
         return
-    if _POOL is None or _POOL_PID != os.getpid():  # a forked worker has no pool threads
-        _POOL_PID = os.getpid()
-        _POOL = ThreadPoolExecutor(max_workers=min(3, os.cpu_count() or 1), thread_name_prefix="granflow-fields")
-    futures = [_POOL.submit(fn, *args) for fn, args in tasks]
+    futures = [_pool().submit(fn, *args) for fn, args in tasks]
     for fut in futures:
         fut.result()
 

@@ -38,6 +38,8 @@ except ImportError:  # pragma: no cover - while fields/__init__ does not re-expo
     from granflow.fields._derive import derive
     from granflow.fields._grid import Grid
     from granflow.fields._moments import frame_moments, moments_to_dataset
+# private: start the kernels and return (the block binning reads the next frame meanwhile)
+from granflow.fields._moments import frame_moments_start  # noqa: E402
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
@@ -238,6 +240,30 @@ class FieldSource:
     # -- computing ------------------------------------------------------------------
     def _moments(self, frame: int | None) -> dict:
         """Moments of one file frame (None: an empty frame, for the template)."""
+        args, kw = self._inputs(frame)
+        return frame_moments(*args, **kw)
+
+    def _moments_block(self, frames: list[int]) -> list[dict]:
+        """Moments of file frames, the HDF5 read of frame t+1 overlapping the binning of t.
+
+        The (nogil) kernels of frame t run in the fields' pool threads while this thread
+        reads frame t+1 (h5py holds the GIL through each dataset read, so the reads stay
+        here). Each frame's kernels write only that frame's arrays: the moments are those
+        of :meth:`_moments`, frame by frame. On the reference-size benchmark the block
+        costs ~0.7 of the serial read-then-bin (docs/benchmarks/fields.rst).
+        """
+        moms, pending = [], None
+        for frame in frames:
+            args, kw = self._inputs(frame)
+            if pending is not None:
+                moms.append(pending.result())
+            pending = frame_moments_start(*args, **kw)
+        if pending is not None:
+            moms.append(pending.result())
+        return moms
+
+    def _inputs(self, frame: int | None):
+        """frame_moments arguments of one file frame (None: an empty frame)."""
         src = self.source
         if frame is None:
             pos = np.empty((0, 3))
@@ -263,7 +289,8 @@ class FieldSource:
                 wall_force=np.empty((0, 3)) if c is None else c.wall_force,
                 wall_branch=np.empty((0, 3)) if c is None else c.wall_branch,
             )
-        return frame_moments(self.grid, pos, vel, radius, mass, period=self.period, **kw)
+        kw["period"] = self.period
+        return (self.grid, pos, vel, radius, mass), kw
 
     def attrs(self) -> dict:
         a = {}
@@ -289,7 +316,7 @@ class FieldSource:
             moms = [self._moments(None)]
             time, step = [0.0], [0]
         else:
-            moms = [self._moments(int(self.frames[t])) for t in frames]
+            moms = self._moments_block([int(self.frames[t]) for t in frames])
             self.n_binned += len(frames)
             time, step = self.time[frames], self.step[frames]
         ds = moments_to_dataset(moms, self.grid, time, step, attrs=self.attrs())
