@@ -235,7 +235,7 @@ def bench_io(path, n_frames, grid, repeat=3):
         (f"  derive, amortized over {n_frames} frames", split["derive"] / n_frames, split["derive"] / n_frames / r),
         ("  derive of a single frame", t_one, t_one / r),
         ("read + moments + derive (all fields)", best["fields"], best["fields"] / r),
-        ("  the same, a reader thread reads t+1 (no gain)", best["piped"], best["piped"] / r),
+        ("  the same, a reader thread reads t+1", best["piped"], best["piped"] / r),
         ("  the same, caller reads t+1, pool bins t", best["overlap"], best["overlap"] / r),
     ]
     if "e2e" in errors:

@@ -75,7 +75,8 @@ def _finite_sum(arr: np.ndarray) -> bool:
         return bool(np.isfinite(np.add.reduce(arr, axis=None)))
 
 
-def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None) -> np.ndarray:
+def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None,
+              finite: bool = True) -> np.ndarray:
     arr = np.asarray(value)
     ok = arr.ndim == 1 + len(shape_tail) and arr.shape[1:] == shape_tail
     if ok and n is not None:
@@ -89,7 +90,7 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None)
     if not np.issubdtype(arr.dtype, np.number):
         raise TypeError(f"frame_moments: {name} must be numeric; received dtype {arr.dtype}.")
     # one sum is NaN/inf if any entry is (or if it overflows: then the exact check decides)
-    if np.issubdtype(arr.dtype, np.floating) and arr.size and not _finite_sum(arr):
+    if finite and np.issubdtype(arr.dtype, np.floating) and arr.size and not _finite_sum(arr):
         bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
         if not bad.any():
             return arr
@@ -203,7 +204,7 @@ def frame_moments_start(grid: Grid, *args, **kwargs) -> PendingMoments:
     the threads' (the other way round each Python step between kernels waits for a read).
     Results are identical to :func:`frame_moments` (each kernel writes its own arrays).
     """
-    tasks, work, out = _prepare(grid, *args, **kwargs)
+    tasks, work, out = _prepare(grid, *args, **kwargs)  # kwargs may say checked=True
     if not _concurrent(tasks, work):
         _run(tasks, work)
         return PendingMoments((), out)
@@ -225,18 +226,25 @@ def _prepare(
     wall_bead: np.ndarray | None = None,
     wall_force: np.ndarray | None = None,
     wall_branch: np.ndarray | None = None,
-) -> dict[str, np.ndarray]:
-    """Validate the inputs; the kernel tasks, their work and the output arrays."""
+    checked: bool = False,
+):
+    """Validate the inputs; the kernel tasks, their work and the output arrays.
+
+    ``checked=True`` (granflow.open's reader, which has already checked them on reading)
+    skips the finiteness passes over position, velocity and the contact forces and
+    branches and the range check of the contact indices: ~1.5 ms a frame of full passes
+    over 16 MB on the reference size. Shapes, dtypes, masses and radii are still checked.
+    """
     if not isinstance(grid, Grid):
         raise TypeError(f"frame_moments: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
-    pos = _as_array("position", position, (3,), None)
+    pos = _as_array("position", position, (3,), None, finite=not checked)
     n = pos.shape[0]
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     nx, nz = grid.shape
     has_vel = velocity is not None
     has_mass = mass is not None
     vel = (
-        np.ascontiguousarray(_as_array("velocity", velocity, (3,), n), dtype=np.float64)
+        np.ascontiguousarray(_as_array("velocity", velocity, (3,), n, finite=not checked), dtype=np.float64)
         if has_vel else np.zeros((0, 3))
     )
     m = (
@@ -300,18 +308,18 @@ def _prepare(
                 raise TypeError(f"frame_moments: pairs must be integer particle indices; received dtype {pr.dtype}.")
             if pair_force is None:
                 raise ValueError("frame_moments: pairs were given without pair_force; pass the (M, 3) force on alpha by beta (N).")
-            if mc and (pr.min() < 0 or pr.max() >= n):
+            if mc and not checked and (pr.min() < 0 or pr.max() >= n):
                 raise ValueError(
                     f"frame_moments: pairs index particles {pr.min()}..{pr.max()} but there are "
                     f"{n} particles; indices must be in [0, {n})."
                 )
-            f = np.ascontiguousarray(_as_array("pair_force", pair_force, (3,), mc), dtype=np.float64)
+            f = np.ascontiguousarray(_as_array("pair_force", pair_force, (3,), mc, finite=not checked), dtype=np.float64)
             if pair_branch is None:
                 br = pos[pr[:, 0]] - pos[pr[:, 1]]
                 if per > 0:
                     br[:, 1] -= per * np.round(br[:, 1] / per)
             else:
-                br = _as_array("pair_branch", pair_branch, (3,), mc)
+                br = _as_array("pair_branch", pair_branch, (3,), mc, finite=not checked)
             br = np.ascontiguousarray(br, dtype=np.float64)
             first = np.ascontiguousarray(pr[:, 0], dtype=np.int64)
             virial_calls.append((grid.x_edges, grid.z_edges, pos, first, f, br, virial))
@@ -321,12 +329,12 @@ def _prepare(
             if wb.ndim != 1 or not np.issubdtype(wb.dtype, np.integer):
                 raise ValueError(f"frame_moments: wall_bead must be a 1-D integer array of bead indices; received shape {wb.shape}, dtype {wb.dtype}.")
             mw = wb.size
-            if mw and (wb.min() < 0 or wb.max() >= n):
+            if mw and not checked and (wb.min() < 0 or wb.max() >= n):
                 raise ValueError(f"frame_moments: wall_bead indexes beads {wb.min()}..{wb.max()} but there are {n}.")
             if wall_force is None or wall_branch is None:
                 raise ValueError("frame_moments: wall_bead needs wall_force (N) and wall_branch (m), each (M, 3).")
-            wf = np.ascontiguousarray(_as_array("wall_force", wall_force, (3,), mw), dtype=np.float64)
-            wbr = np.ascontiguousarray(_as_array("wall_branch", wall_branch, (3,), mw), dtype=np.float64)
+            wf = np.ascontiguousarray(_as_array("wall_force", wall_force, (3,), mw, finite=not checked), dtype=np.float64)
+            wbr = np.ascontiguousarray(_as_array("wall_branch", wall_branch, (3,), mw, finite=not checked), dtype=np.float64)
             virial_calls.append(
                 (grid.x_edges, grid.z_edges, pos, np.ascontiguousarray(wb, dtype=np.int64), wf, wbr, virial)
             )

@@ -241,7 +241,7 @@ class FieldSource:
     def _moments(self, frame: int | None) -> dict:
         """Moments of one file frame (None: an empty frame, for the template)."""
         args, kw = self._inputs(frame)
-        return frame_moments(*args, **kw)
+        return frame_moments_start(*args, **kw).result()
 
     def _moments_block(self, frames: list[int]) -> list[dict]:
         """Moments of file frames, the HDF5 read of frame t+1 overlapping the binning of t.
@@ -290,6 +290,8 @@ class FieldSource:
                 wall_branch=np.empty((0, 3)) if c is None else c.wall_branch,
             )
         kw["period"] = self.period
+        # read_frame / read_contacts checked finiteness and the bead indices already
+        kw["checked"] = frame is not None
         return (self.grid, pos, vel, radius, mass), kw
 
     def attrs(self) -> dict:
