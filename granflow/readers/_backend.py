@@ -250,7 +250,7 @@ class FieldSource:
         reads frame t+1 (h5py holds the GIL through each dataset read, so the reads stay
         here). Each frame's kernels write only that frame's arrays: the moments are those
         of :meth:`_moments`, frame by frame. On the reference-size benchmark the block
-        costs ~0.7 of the serial read-then-bin (docs/benchmarks/fields.rst).
+        costs ~0.8 of the serial read-then-bin (docs/benchmarks/fields.rst).
         """
         moms, pending = [], None
         for frame in frames:
