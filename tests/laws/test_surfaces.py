@@ -277,3 +277,22 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     assert np.sum(sl.resolved) >= 10 and np.all(sl.flux.where(sl.resolved) > 0)
     rf = gl.rising_flux(ds, free=fs, equilibrium=es, centre=cc)
     assert float(rf.rising_flux) > 0 and float(rf.falling_flux) > 0
+
+
+@pytest.mark.slow
+def test_scaled_reference_drum_at_35_rpm(tmp_path):
+    """The scaled drum of the reference (150 mm, ~7300 beads of 3 mm, Table 3.1 materials,
+    default contacts) at 35 rpm, 0.8 s simulated as `make demo` does (~4 min on 2 cores),
+    analysed over its last 0.4 s: the checks of issue 5 on the scene itself. Froude number
+    w^2 R / g = 0.10: still rolling, so REPOSE_WHY's range holds (measured: ~31.5 deg)."""
+    import granflow as gf
+
+    path = tmp_path / "scaled35.h5"
+    gf.simulate(gf.Scene.drum(rpm=35, seed=0), path, duration=0.8, snapshot_every=4000,
+                progress=False)
+    ds = gf.open(path, bin_size=2.5)
+    ds = ds[["count", "density", "packing_fraction", "velocity"]].sel(time=slice(0.4, None))
+    fs, es, cc, rep = _check_drum_features(ds.load())
+    sl = gl.slices(ds, free=fs, equilibrium=es)
+    assert np.sum(sl.resolved) >= 10  # a thin layer at the ends is marked, not measured
+    assert np.all(sl.flux.where(sl.resolved, drop=True) > 0)
