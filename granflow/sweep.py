@@ -193,26 +193,29 @@ def run_complete(path: str | os.PathLike, duration: float) -> bool:
     return int(step[-1]) >= int(round(duration / dt))
 
 
+def _resumable(path: pathlib.Path) -> bool:
+    """Whether a partial run file holds a complete checkpoint to continue from."""
+    from granflow.dem._h5md import TrajectoryFormatError, read_checkpoint
+
+    try:
+        read_checkpoint(path)
+    except (TrajectoryFormatError, OSError):
+        return False
+    return True
+
+
 def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: int) -> str:
     import granflow as gf
 
     path.parent.mkdir(parents=True, exist_ok=True)
     if run_complete(path, duration):
         return str(path)
-    if path.exists():
-        try:
-            gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
-                        resume=True, progress=False, threads=spec.threads)
-            return str(path)
-        except Exception:  # noqa: BLE001 - killed before its first checkpoint: start again
-            from granflow.dem._h5md import n_frames
-
-            try:
-                has_frames = n_frames(path) > 0
-            except Exception:  # noqa: BLE001 - unreadable: nothing to keep
-                has_frames = False
-            if has_frames:
-                raise
+    if path.exists() and _resumable(path):
+        gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
+                    resume=True, progress=False, threads=spec.threads)
+        return str(path)
+    # no file, or one killed before its first complete checkpoint: it holds at most the
+    # initial frame, which starting again rewrites exactly, so nothing is lost
     gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
                 progress=False, threads=spec.threads, overwrite=True)
     return str(path)

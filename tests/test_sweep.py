@@ -252,3 +252,31 @@ def test_open_sweep_refuses_runs_of_different_drums(swept, tmp_path):
                                          r"rpm020\.h5's \(\d+ vs \d+ bins\); a sweep needs runs "
                                          r"of the same drum"):
         open_sweep([swept / "rpm020.h5", other])
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
+    """A run file with its initial frame but no complete checkpoint (killed between the
+    two) holds nothing that starting again does not rewrite: the sweep starts it again and
+    the result equals a run that was never interrupted."""
+    from granflow.sweep import RunSpec, _simulate
+
+    scene = gf.Scene.drum(rpm=20, seed=2, **TINY)
+    spec = RunSpec(rpm=20, seed=2, index=0, settle_path="", run_path="", settle=0.0,
+                   duration=0.002, snapshot_every=500, settle_snapshot_every=500, dt=None,
+                   threads=1)
+    fresh, killed = tmp_path / "fresh.h5", tmp_path / "killed.h5"
+    _simulate(scene, fresh, 0.002, spec, 500)
+    gf.simulate(scene, killed, duration=0.002, snapshot_every=500, progress=False, threads=1)
+    from granflow.dem._h5md import TrajectoryWriter
+
+    w = TrajectoryWriter.resume(killed)
+    w._truncate_partial(1)  # only the initial frame is left ...
+    w.close()
+    assert not run_complete(killed, 0.002)
+    with h5py.File(killed, "r+") as f:  # ... and no checkpoint completed
+        for slot in ("granflow/checkpoint_a", "granflow/checkpoint_b"):
+            if slot in f:
+                f[slot].attrs["complete"] = False
+    assert _simulate(scene, killed, 0.002, spec, 500) == str(killed)
+    for a, b in zip(_frames(killed)[:2], _frames(fresh)[:2]):
+        np.testing.assert_array_equal(a, b)
