@@ -193,24 +193,15 @@ def run_complete(path: str | os.PathLike, duration: float) -> bool:
     return int(step[-1]) >= int(round(duration / dt))
 
 
-def _resumable(path: pathlib.Path) -> bool:
-    """Whether a partial run file holds a complete checkpoint to continue from."""
-    from granflow.dem._h5md import TrajectoryFormatError, read_checkpoint
-
-    try:
-        read_checkpoint(path)
-    except (TrajectoryFormatError, OSError):
-        return False
-    return True
-
-
 def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: int) -> str:
     import granflow as gf
 
     path.parent.mkdir(parents=True, exist_ok=True)
     if run_complete(path, duration):
         return str(path)
-    if path.exists() and _resumable(path):
+    from granflow.dem._h5md import has_checkpoint
+
+    if path.exists() and has_checkpoint(path):
         gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
                     resume=True, progress=False, threads=spec.threads)
         return str(path)

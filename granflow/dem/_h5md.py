@@ -60,6 +60,7 @@ import numpy as np
 __all__ = [
     "TrajectoryWriter",
     "run_annotations",
+    "has_checkpoint",
     "TrajectoryFormatError",
     "read_checkpoint",
     "n_frames",
@@ -297,6 +298,19 @@ def _read_slot(group: h5py.Group) -> dict[str, Any]:
     for key, ds in group.items():
         state[key] = ds[()]
     return state
+
+
+def has_checkpoint(path) -> bool:
+    """Whether a granflow trajectory holds a complete checkpoint to resume from.
+
+    Reads only the checkpoint slots' flags, not their arrays. False for a run killed
+    before its first checkpoint was complete, or a file that is not a readable trajectory.
+    """
+    try:
+        with _open_existing(pathlib.Path(path), "r") as f:
+            return bool(_complete_slots(f))
+    except (TrajectoryFormatError, OSError):
+        return False
 
 
 def read_checkpoint(path) -> dict[str, Any]:
