@@ -127,8 +127,6 @@ def _profile(n_steps: int) -> dict:
         for _ in range(n_steps):
             e._pairs()
         t["pairs"] = (time.perf_counter() - t0) / n_steps
-        e.fbuf[:] = 0.0  # (finish zeroes the chunk buffers it reads: start clean)
-        e.tbuf[:] = 0.0
         t0 = time.perf_counter()
         for _ in range(n_steps):  # finish needs the pair kernel's row sums of the same step
             e._pairs()

@@ -98,16 +98,6 @@ def _separation_damping(delta, vn, vnp, gf, dt):
     return -gf * vnp * (u - 0.5)
 
 
-@njit(cache=True)
-def _longest_row(start, i0, i1):
-    m = 0
-    for i in range(i0, i1):
-        r = start[i + 1] - start[i]
-        if r > m:
-            m = r
-    return m
-
-
 @njit(parallel=True, cache=True)
 def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     """First half kick and drift. Returns the largest squared displacement since x_ref.
@@ -150,342 +140,330 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     return worst
 
 
+@njit(cache=True)
+def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, geo):
+    """Pass 1 over the entries ``e0:e1`` (branch-free): geometry of every entry, and the
+    entries that touch or touched compacted into ``selk[e0:m]`` / ``geo[e0:m]``. Returns m."""
+    half = 0.5 * period
+    m = e0
+    for k in range(e0, e1):
+        i = owner[k]
+        j = nbr[k]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        if period > 0.0:
+            if dy > half:
+                dy -= period
+            elif dy < -half:
+                dy += period
+        rs = rad[i] + rad[j]
+        d2 = dx * dx + dy * dy + dz * dz
+        selk[m] = k
+        geo[m, 0] = dx
+        geo[m, 1] = dy
+        geo[m, 2] = dz
+        geo[m, 3] = d2
+        m += (d2 < rs * rs) | (touch[k] != 0)
+    return m
+
+
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictionless(x, v, vp, rad, mass, start, nbr, fpair, touch, period, coef,
-                       no_tension, dt, f, chunks, fbuf):
+def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period, coef,
+                       no_tension, dt, f, chunks, spill_off, spill_f, selk, geo, store):
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
-    Rows (first beads) are split in fixed chunks ``chunks`` (by entry count, independent of
-    the thread count). ``f[i]`` gets the sum over bead i's own row; the forces on the second
-    beads go to the chunk's private buffer ``fbuf[c]``, which :func:`finish` adds in chunk
-    order: no races, and the same sums whatever the number of threads. The buffers must be
-    zero on entry (:func:`finish` zeroes what it reads).
+    The beads are cut into fixed chunks ``chunks`` (by entry count, independent of the
+    thread count), one unit of parallel work each. Chunk c owns the forces of its beads
+    ``chunks[c]:chunks[c+1]`` and accumulates them in ``f`` directly; the forces on second
+    beads beyond its range (a thin layer: the beads are in cell order) go to its spill
+    buffer ``spill_f[spill_off[c]:spill_off[c+1]]`` (bead ``chunks[c+1] + s``), which
+    :func:`finish` adds in chunk order: no races, and the same sums whatever the number of
+    threads. ``f`` of the pair forces is complete after :func:`finish`.
 
-    Two passes per row: the first, without branches, stores the geometry of every entry
-    and selects the entries that touch or are flagged (the ~2/3 that do neither then cost
-    ~8.5 ns each); the second computes the contacts from the stored geometry (the same
-    operations as one pass: the same bits; the pair loop measured 0.86x the one-pass time).
+    Two passes per chunk: :func:`_select` (branch-free, over every entry) stores the
+    geometry and compacts the entries that touch or are flagged (the ~2/3 that do neither
+    then cost ~3 ns each); the second computes those contacts in entry order. The pair
+    force on the first bead is written to ``fpair`` only with ``store`` (a snapshot's
+    contact list; entries listed then were all written in that step).
     """
-    n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
-    half = 0.5 * period
     nchunk = chunks.shape[0] - 1
     for c in prange(nchunk):
-        fb = fbuf[c]
-        longest = _longest_row(start, chunks[c], chunks[c + 1])
-        sel = np.empty(longest, np.int64)
-        selj = np.empty(longest, np.int64)
-        sdx = np.empty(longest)
-        sdy = np.empty(longest)
-        sdz = np.empty(longest)
-        sd2 = np.empty(longest)
-        for i in range(chunks[c], chunks[c + 1]):
-            xi = x[i, 0]
-            yi = x[i, 1]
-            zi = x[i, 2]
-            vxi = v[i, 0]
-            vyi = v[i, 1]
-            vzi = v[i, 2]
-            ri = rad[i]
+        i0 = chunks[c]
+        i1 = chunks[c + 1]
+        s0 = spill_off[c]
+        for i in range(i0, i1):
+            f[i, 0] = 0.0
+            f[i, 1] = 0.0
+            f[i, 2] = 0.0
+        for s in range(s0, spill_off[c + 1]):
+            spill_f[s, 0] = 0.0
+            spill_f[s, 1] = 0.0
+            spill_f[s, 2] = 0.0
+        e0 = start[i0]
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, geo)
+        for q in range(e0, m):
+            k = selk[q]
+            i = owner[k]
+            j = nbr[k]
+            dx = geo[q, 0]
+            dy = geo[q, 1]
+            dz = geo[q, 2]
+            d2 = geo[q, 3]
+            rs = rad[i] + rad[j]
+            was = touch[k]
+            if d2 >= rs * rs and was != 1:
+                if was == 2:  # apart entries keep zero forces: write only on the change
+                    touch[k] = 0
+                    fpair[k, 0] = 0.0
+                    fpair[k, 1] = 0.0
+                    fpair[k, 2] = 0.0
+                continue
+            d = math.sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
             mi = mass[i]
-            sfx = 0.0
-            sfy = 0.0
-            sfz = 0.0
-            m = 0  # pass 1 (branch-free): the entries that touch or touched, in row order
-            for k in range(start[i], start[i + 1]):
-                j = nbr[k]
-                dx = x[j, 0] - xi
-                dy = x[j, 1] - yi
-                dz = x[j, 2] - zi
-                if period > 0.0:
-                    if dy > half:
-                        dy -= period
-                    elif dy < -half:
-                        dy += period
-                rs = ri + rad[j]
-                d2 = dx * dx + dy * dy + dz * dz
-                sel[m] = k
-                selj[m] = j
-                sdx[m] = dx
-                sdy[m] = dy
-                sdz[m] = dz
-                sd2[m] = d2
-                m += (d2 < rs * rs) | (touch[k] != 0)
-            for q in range(m):  # pass 2: the contacts (geometry from pass 1)
-                k = sel[q]
-                j = selj[q]
-                dx = sdx[q]
-                dy = sdy[q]
-                dz = sdz[q]
-                d2 = sd2[q]
-                rs = ri + rad[j]
-                was = touch[k]
-                if d2 >= rs * rs and was != 1:
-                    if was == 2:  # apart entries keep zero forces: write only on the change
-                        touch[k] = 0
-                        fpair[k, 0] = 0.0
-                        fpair[k, 1] = 0.0
-                        fpair[k, 2] = 0.0
-                    continue
-                d = math.sqrt(d2)
-                inv = 1.0 / d
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                mj = mass[j]
-                meff = mi * mj / (mi + mj)
-                vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
-                vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
-                       + (vp[j, 2] - vp[i, 2]) * nz)
-                delta = rs - d
-                if delta > 0.0:
-                    wd = _onset_weight(was, delta, vn, dt)
-                    fn = meff * (kf * delta - gf * vnp * wd)
-                    touch[k] = 1
-                else:
-                    # (no-tension: the force already reached zero before the overlap did)
-                    fn = 0.0 if no_tension else meff * _separation_damping(delta, vn, vnp, gf, dt)
-                    touch[k] = 2
-                if no_tension and fn < 0.0:
-                    fn = 0.0
-                fpair[k, 0] = -fn * nx
-                fpair[k, 1] = -fn * ny
-                fpair[k, 2] = -fn * nz
-                sfx -= fn * nx
-                sfy -= fn * ny
-                sfz -= fn * nz
-                fb[j, 0] += fn * nx
-                fb[j, 1] += fn * ny
-                fb[j, 2] += fn * nz
-            f[i, 0] = sfx
-            f[i, 1] = sfy
-            f[i, 2] = sfz
+            mj = mass[j]
+            meff = mi * mj / (mi + mj)
+            vn = (v[j, 0] - v[i, 0]) * nx + (v[j, 1] - v[i, 1]) * ny + (v[j, 2] - v[i, 2]) * nz
+            vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
+                   + (vp[j, 2] - vp[i, 2]) * nz)
+            delta = rs - d
+            if delta > 0.0:
+                wd = _onset_weight(was, delta, vn, dt)
+                fn = meff * (kf * delta - gf * vnp * wd)
+                touch[k] = 1
+            else:
+                # (no-tension: the force already reached zero before the overlap did)
+                fn = 0.0 if no_tension else meff * _separation_damping(delta, vn, vnp, gf, dt)
+                touch[k] = 2
+            if no_tension and fn < 0.0:
+                fn = 0.0
+            fx = fn * nx
+            fy = fn * ny
+            fz = fn * nz
+            if store:
+                fpair[k, 0] = -fx
+                fpair[k, 1] = -fy
+                fpair[k, 2] = -fz
+            f[i, 0] -= fx
+            f[i, 1] -= fy
+            f[i, 2] -= fz
+            if j < i1:
+                f[j, 0] += fx
+                f[j, 1] += fy
+                f[j, 2] += fz
+            else:
+                s = s0 + j - i1
+                spill_f[s, 0] += fx
+                spill_f[s, 1] += fy
+                spill_f[s, 2] += fz
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictional(x, v, w, vp, wp, rad, mass, start, nbr, hist, fpair, touch,
-                     period, coef, no_tension, dt, f, tq, chunks, fbuf, tbuf):
+def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair, touch,
+                     period, coef, no_tension, dt, f, tq, chunks, spill_off, spill_f, spill_t,
+                     selk, geo, store):
     """Normal and tangential forces with spring history and the Coulomb cap.
 
-    ``f[i]``, ``tq[i]`` get the sums over bead i's own row; the second beads' forces and
-    torques go to the chunk buffers ``fbuf[c]``, ``tbuf[c]``, zero on entry; two passes per
-    row (see :func:`pairs_frictionless`).
+    Chunks, spill buffers (forces ``spill_f`` and torques ``spill_t``), the two passes and
+    ``store`` as in :func:`pairs_frictionless`; ``tq`` is complete after :func:`finish`.
     """
-    n = x.shape[0]
     kf = coef[0]
     gf = coef[1]
     ktf = coef[2]
     gtf = coef[3]
     mu = coef[4]
-    half = 0.5 * period
     nchunk = chunks.shape[0] - 1
     for c in prange(nchunk):
-        fb = fbuf[c]
-        tb = tbuf[c]
-        longest = _longest_row(start, chunks[c], chunks[c + 1])
-        sel = np.empty(longest, np.int64)
-        selj = np.empty(longest, np.int64)
-        sdx = np.empty(longest)
-        sdy = np.empty(longest)
-        sdz = np.empty(longest)
-        sd2 = np.empty(longest)
-        for i in range(chunks[c], chunks[c + 1]):
-            xi = x[i, 0]
-            yi = x[i, 1]
-            zi = x[i, 2]
-            vxi = v[i, 0]
-            vyi = v[i, 1]
-            vzi = v[i, 2]
+        i0 = chunks[c]
+        i1 = chunks[c + 1]
+        s0 = spill_off[c]
+        for i in range(i0, i1):
+            for a in range(3):
+                f[i, a] = 0.0
+                tq[i, a] = 0.0
+        for s in range(s0, spill_off[c + 1]):
+            for a in range(3):
+                spill_f[s, a] = 0.0
+                spill_t[s, a] = 0.0
+        e0 = start[i0]
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, geo)
+        for q in range(e0, m):
+            k = selk[q]
+            i = owner[k]
+            j = nbr[k]
+            dx = geo[q, 0]
+            dy = geo[q, 1]
+            dz = geo[q, 2]
+            d2 = geo[q, 3]
             ri = rad[i]
-            mi = mass[i]
-            wxi = ri * w[i, 0]
-            wyi = ri * w[i, 1]
-            wzi = ri * w[i, 2]
-            pvxi = vp[i, 0]
-            pvyi = vp[i, 1]
-            pvzi = vp[i, 2]
-            pwxi = ri * wp[i, 0]
-            pwyi = ri * wp[i, 1]
-            pwzi = ri * wp[i, 2]
-            sfx = 0.0
-            sfy = 0.0
-            sfz = 0.0
-            scx = 0.0
-            scy = 0.0
-            scz = 0.0
-            m = 0  # pass 1 (branch-free): the entries that touch or touched, in row order
-            for k in range(start[i], start[i + 1]):
-                j = nbr[k]
-                dx = x[j, 0] - xi
-                dy = x[j, 1] - yi
-                dz = x[j, 2] - zi
-                if period > 0.0:
-                    if dy > half:
-                        dy -= period
-                    elif dy < -half:
-                        dy += period
-                rs = ri + rad[j]
-                d2 = dx * dx + dy * dy + dz * dz
-                sel[m] = k
-                selj[m] = j
-                sdx[m] = dx
-                sdy[m] = dy
-                sdz[m] = dz
-                sd2[m] = d2
-                m += (d2 < rs * rs) | (touch[k] != 0)
-            for q in range(m):  # pass 2: the contacts (geometry from pass 1)
-                k = sel[q]
-                j = selj[q]
-                dx = sdx[q]
-                dy = sdy[q]
-                dz = sdz[q]
-                d2 = sd2[q]
-                rj = rad[j]
-                rs = ri + rj
-                was = touch[k]
-                if d2 >= rs * rs:
-                    if was == 0:  # apart entries keep zero forces and springs: no writes
-                        continue
-                    hist[k, 0] = 0.0
-                    hist[k, 1] = 0.0
-                    hist[k, 2] = 0.0
-                    fn = 0.0
-                    if was == 1:
-                        # the step in which the contact ended: the dashpot's share
-                        d = math.sqrt(d2)
-                        inv = 1.0 / d
-                        nx = dx * inv
-                        ny = dy * inv
-                        nz = dz * inv
-                        mj = mass[j]
-                        meff = mi * mj / (mi + mj)
-                        # (the spin terms are tangential: no part in the normal rate)
-                        vn = (v[j, 0] - vxi) * nx + (v[j, 1] - vyi) * ny + (v[j, 2] - vzi) * nz
-                        vnp = ((vp[j, 0] - pvxi) * nx + (vp[j, 1] - pvyi) * ny
-                               + (vp[j, 2] - pvzi) * nz)
-                        # (no-tension: the force already reached zero before the overlap did)
-                        if not no_tension:
-                            fn = meff * _separation_damping(rs - d, vn, vnp, gf, dt)
-                        fpair[k, 0] = -fn * nx
-                        fpair[k, 1] = -fn * ny
-                        fpair[k, 2] = -fn * nz
-                        sfx -= fn * nx
-                        sfy -= fn * ny
-                        sfz -= fn * nz
-                        fb[j, 0] += fn * nx
-                        fb[j, 1] += fn * ny
-                        fb[j, 2] += fn * nz
-                        touch[k] = 2
-                    else:
-                        touch[k] = 0
-                        fpair[k, 0] = 0.0
-                        fpair[k, 1] = 0.0
-                        fpair[k, 2] = 0.0
+            rj = rad[j]
+            rs = ri + rj
+            was = touch[k]
+            if d2 >= rs * rs:
+                if was == 0:  # apart entries keep zero forces and springs: no writes
+                    continue
+                hist[k, 0] = 0.0
+                hist[k, 1] = 0.0
+                hist[k, 2] = 0.0
+                if was != 1:
+                    touch[k] = 0
+                    fpair[k, 0] = 0.0
+                    fpair[k, 1] = 0.0
+                    fpair[k, 2] = 0.0
+                    continue
+                # the step in which the contact ended: the dashpot's share
+                touch[k] = 2
+                if no_tension:  # (the force already reached zero before the overlap did)
+                    fpair[k, 0] = 0.0
+                    fpair[k, 1] = 0.0
+                    fpair[k, 2] = 0.0
                     continue
                 d = math.sqrt(d2)
                 inv = 1.0 / d
                 nx = dx * inv
                 ny = dy * inv
                 nz = dz * inv
+                mi = mass[i]
                 mj = mass[j]
                 meff = mi * mj / (mi + mj)
-                # R_i w_i + R_j w_j
-                sx = wxi + rj * w[j, 0]
-                sy = wyi + rj * w[j, 1]
-                sz = wzi + rj * w[j, 2]
-                # v_c = v_j - v_i + n x s
-                vcx = v[j, 0] - vxi + (ny * sz - nz * sy)
-                vcy = v[j, 1] - vyi + (nz * sx - nx * sz)
-                vcz = v[j, 2] - vzi + (nx * sy - ny * sx)
-                vn = vcx * nx + vcy * ny + vcz * nz
-                # the same at the predicted end-of-step velocities (dashpots)
-                psx = pwxi + rj * wp[j, 0]
-                psy = pwyi + rj * wp[j, 1]
-                psz = pwzi + rj * wp[j, 2]
-                pcx = vp[j, 0] - pvxi + (ny * psz - nz * psy)
-                pcy = vp[j, 1] - pvyi + (nz * psx - nx * psz)
-                pcz = vp[j, 2] - pvzi + (nx * psy - ny * psx)
-                vnp = pcx * nx + pcy * ny + pcz * nz
-                delta = rs - d
-                wd = _onset_weight(was, delta, vn, dt)
-                fn = meff * (kf * delta - gf * vnp * wd)
-                if no_tension and fn < 0.0:
-                    fn = 0.0
-                vtx = vcx - vn * nx
-                vty = vcy - vn * ny
-                vtz = vcz - vn * nz
-                ptx = pcx - vnp * nx
-                pty = pcy - vnp * ny
-                ptz = pcz - vnp * nz
-                # spring: rotate onto the current tangent plane (keeping its length), integrate
-                hx = hist[k, 0]
-                hy = hist[k, 1]
-                hz = hist[k, 2]
-                h2 = hx * hx + hy * hy + hz * hz
-                if h2 > 0.0:
-                    hn = hx * nx + hy * ny + hz * nz
-                    hx -= hn * nx
-                    hy -= hn * ny
-                    hz -= hn * nz
-                    p2 = hx * hx + hy * hy + hz * hz
-                    if p2 > 0.0:
-                        sc = math.sqrt(h2 / p2)
-                        hx *= sc
-                        hy *= sc
-                        hz *= sc
-                hx -= vtx * dt
-                hy -= vty * dt
-                hz -= vtz * dt
-                mt = TWO_SEVENTHS * meff
-                gtw = gtf * wd
-                ftx = mt * (ktf * hx - gtw * ptx)
-                fty = mt * (ktf * hy - gtw * pty)
-                ftz = mt * (ktf * hz - gtw * ptz)
-                cap = mu * fn if fn > 0.0 else 0.0
-                ft2 = ftx * ftx + fty * fty + ftz * ftz
-                if ft2 > cap * cap:
-                    s = cap / math.sqrt(ft2)
-                    ftx *= s
-                    fty *= s
-                    ftz *= s
-                    # spring consistent with the capped force: ft = mt (kt h - gt vt)
-                    inv_k = 1.0 / (mt * ktf)
-                    hx = (ftx + mt * gtw * ptx) * inv_k
-                    hy = (fty + mt * gtw * pty) * inv_k
-                    hz = (ftz + mt * gtw * ptz) * inv_k
-                hist[k, 0] = hx
-                hist[k, 1] = hy
-                hist[k, 2] = hz
-                touch[k] = 1
-                fix = -(fn * nx + ftx)
-                fiy = -(fn * ny + fty)
-                fiz = -(fn * nz + ftz)
+                # (the spin terms are tangential: no part in the normal rate)
+                vn = (v[j, 0] - v[i, 0]) * nx + (v[j, 1] - v[i, 1]) * ny + (v[j, 2] - v[i, 2]) * nz
+                vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
+                       + (vp[j, 2] - vp[i, 2]) * nz)
+                fn = meff * _separation_damping(rs - d, vn, vnp, gf, dt)
+                fix = -fn * nx
+                fiy = -fn * ny
+                fiz = -fn * nz
                 fpair[k, 0] = fix
                 fpair[k, 1] = fiy
                 fpair[k, 2] = fiz
-                # c = -(n x ft): torque R_i c on i, R_j c on j
-                cx = -(ny * ftz - nz * fty)
-                cy = -(nz * ftx - nx * ftz)
-                cz = -(nx * fty - ny * ftx)
-                fb[j, 0] -= fix
-                fb[j, 1] -= fiy
-                fb[j, 2] -= fiz
-                tb[j, 0] += rj * cx
-                tb[j, 1] += rj * cy
-                tb[j, 2] += rj * cz
-                sfx += fix
-                sfy += fiy
-                sfz += fiz
-                scx += cx
-                scy += cy
-                scz += cz
-            f[i, 0] = sfx
-            f[i, 1] = sfy
-            f[i, 2] = sfz
-            tq[i, 0] = ri * scx
-            tq[i, 1] = ri * scy
-            tq[i, 2] = ri * scz
+                f[i, 0] += fix
+                f[i, 1] += fiy
+                f[i, 2] += fiz
+                if j < i1:
+                    f[j, 0] -= fix
+                    f[j, 1] -= fiy
+                    f[j, 2] -= fiz
+                else:
+                    s = s0 + j - i1
+                    spill_f[s, 0] -= fix
+                    spill_f[s, 1] -= fiy
+                    spill_f[s, 2] -= fiz
+                continue
+            d = math.sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            mi = mass[i]
+            mj = mass[j]
+            meff = mi * mj / (mi + mj)
+            # R_i w_i + R_j w_j
+            sx = ri * w[i, 0] + rj * w[j, 0]
+            sy = ri * w[i, 1] + rj * w[j, 1]
+            sz = ri * w[i, 2] + rj * w[j, 2]
+            # v_c = v_j - v_i + n x s
+            vcx = v[j, 0] - v[i, 0] + (ny * sz - nz * sy)
+            vcy = v[j, 1] - v[i, 1] + (nz * sx - nx * sz)
+            vcz = v[j, 2] - v[i, 2] + (nx * sy - ny * sx)
+            vn = vcx * nx + vcy * ny + vcz * nz
+            # the same at the predicted end-of-step velocities (dashpots)
+            psx = ri * wp[i, 0] + rj * wp[j, 0]
+            psy = ri * wp[i, 1] + rj * wp[j, 1]
+            psz = ri * wp[i, 2] + rj * wp[j, 2]
+            pcx = vp[j, 0] - vp[i, 0] + (ny * psz - nz * psy)
+            pcy = vp[j, 1] - vp[i, 1] + (nz * psx - nx * psz)
+            pcz = vp[j, 2] - vp[i, 2] + (nx * psy - ny * psx)
+            vnp = pcx * nx + pcy * ny + pcz * nz
+            delta = rs - d
+            wd = _onset_weight(was, delta, vn, dt)
+            fn = meff * (kf * delta - gf * vnp * wd)
+            if no_tension and fn < 0.0:
+                fn = 0.0
+            vtx = vcx - vn * nx
+            vty = vcy - vn * ny
+            vtz = vcz - vn * nz
+            ptx = pcx - vnp * nx
+            pty = pcy - vnp * ny
+            ptz = pcz - vnp * nz
+            # spring: rotate onto the current tangent plane (keeping its length), integrate
+            hx = hist[k, 0]
+            hy = hist[k, 1]
+            hz = hist[k, 2]
+            h2 = hx * hx + hy * hy + hz * hz
+            if h2 > 0.0:
+                hn = hx * nx + hy * ny + hz * nz
+                hx -= hn * nx
+                hy -= hn * ny
+                hz -= hn * nz
+                p2 = hx * hx + hy * hy + hz * hz
+                if p2 > 0.0:
+                    sc = math.sqrt(h2 / p2)
+                    hx *= sc
+                    hy *= sc
+                    hz *= sc
+            hx -= vtx * dt
+            hy -= vty * dt
+            hz -= vtz * dt
+            mt = TWO_SEVENTHS * meff
+            gtw = gtf * wd
+            ftx = mt * (ktf * hx - gtw * ptx)
+            fty = mt * (ktf * hy - gtw * pty)
+            ftz = mt * (ktf * hz - gtw * ptz)
+            cap = mu * fn if fn > 0.0 else 0.0
+            ft2 = ftx * ftx + fty * fty + ftz * ftz
+            if ft2 > cap * cap:
+                s = cap / math.sqrt(ft2)
+                ftx *= s
+                fty *= s
+                ftz *= s
+                # spring consistent with the capped force: ft = mt (kt h - gt vt)
+                inv_k = 1.0 / (mt * ktf)
+                hx = (ftx + mt * gtw * ptx) * inv_k
+                hy = (fty + mt * gtw * pty) * inv_k
+                hz = (ftz + mt * gtw * ptz) * inv_k
+            hist[k, 0] = hx
+            hist[k, 1] = hy
+            hist[k, 2] = hz
+            touch[k] = 1
+            fix = -(fn * nx + ftx)
+            fiy = -(fn * ny + fty)
+            fiz = -(fn * nz + ftz)
+            if store:
+                fpair[k, 0] = fix
+                fpair[k, 1] = fiy
+                fpair[k, 2] = fiz
+            # c = -(n x ft): torque R_i c on i, R_j c on j
+            cx = -(ny * ftz - nz * fty)
+            cy = -(nz * ftx - nx * ftz)
+            cz = -(nx * fty - ny * ftx)
+            f[i, 0] += fix
+            f[i, 1] += fiy
+            f[i, 2] += fiz
+            tq[i, 0] += ri * cx
+            tq[i, 1] += ri * cy
+            tq[i, 2] += ri * cz
+            if j < i1:
+                f[j, 0] -= fix
+                f[j, 1] -= fiy
+                f[j, 2] -= fiz
+                tq[j, 0] += rj * cx
+                tq[j, 1] += rj * cy
+                tq[j, 2] += rj * cz
+            else:
+                s = s0 + j - i1
+                spill_f[s, 0] -= fix
+                spill_f[s, 1] -= fiy
+                spill_f[s, 2] -= fiz
+                spill_t[s, 0] += rj * cx
+                spill_t[s, 1] += rj * cy
+                spill_t[s, 2] += rj * cz
 
 
 @njit(cache=True)
@@ -584,7 +562,8 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
 
 
 @njit(parallel=True, cache=True)
-def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
+def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill_off,
+           spill_f, spill_t, fric_pairs,
            drum_radius, omega, drum_coef, drum_hist, drum_touch, drum_force,
            wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force,
            no_tension, kick, x_ref, drift_next):
@@ -593,7 +572,8 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
     ``drum_radius <= 0`` means no drum; ``wall_p.shape[0] == 0`` means no flat walls.
     ``w.shape[0] == 0`` means no rotations (frictionless scene). With ``kick`` False the
     forces are computed but the velocities left alone (the initial force evaluation).
-    The chunk buffers are zeroed as they are read (ready for the next pair pass).
+    ``f`` and ``tq`` hold the pair kernel's sums; the spill buffers of the chunks
+    (:func:`pairs_frictionless`) are added in chunk order.
 
     With ``drift_next`` (needs ``kick``) the next step's :func:`drift` follows per bead in
     the same pass (the same operations in the same order, so the same bits; one pass over
@@ -603,23 +583,15 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
-    fric_pairs = tbuf.shape[1] == n
-    nchunk = fbuf.shape[0]
+    nchunk = chunks.shape[0] - 1
     nwall = wall_p.shape[0]
     disp = np.empty(n if drift_next else 0)
     for i in prange(n):
         ri = rad[i]
-        # own row: summed by the pair kernel; then the chunk buffers, in chunk order
+        # the owning chunk's sum (pair kernel), then the earlier chunks' spills, in order
         fx = f[i, 0]
         fy = f[i, 1]
         fz = f[i, 2]
-        for c in range(nchunk):
-            fx += fbuf[c, i, 0]
-            fy += fbuf[c, i, 1]
-            fz += fbuf[c, i, 2]
-            fbuf[c, i, 0] = 0.0
-            fbuf[c, i, 1] = 0.0
-            fbuf[c, i, 2] = 0.0
         tx = 0.0
         ty = 0.0
         tz = 0.0
@@ -627,13 +599,17 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, fbuf, tbuf,
             tx = tq[i, 0]
             ty = tq[i, 1]
             tz = tq[i, 2]
-            for c in range(nchunk):
-                tx += tbuf[c, i, 0]
-                ty += tbuf[c, i, 1]
-                tz += tbuf[c, i, 2]
-                tbuf[c, i, 0] = 0.0
-                tbuf[c, i, 1] = 0.0
-                tbuf[c, i, 2] = 0.0
+        for ch in range(nchunk):
+            sp = i - chunks[ch + 1]
+            if sp >= 0 and sp < spill_off[ch + 1] - spill_off[ch]:
+                sp += spill_off[ch]
+                fx += spill_f[sp, 0]
+                fy += spill_f[sp, 1]
+                fz += spill_f[sp, 2]
+                if rot and fric_pairs:
+                    tx += spill_t[sp, 0]
+                    ty += spill_t[sp, 1]
+                    tz += spill_t[sp, 2]
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]

@@ -318,20 +318,28 @@ class Engine:
     def _alloc_pair_buffers(self):
         m = self.nbr.shape[0]
         self.fpair = np.zeros((m, 3))
+        self.fric_pairs = bool(self.bead_friction and self.rot)
         if self.hist.shape[0] != m:
-            self.hist = np.zeros((m if self.bead_friction and self.rot else 0, 3))
-        # fixed chunks of rows with equal entry counts: the unit of parallel work, and of the
-        # private second-bead buffers (their number does not depend on the thread count)
+            self.hist = np.zeros((m if self.fric_pairs else 0, 3))
+        self.owner = np.repeat(np.arange(self.n, dtype=np.int64), np.diff(self.start))
+        self.selk = np.empty(m, np.int64)  # pass-1 scratch of the pair kernels
+        self.geo = np.empty((m, 4))
+        # fixed chunks of beads with equal entry counts: the unit of parallel work (their
+        # number does not depend on the thread count)
         nchunk = max(1, min(N_CHUNKS, self.n))
-        counts = self.start
         targets = np.linspace(0, m, nchunk + 1)
-        chunks = np.searchsorted(counts, targets, side="left").astype(np.int64)
+        chunks = np.searchsorted(self.start, targets, side="left").astype(np.int64)
         chunks[0], chunks[-1] = 0, self.n
         self.chunks = np.maximum.accumulate(chunks)
-        if getattr(self, "fbuf", None) is None or self.fbuf.shape[0] != nchunk:
-            self.fbuf = np.zeros((nchunk, self.n, 3))
-            fric = self.bead_friction and self.rot
-            self.tbuf = np.zeros((nchunk, self.n if fric else 0, 3))
+        # each chunk's spill: the second beads of its entries beyond its own beads
+        spill = np.zeros(nchunk + 1, np.int64)
+        for c in range(nchunk):
+            row = self.nbr[self.start[self.chunks[c]]:self.start[self.chunks[c + 1]]]
+            top = int(row.max()) if row.size else -1
+            spill[c + 1] = max(0, top - int(self.chunks[c + 1]) + 1)
+        self.spill_off = np.cumsum(spill)
+        self.spill_f = np.zeros((int(self.spill_off[-1]), 3))
+        self.spill_t = np.zeros((int(self.spill_off[-1]) if self.fric_pairs else 0, 3))
 
     # ------------------------------------------------------------------ kernels
     def _rebuild(self):
@@ -352,16 +360,19 @@ class Engine:
         self.x_ref = self.x.copy()
         self.n_rebuilds += 1
 
-    def _pairs(self):
-        if self.bead_friction and self.rot:
+    def _pairs(self, store: bool = True):
+        """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
+        if self.fric_pairs:
             K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass,
-                               self.start, self.nbr, self.hist, self.fpair, self.touch,
-                               self.period, self.coef_bb, self.no_tension, self.dt, self.f,
-                               self.tq, self.chunks, self.fbuf, self.tbuf)
+                               self.start, self.owner, self.nbr, self.hist, self.fpair,
+                               self.touch, self.period, self.coef_bb, self.no_tension, self.dt,
+                               self.f, self.tq, self.chunks, self.spill_off, self.spill_f,
+                               self.spill_t, self.selk, self.geo, store)
         else:
             K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
-                                 self.nbr, self.fpair, self.touch, self.period, self.coef_bb,
-                                 self.no_tension, self.dt, self.f, self.chunks, self.fbuf)
+                                 self.owner, self.nbr, self.fpair, self.touch, self.period,
+                                 self.coef_bb, self.no_tension, self.dt, self.f, self.chunks,
+                                 self.spill_off, self.spill_f, self.selk, self.geo, store)
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
@@ -369,8 +380,9 @@ class Engine:
     def _finish(self, kick: bool, drift_next: bool = False) -> float:
         """Forces, kick; with ``drift_next`` also the next step's drift (returns its d2)."""
         return K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad,
-                        self.mass, self.inv_m, self.inv_i, self.g, self.dt, self.fbuf,
-                        self.tbuf, self.drum_radius, self._omega(self.step_index),
+                        self.mass, self.inv_m, self.inv_i, self.g, self.dt, self.chunks,
+                        self.spill_off, self.spill_f, self.spill_t, self.fric_pairs,
+                        self.drum_radius, self._omega(self.step_index),
                         self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
                         self.wall_p, self.wall_n, self.coef_walls, self.wall_hist,
                         self.wall_touch, self.wall_force, self.no_tension, kick, self.x_ref,
@@ -414,7 +426,8 @@ class Engine:
                     f"the run became unstable at step {self.step_index} (t = {self.time:.6g} s): "
                     f"positions are NaN; lower dt (now {self.dt:.4g} s)"
                 )
-            self._pairs()
+            # per-contact forces only where they can be read: after the last step
+            self._pairs(store=s + 1 == n_steps)
             # the kick of this step fused with the next step's drift (one pass per bead)
             d2 = self._finish(kick=True, drift_next=s + 1 < n_steps)
 

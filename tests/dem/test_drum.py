@@ -25,8 +25,12 @@ def settled():
     s = gf.Scene.drum(rpm=0, drum_diameter=0.03, drum_length=0.012, fill=0.4,
                       material=GLASS, drum_material=STEEL, speed=0.02)
     e = gf.dem.Engine(s)
-    e.step(15_000)
-    assert e.kinetic_energy() < 1e-8  # settled (J; 146 beads of 35 mg)
+    # settled: kinetic energy below 1e-8 J (146 beads of 35 mg); how long that takes
+    # depends on the packing the fall happens to reach (15 000 - 20 000 steps)
+    e.step(12_500)
+    while e.kinetic_energy() >= 1e-8 and e.step_index < 40_000:
+        e.step(2_500)
+    assert e.kinetic_energy() < 1e-8
     return s.replace(positions=e.x, velocities=e.v, angular_velocities=e.w)
 
 
