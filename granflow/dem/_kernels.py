@@ -140,13 +140,13 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     return worst
 
 
-@njit(cache=True)
+@njit(fastmath=True, error_model="numpy", cache=True)
 def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, geo):
     """Pass 1 over the entries ``e0:e1`` (branch-free): geometry of every entry, and the
     entries that touch or touched compacted into ``selk[e0:m]`` / ``geo[e0:m]``. Returns m."""
     half = 0.5 * period
-    m = e0
-    for k in range(e0, e1):
+    m = np.uint64(e0)
+    for k in range(np.uint64(e0), np.uint64(e1)):
         i = owner[k]
         j = nbr[k]
         dx = x[j, 0] - x[i, 0]
@@ -164,7 +164,7 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, geo):
         geo[m, 1] = dy
         geo[m, 2] = dz
         geo[m, 3] = d2
-        m += (d2 < rs * rs) | (touch[k] != 0)
+        m += np.uint64((d2 < rs * rs) | (touch[k] != 0))
     return m
 
 
@@ -194,17 +194,17 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
         i0 = chunks[c]
         i1 = chunks[c + 1]
         s0 = spill_off[c]
-        for i in range(i0, i1):
+        for i in range(np.uint64(i0), np.uint64(i1)):
             f[i, 0] = 0.0
             f[i, 1] = 0.0
             f[i, 2] = 0.0
-        for s in range(s0, spill_off[c + 1]):
-            spill_f[s, 0] = 0.0
-            spill_f[s, 1] = 0.0
-            spill_f[s, 2] = 0.0
+        for sj in range(np.uint64(s0), np.uint64(spill_off[c + 1])):
+            spill_f[sj, 0] = 0.0
+            spill_f[sj, 1] = 0.0
+            spill_f[sj, 2] = 0.0
         e0 = start[i0]
         m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, geo)
-        for q in range(e0, m):
+        for q in range(np.uint64(e0), m):
             k = selk[q]
             i = owner[k]
             j = nbr[k]
@@ -258,10 +258,10 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
                 f[j, 1] += fy
                 f[j, 2] += fz
             else:
-                s = s0 + j - i1
-                spill_f[s, 0] += fx
-                spill_f[s, 1] += fy
-                spill_f[s, 2] += fz
+                sj = np.uint64(s0 + j - i1)
+                spill_f[sj, 0] += fx
+                spill_f[sj, 1] += fy
+                spill_f[sj, 2] += fz
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
@@ -283,17 +283,17 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
         i0 = chunks[c]
         i1 = chunks[c + 1]
         s0 = spill_off[c]
-        for i in range(i0, i1):
+        for i in range(np.uint64(i0), np.uint64(i1)):
             for a in range(3):
                 f[i, a] = 0.0
                 tq[i, a] = 0.0
-        for s in range(s0, spill_off[c + 1]):
+        for sj in range(np.uint64(s0), np.uint64(spill_off[c + 1])):
             for a in range(3):
-                spill_f[s, a] = 0.0
-                spill_t[s, a] = 0.0
+                spill_f[sj, a] = 0.0
+                spill_t[sj, a] = 0.0
         e0 = start[i0]
         m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, geo)
-        for q in range(e0, m):
+        for q in range(np.uint64(e0), m):
             k = selk[q]
             i = owner[k]
             j = nbr[k]
@@ -351,10 +351,10 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
                     f[j, 1] -= fiy
                     f[j, 2] -= fiz
                 else:
-                    s = s0 + j - i1
-                    spill_f[s, 0] -= fix
-                    spill_f[s, 1] -= fiy
-                    spill_f[s, 2] -= fiz
+                    sj = np.uint64(s0 + j - i1)
+                    spill_f[sj, 0] -= fix
+                    spill_f[sj, 1] -= fiy
+                    spill_f[sj, 2] -= fiz
                 continue
             d = math.sqrt(d2)
             inv = 1.0 / d
@@ -457,13 +457,13 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
                 tq[j, 1] += rj * cy
                 tq[j, 2] += rj * cz
             else:
-                s = s0 + j - i1
-                spill_f[s, 0] -= fix
-                spill_f[s, 1] -= fiy
-                spill_f[s, 2] -= fiz
-                spill_t[s, 0] += rj * cx
-                spill_t[s, 1] += rj * cy
-                spill_t[s, 2] += rj * cz
+                sj = np.uint64(s0 + j - i1)
+                spill_f[sj, 0] -= fix
+                spill_f[sj, 1] -= fiy
+                spill_f[sj, 2] -= fiz
+                spill_t[sj, 0] += rj * cx
+                spill_t[sj, 1] += rj * cy
+                spill_t[sj, 2] += rj * cz
 
 
 @njit(cache=True)

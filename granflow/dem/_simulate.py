@@ -321,8 +321,13 @@ class Engine:
         self.fric_pairs = bool(self.bead_friction and self.rot)
         if self.hist.shape[0] != m:
             self.hist = np.zeros((m if self.fric_pairs else 0, 3))
-        self.owner = np.repeat(np.arange(self.n, dtype=np.int64), np.diff(self.start))
-        self.selk = np.empty(m, np.int64)  # pass-1 scratch of the pair kernels
+        # the kernels index with unsigned integers (no negative-index wraparound code)
+        if max(self.n, m) >= 2**32:
+            raise ValueError(f"{self.n} beads / {m} neighbour pairs: the pair kernels index "
+                             "with 32-bit unsigned integers (at most 4 294 967 295)")
+        self.owner = np.repeat(np.arange(self.n, dtype=np.uint32), np.diff(self.start))
+        self.nbr_u = self.nbr.astype(np.uint32)
+        self.selk = np.empty(m, np.uint32)  # pass-1 scratch of the pair kernels
         self.geo = np.empty((m, 4))
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number does not depend on the thread count)
@@ -364,13 +369,13 @@ class Engine:
         """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
         if self.fric_pairs:
             K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass,
-                               self.start, self.owner, self.nbr, self.hist, self.fpair,
+                               self.start, self.owner, self.nbr_u, self.hist, self.fpair,
                                self.touch, self.period, self.coef_bb, self.no_tension, self.dt,
                                self.f, self.tq, self.chunks, self.spill_off, self.spill_f,
                                self.spill_t, self.selk, self.geo, store)
         else:
             K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
-                                 self.owner, self.nbr, self.fpair, self.touch, self.period,
+                                 self.owner, self.nbr_u, self.fpair, self.touch, self.period,
                                  self.coef_bb, self.no_tension, self.dt, self.f, self.chunks,
                                  self.spill_off, self.spill_f, self.selk, self.geo, store)
 
