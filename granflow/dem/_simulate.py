@@ -327,8 +327,12 @@ class Engine:
                              "with 32-bit unsigned integers (at most 4 294 967 295)")
         self.owner = np.repeat(np.arange(self.n, dtype=np.uint32), np.diff(self.start))
         self.nbr_u = self.nbr.astype(np.uint32)
-        self.selk = np.empty(m, np.uint32)  # pass-1 scratch of the pair kernels
-        self.geo = np.empty((m, 4))
+        # scratch of the pair kernels: selected entries, their geometry (frictionless) or
+        # geometry and per-contact results (frictional: 13 distinct rows, see pairs_frictional)
+        self.selk = np.empty(m, np.uint32)
+        self.geo = np.empty((0 if self.fric_pairs else m, 4))
+        self.scratch = np.empty((13 if self.fric_pairs else 0, m))
+        self.scratch_touch = np.empty(m if self.fric_pairs else 0, np.uint8)
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number does not depend on the thread count)
         nchunk = max(1, min(N_CHUNKS, self.n))
@@ -372,7 +376,8 @@ class Engine:
                                self.start, self.owner, self.nbr_u, self.hist, self.fpair,
                                self.touch, self.period, self.coef_bb, self.no_tension, self.dt,
                                self.f, self.tq, self.chunks, self.spill_off, self.spill_f,
-                               self.spill_t, self.selk, self.geo, store)
+                               self.spill_t, self.selk, *self.scratch, self.scratch_touch,
+                               store)
         else:
             K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
                                  self.owner, self.nbr_u, self.fpair, self.touch, self.period,
