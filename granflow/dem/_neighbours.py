@@ -101,7 +101,7 @@ def build_cells(x, cutoff, period):
     for c in range(ncell):
         counts[c + 1] += counts[c]
     fill = counts[:-1].copy()
-    beads = np.empty(n, np.int64)
+    beads = np.empty(n, np.uint32)
     for i in range(n):  # ascending i within each cell
         c = cell[i]
         beads[fill[c]] = i
@@ -110,8 +110,12 @@ def build_cells(x, cutoff, period):
 
 
 @njit(cache=True)
-def _y_offsets(ny):
-    if ny >= 3:
+def _y_offsets(ny, period):
+    """Cell offsets along y: with a period and fewer than 3 cells, -1 and +1 (or 0) are
+    the same cell, to be visited once."""
+    if ny >= 3 or period <= 0.0:
+        return np.array([-1, 0, 1])
+    if ny == 2:
         return np.array([-1, 0, 1])
     if ny == 2:
         return np.array([0, 1])
@@ -119,10 +123,16 @@ def _y_offsets(ny):
 
 
 @njit(parallel=True, cache=True)
-def _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, out, fill):
-    """For each bead i, the neighbours j > i with gap < skin; count or fill (sorted)."""
+def _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, rows):
+    """For each bead i, the neighbours j > i with gap < skin, in ``rows[i, :counts[i+1]]``.
+
+    ``counts[i+1]`` is the number found even when it exceeds the capacity of ``rows``
+    (then only the first ones are kept: the caller scans again with more room).
+    """
     n = x.shape[0]
-    yoff = _y_offsets(dims[1])
+    cap = rows.shape[1]
+    yoff = _y_offsets(dims[1], period)
+    half = 0.5 * period
     for i in prange(n):
         xi = x[i, 0]
         yi = x[i, 1]
@@ -130,9 +140,6 @@ def _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, out, fil
         ri = rad[i]
         cx, cy, cz = _cell_of(xi, yi, zi, lo, size, dims, period)
         k = 0
-        base = 0
-        if fill:
-            base = counts[i]
         for ox in range(-1, 2):
             ax = cx + ox
             if ax < 0 or ax >= dims[0]:
@@ -143,41 +150,53 @@ def _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, out, fil
                     ay = ay % dims[1]
                 elif ay < 0 or ay >= dims[1]:
                     continue
-                for oz in range(-1, 2):
-                    az = cz + oz
-                    if az < 0 or az >= dims[2]:
-                        continue
-                    c = (ax * dims[1] + ay) * dims[2] + az
-                    for q in range(cstart[c], cstart[c + 1]):
-                        j = cbeads[q]
-                        if j <= i:
-                            continue
-                        dx = x[j, 0] - xi
-                        dy = x[j, 1] - yi
-                        dz = x[j, 2] - zi
-                        if period > 0.0:
-                            dy -= period * np.floor(dy / period + 0.5)
-                        cut = ri + rad[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if fill:
-                                out[base + k] = j
-                            k += 1
-        if fill:
-            # insertion sort of the row: a canonical order independent of the cell grid
-            for a in range(base + 1, base + k):
-                v = out[a]
-                b = a - 1
-                while b >= base and out[b] > v:
-                    out[b + 1] = out[b]
-                    b -= 1
-                out[b + 1] = v
-        else:
-            counts[i + 1] = k
+                # the cells cz-1 .. cz+1 of a column are consecutive: one run of beads
+                col = (ax * dims[1] + ay) * dims[2]
+                c0 = col + max(cz - 1, 0)
+                c1 = col + min(cz + 1, dims[2] - 1)
+                # (unsigned indices: no negative-index wraparound code on each access)
+                for q in range(np.uint64(cstart[c0]), np.uint64(cstart[c1 + 1])):
+                    j = cbeads[q]
+                    dx = x[j, 0] - xi
+                    dy = x[j, 1] - yi
+                    dz = x[j, 2] - zi
+                    if period > 0.0:  # (y is wrapped into [0, period) at a rebuild)
+                        if dy > half:
+                            dy -= period
+                        elif dy < -half:
+                            dy += period
+                    cut = ri + rad[j] + skin
+                    # branch-free test (j > i is a coin toss for the branch predictor)
+                    near = (dx * dx + dy * dy + dz * dz < cut * cut) & (j > i)
+                    if near:
+                        if k < cap:
+                            rows[i, k] = j
+                        k += 1
+        counts[i + 1] = k
+
+
+@njit(parallel=True, cache=True)
+def _compact(rows, start, nbr):
+    """Rows into CSR, each sorted (a canonical order independent of the cell grid)."""
+    n = rows.shape[0]
+    for i in prange(n):
+        base = start[i]
+        k = start[i + 1] - base
+        for a in range(k):
+            v = rows[i, a]
+            b = base + a - 1
+            while b >= base and nbr[b] > v:  # insertion sort: rows hold a few entries
+                nbr[b + 1] = nbr[b]
+                b -= 1
+            nbr[b + 1] = v
 
 
 @njit(cache=True)
 def build_list(x, rad, skin, period):
     """Half neighbour list (CSR) of pairs with surface gap < skin.
+
+    One scan of the cells into rows of fixed capacity (16; again with the largest row
+    found if a row is longer: polydisperse beds), then the rows compacted and sorted.
 
     Returns
     -------
@@ -188,12 +207,16 @@ def build_list(x, rad, skin, period):
     cutoff = 2.0 * rad.max() + skin
     lo, size, dims, cstart, cbeads = build_cells(x, cutoff, period)
     counts = np.zeros(n + 1, np.int64)
-    dummy = np.empty(0, np.int64)
-    _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, dummy, False)
+    rows = np.empty((n, 16), np.uint32)
+    _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, rows)
+    longest = counts.max()
+    if longest > rows.shape[1]:
+        rows = np.empty((n, longest), np.uint32)
+        _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, rows)
     for i in range(n):
         counts[i + 1] += counts[i]
     nbr = np.empty(counts[n], np.int64)
-    _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, nbr, True)
+    _compact(rows, counts, nbr)
     return counts, nbr
 
 

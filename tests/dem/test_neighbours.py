@@ -31,6 +31,30 @@ def test_verlet_list_equals_brute_force(period):
         assert np.all(np.diff(row) > 0) and np.all(row > i)
 
 
+def test_rows_longer_than_the_first_scan_holds_are_complete():
+    # a 10 mm bead among 1 mm ones: its row has far more than the 16 entries that the
+    # first scan keeps per bead (polydisperse beds take the second scan); the grid has two
+    # cells along a non-periodic y, where the list once missed the lower neighbour cell
+    rng = np.random.default_rng(3)
+    n = 300
+    u = rng.normal(size=(n, 3))
+    x = 0.0055 * u / np.linalg.norm(u, axis=1)[:, None] * rng.uniform(0.95, 1.05, (n, 1))
+    x[0] = 0.0
+    rad = np.full(n, 0.0005)
+    rad[0] = 0.005
+    skin = 0.0003
+    start, nbr = NB.build_list(x + 0.01, rad, skin, 0.0)
+    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
+    d = x[None, :, :] - x[:, None, :]
+    close = np.linalg.norm(d, axis=2) < rad[:, None] + rad[None, :] + skin
+    want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(close, 1)))}
+    assert got == want
+    assert start[1] - start[0] > 100  # the big bead's row
+    for i in range(n):
+        row = nbr[start[i]:start[i + 1]]
+        assert np.all(np.diff(row) > 0) and np.all(row > i)
+
+
 def test_transpose_lists_each_entry_once():
     rng = np.random.default_rng(2)
     x = rng.uniform(0, 0.01, (200, 3))
