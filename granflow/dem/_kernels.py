@@ -585,36 +585,37 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
+    pair_torques = rot and fric_pairs
     nchunk = chunks.shape[0] - 1
     nwall = wall_p.shape[0]
-    disp = np.empty(n if drift_next else 0)
-    for i in prange(n):
+    # the chunks' spills (a thin layer of beads after each chunk), in chunk order
+    for ch in range(nchunk):
+        b = chunks[ch + 1]
+        s0 = spill_off[ch]
+        for s in range(spill_off[ch + 1] - s0):
+            for a in range(3):
+                f[b + s, a] += spill_f[s0 + s, a]
+            if pair_torques:
+                for a in range(3):
+                    tq[b + s, a] += spill_t[s0 + s, a]
+    # drum and flat walls: only the beads near them do anything (a separate loop: the
+    # kick below then runs as a tight loop, 0.75x the time of one fused loop)
+    n_bound = n if (drum_radius > 0.0 or nwall > 0 or (rot and not pair_torques)) else 0
+    for i in prange(n_bound):
         ri = rad[i]
-        # the owning chunk's sum (pair kernel), then the earlier chunks' spills, in order
-        fx = f[i, 0]
-        fy = f[i, 1]
-        fz = f[i, 2]
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        if rot and fric_pairs:
-            tx = tq[i, 0]
-            ty = tq[i, 1]
-            tz = tq[i, 2]
-        for ch in range(nchunk):
-            sp = i - chunks[ch + 1]
-            if sp >= 0 and sp < spill_off[ch + 1] - spill_off[ch]:
-                sp += spill_off[ch]
-                fx += spill_f[sp, 0]
-                fy += spill_f[sp, 1]
-                fz += spill_f[sp, 2]
-                if rot and fric_pairs:
-                    tx += spill_t[sp, 0]
-                    ty += spill_t[sp, 1]
-                    tz += spill_t[sp, 2]
+        if rot and not pair_torques:  # (no pair torques: the boundaries' only)
+            tq[i, 0] = 0.0
+            tq[i, 1] = 0.0
+            tq[i, 2] = 0.0
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]
+        inner = drum_radius - ri
+        # (far from the drum and not flagged: nothing to do, its spring and flag are zero)
+        near_drum = drum_radius > 0.0 and (xi * xi + zi * zi > (1.0 - 1e-9) * inner * inner
+                                           or inner <= 0.0 or drum_touch[i] != 0)
+        if not near_drum and nwall == 0:
+            continue
         wx = 0.0
         wy = 0.0
         wz = 0.0
@@ -628,7 +629,7 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
             pwx = wp[i, 0]
             pwy = wp[i, 1]
             pwz = wp[i, 2]
-        if drum_radius > 0.0:
+        if near_drum:
             r = math.sqrt(xi * xi + zi * zi)
             delta = r + ri - drum_radius
             was = drum_touch[i]
@@ -651,12 +652,13 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
                 drum_force[i, 0] = a
                 drum_force[i, 1] = b
                 drum_force[i, 2] = c
-                fx += a
-                fy += b
-                fz += c
-                tx += d
-                ty += e
-                tz += ff
+                f[i, 0] += a
+                f[i, 1] += b
+                f[i, 2] += c
+                if rot:
+                    tq[i, 0] += d
+                    tq[i, 1] += e
+                    tq[i, 2] += ff
             else:
                 drum_touch[i] = 0
                 if rot:
@@ -688,55 +690,47 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
                 wall_force[slot, 0] = a
                 wall_force[slot, 1] = b
                 wall_force[slot, 2] = c
-                fx += a
-                fy += b
-                fz += c
-                tx += d
-                ty += e
-                tz += ff
+                f[i, 0] += a
+                f[i, 1] += b
+                f[i, 2] += c
+                if rot:
+                    tq[i, 0] += d
+                    tq[i, 1] += e
+                    tq[i, 2] += ff
             else:
                 wall_touch[slot] = 0
                 if rot:
                     wall_hist[slot, 0] = 0.0
                     wall_hist[slot, 1] = 0.0
                     wall_hist[slot, 2] = 0.0
-        f[i, 0] = fx
-        f[i, 1] = fy
-        f[i, 2] = fz
-        if kick:
-            im = inv_m[i]
-            v[i, 0] += h * (fx * im + g[0])
-            v[i, 1] += h * (fy * im + g[1])
-            v[i, 2] += h * (fz * im + g[2])
-        if rot:
-            tq[i, 0] = tx
-            tq[i, 1] = ty
-            tq[i, 2] = tz
-            if kick:
-                ii = inv_i[i]
-                w[i, 0] += h * tx * ii
-                w[i, 1] += h * ty * ii
-                w[i, 2] += h * tz * ii
-        if drift_next:  # the next step's drift of this bead (as in drift())
-            im = inv_m[i]
-            d2 = 0.0
-            for a in range(3):
-                acc = h * (f[i, a] * im + g[a])
-                va = v[i, a] + acc
-                v[i, a] = va
+    # kick (and the next step's drift, the same operations as drift())
+    disp = np.empty(n if drift_next else 0)
+    n_kick = n if kick else 0
+    for i in prange(n_kick):
+        im = inv_m[i]
+        d2 = 0.0
+        for a in range(3):
+            acc = h * (f[i, a] * im + g[a])
+            va = v[i, a] + acc
+            if drift_next:
+                va += acc
                 vp[i, a] = va + acc
                 xa = x[i, a] + dt * va
                 x[i, a] = xa
                 dd = xa - x_ref[i, a]
                 d2 += dd * dd
+            v[i, a] = va
+        if drift_next:
             disp[i] = d2
-            if rot:
-                ii = inv_i[i]
-                for a in range(3):
-                    dw = h * tq[i, a] * ii
-                    wa = w[i, a] + dw
-                    w[i, a] = wa
+        if rot:
+            ii = inv_i[i]
+            for a in range(3):
+                dw = h * tq[i, a] * ii
+                wa = w[i, a] + dw
+                if drift_next:
+                    wa += dw
                     wp[i, a] = wa + dw
+                w[i, a] = wa
     worst = 0.0
     for i in range(disp.shape[0]):  # NaN (a blown-up run) must come out as inf
         d2 = disp[i]

@@ -36,6 +36,7 @@ def _engine(seed=0):
     e.touch[:] = rng.integers(0, 2, e.touch.shape)
     e.drum_hist[:] = rng.normal(0, 2e-7, e.drum_hist.shape)
     e.drum_touch[:] = rng.integers(0, 2, e.drum_touch.shape)
+    e.drum_hist[e.drum_touch == 0] = 0.0  # (the engine's invariant: no flag, no spring)
     e.vp = e.v + rng.normal(0, 0.01, e.v.shape)
     e.wp = e.w + rng.normal(0, 5, e.w.shape)
     return e
