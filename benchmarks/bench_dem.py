@@ -18,6 +18,7 @@ Memory: peak resident memory of constructing and stepping the reference's full s
 Usage::
 
     granflow bench dem [--steps 2000] [--threads 1 2] [--repeats 3] [--no-accuracy] [--memory]
+                       [--output-every 1000] [--output-steps 10000]
 """
 
 from __future__ import annotations
@@ -106,10 +107,36 @@ def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     return e.n * int(n_steps) / wall, e.n * int(n_steps) / cpu
 
 
-def _profile(n_steps: int) -> dict:
-    """Time per kernel (1 thread) and the contact counts of the flowing state."""
+def measure_output(threads: int, n_steps: int, snapshot_every: int = 1000) -> float:
+    """Particle-steps per second of :func:`granflow.simulate` writing its H5MD trajectory.
+
+    The whole call, end to end: the cell sort, the initial force evaluation, a frame
+    (positions, velocities, forces, spins, contact lists, observables) and a checkpoint
+    every ``snapshot_every`` steps (10x the default frequency at 1000), to a temporary
+    file, from the flowing scaled drum at dt = 1.23e-6 s.
+    """
+    import tempfile
+
     import granflow as gf
-    from granflow.dem import _kernels as K
+
+    flowing = _ENGINE_CACHE.get("scene") or flowing_scene()
+    _ENGINE_CACHE["scene"] = flowing
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        gf.simulate(flowing, pathlib.Path(tmp) / "run.h5", duration=n_steps * DT, dt=DT,
+                    snapshot_every=snapshot_every, progress=False, threads=int(threads))
+        wall = time.perf_counter() - t0
+    return flowing.n_beads * n_steps / wall
+
+
+def _profile(n_steps: int) -> dict:
+    """Time per kernel of a step (1 thread) and the contact counts of the flowing state.
+
+    ``pairs``: the pair kernel as a run calls it (per-contact forces not stored);
+    ``finish``: the chunk spills, drum and walls, the kick and the next step's drift (one
+    call in a run).
+    """
+    import granflow as gf
 
     e = gf.dem.Engine(_ENGINE_CACHE.get("scene") or flowing_scene(), dt=DT, threads=1)
     e.step(50)
@@ -121,16 +148,12 @@ def _profile(n_steps: int) -> dict:
         t = {}
         t0 = time.perf_counter()
         for _ in range(n_steps):
-            K.drift(e.x, e.v, e.f, e.w, e.tq, e.inv_m, e.inv_i, e.g, e.dt, e.x_ref, e.vp, e.wp)
-        t["drift"] = (time.perf_counter() - t0) / n_steps
-        t0 = time.perf_counter()
-        for _ in range(n_steps):
-            e._pairs()
+            e._pairs(store=False)
         t["pairs"] = (time.perf_counter() - t0) / n_steps
         t0 = time.perf_counter()
-        for _ in range(n_steps):  # finish needs the pair kernel's row sums of the same step
-            e._pairs()
-            e._finish(kick=False)
+        for _ in range(n_steps):  # finish needs the pair kernel's sums of the same step
+            e._pairs(store=False)
+            e._finish(kick=True, drift_next=True)
         t["finish"] = (time.perf_counter() - t0) / n_steps - t["pairs"]
         t0 = time.perf_counter()
         for _ in range(5):
@@ -187,6 +210,10 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="alternating rounds")
     parser.add_argument("--no-accuracy", action="store_true")
     parser.add_argument("--no-profile", action="store_true")
+    parser.add_argument("--output-every", type=int, default=1000,
+                        help="also time simulate() writing a frame every N steps (0: skip)")
+    parser.add_argument("--output-steps", type=int, default=10_000,
+                        help="steps of each run with output")
     parser.add_argument("--memory", action="store_true", help="also the full reference scene")
     args = parser.parse_args(argv)
 
@@ -215,12 +242,24 @@ def main(argv=None) -> int:
               f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g}")
     print("(LAMMPS on this kind of machine, one core: 5.4e6 - 6.9e6; see docs/benchmarks/peers.rst)")
 
+    if args.output_every:
+        out = {t: [] for t in args.threads}
+        for _ in range(args.repeats):
+            for t in args.threads:
+                out[t].append(measure_output(t, args.output_steps, args.output_every))
+        print(f"\nwith output (granflow.simulate end to end, {args.output_steps} steps, a frame "
+              f"with contacts and a checkpoint every {args.output_every} steps)")
+        for t in args.threads:
+            r = np.array(out[t])
+            print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
+                  f"{np.median(r) / np.median(rates[t]):.2f}x of no output")
+
     if not args.no_profile:
         p = _profile(200)
-        step = p["drift"] + p["pairs"] + p["finish"]
+        step = p["pairs"] + p["finish"]
         print(f"\nprofile (1 thread): {p['contacts']} bead contacts, {p['wall']} drum contacts, "
               f"{p['list']} list entries")
-        for k in ("drift", "pairs", "finish"):
+        for k in ("pairs", "finish"):
             print(f"  {k:7s} {p[k] * 1e6:8.1f} us/step  ({p[k] / step:.0%})")
         print(f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; "
               f"pairs per list entry {p['pairs'] / p['list'] * 1e9:.1f} ns")

@@ -739,3 +739,64 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
         if d2 > worst:
             worst = d2
     return worst
+
+
+@njit(cache=True)
+def _omega_at(step, rpm, rpm_final, ramp_steps):
+    """The drum's angular velocity [rad s-1] at a step (``Drum.omega_at``, same operations);
+    ``rpm_final`` NaN: no ramp."""
+    r = rpm
+    if rpm_final == rpm_final:
+        s = min(max(step / ramp_steps, 0.0), 1.0)
+        r = rpm + (rpm_final - rpm) * s
+    return r * 2.0 * math.pi / 60.0
+
+
+@njit(cache=True)
+def advance(n_steps, step0, half_skin2, d2, fric_pairs,
+            x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
+            start, owner, nbr, hist, fpair, touch, period, coef, no_tension,
+            chunks, spill_off, spill_f, spill_t, selk, geo, scratch, scratch_touch,
+            drum_radius, rpm, rpm_final, ramp_steps, drum_coef, drum_hist, drum_touch,
+            drum_force, wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force, x_ref):
+    """Up to ``n_steps`` steps (pairs, then kick + next drift), from step ``step0``.
+
+    The step loop of ``Engine.step`` in compiled code (no interpreter work per step: it
+    was ~5 % of the step at one thread). The drift of the first step is done and its
+    displacement ``d2`` checked by the caller; the loop returns to the caller before a
+    step whose neighbour list is no longer valid (a bead moved more than half the skin,
+    or a NaN). The per-contact forces are stored in the last step of the call.
+
+    Returns
+    -------
+    steps : int
+        Steps taken.
+    d2 : float
+        Largest squared displacement since the list was built, after the last step's
+        drift (0 when the last step of the call was taken: its drift is not done).
+    """
+    s = 0
+    while s < n_steps:
+        if s > 0 and not d2 <= half_skin2:  # (NaN fails the test too)
+            break
+        last = s + 1 == n_steps
+        if fric_pairs:
+            pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair, touch,
+                             period, coef, no_tension, dt, f, tq, chunks, spill_off, spill_f,
+                             spill_t, selk, scratch[0], scratch[1], scratch[2], scratch[3],
+                             scratch[4], scratch[5], scratch[6], scratch[7], scratch[8],
+                             scratch[9], scratch[10], scratch[11], scratch[12], scratch_touch,
+                             last)
+        else:
+            pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period,
+                               coef, no_tension, dt, f, chunks, spill_off, spill_f, selk, geo,
+                               last)
+        omega = 0.0
+        if drum_radius > 0.0:
+            omega = _omega_at(step0 + s + 1, rpm, rpm_final, ramp_steps)
+        d2 = finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill_off,
+                    spill_f, spill_t, fric_pairs, drum_radius, omega, drum_coef, drum_hist,
+                    drum_touch, drum_force, wall_p, wall_n, wall_coef, wall_hist, wall_touch,
+                    wall_force, no_tension, True, x_ref, not last)
+        s += 1
+    return s, d2

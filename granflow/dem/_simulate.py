@@ -331,7 +331,7 @@ class Engine:
         # geometry and per-contact results (frictional: 13 distinct rows, see pairs_frictional)
         self.selk = np.empty(m, np.uint32)
         self.geo = np.empty((0 if self.fric_pairs else m, 4))
-        self.scratch = np.empty((13 if self.fric_pairs else 0, m))
+        self.scratch = np.empty((13, m if self.fric_pairs else 0))
         self.scratch_touch = np.empty(m if self.fric_pairs else 0, np.uint8)
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number does not depend on the thread count)
@@ -418,28 +418,45 @@ class Engine:
             return
         d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
                      self.g, self.dt, self.x_ref, self.vp, self.wp)
-        for s in range(n_steps):
-            # (the drift of this step is done: above for the first, else by the last finish)
-            self.step_index += 1
-            if d2 > half_skin2:
+        drum = self.scene.drum
+        rpm = float(drum.rpm) if drum is not None else 0.0
+        ramp = drum is not None and drum.rpm_final is not None
+        rpm_final = float(drum.rpm_final) if ramp else math.nan
+        ramp_steps = int(drum.ramp_steps) if ramp else 1
+        done = 0
+        while done < n_steps:
+            # (the drift of the next step is done: above for the first, else by advance)
+            if not d2 <= half_skin2:
+                step = self.step_index + 1
+                if d2 != d2:  # NaN
+                    raise FloatingPointError(
+                        f"the run became unstable at step {step} (t = {step * self.dt:.6g} s): "
+                        f"positions are NaN; lower dt (now {self.dt:.4g} s)"
+                    )
                 if not math.isfinite(d2):
                     raise FloatingPointError(
-                        f"the run became unstable at step {self.step_index} (t = {self.time:.6g} s): "
+                        f"the run became unstable at step {step} (t = {step * self.dt:.6g} s): "
                         "positions are no longer finite. The time step "
                         f"{self.dt:.4g} s is too large for the contacts of this packing "
                         f"(one-contact limit {stability_limit(self.scene):.4g} s; dense "
                         "packings need a margin): lower dt"
                     )
                 self._rebuild()
-            elif d2 != d2:  # NaN compares False
-                raise FloatingPointError(
-                    f"the run became unstable at step {self.step_index} (t = {self.time:.6g} s): "
-                    f"positions are NaN; lower dt (now {self.dt:.4g} s)"
-                )
-            # per-contact forces only where they can be read: after the last step
-            self._pairs(store=s + 1 == n_steps)
-            # the kick of this step fused with the next step's drift (one pass per bead)
-            d2 = self._finish(kick=True, drift_next=s + 1 < n_steps)
+                d2 = 0.0
+            # the steps until the next rebuild, in compiled code; per-contact forces are
+            # stored in the last step of the call (where contacts() can read them)
+            taken, d2 = K.advance(
+                n_steps - done, self.step_index, half_skin2, d2, self.fric_pairs,
+                self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass,
+                self.inv_m, self.inv_i, self.g, self.dt, self.start, self.owner, self.nbr_u,
+                self.hist, self.fpair, self.touch, self.period, self.coef_bb, self.no_tension,
+                self.chunks, self.spill_off, self.spill_f, self.spill_t, self.selk, self.geo,
+                self.scratch, self.scratch_touch, self.drum_radius, rpm, rpm_final,
+                ramp_steps, self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
+                self.wall_p, self.wall_n, self.coef_walls, self.wall_hist, self.wall_touch,
+                self.wall_force, self.x_ref)
+            self.step_index += taken
+            done += taken
 
     # ------------------------------------------------------------------ observation
     def wrapped_positions(self) -> np.ndarray:

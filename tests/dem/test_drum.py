@@ -81,3 +81,14 @@ def test_rpm_ramp_is_linear():
     assert d.rpm_at(0) == 21 and d.rpm_at(500) == 24.5 and d.rpm_at(1000) == 28
     assert d.rpm_at(5000) == 28
     assert d.omega_at(1000) == pytest.approx(28 * 2 * np.pi / 60)
+
+
+def test_compiled_step_loop_turns_the_drum_as_the_scene_says():
+    # the step loop runs in compiled code with its own copy of the ramp: the same numbers
+    from granflow.dem._kernels import _omega_at
+
+    d = gf.Drum(0.45, rpm=21, rpm_final=28, ramp_steps=1000)
+    for step in (0, 1, 333, 999, 1000, 1001, 10**6):
+        assert _omega_at(step, 21.0, 28.0, 1000) == d.omega_at(step)
+    steady = gf.Drum(0.45, rpm=35)
+    assert _omega_at(77, 35.0, np.nan, 1) == steady.omega_at(77)
