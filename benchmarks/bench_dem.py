@@ -138,7 +138,13 @@ def _profile(n_steps: int) -> dict:
     """
     import granflow as gf
 
-    e = gf.dem.Engine(_ENGINE_CACHE.get("scene") or flowing_scene(), dt=DT, threads=1)
+    from granflow.dem._simulate import _permuted, cell_order
+
+    scene = _ENGINE_CACHE.get("sorted")
+    if scene is None:  # beads in cell order, as simulate() steps them (and measure() times)
+        flowing = _ENGINE_CACHE.get("scene") or flowing_scene()
+        scene = _ENGINE_CACHE["sorted"] = _permuted(flowing, cell_order(flowing))
+    e = gf.dem.Engine(scene, dt=DT, threads=1)
     e.step(50)
     import numba
 

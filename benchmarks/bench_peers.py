@@ -10,7 +10,10 @@ Speed: the scaled drum of the reference study (drum radius 75 mm, 3 mm beads, pe
 * granflow (1 and 2 threads): ``measure(threads, n_steps)`` of ``benchmarks/bench_dem.py``
   (granflow's own flowing bed), and ``granflow*``: the same engine stepping LAMMPS's
   spinning bed read from its data file (the same 7308 beads, positions and velocities, so
-  the contact network is the one LAMMPS is timed on; ``--no-same-bed`` skips it).
+  the contact network is the one LAMMPS is timed on; ``--no-same-bed`` skips it);
+* ``granflow+h5md``: :func:`granflow.simulate` end to end with its output switched on, a
+  frame (with the contact lists) and a checkpoint every ``--output-every`` steps
+  (``measure_output`` of ``bench_dem.py``; LAMMPS's timed run writes no dump).
 
 They run in alternating rounds in one invocation, so a neighbour's load hits all of them
 alike; ratios are taken round by round and the median is reported. The peers' settled,
@@ -318,6 +321,14 @@ class Granflow:
         return dict(engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall,
                     rate=float(rate))
 
+    def speed_output(self, steps: int, threads: int, every: int) -> dict:
+        """``granflow.simulate`` end to end, writing a frame and a checkpoint every ``every`` steps."""
+        rate = self._module.measure_output(threads, steps, every)
+        scene = getattr(self._module, "_ENGINE_CACHE", {}).get("scene")
+        n = scene.n_beads if scene is not None else math.nan
+        return dict(engine="granflow+h5md", threads=threads, n_beads=n, steps=steps,
+                    wall_s=n * steps / rate, rate=float(rate))
+
     def speed_same_bed(self, data_file: pathlib.Path, steps: int, threads: int) -> dict:
         """granflow stepping LAMMPS's own spinning bed (same 7308 beads, positions, velocities)."""
         import granflow as gf
@@ -400,6 +411,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", default="1,2", help="thread counts for YADE and granflow (default 1,2)")
     p.add_argument("--peers", default="lammps,yade", help="peers to run (default lammps,yade)")
     p.add_argument("--phases", type=int, default=4, help="contact phases per collision (default 4)")
+    p.add_argument("--output-every", type=int, default=1000,
+                   help="also time granflow.simulate() writing a frame with contacts and a "
+                        "checkpoint every N steps (granflow+h5md; 0: skip; default 1000, 10x "
+                        "the default frame rate)")
+    p.add_argument("--output-steps", type=int, default=10_000,
+                   help="steps of each granflow+h5md run (default 10000)")
     p.add_argument("--no-speed", action="store_true", help="skip the timings")
     p.add_argument("--no-accuracy", action="store_true", help="skip the two-body collisions")
     p.add_argument("--no-same-bed", action="store_true",
@@ -471,6 +488,12 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
                 runs.append(dict(_timed(gfw.speed, args.granflow_steps, th), round=rnd))
                 _log(f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s  "
                      f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
+            if gfw.can_time and args.output_every and hasattr(gfw._module, "measure_output"):
+                runs.append(dict(_timed(gfw.speed_output, args.output_steps, th, args.output_every),
+                                 round=rnd))
+                _log(f"  granflow+h5md {th} thr. {runs[-1]['rate']:.3e} particle-steps/s  "
+                     f"(other processes: {runs[-1]['others_cores']:.1f} cores; simulate() "
+                     f"writing a frame every {args.output_every} steps)")
             if "lammps" in engines and not args.no_same_bed:
                 data = engines["lammps"].work / "data.drum.spun"
                 runs.append(dict(_timed(gfw.speed_same_bed, data, args.granflow_steps, th), round=rnd))
@@ -490,7 +513,8 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
     _log("\nspeed on the scaled drum (dt = 1.23e-6 s), particle-steps/s; ratio to LAMMPS's 1 rank "
          "of the same round (median over rounds)")
     _log(f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
-         "during the runs, median; granflow*: granflow stepping LAMMPS's bed)")
+         "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow+h5md: "
+         "simulate() end to end with output)")
     _log(f"{'engine':<10} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
          f"{'others':>7}")
     for row in table:

@@ -1,16 +1,16 @@
 """Numba kernels of the DEM step: velocity Verlet with a linear spring-dashpot contact law.
 
-One step (``granflow.dem._simulate.Engine.step``)::
+One step (``granflow.dem._simulate.Engine.step``; between rebuilds the steps loop in
+compiled code, :func:`advance`)::
 
     drift:  v += dt/2 (f/m + g); w += dt/2 T/I; x += dt v     (per bead)
     [rebuild the neighbour list if a bead moved more than skin/2]
-    pairs:  per row i, pass 1 (branch-free): the geometry of every entry (i, j) and
-            the selection of those that touch or are flagged; pass 2, per selected
-            entry: overlap, normal + tangential force, history; bead i's own row summed
-            on the fly, the force on j added to the private buffer of the row's chunk
-    finish: per bead: add the chunk buffers in chunk order (zeroing them), the drum and
-            wall contacts, v += dt/2 (f/m + g); w += dt/2 T/I; in a run, the next
-            step's drift of the bead in the same pass (same operations, same bits)
+    pairs:  per chunk of beads: pass 1 (branch-free) the geometry of every list entry
+            (i, j) and the selection of those that touch or are flagged; pass 2 the
+            contact law of the selected entries (frictional: branch-free, vectorised);
+            pass 3 the write-back and the sums per bead, in entry order
+    finish: the chunks' spills; the drum and wall contacts of the beads near them;
+            v += dt/2 (f/m + g); w += dt/2 T/I, and in a run the next step's drift
 
 Springs integrate the half-step velocities (the exact displacement of the drift); the
 dashpots use the predicted end-of-step velocities ``v + dt a`` (``drift`` writes them), which
@@ -19,11 +19,16 @@ the contact is ~0.8 % short at tc/dt = 50. The dashpot force jumps at the instan
 contact starts and ends; ``_onset_weight`` and ``_separation_damping`` give those steps
 the impulse of the part of the step actually in contact. Together: restitution within
 0.2 % and contact duration within 0.05 % of the two-body answer at tc/dt = 50
-(``benchmarks/bench_dem.py``). Each contact is computed once (half list). The rows are cut
-into a fixed number of chunks (``Engine.chunks``, by entry count, independent of the
-thread count); a chunk is one unit of parallel work with its own buffer for the forces on
-second beads, and the buffers are summed in chunk order: the results are the same bit
-for bit whatever the number of threads, without atomics or a serial reduction.
+(``benchmarks/bench_dem.py``). Each contact is computed once (half list). The beads are
+cut into a fixed number of chunks (``Engine.chunks``, by entry count, independent of the
+thread count); a chunk is one unit of parallel work and owns the forces of its beads; the
+forces on second beads beyond its range (a thin layer, the beads being in cell order) go
+to its spill buffer, added in chunk order: the results are the same bit for bit whatever
+the number of threads, without atomics or a serial reduction.
+
+Indices are unsigned (``uint32`` lists, ``uint64`` loop counters) in the pair kernels:
+numba adds a negative-index wraparound to every access with a signed index it cannot
+prove non-negative, which cost pass 1 ~1.8x. Measured levers: ``docs/benchmarks/dem.rst``.
 
 Sign conventions (SCIENCE.md): for the pair (i, j), ``n = (x_j - x_i)/|x_j - x_i|``,
 overlap ``delta = R_i + R_j - |x_j - x_i|``, contact-point velocity of j relative to i

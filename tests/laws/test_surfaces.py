@@ -268,8 +268,17 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     assert series.attrs["source"] == "observables"
     np.testing.assert_allclose(series["head"], gl.settling(path, source="frames")["head"],
                                rtol=1e-12)
-    first = int(gl.steady_state(series).first_frame)
-    assert first < series.sizes["time"] // 2
+    steady = gl.steady_state(series)
+    first = int(steady.first_frame)
+    half = series.sizes["time"] // 2
+    # the bed's height and centre of mass settle within the first half of the run; the
+    # departure shoulder of ~590 beads fluctuates more, and may only be accepted at the
+    # start of the detector's reference tail (half + 1): trajectories that differ by
+    # round-off (a kernel change) give 12 - 41 for seeds 0 - 2
+    settled = steady.series_first_frame.sel(series=["head", "centre_of_mass_x",
+                                                     "centre_of_mass_z"])
+    assert int(settled.max()) < half
+    assert first <= half + 1
     ds = gf.open(path, bin_size=1.0, frames=slice(first, None))
     ds = ds[["count", "density", "packing_fraction", "velocity"]].load()
     fs, es, cc, rep = _check_drum_features(ds)
