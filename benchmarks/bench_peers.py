@@ -515,10 +515,10 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
     _log(f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
          "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow+h5md: "
          "simulate() end to end with output)")
-    _log(f"{'engine':<10} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
+    _log(f"{'engine':<13} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
          f"{'others':>7}")
     for row in table:
-        _log(f"{row['engine']:<10} {row['threads']:>7} {row['n_beads']:>6} {row['median']:>10.3e} "
+        _log(f"{row['engine']:<13} {row['threads']:>7} {row['n_beads']:>6} {row['median']:>10.3e} "
              f"{row['low']:>10.3e}-{row['high']:<10.3e} {row['vs_lammps']:>9.2f} "
              f"{row['others_cores']:>7.1f}")
     return {"runs": runs, "table": table}

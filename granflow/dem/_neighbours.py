@@ -7,7 +7,7 @@ tangential spring of each pair is copied from the old list (a search in bead i's
 row), so history survives rebuilds for the life of the contact.
 
 ``transpose`` gives the entries in which each bead is the second bead (a per-bead view
-of the list, for analysis; the kernels use fixed chunks with private buffers instead).
+of the list, for analysis; the kernels use fixed chunks with spill buffers instead).
 
 Cells: cubic-ish boxes of edge >= cutoff over the beads' bounding box in x and z, and
 over the periodic length in y (wrapped). Their number is capped at ~8 per bead, so that a

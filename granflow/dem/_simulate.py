@@ -72,9 +72,10 @@ DT_FRACTION = 1.0 / 50.0
 WARN_TC_OVER_DT = 20.0
 
 
-#: Fixed number of work chunks of the pair loop (each with a private buffer for the forces
-#: on second beads): at most this many threads share the pair loop, and the sums do not
-#: depend on the thread count. numba's thread pool size, capped at 8 (buffer cost).
+#: Fixed number of work chunks of the pair loop (each owns the forces of its beads, with a
+#: spill buffer for the second beads beyond them): at most this many threads share the pair
+#: loop, and the sums do not depend on the thread count. numba's thread pool size, capped
+#: at 8.
 def _n_chunks() -> int:
     import numba
 
