@@ -116,8 +116,6 @@ def _y_offsets(ny, period):
     if ny >= 3 or period <= 0.0:
         return np.array([-1, 0, 1])
     if ny == 2:
-        return np.array([-1, 0, 1])
-    if ny == 2:
         return np.array([0, 1])
     return np.array([0])
 

@@ -7,7 +7,8 @@ import granflow as gf
 from granflow.dem import _neighbours as NB
 
 
-@pytest.mark.parametrize("period", [0.0, 0.012, 0.0065])
+# periods of 3, 2 (each neighbour cell visited once) and 1 cells along y
+@pytest.mark.parametrize("period", [0.0, 0.012, 0.008, 0.0065])
 def test_verlet_list_equals_brute_force(period):
     rng = np.random.default_rng(1)
     n = 400
