@@ -147,9 +147,10 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
 
 
 @njit(fastmath=True, error_model="numpy", cache=True)
-def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, geo):
-    """Pass 1 over the entries ``e0:e1`` (branch-free): geometry of every entry, and the
-    entries that touch or touched compacted into ``selk[e0:m]`` / ``geo[e0:m]``. Returns m."""
+def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gx, gy, gz, gd):
+    """Pass 1 over the entries ``e0:e1`` (branch-free): the geometry of every entry, and the
+    entries that touch or touched compacted into ``selk[e0:m]``, with their separation
+    ``gx, gy, gz`` (j minus i, minimum image) and squared distance ``gd``. Returns m."""
     half = 0.5 * period
     m = np.uint64(e0)
     for k in range(np.uint64(e0), np.uint64(e1)):
@@ -166,17 +167,18 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, geo):
         rs = rad[i] + rad[j]
         d2 = dx * dx + dy * dy + dz * dz
         selk[m] = k
-        geo[m, 0] = dx
-        geo[m, 1] = dy
-        geo[m, 2] = dz
-        geo[m, 3] = d2
+        gx[m] = dx
+        gy[m] = dy
+        gz[m] = dz
+        gd[m] = d2
         m += np.uint64((d2 < rs * rs) | (touch[k] != 0))
     return m
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period, coef,
-                       no_tension, dt, f, chunks, spill_off, spill_f, selk, geo, store):
+                       no_tension, dt, f, chunks, spill_off, spill_f, selk, gx, gy, gz, gd,
+                       store):
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
     The beads are cut into fixed chunks ``chunks`` (by entry count, independent of the
@@ -209,15 +211,15 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
             spill_f[sj, 1] = 0.0
             spill_f[sj, 2] = 0.0
         e0 = start[i0]
-        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, geo)
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
         for q in range(np.uint64(e0), m):
             k = selk[q]
             i = owner[k]
             j = nbr[k]
-            dx = geo[q, 0]
-            dy = geo[q, 1]
-            dz = geo[q, 2]
-            d2 = geo[q, 3]
+            dx = gx[q]
+            dy = gy[q]
+            dz = gz[q]
+            d2 = gd[q]
             rs = rad[i] + rad[j]
             was = touch[k]
             if d2 >= rs * rs and was != 1:
@@ -310,26 +312,7 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
                 spill_t[sj, a] = 0.0
         e0 = np.uint64(start[i0])
         # pass 1 (branch-free): geometry of every entry; touching or flagged ones compacted
-        m = e0
-        for k in range(e0, np.uint64(start[i1])):
-            i = owner[k]
-            j = nbr[k]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            if period > 0.0:
-                if dy > half:
-                    dy -= period
-                elif dy < -half:
-                    dy += period
-            rs = rad[i] + rad[j]
-            d2 = dx * dx + dy * dy + dz * dz
-            selk[m] = k
-            gx[m] = dx
-            gy[m] = dy
-            gz[m] = dz
-            gd[m] = d2
-            m += np.uint64((d2 < rs * rs) | (touch[k] != 0))
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
         # pass 2 (branch-free, SIMD): the contact law of the selected entries
         for q in range(e0, m):
             k = selk[q]
@@ -761,7 +744,7 @@ def _omega_at(step, rpm, rpm_final, ramp_steps):
 def advance(n_steps, step0, half_skin2, d2, fric_pairs,
             x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
             start, owner, nbr, hist, fpair, touch, period, coef, no_tension,
-            chunks, spill_off, spill_f, spill_t, selk, geo, scratch, scratch_touch,
+            chunks, spill_off, spill_f, spill_t, selk, scratch, scratch_touch,
             drum_radius, rpm, rpm_final, ramp_steps, drum_coef, drum_hist, drum_touch,
             drum_force, wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force, x_ref):
     """Up to ``n_steps`` steps (pairs, then kick + next drift), from step ``step0``.
@@ -794,8 +777,8 @@ def advance(n_steps, step0, half_skin2, d2, fric_pairs,
                              last)
         else:
             pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period,
-                               coef, no_tension, dt, f, chunks, spill_off, spill_f, selk, geo,
-                               last)
+                               coef, no_tension, dt, f, chunks, spill_off, spill_f, selk,
+                               scratch[0], scratch[1], scratch[2], scratch[3], last)
         omega = 0.0
         if drum_radius > 0.0:
             omega = _omega_at(step0 + s + 1, rpm, rpm_final, ramp_steps)

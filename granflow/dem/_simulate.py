@@ -328,11 +328,10 @@ class Engine:
                              "with 32-bit unsigned integers (at most 4 294 967 295)")
         self.owner = np.repeat(np.arange(self.n, dtype=np.uint32), np.diff(self.start))
         self.nbr_u = self.nbr.astype(np.uint32)
-        # scratch of the pair kernels: selected entries, their geometry (frictionless) or
-        # geometry and per-contact results (frictional: 13 distinct rows, see pairs_frictional)
+        # scratch of the pair kernels: selected entries, their geometry (rows 0-3) and, when
+        # frictional, the per-contact results (rows 4-12; see pairs_frictional)
         self.selk = np.empty(m, np.uint32)
-        self.geo = np.empty((0 if self.fric_pairs else m, 4))
-        self.scratch = np.empty((13, m if self.fric_pairs else 0))
+        self.scratch = np.empty((13 if self.fric_pairs else 4, m))
         self.scratch_touch = np.empty(m if self.fric_pairs else 0, np.uint8)
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number does not depend on the thread count)
@@ -383,7 +382,7 @@ class Engine:
             K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
                                  self.owner, self.nbr_u, self.fpair, self.touch, self.period,
                                  self.coef_bb, self.no_tension, self.dt, self.f, self.chunks,
-                                 self.spill_off, self.spill_f, self.selk, self.geo, store)
+                                 self.spill_off, self.spill_f, self.selk, *self.scratch, store)
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
@@ -451,7 +450,7 @@ class Engine:
                 self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass,
                 self.inv_m, self.inv_i, self.g, self.dt, self.start, self.owner, self.nbr_u,
                 self.hist, self.fpair, self.touch, self.period, self.coef_bb, self.no_tension,
-                self.chunks, self.spill_off, self.spill_f, self.spill_t, self.selk, self.geo,
+                self.chunks, self.spill_off, self.spill_f, self.spill_t, self.selk,
                 self.scratch, self.scratch_touch, self.drum_radius, rpm, rpm_final,
                 ramp_steps, self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
                 self.wall_p, self.wall_n, self.coef_walls, self.wall_hist, self.wall_touch,
