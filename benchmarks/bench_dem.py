@@ -10,6 +10,10 @@ Accuracy: realised restitution and contact duration of two-body collisions (bead
 bead-flat wall, bead-drum; linear and no-tension laws) against the requested en and tc,
 for tc/dt = 10, 20, 50, 100.
 
+LAMMPS: where ``lmp`` is installed, every round also times LAMMPS on its own spinning bed
+(``bench_peers.py``'s inputs and cached state) and the table gives the ratio of the same
+round; ``granflow bench peers`` runs all the engines side by side.
+
 Memory: peak resident memory of constructing and stepping the reference's full scene
 (65 863 beads, 450 mm drum), in a subprocess (``--memory``).
 
@@ -18,7 +22,7 @@ Memory: peak resident memory of constructing and stepping the reference's full s
 Usage::
 
     granflow bench dem [--steps 2000] [--threads 1 2] [--repeats 3] [--no-accuracy] [--memory]
-                       [--output-every 1000] [--output-steps 10000]
+                       [--output-every 1000] [--output-steps 10000] [--lammps auto|yes|no]
 """
 
 from __future__ import annotations
@@ -129,6 +133,25 @@ def measure_output(threads: int, n_steps: int, snapshot_every: int = 1000) -> fl
     return flowing.n_beads * n_steps / wall
 
 
+def _lammps(choice: str):
+    """The LAMMPS peer of ``bench_peers.py`` (its cached spinning bed), or None (with why)."""
+    import importlib.util
+    import shutil
+
+    exe = shutil.which("lmp") or shutil.which("lmp_serial")
+    if choice == "no":
+        return None, "LAMMPS not run (--lammps no)"
+    if exe is None:
+        if choice == "yes":
+            raise SystemExit("--lammps yes: no lmp on PATH (apt-get install -y lammps)")
+        return None, "LAMMPS not installed (apt-get install -y lammps): ratios from docs/benchmarks/peers.rst"
+    path = pathlib.Path(__file__).resolve().parent / "bench_peers.py"
+    spec = importlib.util.spec_from_file_location("granflow_bench_peers", path)
+    peers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(peers)
+    return peers.Lammps(exe, False, 40000, 40000), None
+
+
 def _profile(n_steps: int) -> dict:
     """Time per kernel of a step (1 thread) and the contact counts of the flowing state.
 
@@ -216,6 +239,9 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="alternating rounds")
     parser.add_argument("--no-accuracy", action="store_true")
     parser.add_argument("--no-profile", action="store_true")
+    parser.add_argument("--lammps", choices=("auto", "yes", "no"), default="auto",
+                        help="time LAMMPS in every round too (auto: where lmp is installed)")
+    parser.add_argument("--lammps-steps", type=int, default=5000, help="timed LAMMPS steps")
     parser.add_argument("--output-every", type=int, default=1000,
                         help="also time simulate() writing a frame every N steps (0: skip)")
     parser.add_argument("--output-steps", type=int, default=10_000,
@@ -232,21 +258,35 @@ def main(argv=None) -> int:
     scene = _ENGINE_CACHE["scene"] = flowing_scene()
     print(f"scaled drum: {scene.n_beads} beads, dt = {DT} s, load average {load:.1f} "
           f"on {os.cpu_count()} cores")
+    lammps, why_not = _lammps(args.lammps)
     measure(1, 50)  # compile
     rates: dict[int, list[float]] = {t: [] for t in args.threads}
     cpu_rates: dict[int, list[float]] = {t: [] for t in args.threads}
+    vs_lammps: dict[int, list[float]] = {t: [] for t in args.threads}
+    lmp_rates = []
     for _ in range(args.repeats):  # alternate, so that load changes hit all settings alike
+        if lammps is not None:
+            lmp_rates.append(lammps.speed(args.lammps_steps)["rate"])
         for t in args.threads:
             wall, cpu = measure_both(t, args.steps)
             rates[t].append(wall)
             cpu_rates[t].append(cpu)
+            if lmp_rates:
+                vs_lammps[t].append(wall / lmp_rates[-1])
     base = np.median(rates[args.threads[0]])
-    print("\nthreads | particle-steps/s wall (median) | range | vs first | per CPU-second")
+    print("\nthreads | particle-steps/s wall (median) | range | vs first | per CPU-second"
+          " | x LAMMPS (same round, median)")
     for t in args.threads:
         r = np.array(rates[t])
+        ratio = f"{np.median(vs_lammps[t]):.2f}x" if vs_lammps[t] else "-"
         print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
-              f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g}")
-    print("(LAMMPS on this kind of machine, one core: 5.4e6 - 6.9e6; see docs/benchmarks/peers.rst)")
+              f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g} | {ratio}")
+    if lmp_rates:
+        print(f"(LAMMPS {lammps.version}, one rank, its own spinning bed of the same recipe: "
+              f"{np.median(lmp_rates):.3g} particle-steps/s, {min(lmp_rates):.3g} - "
+              f"{max(lmp_rates):.3g}; all engines side by side: granflow bench peers)")
+    else:
+        print(f"({why_not})")
 
     if args.output_every:
         out = {t: [] for t in args.threads}
