@@ -291,7 +291,7 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
 @pytest.mark.slow
 def test_scaled_reference_drum_at_35_rpm(tmp_path):
     """The scaled drum of the reference (150 mm, ~7300 beads of 3 mm, Table 3.1 materials,
-    default contacts) at 35 rpm, 0.8 s simulated as `make demo` does (~4 min on 2 cores),
+    default contacts) at 35 rpm, 0.8 s simulated as `make demo` does (~2 min on 2 cores),
     analysed over its last 0.4 s: the checks of issue 5 on the scene itself. Froude number
     w^2 R / g = 0.10: still rolling, so REPOSE_WHY's range holds (measured: ~31.5 deg)."""
     import granflow as gf
