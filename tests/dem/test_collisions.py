@@ -61,3 +61,16 @@ def test_error_shrinks_with_dt():
     fine = pair_collision(dt=1e-6)
     assert abs(fine[1] - 1e-4) < abs(coarse[1] - 1e-4)
     assert abs(fine[0] - 0.56) < 0.005
+
+
+@pytest.mark.parametrize("no_tension", [False, True], ids=["linear", "no_tension"])
+def test_head_on_frictional_beads_realise_en_and_tc(no_tension):
+    """With friction switched on (the frictional kernel, whose contact law is a branch-free
+    vectorised pass: onset weight, separation share, no-tension clip as selects), a head-on
+    impact has no tangential motion, so the normal answer must be the same as without."""
+    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
+                        restitution_tangential=0.46, contact_duration=1e-4)
+    e, tc = pair_collision(material=glass, no_tension=no_tension)
+    e0, tc0 = pair_collision(no_tension=no_tension)
+    assert e == pytest.approx(0.56, rel=TOL) and tc == pytest.approx(1e-4, rel=TOL)
+    assert e == pytest.approx(e0, rel=1e-9) and tc == pytest.approx(tc0, rel=1e-9)
