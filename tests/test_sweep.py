@@ -192,9 +192,15 @@ def test_report_of_a_sweep_folder(swept, tmp_path):
 
 
 def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp_path):
-    """Kill the whole `granflow sweep` process (SIGKILL) once its first production run is
-    done, run the same command again: every run completes and equals, bit for bit, the
-    runs of a sweep that was never interrupted."""
+    """Kill the whole `granflow sweep` process (SIGKILL) as soon as the 40 rpm bed has
+    settled, run the same command again: every run completes and equals, bit for bit, the
+    runs of a sweep that was never interrupted.
+
+    The kill point is fixed by the chain, not by timing: at that instant the 20 and 40 rpm
+    settling runs are complete and the 60 rpm run cannot be (it starts from the 60 rpm
+    settling run, which starts from the 40 rpm one). Killing after the first production
+    run instead left nothing to resume once the engine got faster (the other runs could
+    all finish first)."""
     import os
     import signal
     import subprocess
@@ -213,7 +219,7 @@ def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp
                             stdout=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:
-            if "run 20 rpm" in line:
+            if "settled 40 rpm" in line:
                 break
     finally:
         os.kill(proc.pid, signal.SIGKILL)
@@ -221,7 +227,7 @@ def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp
     runs = [killed / f"rpm{r:03d}.h5" for r in (20, 40, 60)]
     settles = [killed / "settle" / f"rpm{r:03d}.h5" for r in (20, 40, 60)]
     done = [run_complete(p, 0.04) for p in runs] + [run_complete(p, 0.01) for p in settles]
-    assert done[0] and not all(done)  # killed mid-sweep, the first run finished
+    assert done[3] and done[4] and not done[2]  # killed mid-sweep: 20 and 40 rpm settled
     assert main(argv(killed)) == 0
     fresh = tmp_path / "fresh"
     assert main(argv(fresh)) == 0
