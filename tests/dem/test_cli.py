@@ -306,8 +306,10 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
 
     import h5py
 
+    # 201 frames of 100 steps: the killer polls every 50 ms, and the whole run of these
+    # ~100 beads takes well under a second after start-up (51 frames left ~0.3 s)
     args = ["--drum-diameter", "0.03", "--drum-length", "0.012", "--fill", "0.3",
-            "--snapshot-every", "100", "--duration", "0.01", "--no-progress"]
+            "--snapshot-every", "100", "--duration", "0.04", "--no-progress"]
     part, whole = tmp_path / "part.h5", tmp_path / "whole.h5"
     proc = subprocess.Popen([sys.executable, "-m", "granflow.cli", "simulate", *args,
                              "-o", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -326,8 +328,8 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
         proc.wait()
     with h5py.File(part) as f:
         killed_at = f["particles/beads/position/step"].shape[0]
-    assert 4 <= killed_at < 51, "the run must be killed mid-way for this test to mean anything"
-    assert main(["simulate", "--resume", str(part), "--duration", "0.01", "--no-progress"]) == 0
+    assert 4 <= killed_at < 201, "the run must be killed mid-way for this test to mean anything"
+    assert main(["simulate", "--resume", str(part), "--duration", "0.04", "--no-progress"]) == 0
     assert main(["simulate", *args, "-o", str(whole)]) == 0
     with h5py.File(part) as a, h5py.File(whole) as b:
         for name in ("particles/beads/position/step", "particles/beads/position/value",
@@ -335,7 +337,7 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
                      "contacts/bead_bead/pairs", "contacts/bead_bead/force",
                      "contacts/bead_wall/offset", "observables/kinetic_energy/value"):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
-        assert a["particles/beads/position/step"].shape[0] == 51
+        assert a["particles/beads/position/step"].shape[0] == 201
 
 
 def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
