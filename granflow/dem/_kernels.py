@@ -146,6 +146,18 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     return worst
 
 
+@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
+def _contact_velocity(v, w, i, j, ri, rj, nx, ny, nz):
+    """``v_c = v_j - v_i + n x (R_i w_i + R_j w_j)`` and its normal part ``v_c . n``."""
+    sx = ri * w[i, 0] + rj * w[j, 0]
+    sy = ri * w[i, 1] + rj * w[j, 1]
+    sz = ri * w[i, 2] + rj * w[j, 2]
+    vcx = v[j, 0] - v[i, 0] + (ny * sz - nz * sy)
+    vcy = v[j, 1] - v[i, 1] + (nz * sx - nx * sz)
+    vcz = v[j, 2] - v[i, 2] + (nx * sy - ny * sx)
+    return vcx, vcy, vcz, vcx * nx + vcy * ny + vcz * nz
+
+
 @njit(fastmath=True, error_model="numpy", cache=True)
 def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gx, gy, gz, gd):
     """Pass 1 over the entries ``e0:e1`` (branch-free): the geometry of every entry, and the
@@ -328,20 +340,10 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
             mi = mass[i]
             mj = mass[j]
             meff = mi * mj / (mi + mj)
-            sx = ri * w[i, 0] + rj * w[j, 0]
-            sy = ri * w[i, 1] + rj * w[j, 1]
-            sz = ri * w[i, 2] + rj * w[j, 2]
-            vcx = v[j, 0] - v[i, 0] + (ny * sz - nz * sy)
-            vcy = v[j, 1] - v[i, 1] + (nz * sx - nx * sz)
-            vcz = v[j, 2] - v[i, 2] + (nx * sy - ny * sx)
-            vn = vcx * nx + vcy * ny + vcz * nz
-            psx = ri * wp[i, 0] + rj * wp[j, 0]
-            psy = ri * wp[i, 1] + rj * wp[j, 1]
-            psz = ri * wp[i, 2] + rj * wp[j, 2]
-            pcx = vp[j, 0] - vp[i, 0] + (ny * psz - nz * psy)
-            pcy = vp[j, 1] - vp[i, 1] + (nz * psx - nx * psz)
-            pcz = vp[j, 2] - vp[i, 2] + (nx * psy - ny * psx)
-            vnp = pcx * nx + pcy * ny + pcz * nz
+            # contact-point velocity of j relative to i, at the half step (springs) and at
+            # the predicted end of the step (dashpots)
+            vcx, vcy, vcz, vn = _contact_velocity(v, w, i, j, ri, rj, nx, ny, nz)
+            pcx, pcy, pcz, vnp = _contact_velocity(vp, wp, i, j, ri, rj, nx, ny, nz)
             delta = (ri + rj) - d
             was = touch[k]
             inside = delta > 0.0
