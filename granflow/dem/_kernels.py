@@ -553,6 +553,37 @@ def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, w
     return fx, fy, fz, tx, ty, tz
 
 
+@njit(inline="always", cache=True)
+def _add_wall_force(i, slot, delta, fw, hist, touch, force, f, tq, rot):
+    """Book a wall contact's result ``fw`` (force, torque): flag (1 touching, 2 the step it
+    ended, whose spring is then dropped), the contact force, and the bead's sums."""
+    touch[slot] = 1 if delta > 0.0 else 2
+    if delta <= 0.0 and rot:
+        hist[slot, 0] = 0.0
+        hist[slot, 1] = 0.0
+        hist[slot, 2] = 0.0
+    force[slot, 0] = fw[0]
+    force[slot, 1] = fw[1]
+    force[slot, 2] = fw[2]
+    f[i, 0] += fw[0]
+    f[i, 1] += fw[1]
+    f[i, 2] += fw[2]
+    if rot:
+        tq[i, 0] += fw[3]
+        tq[i, 1] += fw[4]
+        tq[i, 2] += fw[5]
+
+
+@njit(inline="always", cache=True)
+def _end_wall_contact(slot, hist, touch, rot):
+    """A bead apart from a wall: no flag, no spring."""
+    touch[slot] = 0
+    if rot:
+        hist[slot, 0] = 0.0
+        hist[slot, 1] = 0.0
+        hist[slot, 2] = 0.0
+
+
 @njit(parallel=True, cache=True)
 def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill_off,
            spill_f, spill_t, fric_pairs,
@@ -629,32 +660,14 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
                 # contact point on the drum surface, its velocity Omega y x c = Omega (cz, 0, -cx)
                 cx = drum_radius * nx
                 cz = drum_radius * nz
-                a, b, c, d, e, ff = _wall_contact(
+                fw = _wall_contact(
                     delta, nx, 0.0, nz, ri, omega * cz, 0.0, -omega * cx,
                     v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
                     vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
                     drum_hist, i, drum_coef, rot, no_tension, dt, was)
-                drum_touch[i] = 1 if delta > 0.0 else 2
-                if delta <= 0.0 and rot:
-                    drum_hist[i, 0] = 0.0
-                    drum_hist[i, 1] = 0.0
-                    drum_hist[i, 2] = 0.0
-                drum_force[i, 0] = a
-                drum_force[i, 1] = b
-                drum_force[i, 2] = c
-                f[i, 0] += a
-                f[i, 1] += b
-                f[i, 2] += c
-                if rot:
-                    tq[i, 0] += d
-                    tq[i, 1] += e
-                    tq[i, 2] += ff
+                _add_wall_force(i, i, delta, fw, drum_hist, drum_touch, drum_force, f, tq, rot)
             else:
-                drum_touch[i] = 0
-                if rot:
-                    drum_hist[i, 0] = 0.0
-                    drum_hist[i, 1] = 0.0
-                    drum_hist[i, 2] = 0.0
+                _end_wall_contact(i, drum_hist, drum_touch, rot)
         for wk in range(nwall):
             px = wall_p[wk, 0]
             py = wall_p[wk, 1]
@@ -667,32 +680,14 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
             slot = i * nwall + wk
             was = wall_touch[slot]
             if (delta > 0.0 or was == 1) and dist > 0.0:
-                a, b, c, d, e, ff = _wall_contact(
+                fw = _wall_contact(
                     delta, -qx, -qy, -qz, ri, 0.0, 0.0, 0.0,
                     v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
                     vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
                     wall_hist, slot, wall_coef[wk], rot, no_tension, dt, was)
-                wall_touch[slot] = 1 if delta > 0.0 else 2
-                if delta <= 0.0 and rot:
-                    wall_hist[slot, 0] = 0.0
-                    wall_hist[slot, 1] = 0.0
-                    wall_hist[slot, 2] = 0.0
-                wall_force[slot, 0] = a
-                wall_force[slot, 1] = b
-                wall_force[slot, 2] = c
-                f[i, 0] += a
-                f[i, 1] += b
-                f[i, 2] += c
-                if rot:
-                    tq[i, 0] += d
-                    tq[i, 1] += e
-                    tq[i, 2] += ff
+                _add_wall_force(i, slot, delta, fw, wall_hist, wall_touch, wall_force, f, tq, rot)
             else:
-                wall_touch[slot] = 0
-                if rot:
-                    wall_hist[slot, 0] = 0.0
-                    wall_hist[slot, 1] = 0.0
-                    wall_hist[slot, 2] = 0.0
+                _end_wall_contact(slot, wall_hist, wall_touch, rot)
     # kick (and the next step's drift, the same operations as drift())
     disp = np.empty(n if drift_next else 0)
     n_kick = n if kick else 0
