@@ -271,7 +271,7 @@ class Engine:
     def _mark_initial_contacts(self):
         """Flag contacts that exist at the start as ongoing (no first-step dashpot weight)."""
         k = np.arange(self.nbr.shape[0])
-        i = np.repeat(np.arange(self.n), np.diff(self.start))
+        i = self.owner.astype(np.int64)
         d = self.x[self.nbr] - self.x[i]
         if self.period > 0.0:
             d[:, 1] -= self.period * np.floor(d[:, 1] / self.period + 0.5)
@@ -476,7 +476,7 @@ class Engine:
         that the force per bead is exactly the sum of the listed forces.
         """
         k = np.flatnonzero(self.touch)
-        i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
+        i = self.owner[k].astype(np.int64)
         j = self.nbr[k]
         branch = self.x[i] - self.x[j]
         if self.period > 0.0:
@@ -525,7 +525,7 @@ class Engine:
         pe = -float(np.sum(self.mass * (self.x @ self.g)))
         k = np.flatnonzero(self.touch == 1)
         if k.size:
-            i = np.repeat(np.arange(self.n), np.diff(self.start))[k]
+            i = self.owner[k].astype(np.int64)
             j = self.nbr[k]
             d = self.x[j] - self.x[i]
             if self.period > 0.0:
