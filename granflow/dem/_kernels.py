@@ -104,6 +104,20 @@ def _separation_damping(delta, vn, vnp, gf, dt):
     return -gf * vnp * (u - 0.5)
 
 
+@njit(cache=True)
+def _worst(disp):
+    """The largest squared displacement (0 for none); a NaN (a blown-up run) comes out as
+    inf, not skipped."""
+    worst = 0.0
+    for i in range(disp.shape[0]):
+        d2 = disp[i]
+        if d2 != d2:
+            return np.inf
+        if d2 > worst:
+            worst = d2
+    return worst
+
+
 @njit(parallel=True, cache=True)
 def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
     """First half kick and drift. Returns the largest squared displacement since x_ref.
@@ -136,14 +150,16 @@ def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
                 wa = w[i, a] + dw
                 w[i, a] = wa
                 wp[i, a] = wa + dw
-    worst = 0.0
-    for i in range(n):  # NaN (a blown-up run) must come out as inf, not be skipped
-        d2 = disp[i]
-        if d2 != d2:
-            return np.inf
-        if d2 > worst:
-            worst = d2
-    return worst
+    return _worst(disp)
+
+
+@njit(inline="always", cache=True)
+def _zero_rows(a, r0, r1):
+    """``a[r0:r1] = 0`` for an (N, 3) array (unsigned rows: no wraparound code)."""
+    for r in range(np.uint64(r0), np.uint64(r1)):
+        a[r, 0] = 0.0
+        a[r, 1] = 0.0
+        a[r, 2] = 0.0
 
 
 @njit(fastmath=True, error_model="numpy", inline="always", cache=True)
@@ -214,14 +230,8 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
         i0 = chunks[c]
         i1 = chunks[c + 1]
         s0 = spill_off[c]
-        for i in range(np.uint64(i0), np.uint64(i1)):
-            f[i, 0] = 0.0
-            f[i, 1] = 0.0
-            f[i, 2] = 0.0
-        for sj in range(np.uint64(s0), np.uint64(spill_off[c + 1])):
-            spill_f[sj, 0] = 0.0
-            spill_f[sj, 1] = 0.0
-            spill_f[sj, 2] = 0.0
+        _zero_rows(f, i0, i1)  # the chunk's own beads and its spill
+        _zero_rows(spill_f, s0, spill_off[c + 1])
         e0 = start[i0]
         m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
         for q in range(np.uint64(e0), m):
@@ -308,20 +318,15 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
     ktf = coef[2]
     gtf = coef[3]
     mu = coef[4]
-    half = 0.5 * period
     nchunk = chunks.shape[0] - 1
     for c in prange(nchunk):
         i0 = chunks[c]
         i1 = chunks[c + 1]
         s0 = spill_off[c]
-        for i in range(np.uint64(i0), np.uint64(i1)):
-            for a in range(3):
-                f[i, a] = 0.0
-                tq[i, a] = 0.0
-        for sj in range(np.uint64(s0), np.uint64(spill_off[c + 1])):
-            for a in range(3):
-                spill_f[sj, a] = 0.0
-                spill_t[sj, a] = 0.0
+        _zero_rows(f, i0, i1)  # the chunk's own beads and its spill
+        _zero_rows(tq, i0, i1)
+        _zero_rows(spill_f, s0, spill_off[c + 1])
+        _zero_rows(spill_t, s0, spill_off[c + 1])
         e0 = np.uint64(start[i0])
         # pass 1 (branch-free): geometry of every entry; touching or flagged ones compacted
         m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
@@ -716,14 +721,7 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
                     wa += dw
                     wp[i, a] = wa + dw
                 w[i, a] = wa
-    worst = 0.0
-    for i in range(disp.shape[0]):  # NaN (a blown-up run) must come out as inf
-        d2 = disp[i]
-        if d2 != d2:
-            return np.inf
-        if d2 > worst:
-            worst = d2
-    return worst
+    return _worst(disp)
 
 
 @njit(cache=True)
