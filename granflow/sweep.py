@@ -35,6 +35,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import xarray as xr
 
+from granflow.errors import SweepError
+
 __all__ = [
     "RunSpec",
     "SweepResult",
@@ -50,10 +52,6 @@ __all__ = [
 #: the reference's test space (rpm)
 REFERENCE_RPM = (7, 14, 21, 28, 35, 42, 49, 56, 63)
 MANIFEST = "sweep.json"
-
-
-class SweepError(ValueError):
-    """A sweep that cannot run as asked (bad speeds, a folder holding another sweep)."""
 
 
 # ---------------------------------------------------------------------------------------

@@ -57,6 +57,8 @@ from typing import Any
 import h5py
 import numpy as np
 
+from granflow.errors import TrajectoryFormatError
+
 __all__ = [
     "TrajectoryWriter",
     "run_annotations",
@@ -125,10 +127,6 @@ def run_annotations(**attrs) -> Iterator[None]:
         yield
     finally:
         _ANNOTATIONS.reset(token)
-
-
-class TrajectoryFormatError(ValueError):
-    """A granflow H5MD file is missing something, or is not a granflow file at all."""
 
 
 def _compression_kwargs(compression) -> dict[str, Any]:

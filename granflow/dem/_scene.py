@@ -18,6 +18,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from granflow.errors import SceneError
+
 from ._materials import GLASS, STEEL, Material
 
 __all__ = ["Drum", "Wall", "Scene", "SceneError", "RANDOM_PACKING"]
@@ -30,10 +32,6 @@ RANDOM_PACKING = 0.61
 #: radius: a settled bed taken from a run overlaps by ~1e-3 R; a user's scene that
 #: overlaps by more is almost certainly a mistake.
 OVERLAP_TOLERANCE = 0.05
-
-
-class SceneError(ValueError):
-    """An impossible scene (raised before anything runs)."""
 
 
 @dataclasses.dataclass(frozen=True)

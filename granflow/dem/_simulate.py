@@ -28,6 +28,8 @@ import warnings
 
 import numpy as np
 
+from granflow.errors import TimeStepError, TimeStepWarning
+
 from ._materials import contact_factors
 from ._scene import Scene, SceneError
 
@@ -102,14 +104,6 @@ def _check_threads(threads):
     if not 1 <= t <= top:
         raise ValueError(f"threads must be in 1..{top} (NUMBA_NUM_THREADS); got {threads!r}")
     return t
-
-
-class TimeStepError(ValueError):
-    """A time step above the stability limit."""
-
-
-class TimeStepWarning(UserWarning):
-    """A time step that resolves contacts poorly (tc/dt small)."""
 
 
 def _coefficients(scene: Scene):

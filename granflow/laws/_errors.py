@@ -1,12 +1,5 @@
-"""The exception raised by the flow-feature analyses."""
+"""The exception raised by the flow-feature analyses (defined in :mod:`granflow.errors`)."""
 
-from __future__ import annotations
+from granflow.errors import FeatureError
 
-
-class FeatureError(ValueError):
-    """A flow feature cannot be computed from the data given; the message says why.
-
-    Raised for input that is not of the granflow Dataset contract, for an empty or static
-    bed, for too few points, and for fits that are undefined (collinear points, no spread).
-    A subclass of :class:`ValueError`.
-    """
+__all__ = ["FeatureError"]

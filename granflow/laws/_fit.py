@@ -31,6 +31,8 @@ import numpy as np
 import xarray as xr
 from scipy import optimize, stats
 
+from granflow.errors import FitError
+
 from ._laws import Law, Kind, get_law, law_names
 
 __all__ = [
@@ -45,19 +47,6 @@ __all__ = [
 
 Norm = Literal["jop", "frobenius"]
 _GRID = 97
-
-
-class FitError(ValueError):
-    """A law could not be fitted; the message says why and what to change.
-
-    ``reason`` names the failure for programs: ``"too_few_bins"``, ``"no_spread"``,
-    ``"invalid_data"``, ``"at_bound"``, ``"not_identifiable"``, ``"not_converged"``,
-    ``"no_start"`` or ``"all_failed"`` (every entry of a ``by=`` fit).
-    """
-
-    def __init__(self, message: str, reason: str = "unspecified"):
-        super().__init__(message)
-        self.reason = reason
 
 
 # ------------------------------------------------------------------ starts

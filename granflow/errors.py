@@ -1,0 +1,141 @@
+"""The exceptions and warnings of granflow, in one hierarchy.
+
+Every exception granflow raises on purpose is a :class:`GranflowError`, so a notebook or a
+pipeline can catch the library's refusals with one ``except`` clause. Each concrete class
+also derives from the built-in class its callers caught before the hierarchy existed
+(:class:`ValueError`, and :class:`KeyError` for a missing dataset), so existing
+``except ValueError`` code keeps working.
+
+Messages name the file (or object), the field and the fix. The families:
+
+* the trajectory file: :class:`TrajectoryError` and its subclasses, raised by the file
+  format layer (:mod:`granflow.h5md`), the readers and ``granflow.open``;
+  :class:`TrajectoryFormatError` is the writer's member of that family;
+* the inputs of a run: :class:`SceneError`, :class:`TimeStepError`;
+* the analyses: :class:`FitError` (constitutive fits), :class:`FeatureError` (flow
+  features);
+* orchestration: :class:`SweepError`.
+
+This module imports nothing from granflow: it is the bottom of the layer stack.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "GranflowError",
+    "GranflowWarning",
+    "TrajectoryError",
+    "TrajectoryFormatError",
+    "NotHDF5Error",
+    "TruncatedFileError",
+    "MissingDataError",
+    "ShapeMismatchError",
+    "NonFiniteError",
+    "UnitError",
+    "MissingParameterError",
+    "SceneError",
+    "TimeStepError",
+    "FitError",
+    "FeatureError",
+    "SweepError",
+    "TimeStepWarning",
+    "FieldCacheWarning",
+    "ConcurrentWriteWarning",
+]
+
+
+class GranflowError(Exception):
+    """Base class of every exception granflow raises on purpose."""
+
+
+class GranflowWarning(UserWarning):
+    """Base class of granflow's warnings."""
+
+
+# ------------------------------------------------------------------ the trajectory file
+class TrajectoryError(GranflowError, ValueError):
+    """A trajectory file cannot be read or written as granflow expects (base class)."""
+
+
+class TrajectoryFormatError(TrajectoryError):
+    """A granflow H5MD file cannot be written, appended to or resumed as asked."""
+
+
+class NotHDF5Error(TrajectoryError):
+    """The file is not an HDF5 file at all."""
+
+
+class TruncatedFileError(TrajectoryError):
+    """The HDF5 file is shorter than its own header says (cut off while copied or written)."""
+
+
+class MissingDataError(TrajectoryError, KeyError):
+    """A group or dataset the reader needs is absent."""
+
+    # KeyError would quote the message; keep ValueError's plain str.
+    __str__ = ValueError.__str__
+
+
+class ShapeMismatchError(TrajectoryError):
+    """Datasets disagree in shape (frames, particles, components)."""
+
+
+class NonFiniteError(TrajectoryError):
+    """A frame holds NaN or infinite values where finite numbers are required."""
+
+
+class UnitError(TrajectoryError):
+    """A ``unit`` attribute is missing, unparsable or of the wrong dimension."""
+
+
+class MissingParameterError(TrajectoryError):
+    """A scene parameter (bead diameter, particle density) is neither in the file nor given."""
+
+
+# ------------------------------------------------------------------ the inputs of a run
+class SceneError(GranflowError, ValueError):
+    """An impossible scene (raised before anything runs)."""
+
+
+class TimeStepError(GranflowError, ValueError):
+    """A time step above the stability limit."""
+
+
+# ------------------------------------------------------------------ the analyses
+class FitError(GranflowError, ValueError):
+    """A law could not be fitted; the message says why and what to change.
+
+    ``reason`` names the failure for programs: ``"too_few_bins"``, ``"no_spread"``,
+    ``"invalid_data"``, ``"at_bound"``, ``"not_identifiable"``, ``"not_converged"``,
+    ``"no_start"`` or ``"all_failed"`` (every entry of a ``by=`` fit).
+    """
+
+    def __init__(self, message: str, reason: str = "unspecified"):
+        super().__init__(message)
+        self.reason = reason
+
+
+class FeatureError(GranflowError, ValueError):
+    """A flow feature cannot be computed from the data given; the message says why.
+
+    Raised for input that is not of the granflow Dataset contract, for an empty or static
+    bed, for too few points, and for fits that are undefined (collinear points, no spread).
+    """
+
+
+# ------------------------------------------------------------------ orchestration
+class SweepError(GranflowError, ValueError):
+    """A sweep that cannot run as asked (bad speeds, a folder holding another sweep)."""
+
+
+# ------------------------------------------------------------------ warnings
+class TimeStepWarning(GranflowWarning):
+    """A time step that resolves contacts poorly (tc/dt small)."""
+
+
+class FieldCacheWarning(GranflowWarning):
+    """Frames are binned more than once because the field cache is too small."""
+
+
+class ConcurrentWriteWarning(GranflowWarning):
+    """The file is being written by another process; it is read without file locking."""
