@@ -95,7 +95,7 @@ def contacts(pos, reach=1.15 * D):
 
 
 def write_file(path, n_frames, rng):
-    from granflow.dem._h5md import TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
 
     pos, _ = synthetic_bed(rng)
     n = len(pos)

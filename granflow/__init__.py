@@ -9,7 +9,10 @@ The top level re-exports the names a notebook needs::
     gf.laws.fit_friction(gf.fields.pool(ds, time=10), law="jop")
 
 Subpackages and names are imported on first use, so ``import granflow`` is cheap and a
-command that only reads files never compiles the DEM kernels.
+command that only reads files never compiles the DEM kernels. ``granflow.open`` and
+``granflow.open_sweep`` also import :mod:`granflow.plot`, so that the Datasets they return
+have the ``ds.granflow`` plotting accessor (``granflow.readers.open`` does not: the
+readers sit below the plots).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import importlib
 
 __version__ = "0.1.0"
 
-_SUBPACKAGES = ("errors", "dem", "readers", "fields", "laws", "plot", "sweep", "report")
+_SUBPACKAGES = ("errors", "h5md", "dem", "readers", "fields", "laws", "plot", "sweep", "report")
 
 # name -> module that defines it
 _NAMES = {
@@ -28,8 +31,11 @@ _NAMES = {
     "Scene": "granflow.dem",
     "simulate": "granflow.dem",
     "open": "granflow.readers",
-    "open_sweep": "granflow.sweep",
+    "open_sweep": "granflow.readers",
 }
+
+# names whose Datasets a notebook plots through the ds.granflow accessor
+_WITH_ACCESSOR = ("open", "open_sweep")
 
 __all__ = ["__version__", *_SUBPACKAGES, *_NAMES]
 
@@ -38,6 +44,8 @@ def __getattr__(name: str):
     if name in _SUBPACKAGES:
         return importlib.import_module(f"granflow.{name}")
     if name in _NAMES:
+        if name in _WITH_ACCESSOR:
+            importlib.import_module("granflow.plot")  # registers ds.granflow (no matplotlib)
         return getattr(importlib.import_module(_NAMES[name]), name)
     raise AttributeError(f"module 'granflow' has no attribute {name!r}")
 

@@ -123,10 +123,9 @@ def _series(path) -> xr.Dataset:
 
     series = laws.settling(path)
     try:
-        import h5py
+        from granflow.h5md import read_parameters
 
-        with h5py.File(path, "r") as f:
-            series.attrs.setdefault("drum_rpm", float(f["parameters"].attrs["drum_rpm"]))
+        series.attrs.setdefault("drum_rpm", float(read_parameters(path)["drum_rpm"]))
     except Exception:  # noqa: BLE001 - the speed only labels the panel
         pass
     return series
@@ -151,9 +150,9 @@ def _paths(source) -> list[pathlib.Path] | None:
     if isinstance(source, (str, os.PathLike)):
         p = pathlib.Path(source)
         if p.is_dir():
-            from granflow.sweep import _sweep_paths
+            from granflow.readers import sweep_paths
 
-            return _sweep_paths(p)
+            return sweep_paths(p)
         if not p.is_file():
             raise FileNotFoundError(
                 f"{p}: no such run file; expected an H5MD file written by granflow.simulate "

@@ -51,7 +51,20 @@ __all__ = [
 
 #: the reference's test space (rpm)
 REFERENCE_RPM = (7, 14, 21, 28, 35, 42, 49, 56, 63)
-MANIFEST = "sweep.json"
+
+
+def __getattr__(name: str):
+    # the reading side of a sweep lives in granflow.readers (below this module in the
+    # layers); imported on first use so that `granflow sweep --help` stays fast
+    if name == "open_sweep":
+        from granflow.readers import open_sweep
+
+        return open_sweep
+    if name == "MANIFEST":
+        from granflow.readers import SWEEP_MANIFEST
+
+        return SWEEP_MANIFEST
+    raise AttributeError(f"module 'granflow.sweep' has no attribute {name!r}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -175,15 +188,15 @@ def run_complete(path: str | os.PathLike, duration: float) -> bool:
     frame (``len(position/step)`` frames, a partial trailing frame never counts) is at that
     step. A killed run stops short of it; a missing or unreadable file is not finished.
     """
-    import h5py
+    from granflow.h5md import H5MDSource
 
     p = pathlib.Path(path)
     if not p.is_file():
         return False
     try:
-        with h5py.File(p, "r") as f:
-            step = f["particles/beads/position/step"][()]
-            dt = float(f["parameters"].attrs["dt"])
+        with H5MDSource(p) as src:
+            step = src.step
+            dt = float(src.parameters["dt"])
     except (OSError, KeyError, ValueError):
         return False
     if step.size == 0:
@@ -197,7 +210,7 @@ def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: 
     path.parent.mkdir(parents=True, exist_ok=True)
     if run_complete(path, duration):
         return str(path)
-    from granflow.dem._h5md import has_checkpoint
+    from granflow.h5md import has_checkpoint
 
     if path.exists() and has_checkpoint(path):
         gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
@@ -248,6 +261,8 @@ class SweepResult:
 
     def open(self, seed: int | None = None, **kwargs) -> xr.Dataset:
         """The production runs of one seed as one Dataset (see :func:`open_sweep`)."""
+        from granflow.readers import open_sweep
+
         seed = self.seeds[0] if seed is None else seed
         return open_sweep(self.runs[seed], **kwargs)
 
@@ -370,9 +385,11 @@ def sweep(
                   dt=dt, threads=threads)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from granflow.readers import SWEEP_MANIFEST
+
     manifest = _manifest(chains, {})
-    _check_manifest(out / MANIFEST, manifest)
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=2))
+    _check_manifest(out / SWEEP_MANIFEST, manifest)
+    (out / SWEEP_MANIFEST).write_text(json.dumps(manifest, indent=2))
 
     reused = [pathlib.Path(s.run_path) for c in chains for s in c
               if run_complete(s.run_path, s.duration)]
@@ -428,119 +445,6 @@ def _with_threads(spec: RunSpec, threads: int) -> RunSpec:
     d = asdict(spec)
     d["threads"] = spec.threads or threads
     return RunSpec(**d)
-
-
-# ---------------------------------------------------------------------------------------
-# reading a sweep
-
-
-def _sweep_paths(source) -> list[pathlib.Path]:
-    if isinstance(source, (str, os.PathLike)):
-        p = pathlib.Path(source)
-        if p.is_dir():
-            m = p / MANIFEST
-            if m.is_file():
-                info = json.loads(m.read_text())
-                if len(info.get("seeds", [0])) > 1:
-                    raise SweepError(
-                        f"{p} holds a sweep of seeds {info['seeds']}; open one seed's folder, "
-                        f"e.g. open_sweep('{p / ('seed' + str(info['seeds'][0]))}')"
-                    )
-            paths = sorted(q for q in p.glob("*.h5"))
-            if not paths:
-                raise FileNotFoundError(
-                    f"{p}: no run files (*.h5) in this folder; expected the production runs "
-                    "of `granflow sweep -o FOLDER`"
-                )
-            return paths
-        return [p]
-    return [pathlib.Path(q) for q in source]
-
-
-def open_sweep(
-    source: str | os.PathLike | Sequence[str | os.PathLike],
-    *,
-    bin_size: float = 2.5,
-    first_frame: int | None = None,
-    chunks=None,
-    **open_kwargs: Any,
-) -> xr.Dataset:
-    """Open the runs of a sweep as one Dataset with an ``rpm`` dimension.
-
-    Parameters
-    ----------
-    source : folder or sequence of paths
-        A folder written by :func:`sweep` (its production runs ``rpm*.h5``), or run files
-        at different speeds of the same drum.
-    bin_size : float
-        Bin edge in bead diameters (see :func:`granflow.open`).
-    first_frame : int, optional
-        First snapshot of each run to keep (skip a transient).
-    chunks : optional
-        Passed to :func:`granflow.open` (dask-backed variables).
-    **open_kwargs
-        Other keyword arguments of :func:`granflow.open`.
-
-    Returns
-    -------
-    xarray.Dataset
-        The contract Dataset of each run stacked on ``rpm`` (sorted, units ``rpm``). Its
-        ``time`` coordinate is the time since each run's first kept snapshot (s), the same
-        for every speed; each run's own times are the coordinate ``run_time`` (on
-        (rpm, time) when they differ between runs, on time alone when they agree). Runs of different lengths are padded with NaN (xarray outer join).
-
-    Raises
-    ------
-    SweepError
-        When runs share a speed, or their bin grids differ (different drums or bin sizes).
-
-    Examples
-    --------
-    >>> ds = open_sweep("sweep/")                                 # doctest: +SKIP
-    >>> ds.pressure.sel(rpm=35)                                   # doctest: +SKIP
-    """
-    import granflow as gf
-
-    paths = _sweep_paths(source)
-    frames = slice(first_frame, None) if first_frame else None
-    runs = []
-    for p in paths:
-        ds = gf.open(p, bin_size=bin_size, frames=frames, chunks=chunks, **open_kwargs)
-        if "drum_rpm" not in ds.attrs:
-            raise SweepError(f"{p}: the run has no drum speed (/parameters drum_rpm); a sweep "
-                             "stacks drum runs at different speeds")
-        runs.append((float(ds.attrs["drum_rpm"]), p, ds))
-    runs.sort(key=lambda r: r[0])
-    speeds = [r[0] for r in runs]
-    if len(set(speeds)) != len(speeds):
-        dup = sorted({s for s in speeds if speeds.count(s) > 1})
-        names = [str(p) for r, p, _ in runs if r in dup]
-        raise SweepError(f"runs share the speed(s) {dup} rpm: {names}; open one run per speed "
-                         "(several seeds: one open_sweep per seed folder)")
-    ref_rpm, ref_path, ref = runs[0]
-    stacked = []
-    for r, p, ds in runs:
-        for dim in ("x", "z"):
-            if ds.sizes[dim] != ref.sizes[dim] or not np.allclose(ds[dim].values, ref[dim].values):
-                raise SweepError(
-                    f"{p}: its bin grid along {dim} differs from {ref_path}'s "
-                    f"({ds.sizes[dim]} vs {ref.sizes[dim]} bins); a sweep needs runs of the "
-                    "same drum opened with the same bin_size"
-                )
-        t = ds["time"]
-        rel = (t - t.isel(time=0)).values if ds.sizes["time"] else t.values
-        ds = ds.assign_coords(run_time=("time", t.values, t.attrs))
-        ds = ds.assign_coords(time=("time", rel, {"units": "s",
-                                                  "long_name": "time since the first kept snapshot"}))
-        if "step" in ds.coords:
-            ds = ds.assign_coords(step=("time", ds["step"].values, ds["step"].attrs))
-        stacked.append(ds)
-    out = xr.concat(stacked, dim=xr.DataArray(speeds, dims="rpm", name="rpm"),
-                    coords="different", compat="equals", join="outer",
-                    combine_attrs="drop_conflicts", data_vars="all")
-    out["rpm"].attrs.update(units="rpm", long_name="drum speed")
-    out.attrs["runs"] = [str(p) for _, p, _ in runs]
-    return out
 
 
 # ---------------------------------------------------------------------------------------

@@ -273,7 +273,7 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
     fresh, killed = tmp_path / "fresh.h5", tmp_path / "killed.h5"
     _simulate(scene, fresh, 0.002, spec, 500)
     gf.simulate(scene, killed, duration=0.002, snapshot_every=500, progress=False, threads=1)
-    from granflow.dem._h5md import TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
 
     w = TrajectoryWriter.resume(killed)
     w._truncate_partial(1)  # only the initial frame is left ...

@@ -36,7 +36,9 @@ Examples
 7320
 """
 
-from ._h5md import TrajectoryFormatError, TrajectoryWriter, read_checkpoint
+from granflow.errors import TrajectoryFormatError
+from granflow.h5md import TrajectoryWriter, read_checkpoint
+
 from ._materials import GLASS, STEEL, Material
 from ._scene import RANDOM_PACKING, Drum, Scene, SceneError, Wall
 from ._simulate import (

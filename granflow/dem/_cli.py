@@ -154,7 +154,7 @@ def _command_line(args: argparse.Namespace) -> str:
 
 
 def run_annotations(**attrs):
-    from ._h5md import run_annotations as annotate
+    from granflow.h5md import run_annotations as annotate
 
     return annotate(**{k: v for k, v in attrs.items() if v is not None})
 
@@ -333,10 +333,9 @@ def _default(func, name: str):
 
 def _stored_duration(path: pathlib.Path) -> float:
     """The duration a run was started with (``/parameters`` attribute ``duration``)."""
-    from ._h5md import _open_existing
+    from granflow.h5md import read_parameters
 
-    with _open_existing(path, "r") as f:
-        value = f["parameters"].attrs.get("duration") if "parameters" in f else None
+    value = read_parameters(path, granflow_only=True).get("duration")
     if value is None:
         raise UserError(
             f"{path} does not record the duration it was started with; say how long the "
@@ -353,7 +352,8 @@ def _fail(exc: BaseException) -> int:
 
 def _report(path: pathlib.Path, result) -> None:
     """Print where the trajectory went, with its size in frames."""
-    from ._h5md import TrajectoryFormatError, n_frames
+    from granflow.errors import TrajectoryFormatError
+    from granflow.h5md import n_frames
 
     try:
         frames = n_frames(path)

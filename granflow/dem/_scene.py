@@ -589,30 +589,34 @@ class Scene:
         --------
         ``Scene.from_run("rpm35.h5", rpm=42)`` continues the 35 rpm run's last frame at 42 rpm.
         """
-        import h5py
+        from granflow.errors import MissingDataError
+        from granflow.h5md import H5MDSource, layout
 
         path = pathlib.Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: run file not found")
-        with h5py.File(path, "r") as f:
-            if "parameters/scene" not in f or "particles/beads/position" not in f:
-                raise SceneError(
-                    f"{path}: not a granflow trajectory (needs /parameters/scene and "
-                    "/particles/beads/position)"
-                )
-            text = f["parameters/scene"][()]
-            text = text.decode() if isinstance(text, bytes) else str(text)
-            g = f["particles/beads"]
-            nfr = g["position/step"].shape[0]
+        not_a_run = SceneError(
+            f"{path}: not a granflow trajectory (needs {layout.SCENE} and "
+            f"{layout.element_path('position')})"
+        )
+        try:
+            src = H5MDSource(path, particle_group=layout.PARTICLE_GROUP)
+        except MissingDataError:
+            raise not_a_run from None
+        with src:
+            if src.scene_json is None:
+                raise not_a_run
+            text = src.scene_json
+            nfr = src.n_frames
             if nfr == 0:
                 raise SceneError(f"{path}: the run has no frames yet")
             t = frame if frame >= 0 else nfr + frame
             if not 0 <= t < nfr:
                 raise SceneError(f"{path}: frame {frame} out of range; the run has {nfr} frames")
-            pos = g["position/value"][t]
-            vel = g["velocity/value"][t]
-            ang = g["angular_velocity/value"][t] if "angular_velocity" in g else None
-            rad = g["radius"][()]
+            state = src.read_frame(t, elements=("position", "velocity", "angular_velocity"))
+            pos, vel = state["position"], state["velocity"]
+            ang = state.get("angular_velocity")
+            rad = src.radius
         base = json.loads(text)
         base.pop("recipe", None)
         base.update(positions=pos.tolist(), radii=rad.tolist(), velocities=vel.tolist(),

@@ -724,7 +724,7 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     >>> res.n_frames
     3
     """
-    from ._h5md import TrajectoryWriter, run_annotations
+    from granflow.h5md import TrajectoryWriter, run_annotations
 
     try:
         snapshot_every = int(snapshot_every)

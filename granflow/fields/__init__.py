@@ -3,13 +3,14 @@
 # --- binning, moments, derived fields, pooling (fields engineer) ---
 from ._derive import FIELD_ATTRS, derive, regression  # noqa: E402
 from ._grid import Grid  # noqa: E402
-from ._moments import MOMENT_ATTRS, MOMENT_DIMS, frame_moments, moments_to_dataset  # noqa: E402
+from ._moments import MOMENT_ATTRS, MOMENT_DIMS, frame_moments, frame_moments_start, moments_to_dataset  # noqa: E402
 from ._pool import average, pool  # noqa: E402
 
 # the laws engineer appends the tensor names to __all__ in their section
 __all__ = [
     "Grid",
     "frame_moments",
+    "frame_moments_start",
     "moments_to_dataset",
     "derive",
     "pool",

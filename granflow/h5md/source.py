@@ -1,17 +1,15 @@
-"""H5MD trajectories: layout discovery, validation, SI conversion, one-frame reads.
+"""The one raw reader of H5MD trajectories: frames, contacts, observables, parameters.
 
-Two layers live here:
+:class:`H5MDSource` reads an H5MD file with plain h5py: it finds the particle group
+(granflow's ``/particles/beads``, MDAnalysis's ``/particles/trajectory`` or the first
+group with a ``position``), validates shapes and ``unit`` attributes once at open, and
+then reads one frame at a time in float64 SI units (positions m, velocities m s-1, forces
+N, time s), with the ragged contact lists of granflow's ``/contacts`` module decoded here
+and nowhere else (:meth:`H5MDSource.read_contacts`). ``granflow.open`` computes fields
+from it, the MDAnalysis reader fills its timesteps from it.
 
-* :class:`H5MDSource` reads an H5MD file with plain h5py: it finds the particle group
-  (granflow's ``/particles/beads``, MDAnalysis's ``/particles/trajectory`` or the first
-  group with a ``position``), validates shapes and ``unit`` attributes once at open,
-  and then reads one frame at a time in float64 SI units (positions m, velocities m s-1,
-  forces N, time s), with the ragged contact lists of granflow's ``/contacts`` module.
-  ``granflow.open`` computes fields from it directly (full precision).
-* :class:`GranflowReader`, a subclass of MDAnalysis's
-  :class:`~MDAnalysis.coordinates.H5MD.H5MDReader` registered under the format string
-  ``"GRANFLOW"``, that fills MDAnalysis timesteps from an :class:`H5MDSource` (so
-  MDAnalysis analyses run on granflow files unchanged, in SI units).
+The module functions read what needs no particles: :func:`read_observables`,
+:func:`read_parameters` and :func:`n_frames`.
 
 A trailing partial frame (a killed run that resized ``value`` but not ``step``) is
 ignored: the number of frames is ``len(position/step)``.
@@ -20,40 +18,43 @@ ignored: the number of frames is ``len(position/step)``.
 from __future__ import annotations
 
 import os
-import warnings
 from dataclasses import dataclass
 
 import h5py
 import numpy as np
-from MDAnalysis.coordinates import core
-from MDAnalysis.coordinates.H5MD import H5MDReader
-from MDAnalysis.coordinates.base import ReaderBase
-from MDAnalysis.lib.util import store_init_arguments
 
-from ._errors import (
-    ConcurrentWriteWarning,
+from granflow.errors import (
     MissingDataError,
     NonFiniteError,
-    NotHDF5Error,
     ShapeMismatchError,
-    TrajectoryError,
     TruncatedFileError,
     UnitError,
 )
-from ._units import si_factor
 
-__all__ = ["H5MDSource", "GranflowReader", "Contacts", "SI_UNITS"]
+from ._files import attrs_to_dict, is_granflow, open_run, open_trajectory
+from .layout import (
+    CONSTANTS,
+    H5MD,
+    PARTICLES_ROOT,
+    CONTACT_INDEX,
+    CONTACT_SCHEMA,
+    CONTACTS,
+    ELEMENTS,
+    FOREIGN_PARTICLE_GROUPS,
+    OBSERVABLE_UNITS,
+    OBSERVABLES,
+    PARAMETERS,
+    PARTICLE_GROUP,
+    SCENE,
+    STEP,
+)
+from .units import si_factor
+
+__all__ = ["H5MDSource", "Contacts", "Observables", "SI_UNITS", "read_observables",
+           "read_parameters", "n_frames", "is_h5md"]
 
 #: the units of everything granflow's readers return (MDAnalysis notation)
 SI_UNITS = {"time": "s", "length": "m", "velocity": "m/s", "force": "N"}
-
-# element -> quantity of its value
-_ELEMENTS = {
-    "position": "length",
-    "velocity": "velocity",
-    "force": "force",
-    "angular_velocity": "angular_velocity",
-}
 
 
 @dataclass(frozen=True)
@@ -100,49 +101,26 @@ class Contacts:
         return len(self.wall_bead)
 
 
-def _open_h5(path: str) -> h5py.File:
-    """Open ``path`` read-only, turning h5py's errors into granflow's."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(
-            f"{path}: no such file. Fix: check the path (granflow.simulate writes the "
-            "trajectory where its second argument says)."
-        )
-    if os.path.isdir(path):
-        raise NotHDF5Error(f"{path}: is a directory, not an HDF5 (H5MD) trajectory file.")
-    if not h5py.is_hdf5(path):
-        size = os.path.getsize(path)
-        raise NotHDF5Error(
-            f"{path}: not an HDF5 file (no HDF5 signature in its {size} bytes); granflow "
-            "reads H5MD trajectories, which are HDF5. Fix: pass the .h5 file written by "
-            "granflow.simulate or another H5MD writer."
-        )
-    try:
-        return h5py.File(path, "r")
-    except OSError as exc:
-        msg = str(exc)
-        if "unable to lock file" in msg:
-            # a running simulation holds the write lock: read what it has flushed
-            warnings.warn(
-                f"{path}: the file is open for writing by another process (a running "
-                "simulation?); reading it without HDF5 file locking. Frames written after "
-                "this point are not seen; reopen to get them.",
-                ConcurrentWriteWarning, stacklevel=4,
-            )
-            try:
-                return h5py.File(path, "r", locking=False)
-            except OSError as exc2:
-                msg = str(exc2)
-        if "truncated" in msg or "eof" in msg.lower():
-            raise TruncatedFileError(
-                f"{path}: the HDF5 file is truncated ({msg}). It was cut off while being "
-                "copied or written. Fix: copy it again from the source; a run killed "
-                "mid-write leaves a readable file only if the writer flushed it, so rerun "
-                "or resume the simulation."
-            ) from None
-        raise TrajectoryError(
-            f"{path}: HDF5 could not open the file ({msg}). Fix: check that no other "
-            "process holds it open for writing without SWMR, and that it is intact."
-        ) from None
+# record column of the file -> field of Contacts
+_CONTACT_FIELDS = {
+    ("bead_bead", "pairs"): "pairs",
+    ("bead_bead", "force"): "force",
+    ("bead_bead", "branch"): "branch",
+    ("bead_wall", "bead"): "wall_bead",
+    ("bead_wall", "wall"): "wall",
+    ("bead_wall", "force"): "wall_force",
+    ("bead_wall", "branch"): "wall_branch",
+}
+
+
+@dataclass(frozen=True)
+class _RaggedList:
+    """One validated contact list: its group, per-frame index and SI factors."""
+
+    group: h5py.Group
+    offset: np.ndarray
+    count: np.ndarray
+    factors: dict
 
 
 class _TimeSeries:
@@ -217,7 +195,7 @@ class H5MDSource:
 
     # -- opening and validation -------------------------------------------------------
     def _open(self):
-        self._file = _open_h5(self.filename)
+        self._file = open_trajectory(self.filename)
         try:
             self._discover()
         except BaseException:
@@ -226,17 +204,17 @@ class H5MDSource:
 
     def _discover(self):
         f, fn = self._file, self.filename
-        if "particles" not in f:
+        if PARTICLES_ROOT not in f:
             raise MissingDataError(
                 f"{fn}: no /particles group; this is HDF5 but not an H5MD trajectory "
                 f"(top-level groups: {sorted(f.keys())}). Fix: pass an H5MD file (granflow "
                 "writes /particles/beads, MDAnalysis /particles/trajectory)."
             )
-        groups = list(f["particles"])
+        groups = list(f[PARTICLES_ROOT])
         name = self._particle_group_name
         if name is None:
-            for candidate in ("beads", "trajectory", *groups):
-                if candidate in f["particles"] and "position" in f["particles"][candidate]:
+            for candidate in (PARTICLE_GROUP, *FOREIGN_PARTICLE_GROUPS, *groups):
+                if candidate in f[PARTICLES_ROOT] and "position" in f[PARTICLES_ROOT][candidate]:
                     name = candidate
                     break
             else:
@@ -245,12 +223,12 @@ class H5MDSource:
                     "granflow needs positions. Fix: write positions, or pass "
                     "particle_group= naming the group that has them."
                 )
-        elif name not in f["particles"]:
+        elif name not in f[PARTICLES_ROOT]:
             raise MissingDataError(
                 f"{fn}: particle_group={name!r} is not under /particles (groups: {groups})."
                 " Fix: pass one of those names."
             )
-        g = f["particles"][name]
+        g = f[PARTICLES_ROOT][name]
         self.particle_group = name
         self._group = g
         if "position" not in g:
@@ -259,9 +237,9 @@ class H5MDSource:
                 "Fix: write /particles/<group>/position as an H5MD time series."
             )
         self.elements: dict[str, _TimeSeries] = {}
-        for elem, quantity in _ELEMENTS.items():
+        for elem, spec in ELEMENTS.items():
             if elem in g:
-                self.elements[elem] = _TimeSeries(self, g[elem], quantity,
+                self.elements[elem] = _TimeSeries(self, g[elem], spec.quantity,
                                                   need_time=elem == "position")
         pos = self.elements["position"]
         self.n_frames = len(pos.step)
@@ -283,9 +261,9 @@ class H5MDSource:
         self.time = np.asarray(self.time[: self.n_frames], dtype=np.float64)
 
         # per-particle constants
-        self.radius = self._constant("radius", "length")
-        self.mass = self._constant("mass", "mass")
-        self.species = self._constant("species", None)
+        self.radius, self.mass, self.species = (
+            self._constant(name, quantity) for name, (_, quantity) in CONSTANTS.items()
+        )
 
         # box
         self.boundary = ("none", "none", "none")
@@ -318,17 +296,13 @@ class H5MDSource:
                     self._edges_fixed = np.asarray(edges[()], dtype=np.float64) * factor
                     self.box_edges = "fixed"
 
-        self.parameters = _attrs_to_dict(f["parameters"].attrs) if "parameters" in f else {}
-        if "parameters" in f and "scene" in f["parameters"]:
-            raw = f["parameters"]["scene"][()]
-            self.scene_json = raw.decode() if isinstance(raw, bytes) else str(raw)
-        else:
-            self.scene_json = None
-        self.is_granflow = "h5md" in f and "modules" in f["h5md"] and "granflow" in f["h5md/modules"]
+        self.parameters = attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
+        self.scene_json = _scene_json(f)
+        self.is_granflow = is_granflow(f)
         self._discover_contacts()
         self.observables = {}
-        if "observables" in f:
-            for key, item in f["observables"].items():
+        if OBSERVABLES in f:
+            for key, item in f[OBSERVABLES].items():
                 if isinstance(item, h5py.Group) and "value" in item:
                     if item["value"].shape and item["value"].shape[0] >= self.n_frames:
                         self.observables[key] = item["value"]
@@ -385,18 +359,15 @@ class H5MDSource:
         f, fn = self._file, self.filename
         self.has_contacts = False
         self.has_wall_contacts = False
-        if "contacts" not in f:
+        self._ragged: dict[str, _RaggedList] = {}
+        if CONTACTS not in f:
             return
-        c = f["contacts"]
-        specs = {
-            "bead_bead": (("pairs", (2,)), ("force", (3,)), ("branch", (3,))),
-            "bead_wall": (("bead", ()), ("wall", ()), ("force", (3,)), ("branch", (3,))),
-        }
-        for kind, fields in specs.items():
+        c = f[CONTACTS]
+        for kind, records in CONTACT_SCHEMA.items():
             if kind not in c:
                 continue
             grp = c[kind]
-            for name in ("offset", "count") + tuple(n for n, _ in fields):
+            for name in (*CONTACT_INDEX, *(rec.name for rec in records)):
                 if name not in grp:
                     raise MissingDataError(
                         f"{fn}: {grp.name} has no '{name}' dataset; the ragged contact "
@@ -414,12 +385,12 @@ class H5MDSource:
                 )
             offset, count = offset[: self.n_frames], count[: self.n_frames]
             rows = None
-            for name, tail in fields:
-                d = grp[name]
-                if d.shape[1:] != tail:
+            for rec in records:
+                d = grp[rec.name]
+                if d.shape[1:] != rec.trailing:
                     raise ShapeMismatchError(
                         f"{fn}: {d.name} has shape {d.shape}; expected (records, "
-                        f"{', '.join(map(str, tail))})."
+                        f"{', '.join(map(str, rec.trailing))})."
                     )
                 rows = d.shape[0] if rows is None else min(rows, d.shape[0])
             end = offset + count
@@ -431,10 +402,10 @@ class H5MDSource:
                     "(truncated contact arrays); rewrite it."
                 )
             factors = {
-                "force": self.unit_factor(grp["force"], "force", element=f"{kind}/force"),
-                "branch": self.unit_factor(grp["branch"], "length", element=f"{kind}/branch"),
+                rec.name: self.unit_factor(grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}")
+                for rec in records if rec.quantity is not None
             }
-            setattr(self, f"_{kind}", (grp, offset, count, factors))
+            self._ragged[kind] = _RaggedList(grp, offset, count, factors)
             if kind == "bead_bead":
                 self.has_contacts = True
             else:
@@ -534,50 +505,43 @@ class H5MDSource:
         return None
 
     def read_contacts(self, frame: int) -> Contacts:
-        """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent)."""
+        """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent).
+
+        Snapshot ``t`` of a ragged list owns the records ``offset[t]:offset[t] + count[t]``
+        (docs/h5md.rst): one contiguous slice, one HDF5 read per column.
+        """
         t = self._frame_index(frame)
         out = {}
-        what = f"records of frame {t}"
-        if self.has_contacts:
-            grp, offset, count, fac = self._bead_bead
-            sl = slice(int(offset[t]), int(offset[t] + count[t]))
-            out["pairs"] = np.asarray(self._h5read(grp["pairs"], sl, what), dtype=np.int64)
-            out["force"] = _scaled(self._h5read(grp["force"], sl, what), fac["force"])
-            out["branch"] = _scaled(self._h5read(grp["branch"], sl, what), fac["branch"])
-            self._check_finite(grp, ("force", "branch"), out, ("force", "branch"), t)
-            if len(out["pairs"]) and (
-                out["pairs"].min() < 0 or out["pairs"].max() >= self.n_atoms
-            ):
+        for kind, records in CONTACT_SCHEMA.items():
+            ragged = self._ragged.get(kind)
+            if ragged is None:
+                for rec in records:
+                    key = _CONTACT_FIELDS[kind, rec.name]
+                    if rec.quantity is None:
+                        out[key] = np.empty((0, *rec.trailing), np.int64)
+                    else:
+                        out[key] = np.empty((0, *rec.trailing))
+                continue
+            rows = slice(int(ragged.offset[t]), int(ragged.offset[t] + ragged.count[t]))
+            what = f"records of frame {t}"
+            physical = []
+            for rec in records:
+                key = _CONTACT_FIELDS[kind, rec.name]
+                raw = self._h5read(ragged.group[rec.name], rows, what)
+                if rec.quantity is None:
+                    out[key] = np.asarray(raw, dtype=np.int64)
+                else:
+                    out[key] = _scaled(raw, ragged.factors[rec.name])
+                    physical.append((rec.name, key))
+            names, keys = zip(*physical)
+            self._check_finite(ragged.group, names, out, keys, t)
+            beads = out[_CONTACT_FIELDS[kind, records[0].name]]
+            if len(beads) and (beads.min() < 0 or beads.max() >= self.n_atoms):
                 raise ShapeMismatchError(
-                    f"{self.filename}: /contacts/bead_bead/pairs frame {t} names bead "
-                    f"{int(out['pairs'].max())} (or a negative index) but there are "
+                    f"{self.filename}: {ragged.group.name}/{records[0].name} frame {t} names "
+                    f"bead {int(beads.max())} (or a negative index) but there are "
                     f"{self.n_atoms} beads. Fix: the file is damaged."
                 )
-        else:
-            out["pairs"] = np.empty((0, 2), np.int64)
-            out["force"] = np.empty((0, 3))
-            out["branch"] = np.empty((0, 3))
-        if self.has_wall_contacts:
-            grp, offset, count, fac = self._bead_wall
-            sl = slice(int(offset[t]), int(offset[t] + count[t]))
-            out["wall_bead"] = np.asarray(self._h5read(grp["bead"], sl, what), dtype=np.int64)
-            out["wall"] = np.asarray(self._h5read(grp["wall"], sl, what), dtype=np.int64)
-            out["wall_force"] = _scaled(self._h5read(grp["force"], sl, what), fac["force"])
-            out["wall_branch"] = _scaled(self._h5read(grp["branch"], sl, what), fac["branch"])
-            self._check_finite(grp, ("force", "branch"), out, ("wall_force", "wall_branch"), t)
-            if len(out["wall_bead"]) and (
-                out["wall_bead"].min() < 0 or out["wall_bead"].max() >= self.n_atoms
-            ):
-                raise ShapeMismatchError(
-                    f"{self.filename}: /contacts/bead_wall/bead frame {t} names bead "
-                    f"{int(out['wall_bead'].max())} (or a negative index) but there are "
-                    f"{self.n_atoms} beads. Fix: the file is damaged."
-                )
-        else:
-            out["wall_bead"] = np.empty(0, np.int64)
-            out["wall"] = np.empty(0, np.int64)
-            out["wall_force"] = np.empty((0, 3))
-            out["wall_branch"] = np.empty((0, 3))
         return Contacts(frame=t, step=int(self.step[t]), time=float(self.time[t]), **out)
 
     def _check_finite(self, grp, dsets, out, keys, t):
@@ -595,6 +559,11 @@ class H5MDSource:
                 )
 
     # -- lifetime -----------------------------------------------------------------------
+    @property
+    def closed(self) -> bool:
+        """Whether the file was closed (``close()``, or a Dataset's ``close()``)."""
+        return not self._file.id.valid
+
     def close(self):
         if getattr(self, "_file", None) is not None and self._file.id.valid:
             self._file.close()
@@ -639,190 +608,135 @@ def _scaled(arr, factor: float) -> np.ndarray:
     return arr
 
 
-def _attrs_to_dict(attrs) -> dict:
-    out = {}
-    for key, val in attrs.items():
-        if isinstance(val, bytes):
-            val = val.decode()
-        elif isinstance(val, np.ndarray) and val.dtype.kind in "SO":
-            val = [v.decode() if isinstance(v, bytes) else v for v in val.tolist()]
-        elif isinstance(val, np.generic):
-            val = val.item()
-        out[key] = val
-    return out
+def _scene_json(f: h5py.File) -> str | None:
+    """The scene JSON text of ``/parameters/scene``, or None for a foreign file."""
+    if SCENE not in f:
+        return None
+    raw = f[SCENE][()]
+    return raw.decode() if isinstance(raw, bytes) else str(raw)
 
 
-class GranflowReader(H5MDReader):
-    """MDAnalysis reader for granflow's H5MD trajectories (and other H5MD files), in SI.
+@dataclass(frozen=True)
+class Observables:
+    """The ``/observables`` time series of a trajectory, cut to the committed frames.
 
-    Registered with MDAnalysis as ``format="GRANFLOW"``; use it through
-    :func:`granflow.readers.universe` or
-    ``MDAnalysis.Universe(path, format="GRANFLOW", topology_format="GRANFLOW")``.
+    Attributes
+    ----------
+    time : (T,) float64 or None
+        Snapshot times [s] (None when the file stores no ``time``).
+    step : (T,) int64 or None
+        Integrator steps.
+    values : dict of str to ndarray
+        Name -> (T,) or (T, k) values, in the units of ``units``.
+    units : dict of str to str
+        Name -> the dataset's ``unit`` attribute (the layout's unit when it has none).
+    """
 
-    Differences from the stock :class:`~MDAnalysis.coordinates.H5MD.H5MDReader`:
-    SI units are accepted (and any H5MD unit is converted to SI: lengths in m, time in s,
-    velocities in m s-1, forces in N; ``reader.units`` says so), the particle group is
-    granflow's ``beads`` (or ``trajectory``, or the first group with positions), a
-    trailing partial frame is ignored, each frame's contacts are in
-    ``ts.data["contacts"]`` (a :class:`Contacts`) when the file has them, and angular
-    velocities [rad s-1] in ``ts.data["angular_velocity"]`` (float64, (N, 3)).
+    time: np.ndarray | None
+    step: np.ndarray | None
+    values: dict
+    units: dict
 
-    Box: a granflow drum is periodic along y only, but MDAnalysis knows only fully
-    periodic or open boxes. For a mixed boundary, ``ts.dimensions`` holds the periodic
-    y length and, along the open axes, twice the particles' extent plus one: then
-    MDAnalysis's minimum image never wraps across an open axis, and distances across
-    the periodic seam are right.
+
+def read_observables(path) -> Observables:
+    """The ``/observables`` series of an H5MD file (no particles needed).
 
     Parameters
     ----------
-    filename : str
-        The H5MD file.
-    contacts : bool
-        Read each frame's contacts into ``ts.data["contacts"]`` (default True).
-    units : dict, optional
-        Unit overrides per element, see :class:`H5MDSource`.
-    particle_group : str, optional
-        Group under ``/particles`` to read.
+    path : str or path-like
+        A trajectory written by :func:`granflow.simulate` (or any HDF5 file with
+        ``/observables/<name>/{step,time,value}`` groups).
+
+    Returns
+    -------
+    Observables
+        Every series cut to the frames all of them hold (a killed run's partial trailing
+        frame is not counted: a series with ``step`` is cut to ``len(step)``).
+
+    Raises
+    ------
+    MissingDataError
+        (a KeyError) When the file has no ``/observables`` group.
     """
-
-    format = "GRANFLOW"
-    units = dict(SI_UNITS)
-
-    @store_init_arguments
-    def __init__(self, filename, convert_units=True, *, contacts: bool = True,
-                 units: dict | None = None, particle_group: str | None = None, **kwargs):
-        # skip H5MDReader.__init__: its unit table refuses metres and it would open the
-        # file a second time; keep ReaderBase's bookkeeping.
-        ReaderBase.__init__(self, filename, convert_units=convert_units, **kwargs)
-        self.filename = os.fspath(filename)
-        self._read_contacts = contacts
-        self._driver = None
-        self._comm = None
-        self._source_kwargs = {"units": units, "particle_group": particle_group}
-        self.open_trajectory()
-        src = self._source
-        if src.n_frames == 0:
-            src.close()
-            raise TrajectoryError(
-                f"{self.filename}: /particles/{src.particle_group}/position has no complete "
-                "frame (a run killed before its first snapshot). Fix: rerun it, or resume "
-                "it (granflow simulate --resume) if it has a checkpoint."
+    with open_trajectory(path) as f:
+        if OBSERVABLES not in f:
+            raise MissingDataError(
+                f"{os.fspath(path)}: no /observables group; expected the head, shoulder and "
+                "centre_of_mass series a granflow.simulate run writes (docs/h5md.rst)"
             )
-        self.n_atoms = src.n_atoms
-        self._has = {name: name in src.elements for name in ("position", "velocity", "force")}
-        self.units = dict(SI_UNITS)
-        self.compression = src.elements["position"].value.compression
-        self.compression_opts = src.elements["position"].value.compression_opts
-        self.ts = self._Timestep(
-            self.n_atoms,
-            positions=self.has_positions,
-            velocities=self.has_velocities,
-            forces=self.has_forces,
-            **self._ts_kwargs,
-        )
-        if len(src.time) >= 2 and "dt" not in self.ts.data:
-            self.ts.data["dt"] = float(src.time[1] - src.time[0])  # [s]
-        self._read_next_timestep()
+        values, units = {}, {}
+        time = step = None
+        for name, group in f[OBSERVABLES].items():
+            if not isinstance(group, h5py.Group) or "value" not in group:
+                continue
+            n = len(group["step"]) if "step" in group else len(group["value"])
+            values[name] = np.asarray(group["value"][:n])
+            unit = group["value"].attrs.get("unit", OBSERVABLE_UNITS.get(name, ""))
+            units[name] = unit.decode() if isinstance(unit, bytes) else str(unit)
+            if time is None and "time" in group:
+                time = np.asarray(group["time"][:n], dtype=np.float64)
+            if step is None and "step" in group:
+                step = np.asarray(group["step"][:n], dtype=np.int64)
+    n = min((v.shape[0] for v in values.values()), default=0)
+    return Observables(
+        time=None if time is None else time[:n],
+        step=None if step is None else step[:n],
+        values={k: v[:n] for k, v in values.items()},
+        units=units,
+    )
 
-    @staticmethod
-    def _format_hint(thing):
-        return False  # chosen explicitly by format="GRANFLOW"
 
-    @staticmethod
-    def parse_n_atoms(filename, **kwargs):
-        with H5MDSource(filename) as src:
-            return src.n_atoms
+def read_parameters(path, *, granflow_only: bool = False) -> dict:
+    """The ``/parameters`` attributes of a trajectory (empty when it has none).
 
-    def open_trajectory(self):
-        self._frame = -1
-        self._source = H5MDSource(self.filename, **self._source_kwargs)
-        self._file = self._source._file
-        self._particle_group = self._source._group
+    Parameters
+    ----------
+    path : str or path-like
+        An H5MD file.
+    granflow_only : bool
+        Refuse files granflow did not write (:class:`~granflow.errors.TrajectoryFormatError`),
+        as resuming a run does.
 
-    @property
-    def source(self) -> H5MDSource:
-        """The underlying :class:`H5MDSource` (float64 SI reads, contacts)."""
-        return self._source
+    Returns
+    -------
+    dict
+        Attribute name -> value (str, number, list or small array), e.g. ``dt`` [s],
+        ``drum_rpm``, ``bead_diameter`` [m], ``duration`` [s] of a CLI run.
+    """
+    opener = open_run if granflow_only else open_trajectory
+    with opener(path) as f:
+        return attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
 
-    @property
-    def n_frames(self):
-        return self._source.n_frames
 
-    def _read_frame(self, frame):
-        src = self._source
-        if not 0 <= frame < src.n_frames:
-            raise IOError(f"frame {frame} out of range ({src.n_frames} frames)")
-        self._frame = frame
-        ts = self.ts
-        ts.frame = frame
-        ts.time = float(src.time[frame])
-        ts.data["step"] = int(src.step[frame])
-        for key, dset in src.observables.items():
-            ts.data[key] = dset[frame]
-        data = src.read_frame(
-            frame, elements=[e for e in ("position", "velocity", "force") if self._has[e]]
-        )
-        if self._has["position"]:
-            ts.positions[:] = data["position"]
-        if self._has["velocity"]:
-            ts.velocities[:] = data["velocity"]
-        if self._has["force"]:
-            ts.forces[:] = data["force"]
-        if "angular_velocity" in src.elements:  # MDAnalysis has no slot for it
-            ts.data["angular_velocity"] = src.read("angular_velocity", frame)
-        ts.dimensions = self._dimensions(frame, data.get("position"))
-        if self._read_contacts and (src.has_contacts or src.has_wall_contacts):
-            ts.data["contacts"] = src.read_contacts(frame)
-        return ts
+def n_frames(path) -> int:
+    """Number of complete snapshots in a granflow trajectory: ``len(position/step)``.
 
-    def _dimensions(self, frame, position):
-        src = self._source
-        edges = src.box(frame)
-        periodic = [b == "periodic" for b in src.boundary]
-        if edges is None or not any(periodic):
-            return None
-        if edges.shape == (3, 3):
-            if all(periodic):
-                return core.triclinic_box(*edges)
-            edges = np.diag(edges).copy()
-        if all(periodic):
-            return [*edges, 90.0, 90.0, 90.0]
-        lengths = np.array(edges, dtype=np.float64)
-        ptp = np.ptp(position, axis=0) if position is not None and len(position) else lengths
-        for k in range(3):
-            if not periodic[k]:
-                lengths[k] = 2.0 * max(ptp[k], lengths[k]) + 1.0
-        return [*lengths, 90.0, 90.0, 90.0]
+    Parameters
+    ----------
+    path : str or path-like
+        A granflow H5MD file.
 
-    def _get_dt(self):
-        """Time between the first two frames [s] (MDAnalysis asks for it)."""
-        t = self._source.time
-        if len(t) < 2:
-            raise AttributeError("dt is undefined for a one-frame trajectory")
-        return float(t[1] - t[0])
+    Returns
+    -------
+    int
+        Complete frames; a trailing partial frame of a killed run is not counted.
 
-    def _copy_to_data(self):  # pragma: no cover - superseded by _read_frame
-        pass
+    Raises
+    ------
+    TrajectoryFormatError
+        When the file is not a granflow trajectory.
+    """
+    with open_run(path, "r") as f:
+        return int(f[STEP].shape[0])
 
-    def _convert_units(self):  # values are SI already
-        pass
 
-    def _reopen(self):
-        self.close()
-        self.open_trajectory()
+def is_h5md(path) -> bool:
+    """Whether ``path`` opens as an HDF5 file with the ``/h5md`` and ``/particles`` groups.
 
-    def close(self):
-        if getattr(self, "_source", None) is not None:
-            self._source.close()
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        for key in ("_particle_group", "_file", "_source"):
-            state.pop(key, None)
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__ = state
-        frame = self._frame
-        self.open_trajectory()
-        self._frame = frame
+    Never raises: a missing, locked or non-HDF5 file is simply not H5MD.
+    """
+    try:
+        with h5py.File(path, "r") as f:
+            return H5MD in f and PARTICLES_ROOT in f
+    except (OSError, ValueError):
+        return False

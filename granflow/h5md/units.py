@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 
-from ._errors import UnitError
+from granflow.errors import UnitError
 
 AVOGADRO = 6.02214076e23
 

@@ -1,7 +1,7 @@
-"""The H5MD trajectory writer of granflow's DEM engine.
+"""The H5MD trajectory writer (granflow's DEM engine drives it).
 
-A :class:`TrajectoryWriter` writes the layout of ``docs/h5md.rst`` (H5MD 1.1 plus the
-declared ``granflow`` module): per-particle time series under ``/particles/beads``, ragged
+A :class:`TrajectoryWriter` writes the layout of :mod:`granflow.h5md.layout`
+(``docs/h5md.rst``: H5MD 1.1 plus the declared ``granflow`` module): per-particle time series under ``/particles/beads``, ragged
 bead-bead and bead-wall contact lists under ``/contacts``, observables, the scene under
 ``/parameters`` and a restart checkpoint under ``/granflow``.
 
@@ -59,26 +59,44 @@ import numpy as np
 
 from granflow.errors import TrajectoryFormatError
 
+from . import checkpoint as _checkpoint
+from ._files import attrs_to_dict, decode_attr, open_run
+from .layout import (
+    BOX,
+    BOX_EDGES,
+    CHECKPOINT_ROOT,
+    CONTACT_INDEX,
+    CONTACT_SCHEMA,
+    CONTACTS,
+    ELEMENTS,
+    CONSTANTS,
+    GRANFLOW_MODULE,
+    GRANFLOW_MODULE_VERSION,
+    H5MD,
+    H5MD_VERSION,
+    OBSERVABLE_SHAPES,
+    OBSERVABLE_UNITS,
+    OBSERVABLES,
+    PARAMETERS,
+    PARTICLES,
+    REQUIRED_OBSERVABLES,
+    SCENE,
+    STEP_UNIT,
+    TIME_UNIT,
+    UNIT_SYSTEM,
+    UNITS_MODULE,
+    UNITS_MODULE_VERSION,
+    contact_path,
+    element_path,
+    observable_path,
+)
+
 __all__ = [
     "TrajectoryWriter",
     "run_annotations",
-    "has_checkpoint",
-    "TrajectoryFormatError",
-    "read_checkpoint",
-    "n_frames",
     "COMPRESSION_CHOICES",
     "DEFAULT_COMPRESSION",
 ]
-
-H5MD_VERSION = (1, 1)
-UNITS_MODULE_VERSION = (1, 0)
-GRANFLOW_MODULE_VERSION = (1, 0)
-GROUP = "beads"
-PARTICLES = f"/particles/{GROUP}"
-STEP = f"{PARTICLES}/position/step"
-TIME = f"{PARTICLES}/position/time"
-CHECKPOINT_LINK = "/granflow/checkpoint"
-CHECKPOINT_SLOTS = ("/granflow/checkpoint_a", "/granflow/checkpoint_b")
 
 #: compression name -> keyword arguments of ``h5py.Group.create_dataset``
 COMPRESSION_CHOICES: dict[str, dict[str, Any]] = {
@@ -88,19 +106,6 @@ COMPRESSION_CHOICES: dict[str, dict[str, Any]] = {
 }
 #: the measured best trade (docs/h5md.rst, section Writer)
 DEFAULT_COMPRESSION = "gzip"
-
-#: units of the standard observables; extra observables default to "1" unless the writer
-#: is given ``observable_units``
-OBSERVABLE_UNITS = {
-    "kinetic_energy": "J",
-    "contact_count": "1",
-    "wall_contact_count": "1",
-    "head": "m",
-    "shoulder": "m",
-    "centre_of_mass": "m",
-}
-REQUIRED_OBSERVABLES = tuple(OBSERVABLE_UNITS)
-_OBSERVABLE_SHAPES = {"centre_of_mass": (3,)}
 
 _SERIES_CHUNK = 1024  # frames per chunk of scalar/small time series (step, observables)
 
@@ -211,16 +216,6 @@ def _attr_value(key: str, value):
     )
 
 
-def _decode(value):
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.ndarray) and value.dtype.kind in "OS":
-        return [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def _metadata_only_at_flush(f: h5py.File) -> None:
     """Keep HDF5 from writing metadata between our flushes (no metadata cache evictions).
 
@@ -239,105 +234,6 @@ def _metadata_only_at_flush(f: h5py.File) -> None:
         f.id.set_mdc_config(config)
     except (AttributeError, ValueError, RuntimeError):  # an HDF5 without the knobs: flushes only
         pass
-
-
-def _open_existing(path: pathlib.Path, mode: str) -> h5py.File:
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such trajectory file")
-    try:
-        f = h5py.File(path, mode)
-    except OSError as exc:
-        raise TrajectoryFormatError(
-            f"{path}: cannot be opened as an HDF5 file ({exc}). If a run was killed while "
-            "writing it, the last flushed state is lost; start a new run with "
-            "--overwrite, or restore the file from a copy"
-        ) from None
-    if "h5md/modules/granflow" not in f:
-        f.close()
-        raise TrajectoryFormatError(
-            f"{path}: not a granflow trajectory (no /h5md/modules/granflow group); only "
-            "files written by granflow.simulate can be resumed"
-        )
-    return f
-
-
-def n_frames(path) -> int:
-    """Number of complete snapshots in a granflow trajectory: ``len(position/step)``.
-
-    Parameters
-    ----------
-    path : str or path-like
-        A granflow H5MD file.
-
-    Returns
-    -------
-    int
-        Complete frames; a trailing partial frame of a killed run is not counted.
-    """
-    with _open_existing(pathlib.Path(path), "r") as f:
-        return int(f[STEP].shape[0])
-
-
-def _complete_slots(f: h5py.File) -> list[tuple[int, str]]:
-    """(step, slot path) of the checkpoint slots whose data was fully written."""
-    slots = []
-    for slot in CHECKPOINT_SLOTS:
-        if slot in f and bool(f[slot].attrs.get("complete", False)):
-            slots.append((int(f[slot].attrs["checkpoint_step"]), slot))
-    return sorted(slots)
-
-
-def _read_slot(group: h5py.Group) -> dict[str, Any]:
-    state: dict[str, Any] = {}
-    for key, value in group.attrs.items():
-        if key in ("complete", "checkpoint_step"):
-            continue
-        state[key] = _decode(value)
-    for key, ds in group.items():
-        state[key] = ds[()]
-    return state
-
-
-def has_checkpoint(path) -> bool:
-    """Whether a granflow trajectory holds a complete checkpoint to resume from.
-
-    Reads only the checkpoint slots' flags, not their arrays. False for a run killed
-    before its first checkpoint was complete, or a file that is not a readable trajectory.
-    """
-    try:
-        with _open_existing(pathlib.Path(path), "r") as f:
-            return bool(_complete_slots(f))
-    except (TrajectoryFormatError, OSError):
-        return False
-
-
-def read_checkpoint(path) -> dict[str, Any]:
-    """The integrator state stored by the last complete :meth:`TrajectoryWriter.write_checkpoint`.
-
-    Parameters
-    ----------
-    path : str or path-like
-        A granflow H5MD file.
-
-    Returns
-    -------
-    dict
-        Arrays and scalars exactly as they were given to ``write_checkpoint``.
-
-    Raises
-    ------
-    TrajectoryFormatError
-        When the file holds no complete checkpoint.
-    """
-    path = pathlib.Path(path)
-    with _open_existing(path, "r") as f:
-        slots = _complete_slots(f)
-        if not slots:
-            raise TrajectoryFormatError(
-                f"{path}: holds no complete checkpoint under /granflow (the run was killed "
-                "before its first snapshot was written); start it again with --overwrite"
-            )
-        return _read_slot(f[slots[-1][1]])
 
 
 class TrajectoryWriter:
@@ -387,7 +283,7 @@ class TrajectoryWriter:
     ...          wall_force=np.zeros((0, 3)), wall_branch=np.zeros((0, 3)),
     ...          observables=dict(kinetic_energy=0.0, contact_count=0, wall_contact_count=0,
     ...                           head=0.0, shoulder=np.nan, centre_of_mass=x.mean(0)))
-    >>> w.close(); n_frames(path)
+    >>> w.close(); w.n_frames
     1
     """
 
@@ -464,19 +360,21 @@ class TrajectoryWriter:
 
     # ------------------------------------------------------------------ layout
     def _create_layout(self, radius, mass, species, scene_json, parameters, author):
+        # the package root holds nothing but the version string: importing it is no
+        # dependency on a higher layer
         from granflow import __version__
 
         f = self._file
-        h5md = f.create_group("h5md")
+        h5md = f.create_group(H5MD)
         h5md.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
         h5md.create_group("author").attrs["name"] = author or _login_name()
         creator = h5md.create_group("creator")
         creator.attrs["name"] = "granflow"
         creator.attrs["version"] = __version__
-        units = h5md.create_group("modules/units")
+        units = f.create_group(UNITS_MODULE)
         units.attrs["version"] = np.array(UNITS_MODULE_VERSION, dtype=np.int32)
-        units.attrs["system"] = "SI"
-        gmod = h5md.create_group("modules/granflow")
+        units.attrs["system"] = UNIT_SYSTEM
+        gmod = f.create_group(GRANFLOW_MODULE)
         gmod.attrs["version"] = np.array(GRANFLOW_MODULE_VERSION, dtype=np.int32)
         gmod.attrs["description"] = (
             "ragged contact lists under /contacts and a restart checkpoint under /granflow; "
@@ -485,28 +383,26 @@ class TrajectoryWriter:
 
         beads = f.create_group(PARTICLES)
         n = self.n_atoms
-        self._series_step = self._create_step_time(beads.create_group("position"))
-        pos_grp = beads["position"]
+        names = [name for name in ELEMENTS if name != "angular_velocity" or self.angular_velocity]
         self._values = {}
-        self._values["position"] = self._create_frame_value(pos_grp, (n, 3), "m")
-        for name, unit in (("velocity", "m s-1"), ("force", "N")) + (
-            (("angular_velocity", "rad s-1"),) if self.angular_velocity else ()
-        ):
-            grp = beads.create_group(name)
-            self._link_step_time(grp)
-            self._values[name] = self._create_frame_value(grp, (n, 3), unit)
-        box = beads.create_group("box")
+        for name in names:
+            grp = f.create_group(element_path(name))
+            if name == "position":  # the commit point; every other series links to it
+                self._series_step = self._create_step_time(grp)
+            else:
+                self._link_step_time(grp)
+            self._values[name] = self._create_frame_value(grp, (n, 3), ELEMENTS[name].unit)
+        box = f.create_group(BOX)
         box.attrs["dimension"] = np.int32(3)
         box.attrs["boundary"] = ["none", "periodic" if self.period is not None else "none", "none"]
-        edges = box.create_group("edges")
+        edges = f.create_group(BOX_EDGES)
         self._link_step_time(edges)
-        self._box_value = self._create_series_value(edges, (3,), np.float64, "m")
+        self._box_value = self._create_series_value(edges, (3,), np.float64, ELEMENTS["position"].unit)
         edges.attrs["granflow_source"] = "beads" if self._box_edges is None else "scene"
-        for name, arr, unit in (("radius", radius, "m"), ("mass", mass, "kg")):
-            beads.create_dataset(name, data=arr).attrs["unit"] = unit
-        beads.create_dataset("species", data=species.astype(np.int32)).attrs["unit"] = "1"
+        for name, arr in (("radius", radius), ("mass", mass), ("species", species.astype(np.int32))):
+            beads.create_dataset(name, data=arr).attrs["unit"] = CONSTANTS[name][0]
 
-        contacts = f.create_group("contacts")
+        contacts = f.create_group(CONTACTS)
         contacts.attrs["description"] = (
             "ragged per-snapshot contact lists: rows offset[t]:offset[t]+count[t] belong to "
             "snapshot t. bead_bead: force ON pairs[:, 0] BY pairs[:, 1], branch = x_alpha - "
@@ -515,39 +411,35 @@ class TrajectoryWriter:
         )
         chunk_rows = int(min(max(3 * n, 1024), 1 << 17))
         self._contacts = {}
-        for kind, index_fields in (
-            ("bead_bead", (("pairs", (2,), "1"),)),
-            ("bead_wall", (("bead", (), "1"), ("wall", (), "1"))),
-        ):
-            grp = contacts.create_group(kind)
+        for kind, records in CONTACT_SCHEMA.items():
+            grp = f.create_group(contact_path(kind))
             self._link_step_time(grp)
             entry = {
-                "offset": self._create_series_value(grp, (), np.int64, "1", name="offset"),
-                "count": self._create_series_value(grp, (), np.int64, "1", name="count"),
+                name: self._create_series_value(grp, (), np.int64, "1", name=name)
+                for name in CONTACT_INDEX
             }
-            for name, trailing, unit in index_fields + (("force", (3,), "N"), ("branch", (3,), "m")):
-                dtype = np.int32 if unit == "1" else np.float64
+            for rec in records:
                 # uncompressed on purpose: a ragged chunk holds rows of several snapshots
                 # and is rewritten as it fills; a compressed chunk changes size, moves, and
                 # a kill during the move corrupts rows of snapshots already committed
                 # (measured: 6 of 30 SIGKILLs). Uncompressed chunks are rewritten in place
                 # with the committed bytes unchanged.
                 ds = grp.create_dataset(
-                    name, shape=(0, *trailing), maxshape=(None, *trailing), dtype=dtype,
-                    chunks=(chunk_rows, *trailing),
+                    rec.name, shape=(0, *rec.trailing), maxshape=(None, *rec.trailing),
+                    dtype=rec.dtype, chunks=(chunk_rows, *rec.trailing),
                 )
-                ds.attrs["unit"] = unit
-                entry[name] = ds
+                ds.attrs["unit"] = rec.unit
+                entry[rec.name] = ds
             self._contacts[kind] = entry
         self._contacts["bead_bead"]["force"].attrs["description"] = "force on pairs[:, 0] by pairs[:, 1]"
         self._contacts["bead_bead"]["branch"].attrs["description"] = "x[pairs[:, 0]] - x[pairs[:, 1]], minimum image"
         self._contacts["bead_wall"]["force"].attrs["description"] = "force on the bead by the wall"
         self._contacts["bead_wall"]["branch"].attrs["description"] = "x_bead - contact point"
 
-        f.create_group("observables")
+        f.create_group(OBSERVABLES)
         self._obs = {}
 
-        params = f.create_group("parameters")
+        params = f.create_group(PARAMETERS)
         parameters.setdefault("granflow_version", __version__)
         if self.period is not None:
             parameters.setdefault("period", float(self.period))
@@ -555,18 +447,18 @@ class TrajectoryWriter:
             if value is None:
                 continue
             params.attrs[key] = _attr_value(key, value)
-        params.create_dataset("scene", data=scene_json, dtype=h5py.string_dtype("utf-8"))
-        f.create_group("granflow")
+        f.create_dataset(SCENE, data=scene_json, dtype=h5py.string_dtype("utf-8"))
+        f.create_group(CHECKPOINT_ROOT)
 
     def _create_step_time(self, grp: h5py.Group):
         step = grp.create_dataset(
             "step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(_SERIES_CHUNK,)
         )
-        step.attrs["unit"] = "1"
+        step.attrs["unit"] = STEP_UNIT
         time = grp.create_dataset(
             "time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(_SERIES_CHUNK,)
         )
-        time.attrs["unit"] = "s"
+        time.attrs["unit"] = TIME_UNIT
         return step, time
 
     def _link_step_time(self, grp: h5py.Group) -> None:
@@ -773,7 +665,7 @@ class TrajectoryWriter:
             arr = np.asarray(value)
             if arr.dtype.kind not in "biuf":
                 raise TypeError(f"observables[{name!r}] has dtype {arr.dtype}; expected numbers")
-            want = _OBSERVABLE_SHAPES.get(name, () if name in OBSERVABLE_UNITS else None)
+            want = OBSERVABLE_SHAPES.get(name, () if name in OBSERVABLE_UNITS else None)
             if want is not None and arr.shape != want:
                 raise ValueError(f"observables[{name!r}] has shape {arr.shape}; expected {want}")
             out[name] = arr
@@ -796,9 +688,8 @@ class TrajectoryWriter:
         return out
 
     def _create_observables(self, values: dict[str, np.ndarray]) -> None:
-        root = self._file["observables"]
         for name, arr in values.items():
-            grp = root.create_group(name)
+            grp = self._file.create_group(observable_path(name))
             self._link_step_time(grp)
             dtype = np.int64 if arr.dtype.kind in "biu" else np.float64
             self._obs[name] = self._create_series_value(
@@ -843,65 +734,7 @@ class TrajectoryWriter:
                 f"checkpoint step {cstep} differs from the last snapshot's step "
                 f"{self.last_step}; write the checkpoint right after append()"
             )
-        f = self._file
-        current = f.get(CHECKPOINT_LINK, getlink=True)
-        active = current.path if isinstance(current, h5py.SoftLink) else None
-        slot_path = CHECKPOINT_SLOTS[1] if active == CHECKPOINT_SLOTS[0] else CHECKPOINT_SLOTS[0]
-        slot = f.require_group(slot_path)
-        slot.attrs["complete"] = False
-        f.flush()
-        for key in list(slot.attrs):
-            if key not in ("complete", "checkpoint_step") and key not in state:
-                del slot.attrs[key]
-        for key in list(slot):
-            if key not in state:
-                del slot[key]
-        for key, value in state.items():
-            if not isinstance(key, str) or not key or "/" in key:
-                raise ValueError(f"checkpoint key {key!r} must be a non-empty string without '/'")
-            arr = None if isinstance(value, (str, bool, int, float, np.generic)) else np.asarray(value)
-            if arr is None or arr.ndim == 0:
-                if arr is not None and arr.dtype.kind not in "biuf":
-                    raise TypeError(f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a number")
-                if key in slot:
-                    del slot[key]
-                slot.attrs[key] = value if arr is None else arr[()]
-                continue
-            if arr.dtype.kind not in "biuf":
-                raise TypeError(
-                    f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a numeric array"
-                )
-            if key in slot.attrs:
-                del slot.attrs[key]
-            ds = slot.get(key)
-            if ds is not None and (
-                ds.dtype != arr.dtype or ds.shape[1:] != arr.shape[1:] or ds.maxshape[0] is not None
-            ):
-                del slot[key]
-                ds = None
-            if ds is None:
-                trailing = arr.shape[1:]
-                if all(trailing):
-                    rows = max(1, min(arr.shape[0], 1 << 14))
-                    ds = slot.create_dataset(
-                        key, shape=arr.shape, maxshape=(None, *trailing), dtype=arr.dtype,
-                        chunks=(rows, *trailing),
-                    )
-                else:  # a zero-width array: nothing to chunk, store as is
-                    slot.create_dataset(key, data=arr)
-                    continue
-            elif ds.shape[0] != arr.shape[0]:
-                ds.resize(arr.shape[0], axis=0)
-            if arr.size:
-                ds[...] = arr
-        slot.attrs["checkpoint_step"] = cstep
-        f.flush()
-        slot.attrs["complete"] = True
-        f.flush()
-        if CHECKPOINT_LINK in f or isinstance(current, h5py.SoftLink):
-            del f[CHECKPOINT_LINK]
-        f[CHECKPOINT_LINK] = h5py.SoftLink(slot_path)
-        f.flush()
+        _checkpoint.write_checkpoint(self._file, state, cstep)
         self.checkpoint = dict(state)
 
     # ------------------------------------------------------------------ resume
@@ -929,7 +762,7 @@ class TrajectoryWriter:
             When the file is not a granflow trajectory or holds no complete checkpoint.
         """
         path = pathlib.Path(path)
-        f = _open_existing(path, "r+")
+        f = open_run(path, "r+")
         try:
             self = cls.__new__(cls)
             self._bind(path, f)
@@ -944,19 +777,20 @@ class TrajectoryWriter:
         _metadata_only_at_flush(f)
         try:
             beads = f[PARTICLES]
-            self._series_step = (beads["position/step"], beads["position/time"])
+            position = f[element_path("position")]
+            self._series_step = (position["step"], position["time"])
             self._values = {
-                name: beads[f"{name}/value"]
-                for name in ("position", "velocity", "force", "angular_velocity")
-                if name in beads
+                name: f[element_path(name)]["value"] for name in ELEMENTS if name in beads
             }
-            self._box_value = beads["box/edges/value"]
+            self._box_value = f[BOX_EDGES]["value"]
             self._radius = beads["radius"][()]
-            self._contacts = {kind: dict(f[f"contacts/{kind}"].items()) for kind in ("bead_bead", "bead_wall")}
-            for entry in self._contacts.values():
-                entry.pop("step", None)
-                entry.pop("time", None)
-            self.scene_json = f["parameters/scene"].asstr()[()]
+            self._contacts = {}
+            for kind, records in CONTACT_SCHEMA.items():
+                grp = f[contact_path(kind)]
+                self._contacts[kind] = {
+                    name: grp[name] for name in (*CONTACT_INDEX, *(rec.name for rec in records))
+                }
+            self.scene_json = f[SCENE].asstr()[()]
         except KeyError as exc:
             raise TrajectoryFormatError(
                 f"{path}: lacks a dataset of the granflow layout ({exc}); the file was not "
@@ -964,13 +798,13 @@ class TrajectoryWriter:
             ) from None
         for key, value in _ANNOTATIONS.get().items():  # e.g. a longer duration asked on resume
             if value is not None:
-                f["parameters"].attrs[key] = _attr_value(key, value)
-        self.parameters = {k: _decode(v) for k, v in f["parameters"].attrs.items()}
+                f[PARAMETERS].attrs[key] = _attr_value(key, value)
+        self.parameters = attrs_to_dict(f[PARAMETERS].attrs)
         self.n_atoms = int(self._radius.shape[0])
         self.angular_velocity = "angular_velocity" in self._values
-        boundary = _decode(beads["box"].attrs["boundary"])
+        boundary = decode_attr(f[BOX].attrs["boundary"])
         self.period = self.parameters.get("period") if boundary[1] == "periodic" else None
-        source = _decode(beads["box/edges"].attrs.get("granflow_source", "scene"))
+        source = decode_attr(f[BOX_EDGES].attrs.get("granflow_source", "scene"))
         self._box_edges = (
             self._box_value[0] if source == "scene" and self._box_value.shape[0] else None
         )
@@ -981,11 +815,11 @@ class TrajectoryWriter:
                 ("shuffle", self._values["position"].shuffle),
             ) if v
         }
-        self._obs = {name: grp["value"] for name, grp in f["observables"].items()}
-        self._observable_units = {name: _decode(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()}
+        self._obs = {name: grp["value"] for name, grp in f[OBSERVABLES].items()}
+        self._observable_units = {name: decode_attr(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()}
         self._observable_names = tuple(sorted(self._obs)) if self._obs else None
 
-        slots = _complete_slots(f)
+        slots = _checkpoint.complete_slots(f)
         if not slots:
             raise TrajectoryFormatError(
                 f"{path}: holds no complete checkpoint under /granflow (the run was killed "
@@ -1001,13 +835,9 @@ class TrajectoryWriter:
                 "inconsistent, start the run again with --overwrite"
             )
         self._truncate_partial(keep)
-        link = f.get(CHECKPOINT_LINK, getlink=True)
-        if not (isinstance(link, h5py.SoftLink) and link.path == slot_path):
-            if link is not None:
-                del f[CHECKPOINT_LINK]
-            f[CHECKPOINT_LINK] = h5py.SoftLink(slot_path)
+        _checkpoint.point_link(f, slot_path)
         f.flush()
-        self.checkpoint = _read_slot(f[slot_path])
+        self.checkpoint = _checkpoint.read_slot(f[slot_path])
         self.n_frames = keep
         self.last_step = int(steps[keep - 1])
         self.last_time = float(self._series_step[1][keep - 1])

@@ -137,7 +137,8 @@ def settling(path: str | os.PathLike, *, source: str = "auto",
     FileNotFoundError, FeatureError
         Missing file; missing groups (named) for the source asked.
     """
-    import h5py
+    from granflow.errors import MissingDataError, TrajectoryError
+    from granflow.h5md import H5MDSource, read_observables, read_parameters
 
     path = os.fspath(path)
     if source not in ("auto", "observables", "frames"):
@@ -145,54 +146,52 @@ def settling(path: str | os.PathLike, *, source: str = "auto",
                            f"received {source!r}")
     if not os.path.exists(path):
         raise FileNotFoundError(f"settling: {path}: no such file")
-    with h5py.File(path, "r") as f:
-        params = dict(f["parameters"].attrs) if "parameters" in f else {}
-        R = float(params["drum_radius"]) if "drum_radius" in params else None
-        obs = f.get("observables")
-        have_obs = obs is not None and all(k in obs and "value" in obs[k] for k in _NAMES)
-        if source == "observables" and not have_obs:
-            raise FeatureError(f"settling: {path}: /observables lacks one of {list(_NAMES)} "
-                               "(docs/h5md.rst); use source='frames'")
-        if source in ("auto", "observables") and have_obs:
-            n = min(len(obs[k]["value"]) for k in _NAMES)
-            n = min(n, len(obs["head"]["step"])) if "step" in obs["head"] else n
-            time = obs["head"]["time"][:n] if "time" in obs["head"] else np.arange(n, float)
-            step = obs["head"]["step"][:n] if "step" in obs["head"] else np.arange(n)
-            com = np.asarray(obs["centre_of_mass"]["value"][:n], float).reshape(n, -1)
-            attrs = {"drum_radius": R} if R is not None else {}
-            return _series_dataset(time, step, np.asarray(obs["head"]["value"][:n], float),
-                                   np.asarray(obs["shoulder"]["value"][:n], float), com,
-                                   "observables", attrs)
-        try:
-            grp = f["particles/beads"]
-            pos_ds = grp["position"]
-        except KeyError:
-            raise FeatureError(f"settling: {path}: no /particles/beads/position; not a granflow "
-                               "H5MD file (docs/h5md.rst)") from None
+    params = read_parameters(path)
+    R = float(params["drum_radius"]) if "drum_radius" in params else None
+    try:
+        obs = read_observables(path)
+    except MissingDataError:
+        obs = None
+    have_obs = obs is not None and all(k in obs.values for k in _NAMES)
+    if source == "observables" and not have_obs:
+        raise FeatureError(f"settling: {path}: /observables lacks one of {list(_NAMES)} "
+                           "(docs/h5md.rst); use source='frames'")
+    if source in ("auto", "observables") and have_obs:
+        n = len(obs.values["head"])
+        time = obs.time if obs.time is not None else np.arange(n, dtype=float)
+        step = obs.step if obs.step is not None else np.arange(n)
+        com = np.asarray(obs.values["centre_of_mass"], float).reshape(n, -1)
+        attrs = {"drum_radius": R} if R is not None else {}
+        return _series_dataset(time, step, np.asarray(obs.values["head"], float),
+                               np.asarray(obs.values["shoulder"], float), com,
+                               "observables", attrs)
+    try:
+        src = H5MDSource(path)
+    except MissingDataError:
+        raise FeatureError(f"settling: {path}: no /particles/beads/position; not a granflow "
+                           "H5MD file (docs/h5md.rst)") from None
+    except TrajectoryError as exc:
+        raise FeatureError(f"settling: {exc}") from None
+    with src:
         if R is None:
             raise FeatureError(f"settling: {path}: /parameters has no drum_radius; the departure "
                                "shoulder needs a drum")
-        if "radius" not in grp:
+        if src.radius is None:
             raise FeatureError(f"settling: {path}: /particles/beads/radius is missing; the "
                                "shoulder needs the radii")
-        n = len(pos_ds["step"])
-        rad = np.asarray(grp["radius"][:], float)
-        mass = np.asarray(grp["mass"][:], float) if "mass" in grp else None
-        time = np.asarray(pos_ds["time"][:n], float)
-        step = np.asarray(pos_ds["step"][:n])
-        wall = f.get("contacts/bead_wall")
+        n = src.n_frames
+        rad, mass = src.radius, src.mass
+        time, step = src.time, src.step
         head, shoulder, com = np.empty(n), np.empty(n), np.empty((n, 3))
         for t in range(n):
-            pos = np.asarray(pos_ds["value"][t], float)
+            pos = src.read("position", t)
             one = settling_from_positions(pos[None], rad, R, mass=mass,
                                           contact_tolerance=contact_tolerance)
             head[t] = float(one["head"][0])
             com[t] = one["centre_of_mass"].values[0]
-            if wall is not None and "offset" in wall and "bead" in wall:
-                o, c = int(wall["offset"][t]), int(wall["count"][t])
-                beads = np.asarray(wall["bead"][o:o + c])
-                ids = np.asarray(wall["wall"][o:o + c]) if "wall" in wall else np.full(c, -1)
-                beads = beads[ids == -1]
+            if src.has_wall_contacts:
+                c = src.read_contacts(t)
+                beads = c.wall_bead[c.wall == -1]
                 shoulder[t] = float(pos[beads, 2].max()) if beads.size else np.nan
             else:
                 shoulder[t] = float(one["shoulder"][0])

@@ -14,9 +14,6 @@ import xarray as xr
 
 __all__ = ["read_observables", "series"]
 
-_UNITS = {"kinetic_energy": "J", "head": "m", "shoulder": "m", "centre_of_mass": "m",
-          "contact_count": "1", "wall_contact_count": "1"}
-
 
 def read_observables(path: str | os.PathLike) -> xr.Dataset:
     """The ``/observables`` time series of a granflow H5MD file as a Dataset.
@@ -38,35 +35,19 @@ def read_observables(path: str | os.PathLike) -> xr.Dataset:
     KeyError
         When the file has no ``/observables`` group.
     """
-    import h5py
+    from granflow.h5md import read_observables as read_series, read_parameters
 
-    with h5py.File(path, "r") as f:
-        if "observables" not in f:
-            raise KeyError(
-                f"{os.fspath(path)}: no /observables group; expected the head, shoulder and "
-                "centre_of_mass series a granflow.simulate run writes (docs/h5md.rst)"
-            )
-        obs = f["observables"]
-        data = {}
-        time = None
-        for name, group in obs.items():
-            if not isinstance(group, h5py.Group) or "value" not in group:
-                continue
-            n = len(group["step"]) if "step" in group else len(group["value"])
-            value = np.asarray(group["value"][:n], dtype=float)
-            if time is None and "time" in group:
-                time = np.asarray(group["time"][:n], dtype=float)
-            dims = ("time",) if value.ndim == 1 else ("time", "i")
-            unit = group["value"].attrs.get("unit", _UNITS.get(name, ""))
-            if isinstance(unit, bytes):
-                unit = unit.decode()
-            data[name] = xr.Variable(dims, value, {"units": str(unit),
-                                                    "long_name": name.replace("_", " ")})
-        attrs = {}
-        if "parameters" in f:
-            for key in ("drum_rpm", "drum_radius", "bead_diameter"):
-                if key in f["parameters"].attrs:
-                    attrs[key] = float(f["parameters"].attrs[key])
+    series = read_series(path)
+    data = {
+        name: xr.Variable(("time",) if value.ndim == 1 else ("time", "i"),
+                          np.asarray(value, dtype=float),
+                          {"units": series.units[name], "long_name": name.replace("_", " ")})
+        for name, value in series.values.items()
+    }
+    time = series.time
+    params = read_parameters(path)
+    attrs = {key: float(params[key]) for key in ("drum_rpm", "drum_radius", "bead_diameter")
+             if key in params}
     n = min(v.shape[0] for v in data.values()) if data else 0
     data = {k: v[:n] for k, v in data.items()}
     coords = {"time": ("time", (time[:n] if time is not None else np.arange(n, dtype=float)),

@@ -1,5 +1,10 @@
 """Readers of H5MD trajectories: an MDAnalysis reader, contacts, and ``granflow.open``.
 
+Three modules, one job each, none importing another's caller: the xarray backend
+(``_backend``: lazy fields of one file), the MDAnalysis side (``_mdanalysis``: reader,
+topology parser, :func:`universe`) and ``_open`` (:func:`open`, :func:`open_sweep`).
+All of them read files through :mod:`granflow.h5md`, the one home of the layout.
+
 Continuum fields
 ----------------
 :func:`open` (also ``granflow.open`` and ``xarray.open_dataset(path, engine="granflow")``)
@@ -10,7 +15,7 @@ returns at once an :class:`xarray.Dataset` of per-snapshot fields on the (x, z) 
     ds.pressure.isel(time=slice(-10, None)).mean("time")   # bins the last 10 frames once
     ds = granflow.open("run.h5", chunks={"time": 10})  # dask: one task per 10 frames
 
-Each frame is read (:class:`H5MDSource`), binned (:func:`granflow.fields.frame_moments`)
+Each frame is read (:class:`~granflow.h5md.H5MDSource`), binned (:func:`granflow.fields.frame_moments`)
 and derived (:func:`granflow.fields.derive`) once for all variables: without ``chunks``
 a per-file cache (a quarter of RAM at most, ``cache_bytes=``) shares it, with ``chunks``
 the dask graph does. Bin size is in bead diameters (``bin_size=2.5``); the grid covers
@@ -49,7 +54,7 @@ file, the dataset, the problem and the fix: :class:`NotHDF5Error`,
 than ``position/step``) is ignored.
 """
 
-from ._errors import (
+from granflow.errors import (
     ConcurrentWriteWarning,
     FieldCacheWarning,
     MissingDataError,
@@ -61,14 +66,18 @@ from ._errors import (
     TruncatedFileError,
     UnitError,
 )
-from ._h5md_reader import SI_UNITS, Contacts, GranflowReader, H5MDSource
-from ._universe import GranflowParser, universe
+from granflow.h5md import SI_UNITS, Contacts, H5MDSource
+
 from ._contacts import contacts
+from ._mdanalysis import GranflowParser, GranflowReader, universe
 
 __all__ = [
     "universe",
     "contacts",
     "open",
+    "open_sweep",
+    "sweep_paths",
+    "SWEEP_MANIFEST",
     "Contacts",
     "H5MDSource",
     "GranflowReader",
@@ -87,10 +96,13 @@ __all__ = [
 ]
 
 
+_OPEN_NAMES = ("open", "open_sweep", "sweep_paths", "SWEEP_MANIFEST")
+
+
 def __getattr__(name):
     # granflow.open pulls in xarray and the fields kernels: import it on first use
-    if name == "open":
-        from ._open import open
+    if name in _OPEN_NAMES:
+        from . import _open
 
-        return open
+        return getattr(_open, name)
     raise AttributeError(f"module 'granflow.readers' has no attribute {name!r}")

@@ -29,17 +29,9 @@ import xarray as xr
 from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
-from ._errors import FieldCacheWarning, MissingParameterError
-from ._h5md_reader import H5MDSource
-
-try:  # the pinned public API of granflow.fields
-    from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
-except ImportError:  # pragma: no cover - while fields/__init__ does not re-export yet
-    from granflow.fields._derive import derive
-    from granflow.fields._grid import Grid
-    from granflow.fields._moments import frame_moments, moments_to_dataset
-# private: start the kernels and return (the block binning reads the next frame meanwhile)
-from granflow.fields._moments import frame_moments_start  # noqa: E402
+from granflow.errors import FieldCacheWarning, MissingParameterError
+from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
+from granflow.h5md import H5MDSource, is_h5md
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
@@ -331,7 +323,7 @@ class FieldSource:
         return self._template
 
     def _reopen_if_closed(self):
-        if not self.source._file.id.valid:  # closed by ds.close(): reopen on demand
+        if self.source.closed:  # closed by ds.close(): reopen on demand
             self.source = H5MDSource(self.path, units=self._kwargs["units"],
                                      particle_group=self._kwargs["particle_group"])
 
@@ -520,13 +512,7 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             return False
         if not os.path.splitext(path)[1].lower() in (".h5", ".h5md", ".hdf5", ".hdf"):
             return False
-        try:
-            import h5py
-
-            with h5py.File(path, "r") as f:
-                return "h5md" in f and "particles" in f
-        except (OSError, ValueError):
-            return False
+        return is_h5md(path)
 
 
 def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:

@@ -27,7 +27,7 @@ import numpy as np
 
 
 def _write(path, n, m, frames, seed=0):
-    from granflow.dem._h5md import TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
 
     R, P, D = 0.225, 0.024, 0.003
     rng = np.random.default_rng(seed)

@@ -6,8 +6,10 @@ import os
 
 import MDAnalysis as mda
 
-from ._errors import MissingDataError
-from ._h5md_reader import Contacts, GranflowReader, H5MDSource
+from granflow.errors import MissingDataError
+from granflow.h5md import Contacts, H5MDSource
+
+from ._mdanalysis import GranflowReader
 
 __all__ = ["contacts", "Contacts"]
 
@@ -17,7 +19,7 @@ def contacts(universe_or_path, frame: int | None = None) -> Contacts:
 
     Parameters
     ----------
-    universe_or_path : MDAnalysis.Universe, H5MDSource or str
+    universe_or_path : MDAnalysis.Universe, granflow.h5md.H5MDSource or str
         A Universe from :func:`granflow.readers.universe`, or the H5MD file.
     frame : int, optional
         Frame index (negative counts from the end). Default: the Universe's current

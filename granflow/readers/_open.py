@@ -1,16 +1,35 @@
-"""``granflow.open``: a trajectory as lazy continuum fields (an xarray Dataset)."""
+"""``granflow.open`` and ``granflow.open_sweep``: trajectories as lazy continuum fields.
+
+:func:`open` gives one run as an xarray Dataset of per-snapshot fields (through the
+``granflow`` xarray backend, :mod:`granflow.readers._backend`); :func:`open_sweep` stacks
+the runs of a sweep (a folder written by ``granflow sweep``, whose manifest
+:data:`SWEEP_MANIFEST` lists its seeds, or a list of run files) on an ``rpm`` dimension. Both
+live here, so neither calls back into a higher layer.
+
+The ``ds.granflow`` plotting accessor is registered by importing :mod:`granflow.plot`
+(``granflow.open`` at the top level does it for you); this module does not.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import pathlib
+from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import xarray as xr
 
-import granflow.plot  # noqa: F401  (registers the ds.granflow accessor; light, no matplotlib)
+from granflow.errors import SweepError
 
 from ._backend import DEFAULT_CACHE_BYTES, dataset_from_source, open_field_source
 
-__all__ = ["open"]
+__all__ = ["open", "open_sweep", "sweep_paths", "SWEEP_MANIFEST"]
+
+#: the manifest ``granflow sweep`` writes into its output folder (parameters, seeds)
+SWEEP_MANIFEST = "sweep.json"
+
 
 def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float | None = None,
          particle_density: float | None = None, frames=None, chunks=None,
@@ -85,8 +104,6 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
     ...                    particle_density=2500.0, chunks={"time": 10})
     """
     if isinstance(path, (list, tuple)):
-        from granflow.sweep import open_sweep
-
         if frames is not None:
             raise TypeError(
                 "frames= selects snapshots of one run; for several runs use "
@@ -136,3 +153,129 @@ def _time_chunk(chunks, path):
             "chunk (int), a dict like {'time': 10}, 'auto' or -1 (all frames in one chunk)."
         )
     return t, other
+
+
+def sweep_paths(source) -> list[pathlib.Path]:
+    """The run files of a sweep: a folder's production runs, or the paths given.
+
+    Parameters
+    ----------
+    source : folder, path or sequence of paths
+        A folder written by ``granflow sweep`` (its ``*.h5`` production runs, sorted), a
+        single run file, or several.
+
+    Returns
+    -------
+    list of pathlib.Path
+
+    Raises
+    ------
+    SweepError
+        For a folder holding several seeds (open one seed's folder).
+    FileNotFoundError
+        For a folder without run files.
+    """
+    if isinstance(source, (str, os.PathLike)):
+        p = pathlib.Path(source)
+        if p.is_dir():
+            m = p / SWEEP_MANIFEST
+            if m.is_file():
+                info = json.loads(m.read_text())
+                if len(info.get("seeds", [0])) > 1:
+                    raise SweepError(
+                        f"{p} holds a sweep of seeds {info['seeds']}; open one seed's folder, "
+                        f"e.g. open_sweep('{p / ('seed' + str(info['seeds'][0]))}')"
+                    )
+            paths = sorted(q for q in p.glob("*.h5"))
+            if not paths:
+                raise FileNotFoundError(
+                    f"{p}: no run files (*.h5) in this folder; expected the production runs "
+                    "of `granflow sweep -o FOLDER`"
+                )
+            return paths
+        return [p]
+    return [pathlib.Path(q) for q in source]
+
+
+def open_sweep(
+    source: str | os.PathLike | Sequence[str | os.PathLike],
+    *,
+    bin_size: float = 2.5,
+    first_frame: int | None = None,
+    chunks=None,
+    **open_kwargs: Any,
+) -> xr.Dataset:
+    """Open the runs of a sweep as one Dataset with an ``rpm`` dimension.
+
+    Parameters
+    ----------
+    source : folder or sequence of paths
+        A folder written by :func:`granflow.sweep.sweep` (its production runs ``rpm*.h5``), or run files
+        at different speeds of the same drum.
+    bin_size : float
+        Bin edge in bead diameters (see :func:`granflow.open`).
+    first_frame : int, optional
+        First snapshot of each run to keep (skip a transient).
+    chunks : optional
+        Passed to :func:`granflow.open` (dask-backed variables).
+    **open_kwargs
+        Other keyword arguments of :func:`granflow.open`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The contract Dataset of each run stacked on ``rpm`` (sorted, units ``rpm``). Its
+        ``time`` coordinate is the time since each run's first kept snapshot (s), the same
+        for every speed; each run's own times are the coordinate ``run_time`` (on
+        (rpm, time) when they differ between runs, on time alone when they agree). Runs of different lengths are padded with NaN (xarray outer join).
+
+    Raises
+    ------
+    SweepError
+        When runs share a speed, or their bin grids differ (different drums or bin sizes).
+
+    Examples
+    --------
+    >>> ds = granflow.open_sweep("sweep/")                        # doctest: +SKIP
+    >>> ds.pressure.sel(rpm=35)                                   # doctest: +SKIP
+    """
+    paths = sweep_paths(source)
+    frames = slice(first_frame, None) if first_frame else None
+    runs = []
+    for p in paths:
+        ds = open(p, bin_size=bin_size, frames=frames, chunks=chunks, **open_kwargs)
+        if "drum_rpm" not in ds.attrs:
+            raise SweepError(f"{p}: the run has no drum speed (/parameters drum_rpm); a sweep "
+                             "stacks drum runs at different speeds")
+        runs.append((float(ds.attrs["drum_rpm"]), p, ds))
+    runs.sort(key=lambda r: r[0])
+    speeds = [r[0] for r in runs]
+    if len(set(speeds)) != len(speeds):
+        dup = sorted({s for s in speeds if speeds.count(s) > 1})
+        names = [str(p) for r, p, _ in runs if r in dup]
+        raise SweepError(f"runs share the speed(s) {dup} rpm: {names}; open one run per speed "
+                         "(several seeds: one open_sweep per seed folder)")
+    ref_rpm, ref_path, ref = runs[0]
+    stacked = []
+    for r, p, ds in runs:
+        for dim in ("x", "z"):
+            if ds.sizes[dim] != ref.sizes[dim] or not np.allclose(ds[dim].values, ref[dim].values):
+                raise SweepError(
+                    f"{p}: its bin grid along {dim} differs from {ref_path}'s "
+                    f"({ds.sizes[dim]} vs {ref.sizes[dim]} bins); a sweep needs runs of the "
+                    "same drum opened with the same bin_size"
+                )
+        t = ds["time"]
+        rel = (t - t.isel(time=0)).values if ds.sizes["time"] else t.values
+        ds = ds.assign_coords(run_time=("time", t.values, t.attrs))
+        ds = ds.assign_coords(time=("time", rel, {"units": "s",
+                                                  "long_name": "time since the first kept snapshot"}))
+        if "step" in ds.coords:
+            ds = ds.assign_coords(step=("time", ds["step"].values, ds["step"].attrs))
+        stacked.append(ds)
+    out = xr.concat(stacked, dim=xr.DataArray(speeds, dims="rpm", name="rpm"),
+                    coords="different", compat="equals", join="outer",
+                    combine_attrs="drop_conflicts", data_vars="all")
+    out["rpm"].attrs.update(units="rpm", long_name="drum speed")
+    out.attrs["runs"] = [str(p) for _, p, _ in runs]
+    return out

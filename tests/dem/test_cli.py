@@ -10,7 +10,7 @@ import pytest
 
 from granflow.cli import main
 from granflow.dem import _cli
-from granflow.dem._h5md import TrajectoryWriter
+from granflow.h5md import TrajectoryWriter
 
 
 class FakeScene:
@@ -345,7 +345,7 @@ def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
     pytest.importorskip("granflow.dem._simulate")
     import h5py
 
-    from granflow.dem._h5md import TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
 
     run = tmp_path / "run.h5"
     assert main(["simulate", *_TINY, "--duration", "0.001", "-o", str(run)]) == 0

@@ -14,12 +14,8 @@ import h5py
 import numpy as np
 import pytest
 
-from granflow.dem._h5md import (
-    TrajectoryFormatError,
-    TrajectoryWriter,
-    n_frames,
-    read_checkpoint,
-)
+from granflow.errors import TrajectoryFormatError
+from granflow.h5md import TrajectoryWriter, n_frames, read_checkpoint
 
 N = 6
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from granflow.readers import UnitError
-from granflow.readers._units import AVOGADRO, parse_unit, si_factor
+from granflow.h5md.units import AVOGADRO, parse_unit, si_factor
 
 
 @pytest.mark.parametrize(

@@ -57,6 +57,9 @@ def _write(path, pos, rad, *, observables=None, wall=None):
         p["value"] = pos
         g["radius"] = rad
         g["mass"] = np.ones(len(rad))
+        for name, unit in (("position/time", "s"), ("position/value", "m"), ("radius", "m"),
+                           ("mass", "kg")):
+            g[name].attrs["unit"] = unit
         f.create_group("parameters").attrs["drum_radius"] = R
         if wall is not None:
             w = f.create_group("contacts/bead_wall")
@@ -65,6 +68,9 @@ def _write(path, pos, rad, *, observables=None, wall=None):
             w["count"] = np.full(T, len(beads))
             w["bead"] = np.tile(beads, T)
             w["wall"] = np.tile(ids, T)
+            for name, unit in (("force", "N"), ("branch", "m")):
+                w[name] = np.zeros((T * len(beads), 3))
+                w[name].attrs["unit"] = unit
         if observables is not None:
             for name, value in observables.items():
                 o = f.create_group(f"observables/{name}")

@@ -17,7 +17,8 @@ D = 3e-3
 
 
 def _writer_file(path, n_frames=3, seed=0):
-    TrajectoryWriter = pytest.importorskip("granflow.dem._h5md").TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
+
     rng = np.random.default_rng(seed)
     R, period = 0.03, 0.012
     radius = np.full(N, D / 2)
