@@ -57,6 +57,7 @@ numpydoc_xref_param_type = False
 # (documenting them twice would duplicate the object descriptions).
 API_MODULES = {
     "granflow": "Top level",
+    "granflow.h5md": "File format (H5MD)",
     "granflow.dem": "Simulation (DEM engine)",
     "granflow.readers": "Readers",
     "granflow.fields": "Fields",

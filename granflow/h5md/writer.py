@@ -1,9 +1,10 @@
 """The H5MD trajectory writer (granflow's DEM engine drives it).
 
 A :class:`TrajectoryWriter` writes the layout of :mod:`granflow.h5md.layout`
-(``docs/h5md.rst``: H5MD 1.1 plus the declared ``granflow`` module): per-particle time series under ``/particles/beads``, ragged
-bead-bead and bead-wall contact lists under ``/contacts``, observables, the scene under
-``/parameters`` and a restart checkpoint under ``/granflow``.
+(``docs/h5md.rst``: H5MD 1.1 plus the declared ``granflow`` module): per-particle time
+series under ``/particles/beads``, ragged bead-bead and bead-wall contact lists under
+``/contacts``, observables, the scene under ``/parameters`` and a restart checkpoint under
+``/granflow`` (:mod:`granflow.h5md.checkpoint`).
 
 Crash safety
 ------------

@@ -1,6 +1,6 @@
 """Synthetic H5MD trajectories in the layout of docs/h5md.rst, written with plain h5py.
 
-Independent of granflow's own writer (granflow/dem/_h5md.py) on purpose: the readers are
+Independent of granflow's own writer (granflow/h5md/writer.py) on purpose: the readers are
 tested against the documented layout, not against another piece of granflow code. The
 scenes have analytic continuum fields (uniform flow, simple shear, rigid rotation, a known
 contact force network).
