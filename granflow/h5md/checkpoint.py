@@ -27,8 +27,7 @@ __all__ = ["write_checkpoint", "read_checkpoint", "has_checkpoint", "complete_sl
 
 # slot attributes that are the double buffer's own bookkeeping, not part of the state
 _SLOT_FLAGS = ("complete", "checkpoint_step")
-# rows per chunk of a checkpoint array: large enough for few chunks, small enough that a
-# bead count change rewrites little
+#: most rows in one chunk of a checkpoint array
 _MAX_CHUNK_ROWS = 1 << 14
 
 

@@ -184,6 +184,12 @@ class H5MDSource:
     TrajectoryError
         (a subclass of it) for a file that is not HDF5, truncated, lacks groups, has
         inconsistent shapes or units without an SI conversion.
+
+    Examples
+    --------
+    >>> with H5MDSource("run.h5") as src:                        # doctest: +SKIP
+    ...     x = src.read_frame(-1)["position"]                    # (N, 3) [m], float64
+    ...     c = src.read_contacts(-1)                             # c.pairs, c.force [N]
     """
 
     def __init__(self, filename, *, units: dict | None = None, particle_group: str | None = None):
@@ -193,7 +199,6 @@ class H5MDSource:
         self.n_frame_reads = 0  # frames read so far (tests count laziness with it)
         self._open()
 
-    # -- opening and validation -------------------------------------------------------
     def _open(self):
         self._file = open_trajectory(self.filename)
         try:
@@ -411,7 +416,6 @@ class H5MDSource:
             else:
                 self.has_wall_contacts = True
 
-    # -- units --------------------------------------------------------------------------
     def unit_factor(self, dset: h5py.Dataset, quantity: str, *, element: str) -> float:
         """SI factor of ``dset`` (a ``value`` or constant dataset) for ``quantity``."""
         where = f"{self.filename}: {dset.name}"
@@ -440,7 +444,6 @@ class H5MDSource:
             )
         return si_factor(unit, "time", where=f"{self.filename}: {d.name}")
 
-    # -- reading ------------------------------------------------------------------------
     def _frame_index(self, frame) -> int:
         t = int(frame)
         if t < 0:
@@ -558,7 +561,6 @@ class H5MDSource:
                     f"before it (frames=slice(0, {t}))."
                 )
 
-    # -- lifetime -----------------------------------------------------------------------
     @property
     def closed(self) -> bool:
         """Whether the file was closed (``close()``, or a Dataset's ``close()``)."""
@@ -657,6 +659,11 @@ def read_observables(path) -> Observables:
     ------
     MissingDataError
         (a KeyError) When the file has no ``/observables`` group.
+
+    Examples
+    --------
+    >>> obs = read_observables("run.h5")                          # doctest: +SKIP
+    >>> obs.values["head"], obs.units["head"], obs.time           # doctest: +SKIP
     """
     with open_trajectory(path) as f:
         if OBSERVABLES not in f:
@@ -702,6 +709,10 @@ def read_parameters(path, *, granflow_only: bool = False) -> dict:
     dict
         Attribute name -> value (str, number, list or small array), e.g. ``dt`` [s],
         ``drum_rpm``, ``bead_diameter`` [m], ``duration`` [s] of a CLI run.
+
+    Examples
+    --------
+    >>> read_parameters("run.h5")["dt"]                           # doctest: +SKIP
     """
     opener = open_run if granflow_only else open_trajectory
     with opener(path) as f:
@@ -725,6 +736,10 @@ def n_frames(path) -> int:
     ------
     TrajectoryFormatError
         When the file is not a granflow trajectory.
+
+    Examples
+    --------
+    >>> n_frames("run.h5")                                        # doctest: +SKIP
     """
     with open_run(path, "r") as f:
         return int(f[STEP].shape[0])

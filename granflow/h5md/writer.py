@@ -359,7 +359,6 @@ class TrajectoryWriter:
         self.last_time: float | None = None
         self._observable_names: tuple[str, ...] | None = None
 
-    # ------------------------------------------------------------------ layout
     def _create_layout(self, radius, mass, species, scene_json, parameters, author):
         # the package root holds nothing but the version string: importing it is no
         # dependency on a higher layer
@@ -483,7 +482,6 @@ class TrajectoryWriter:
         ds.attrs["unit"] = unit
         return ds
 
-    # ------------------------------------------------------------------ frames
     def append(
         self,
         step: int,
@@ -712,7 +710,6 @@ class TrajectoryWriter:
             if ds.shape[0] > t:
                 ds.resize(t, axis=0)
 
-    # -------------------------------------------------------------- checkpoint
     def write_checkpoint(self, state: Mapping[str, Any]) -> None:
         """Store the integrator state after the last snapshot, replacing the previous one.
 
@@ -738,7 +735,6 @@ class TrajectoryWriter:
         _checkpoint.write_checkpoint(self._file, state, cstep)
         self.checkpoint = dict(state)
 
-    # ------------------------------------------------------------------ resume
     @classmethod
     def resume(cls, path) -> "TrajectoryWriter":
         """Reopen a trajectory to append to it, after a finished or a killed run.
@@ -843,7 +839,6 @@ class TrajectoryWriter:
         self.last_step = int(steps[keep - 1])
         self.last_time = float(self._series_step[1][keep - 1])
 
-    # ---------------------------------------------------------------- lifetime
     def _check_open(self) -> None:
         if not self._file:
             raise ValueError(f"{self.path}: the trajectory writer is closed")

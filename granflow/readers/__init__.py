@@ -23,6 +23,10 @@ the drum (``/parameters`` ``drum_radius``, ``period``) or the beads' extent. The
 ``/parameters`` are the Dataset's attributes; ``attrs["notes"]`` says what was absent or
 assumed.
 
+:func:`open_sweep` (also ``granflow.open_sweep``) stacks the runs of a sweep on an ``rpm``
+dimension: a folder written by ``granflow sweep`` (:func:`sweep_paths` lists its run files;
+its manifest :data:`SWEEP_MANIFEST` says which seeds it holds) or a list of run files.
+
 MDAnalysis
 ----------
 :func:`universe` gives an :class:`MDAnalysis.Universe` that streams one frame at a time,

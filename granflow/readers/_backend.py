@@ -168,7 +168,6 @@ class FieldSource:
         self._n_vars = len(self._template.data_vars)
         self._served: dict[int, set] = {}
 
-    # -- geometry ---------------------------------------------------------------------
     def _period(self):
         src = self.source
         p = self.parameters.get("period")
@@ -229,7 +228,6 @@ class FieldSource:
                 ) from None
         return Grid.for_extent(x_range, z_range, length_y, b)
 
-    # -- computing ------------------------------------------------------------------
     def _moments(self, frame: int | None) -> dict:
         """Moments of one file frame (None: an empty frame, for the template)."""
         args, kw = self._inputs(frame)
@@ -413,7 +411,7 @@ class FieldSource:
             self._cached = 0
             self._budget_evicted.clear()
 
-    # -- pickling: by name and options, to one shared object per process ------------
+    # pickled by name and options, unpickled to one shared object per process
     def registry_key(self) -> tuple:
         try:
             mtime = os.stat(self.path).st_mtime_ns

@@ -210,8 +210,8 @@ def open_sweep(
     Parameters
     ----------
     source : folder or sequence of paths
-        A folder written by :func:`granflow.sweep.sweep` (its production runs ``rpm*.h5``), or run files
-        at different speeds of the same drum.
+        A folder written by :func:`granflow.sweep.sweep` (its production runs
+        ``rpm*.h5``), or run files at different speeds of the same drum.
     bin_size : float
         Bin edge in bead diameters (see :func:`granflow.open`).
     first_frame : int, optional
