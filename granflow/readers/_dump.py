@@ -1,0 +1,226 @@
+"""A streaming parser of LAMMPS text dumps (``dump custom`` and ``dump local``, plain or gz).
+
+A dump is a sequence of frames, each a header and a block of numbers::
+
+    ITEM: TIMESTEP
+    2000
+    ITEM: NUMBER OF ATOMS            (dump local: NUMBER OF ENTRIES)
+    174
+    ITEM: BOX BOUNDS ff pp ff        (two letters per axis; pp = periodic)
+    -0.018 0.018
+    0 0.012
+    -0.018 0.018
+    ITEM: ATOMS id radius x y z ...  (dump local: ENTRIES c_pid[1] ...)
+    <N lines of numbers>
+
+:func:`iter_frames` yields one :class:`DumpFrame` at a time, so memory is one frame
+whatever the file's length. The block of N lines is read with one ``islice`` and parsed
+by NumPy's C text scanner (``numpy.fromstring(block, sep=" ")``): on the fixture files
+this is as fast as ``pandas.read_csv(sep=" ")`` and faster than ``numpy.loadtxt``
+(``benchmarks/bench_convert.py``). Every value is parsed as float64, so ids are exact up
+to 2**53.
+
+A frame cut short by the end of the file (a run killed while dumping) is not yielded:
+the generator stops, and :attr:`DumpReader.truncated` says where. A malformed frame
+anywhere else is a :class:`DumpError` that names the file, the frame, the line and the fix.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import itertools
+import os
+import warnings
+from collections.abc import Iterator
+from typing import NamedTuple
+
+import numpy as np
+
+from granflow.errors import MissingDataError, TrajectoryError
+
+__all__ = ["DumpError", "DumpFrame", "DumpReader", "open_dump"]
+
+
+class DumpError(TrajectoryError):
+    """A LAMMPS or LIGGGHTS dump file is malformed or disagrees with the other inputs."""
+
+
+class DumpFrame(NamedTuple):
+    """One frame of a dump, in the dump's own units."""
+
+    #: the ``ITEM: TIMESTEP`` value
+    step: int
+    #: index of the frame in its file (0 = first)
+    index: int
+    #: line number (1-based) of the frame's ``ITEM: TIMESTEP``
+    line: int
+    #: (3, 2) low and high bounds of x, y, z
+    box: np.ndarray
+    #: (3,) bool, axis periodic (``pp``)
+    periodic: np.ndarray
+    #: column names, in the file's order
+    columns: tuple[str, ...]
+    #: (N, len(columns)) float64
+    data: np.ndarray
+
+    def column(self, name: str) -> int:
+        """Index of column ``name`` (raises ``ValueError`` when absent)."""
+        return self.columns.index(name)
+
+
+def open_dump(path) -> tuple[io.BufferedReader, io.BufferedReader]:
+    """(reader, raw file) of ``path``: the reader gunzips on the fly when it ends in ``.gz``."""
+    path = os.fspath(path)
+    raw = open(path, "rb")
+    if path.endswith(".gz"):
+        return io.BufferedReader(gzip.GzipFile(fileobj=raw, mode="rb"), buffer_size=1 << 20), raw
+    return raw, raw
+
+
+class DumpReader:
+    """Iterate over the frames of one dump file, one frame in memory.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``dump custom`` / ``dump local`` text file, optionally ``.gz``.
+    item : {"ATOMS", "ENTRIES"}
+        The block the frames must carry: per-atom (``dump custom``) or local
+        (``dump local``).
+
+    Attributes
+    ----------
+    truncated : str or None
+        After iteration: a sentence saying which trailing frame was cut off and dropped.
+    bytes_read : int
+        Bytes of the file consumed so far (compressed bytes for ``.gz``): for progress.
+    """
+
+    def __init__(self, path, item: str) -> None:
+        self.path = os.fspath(path)
+        self.item = item
+        self.truncated: str | None = None
+        self._raw_size = os.path.getsize(self.path)
+        self._file, self._raw = open_dump(self.path)
+        self._line = 0
+
+    @property
+    def size(self) -> int:
+        return self._raw_size
+
+    @property
+    def bytes_read(self) -> int:
+        try:
+            return self._raw.tell()
+        except (OSError, ValueError):
+            return self._raw_size
+
+    def close(self) -> None:
+        self._file.close()
+        self._raw.close()
+
+    def __enter__(self) -> "DumpReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _fail(self, index: int, line: int, what: str, fix: str) -> DumpError:
+        return DumpError(f"{self.path}: frame {index} (line {line}): {what}. {fix}")
+
+    def _readline(self) -> bytes:
+        self._line += 1
+        return self._file.readline()
+
+    def __iter__(self) -> Iterator[DumpFrame]:
+        index = 0
+        while True:
+            head = self._readline()
+            if not head:
+                return
+            if not head.strip():
+                continue
+            start = self._line
+            if not head.startswith(b"ITEM: TIMESTEP"):
+                raise self._fail(index, start, f"expected 'ITEM: TIMESTEP', found {head[:60]!r}",
+                                 "Give a text dump written by 'dump custom' or 'dump local' "
+                                 "(binary, netCDF and H5MD dumps are not read here)")
+            lines = [self._readline() for _ in range(7)]
+            if not lines[-1].endswith(b"\n"):
+                self.truncated = (f"{self.path}: frame {index} (line {start}) is cut off in its "
+                                  "header; it was dropped and the frames before it kept")
+                return
+            step_text, n_item, n_text, box_item = lines[0], lines[1], lines[2], lines[3]
+            try:
+                step = int(step_text)
+                n = int(n_text)
+            except ValueError:
+                raise self._fail(index, start, f"the step {step_text.strip()!r} or the count "
+                                 f"{n_text.strip()!r} is not an integer",
+                                 "The file is not a LAMMPS text dump, or it is corrupted") from None
+            if not box_item.startswith(b"ITEM: BOX BOUNDS"):
+                raise self._fail(index, start + 4, f"expected 'ITEM: BOX BOUNDS', found "
+                                 f"{box_item[:60]!r}", "Give a text dump of LAMMPS or LIGGGHTS")
+            flags = box_item.split()[3:]
+            if len(flags) > 3 and flags[0] == b"xy":
+                raise self._fail(index, start + 4, "the box is triclinic (BOX BOUNDS xy xz yz)",
+                                 "Only orthogonal boxes are read; a drum needs no tilt")
+            periodic = np.array([f == b"pp" for f in flags[:3]] if len(flags) >= 3
+                                else [False] * 3)
+            try:
+                box = np.array([lines[4 + k].split()[:2] for k in range(3)], dtype=np.float64)
+            except ValueError:
+                raise self._fail(index, start + 5, "the box bounds are not numbers",
+                                 "The file is corrupted") from None
+            columns_line = self._readline()
+            want = b"ITEM: " + self.item.encode()
+            if not columns_line.startswith(want):
+                if not columns_line.endswith(b"\n"):
+                    self.truncated = (f"{self.path}: frame {index} (line {start}) is cut off "
+                                      "in its header; it was dropped and the frames before "
+                                      "it kept")
+                    return
+                other = "dump local" if self.item == "ATOMS" else "dump custom"
+                raise self._fail(index, self._line, f"expected '{want.decode()} ...', found "
+                                 f"{columns_line[:40]!r}", f"This looks like a {other} file; "
+                                 "check which file was passed as atoms and which as contacts")
+            columns = tuple(c.decode() for c in columns_line.split()[2:])
+            block = b"".join(itertools.islice(self._file, n))
+            self._line += n
+            expected = n * len(columns)
+            with warnings.catch_warnings():
+                # numpy warns (DeprecationWarning) instead of raising on a trailing token
+                warnings.simplefilter("error")
+                try:
+                    values = np.fromstring(block, dtype=np.float64, sep=" ") if n else np.empty(0)
+                    bad = None
+                except (ValueError, DeprecationWarning) as exc:
+                    values, bad = None, exc
+            if bad is not None or values.size != expected or (n and not block.endswith(b"\n")):
+                if self._file.peek(1) == b"":  # the file ends inside this frame
+                    lines_read = block.count(b"\n")
+                    self.truncated = (f"{self.path}: frame {index} (step {step}, line {start}) "
+                                      f"is cut off ({lines_read} of {n} lines); it was "
+                                      "dropped and the frames before it kept")
+                    return
+                got = "non-numeric text" if bad is not None else f"{values.size} values"
+                raise self._fail(index, start, f"its block holds {got}, expected {n} rows of "
+                                 f"{len(columns)} numbers ({expected} values)",
+                                 "Every column must be numeric (drop 'element' or string "
+                                 "columns from the dump command) and every row complete")
+            yield DumpFrame(step, index, start, box, periodic, columns,
+                            values.reshape(n, len(columns)))
+            index += 1
+
+
+def require_columns(path: str, frame: DumpFrame, names, what: str, fix: str) -> list[int]:
+    """Indices of ``names`` in ``frame``, or a :class:`MissingDataError` naming the absent ones."""
+    missing = [c for c in names if c not in frame.columns]
+    if missing:
+        raise MissingDataError(
+            f"{path}: frame {frame.index} (step {frame.step}) has no column "
+            f"{', '.join(repr(c) for c in missing)} ({what}); its columns are "
+            f"{' '.join(frame.columns)}. {fix}"
+        )
+    return [frame.columns.index(c) for c in names]

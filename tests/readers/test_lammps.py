@@ -1,0 +1,327 @@
+"""The LAMMPS importer on dumps made by LAMMPS itself (tests/data/lammps, 174-bead drum).
+
+The fixtures are three frames of a rotating drum, every 200 steps; the first is the set-up
+frame of the dumping run, where LAMMPS's dumped forces and its pair/local records were
+computed from the same state. The cgs twin starts from the si run's state rewritten in cgs
+digit for digit, so both describe one flow (they drift apart by ~1e-6 over 2000 steps).
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import shutil
+import subprocess
+import warnings
+
+import h5py
+import numpy as np
+import pytest
+
+import granflow
+from granflow.errors import MissingDataError, TrajectoryError, UnitError
+from granflow.readers import lammps
+from granflow.readers.lammps import DumpError, ForceBalanceWarning
+
+DATA = os.path.join(os.path.dirname(__file__), "..", "data", "lammps")
+SI_ATOMS = os.path.join(DATA, "atoms.si.dump")
+SI_CONTACTS = os.path.join(DATA, "contacts.si.dump.gz")
+CGS_ATOMS = os.path.join(DATA, "atoms.cgs.dump.gz")
+CGS_CONTACTS = os.path.join(DATA, "contacts.cgs.dump.gz")
+CONTACTS = {"id1": "c_pid[1]", "id2": "c_pid[2]",
+            "normal_force": ("c_pl[2]", "c_pl[3]", "c_pl[4]"),
+            "tangential_force": ("c_pl[5]", "c_pl[6]", "c_pl[7]")}
+WALL = {"flag": "f_wall[1]", "force": ("f_wall[2]", "f_wall[3]", "f_wall[4]")}
+SI = dict(dt=5e-6, contact_columns=CONTACTS, wall_columns=WALL, drum_radius=0.018, gravity=9.81)
+CGS = dict(SI, units="cgs", drum_radius=1.8, gravity=981.0, particle_density=2.5)
+ROUND_OFF = 1e-9  # relative; the dumps print 13 significant digits
+
+
+def _convert(atoms, out, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ForceBalanceWarning)
+        return lammps.convert(atoms, out, **kw)
+
+
+@pytest.fixture(scope="module")
+def si_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lammps") / "si.h5"
+    return _convert(SI_ATOMS, out, contacts=SI_CONTACTS, **SI)
+
+
+@pytest.fixture(scope="module")
+def cgs_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lammps") / "cgs.h5"
+    return _convert(CGS_ATOMS, out, contacts=CGS_CONTACTS, **CGS)
+
+
+def _frame(path, t):
+    """Per-bead force and the contact records of frame t of a converted file."""
+    with h5py.File(path, "r") as f:
+        force = f["particles/beads/force/value"][t]
+        mass = f["particles/beads/mass"][:]
+        out = {"force": force, "mass": mass}
+        for kind in ("bead_bead", "bead_wall"):
+            g = f["contacts"][kind]
+            o, c = int(g["offset"][t]), int(g["count"][t])
+            out[kind] = {k: g[k][o:o + c] for k in g if k not in ("offset", "count", "step", "time")}
+        out["relative"] = f["observables/force_balance_relative/value"][:]
+    return out
+
+
+def _record_sum(fr):
+    n = fr["force"].shape[0]
+    total = np.zeros((n, 3))
+    bb, bw = fr["bead_bead"], fr["bead_wall"]
+    np.add.at(total, bb["pairs"][:, 0], bb["force"])
+    np.add.at(total, bb["pairs"][:, 1], -bb["force"])
+    np.add.at(total, bw["bead"], bw["force"])
+    return total
+
+
+def _median_force(fr):
+    return np.median(np.linalg.norm(np.concatenate([fr["bead_bead"]["force"],
+                                                    fr["bead_wall"]["force"]]), axis=1))
+
+
+@pytest.mark.parametrize("which", ["si", "cgs"])
+def test_setup_frame_forces_balance_to_round_off(which, si_file, cgs_file):
+    """Newton's third law and the wall: on the set-up frame, stored force = sum of records."""
+    fr = _frame(si_file if which == "si" else cgs_file, 0)
+    residual = np.abs(fr["force"] - _record_sum(fr)).max()
+    assert residual < ROUND_OFF * _median_force(fr)
+    assert fr["relative"][0] < ROUND_OFF
+    # later frames: pair/local re-evaluated with end-of-step velocities, O(dt) off
+    assert np.all(fr["relative"][1:] > 1e-3)
+    assert fr["bead_bead"]["pairs"].shape[0] > 200 and fr["bead_wall"]["bead"].size > 20
+
+
+def test_records_follow_the_layout(si_file):
+    fr = _frame(si_file, 0)
+    pairs, force, branch = (fr["bead_bead"][k] for k in ("pairs", "force", "branch"))
+    assert np.all(pairs[:, 0] < pairs[:, 1])
+    # repulsive normal part dominates: force on alpha points along x_alpha - x_beta
+    assert np.mean(np.einsum("ij,ij->i", force, branch) > 0) > 0.95
+    # touching pairs only, branch across the period by the minimum image
+    with h5py.File(si_file) as f:
+        r = f["particles/beads/radius"][:]
+        period = f["parameters"].attrs["period"]
+    dist = np.linalg.norm(branch, axis=1)
+    assert np.all(dist <= r[pairs[:, 0]] + r[pairs[:, 1]])
+    assert np.all(np.abs(branch[:, 1]) <= period / 2)
+    # wall branches have the length of the bead centre's distance to the drum
+    wb = fr["bead_wall"]["branch"]
+    assert np.all(np.linalg.norm(wb, axis=1) <= r[fr["bead_wall"]["bead"]])
+
+
+def test_total_contact_virial(si_file):
+    """sum over bins of sigma_c V = -sum of f (x) b over pair and wall records, each frame."""
+    ds = granflow.open(si_file)
+    assert ds.attrs["wall_contacts_in_stress"] == 1
+    total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
+    for t in range(ds.sizes["time"]):
+        fr = _frame(si_file, t)
+        virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
+                     for k in ("bead_bead", "bead_wall"))
+        np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
+
+
+def test_open_gives_the_beads_and_scene(si_file):
+    ds = granflow.open(si_file)
+    assert ds.sizes["time"] == 3
+    np.testing.assert_array_equal(ds.step.values, [2000, 2200, 2400])
+    np.testing.assert_allclose(ds.time.values, [0.01, 0.011, 0.012])
+    assert ds.attrs["bead_diameter"] == pytest.approx(0.003)
+    assert ds.attrs["particle_density"] == pytest.approx(2500.0)
+    assert ds.attrs["period"] == pytest.approx(0.012)
+    assert ds.attrs["drum_radius"] == pytest.approx(0.018)
+    np.testing.assert_allclose(ds.attrs["gravity"], [0, 0, -9.81])
+    assert (ds["count"].sum(("x", "z")) == 174).all()
+    mass = 174 * 2500.0 * np.pi * 0.003**3 / 6
+    np.testing.assert_allclose((ds.density * ds.bin_volume).sum(("x", "z")), mass, rtol=1e-12)
+    notes = ds.attrs["import_notes"]
+    assert "force balance" in notes and "step 2000" in notes
+    assert "atoms.si.dump" in ds.attrs["column_mapping"]
+
+
+def test_cgs_twin_gives_the_same_si_fields(si_file, cgs_file):
+    a, b = granflow.open(si_file), granflow.open(cgs_file)
+    assert b.attrs["bead_diameter"] == pytest.approx(a.attrs["bead_diameter"], rel=1e-12)
+    assert b.attrs["particle_density"] == pytest.approx(2500.0, rel=1e-12)
+    np.testing.assert_allclose(b.attrs["gravity"], a.attrs["gravity"], rtol=1e-12)
+    np.testing.assert_array_equal(a.time.values, b.time.values)
+    for name in ("density", "packing_fraction", "velocity", "stress_kinetic", "stress_contact"):
+        x, y = a[name].values, b[name].values
+        frames = 2 if name == "stress_contact" else 3  # a contact starts in frame 2 of one twin
+        scale = np.nanmax(np.abs(x))
+        np.testing.assert_allclose(y[:frames], x[:frames], rtol=0, atol=1e-4 * scale,
+                                   equal_nan=True, err_msg=name)
+
+
+def test_wall_points_from_the_drum_match_lammps(tmp_path, si_file):
+    """fix wall/gran/region's own contact points (columns 5-7) = projection on the drum."""
+    wall = dict(WALL, point=("f_wall[5]", "f_wall[6]", "f_wall[7]"))
+    out = _convert(SI_ATOMS, tmp_path / "p.h5", contacts=SI_CONTACTS, **dict(SI, wall_columns=wall))
+    for t in range(3):
+        np.testing.assert_allclose(_frame(out, t)["bead_wall"]["branch"],
+                                   _frame(si_file, t)["bead_wall"]["branch"], rtol=0, atol=1e-12)
+
+
+def test_without_gravity_the_force_keeps_it(tmp_path, si_file):
+    out = _convert(SI_ATOMS, tmp_path / "g.h5", contacts=SI_CONTACTS, **dict(SI, gravity=None))
+    with h5py.File(out) as f, h5py.File(si_file) as g:
+        assert bool(f["parameters"].attrs["force_includes_gravity"])
+        assert not bool(g["parameters"].attrs["force_includes_gravity"])
+        weight = g["particles/beads/mass"][:][:, None] * np.array([0, 0, -9.81])
+        np.testing.assert_allclose(f["particles/beads/force/value"][0],
+                                   g["particles/beads/force/value"][0] + weight, rtol=1e-12,
+                                   atol=1e-18)
+        assert "include fix gravity" in f["parameters"].attrs["import_notes"]
+
+
+def test_wrong_mapping_warns(tmp_path):
+    """Forgetting the tangential part breaks the balance even on the set-up frame."""
+    cc = {k: v for k, v in CONTACTS.items() if k != "tangential_force"}
+    with pytest.warns(ForceBalanceWarning, match=r"atoms\.si\.dump: the per-bead force balance"):
+        lammps.convert(SI_ATOMS, tmp_path / "w.h5", contacts=SI_CONTACTS,
+                       **dict(SI, contact_columns=cc))
+
+
+def test_preset_and_drum_axis(tmp_path, si_file):
+    out = _convert(SI_ATOMS, tmp_path / "p.h5", contacts=SI_CONTACTS, dt=5e-6,
+                   drum_radius=0.018, gravity=9.81, preset="lammps")
+    with h5py.File(out) as f, h5py.File(si_file) as g:
+        np.testing.assert_array_equal(f["contacts/bead_bead/force"][:], g["contacts/bead_bead/force"][:])
+
+
+# ------------------------------------------------------------------ bad input
+def _frames_text(path):
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt") as f:
+        text = f.read()
+    parts = text.split("ITEM: TIMESTEP\n")[1:]
+    return ["ITEM: TIMESTEP\n" + p for p in parts]
+
+
+def _write(path, frames):
+    path.write_text("".join(frames))
+    return str(path)
+
+
+def _assert_clean(tmp_path, out):
+    assert not os.path.exists(out)
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
+
+
+def test_unsupported_units(tmp_path):
+    with pytest.raises(UnitError, match=r"atoms\.si\.dump: units='metal' is not supported.*'si', 'cgs'"):
+        lammps.convert(SI_ATOMS, tmp_path / "o.h5", **dict(SI, units="metal"))
+    _assert_clean(tmp_path, tmp_path / "o.h5")
+
+
+def test_missing_mapped_column(tmp_path):
+    cc = dict(CONTACTS, tangential_force=("c_pl[5]", "c_pl[6]", "c_pl[9]"))
+    out = tmp_path / "o.h5"
+    with pytest.raises(MissingDataError, match=r"contacts\.si\.dump\.gz: frame 0 \(step 2000\) has no "
+                       r"column 'c_pl\[9\]' \(contact_columns force\).*Name the dump local's columns"):
+        lammps.convert(SI_ATOMS, out, contacts=SI_CONTACTS, **dict(SI, contact_columns=cc))
+    _assert_clean(tmp_path, out)
+    wc = dict(WALL, flag="f_wallx[1]")
+    with pytest.raises(MissingDataError, match=r"no column 'f_wallx\[1\]' \(wall_columns flag\)"):
+        lammps.convert(SI_ATOMS, out, **dict(SI, wall_columns=wc))
+
+
+def test_missing_atom_ids(tmp_path):
+    frames = _frames_text(SI_ATOMS)
+    lines = frames[1].splitlines(keepends=True)
+    lines[3] = "173\n"
+    dropped = lines.pop(9).split()[0]  # the first atom row
+    frames[1] = "".join(lines)
+    atoms = _write(tmp_path / "atoms.dump", frames)
+    out = tmp_path / "o.h5"
+    with pytest.raises(DumpError, match=rf"atoms\.dump: frame 1 \(step 2200\): 1 atom id\(s\) of the "
+                       rf"first frame are missing \(first: {dropped}\).*thermo_modify lost error"):
+        lammps.convert(atoms, out, **SI)
+    _assert_clean(tmp_path, out)
+
+
+def test_contact_names_unknown_id(tmp_path):
+    frames = _frames_text(SI_CONTACTS)
+    lines = frames[0].splitlines(keepends=True)
+    words = lines[9].split()
+    words[1] = "9999"
+    lines[9] = " ".join(words) + "\n"
+    frames[0] = "".join(lines)
+    contacts = _write(tmp_path / "contacts.dump", frames)
+    out = tmp_path / "o.h5"
+    with pytest.raises(DumpError, match=r"contacts\.dump: frame 0 \(step 2000\): 1 contact\(s\) name "
+                       r"atom ids .* \(first: c_pid\[2\] = 9999\)"):
+        lammps.convert(SI_ATOMS, out, contacts=contacts, **SI)
+    _assert_clean(tmp_path, out)
+
+
+def test_steps_going_backwards(tmp_path):
+    frames = _frames_text(SI_ATOMS)
+    atoms = _write(tmp_path / "atoms.dump", [frames[1], frames[0]])
+    out = tmp_path / "o.h5"
+    with pytest.raises(DumpError, match=r"atoms\.dump: frame 1 \(line 184\) is at step 2000, not "
+                       r"after the previous frame's step 2200.*two runs appended"):
+        lammps.convert(atoms, out, **SI)
+    _assert_clean(tmp_path, out)
+
+
+def test_no_radius_column(tmp_path):
+    frames = [f.replace(" radius ", " q ") for f in _frames_text(SI_ATOMS)]
+    atoms = _write(tmp_path / "atoms.dump", frames)
+    with pytest.raises(MissingDataError, match=r"atoms\.dump: frame 0 \(step 2000\) has no 'radius' nor "
+                       r"'diameter' column.*add 'radius'"):
+        lammps.convert(atoms, tmp_path / "o.h5", **SI)
+
+
+def test_no_mass_needs_density(tmp_path):
+    frames = [f.replace(" mass ", " q ") for f in _frames_text(SI_ATOMS)]
+    atoms = _write(tmp_path / "atoms.dump", frames)
+    with pytest.raises(MissingDataError, match=r"no 'mass' column and particle_density was not given"):
+        lammps.convert(atoms, tmp_path / "o.h5", **SI)
+
+
+def test_truncated_last_frame_is_dropped(tmp_path):
+    frames = _frames_text(SI_ATOMS)
+    atoms = _write(tmp_path / "atoms.dump", frames[:2] + [frames[2][: len(frames[2]) // 2]])
+    out = _convert(atoms, tmp_path / "o.h5", contacts=SI_CONTACTS, **SI)
+    with h5py.File(out) as f:
+        assert f["particles/beads/position/step"][:].tolist() == [2000, 2200]
+        notes = f["parameters"].attrs["import_notes"]
+    assert "frame 2 (step 2400, line 367) is cut off" in notes and "dropped" in notes
+
+
+def test_contacts_not_at_the_atoms_steps(tmp_path):
+    frames = _frames_text(SI_CONTACTS)
+    contacts = _write(tmp_path / "contacts.dump", [frames[0], frames[2]])
+    with pytest.raises(DumpError, match=r"contacts\.dump: has no frame at step 2200 .*the next is at "
+                       r"step 2400"):
+        lammps.convert(SI_ATOMS, tmp_path / "o.h5", contacts=contacts, **SI)
+
+
+def test_existing_output_is_kept(tmp_path):
+    out = tmp_path / "o.h5"
+    out.write_text("precious")
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        lammps.convert(SI_ATOMS, out, **SI)
+    assert out.read_text() == "precious"
+
+
+def test_errors_are_trajectory_errors():
+    assert issubclass(DumpError, TrajectoryError) and issubclass(DumpError, ValueError)
+
+
+# ------------------------------------------------------------------ LAMMPS itself
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (Debian package lammps) not installed")
+def test_regenerated_fixtures_balance(tmp_path):
+    script = os.path.join(DATA, "..", "make_lammps_fixtures.sh")
+    subprocess.run(["bash", script, str(tmp_path)], check=True, capture_output=True)
+    out = _convert(str(tmp_path / "atoms.si.dump"), tmp_path / "si.h5",
+                   contacts=str(tmp_path / "contacts.si.dump.gz"), **SI)
+    fr = _frame(out, 0)
+    assert np.abs(fr["force"] - _record_sum(fr)).max() < ROUND_OFF * _median_force(fr)
