@@ -1,4 +1,4 @@
-"""The ``granflow`` command: ``simulate``, ``demo``, ``report``, ``sweep``, ``bench``.
+"""The ``granflow`` command: ``simulate``, ``demo``, ``report``, ``sweep``, ``bench``, ``convert``.
 
 Each subcommand lives beside the code it drives, in a module with an
 ``add_parser(subparsers)`` function that registers it and sets ``func``.
@@ -17,6 +17,7 @@ _COMMANDS = {
     "report": "granflow.report",
     "sweep": "granflow.sweep",
     "bench": "granflow._bench",
+    "convert": "granflow.readers._convert_cli",
 }
 
 

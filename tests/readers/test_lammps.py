@@ -325,3 +325,34 @@ def test_regenerated_fixtures_balance(tmp_path):
                    contacts=str(tmp_path / "contacts.si.dump.gz"), **SI)
     fr = _frame(out, 0)
     assert np.abs(fr["force"] - _record_sum(fr)).max() < ROUND_OFF * _median_force(fr)
+
+
+# ------------------------------------------------------------------ command line
+def test_cli_convert_matches_the_function(tmp_path, cgs_file):
+    from granflow.cli import main
+
+    out = tmp_path / "cli.h5"
+    rc = main(["convert", "lammps", CGS_ATOMS, "--contacts", CGS_CONTACTS, "--dt", "5e-6",
+               "--units", "cgs", "--contact-columns",
+               "id1=c_pid[1],id2=c_pid[2],normal_force=c_pl[2:4],tangential_force=c_pl[5:7]",
+               "--wall-columns", "flag=f_wall[1],force=f_wall[2:4]", "--drum-radius", "1.8",
+               "--gravity", "981", "--particle-density", "2.5", "-q", "-o", str(out)])
+    assert rc == 0
+    with h5py.File(out) as f, h5py.File(cgs_file) as g:
+        for name in ("particles/beads/force/value", "contacts/bead_bead/force",
+                     "contacts/bead_wall/branch"):
+            np.testing.assert_array_equal(f[name][:], g[name][:])
+
+
+def test_cli_refusals_name_the_fix(tmp_path, capsys):
+    from granflow.cli import main
+    from granflow.readers._convert_cli import parse_columns
+
+    assert parse_columns("id1=a[1],force=c_pl[2:4]") == {
+        "id1": "a[1]", "force": ("c_pl[2]", "c_pl[3]", "c_pl[4]")}
+    assert main(["convert", "lammps", SI_ATOMS, "--dt", "5e-6", "--units", "real",
+                 "-o", str(tmp_path / "o.h5")]) == 1
+    assert "units='real' is not supported" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["convert", "lammps", SI_ATOMS, "--dt", "1", "--wall-columns", "force=f_wall[2]",
+              "-o", str(tmp_path / "o.h5")])
