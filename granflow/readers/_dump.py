@@ -15,9 +15,8 @@ A dump is a sequence of frames, each a header and a block of numbers::
 
 :func:`iter_frames` yields one :class:`DumpFrame` at a time, so memory is one frame
 whatever the file's length. The block of N lines is read with one ``islice`` and parsed
-by NumPy's C text scanner (``numpy.fromstring(block, sep=" ")``): on the fixture files
-this is as fast as ``pandas.read_csv(sep=" ")`` and faster than ``numpy.loadtxt``
-(``benchmarks/bench_convert.py``). Every value is parsed as float64, so ids are exact up
+by pandas' C tokenizer (NumPy's ``fromstring`` for rows padded with several spaces):
+see :func:`_parse_block` and ``benchmarks/bench_convert.py``. Every value is parsed as float64, so ids are exact up
 to 2**53.
 
 A frame cut short by the end of the file (a run killed while dumping) is not yielded:
@@ -36,6 +35,7 @@ from collections.abc import Iterator
 from typing import NamedTuple
 
 import numpy as np
+import pandas as pd
 
 from granflow.errors import MissingDataError, TrajectoryError
 
@@ -189,14 +189,7 @@ class DumpReader:
             block = b"".join(itertools.islice(self._file, n))
             self._line += n
             expected = n * len(columns)
-            with warnings.catch_warnings():
-                # numpy warns (DeprecationWarning) instead of raising on a trailing token
-                warnings.simplefilter("error")
-                try:
-                    values = np.fromstring(block, dtype=np.float64, sep=" ") if n else np.empty(0)
-                    bad = None
-                except (ValueError, DeprecationWarning) as exc:
-                    values, bad = None, exc
+            values, bad = _parse_block(block, n, len(columns))
             if bad is not None or values.size != expected or (n and not block.endswith(b"\n")):
                 if self._file.peek(1) == b"":  # the file ends inside this frame
                     lines_read = block.count(b"\n")
@@ -212,6 +205,35 @@ class DumpReader:
             yield DumpFrame(step, index, start, box, periodic, columns,
                             values.reshape(n, len(columns)))
             index += 1
+
+
+def _parse_block(block: bytes, n: int, ncol: int):
+    """(values (n * ncol,) or None, the error) of a block of n rows of ncol numbers.
+
+    pandas' C tokenizer with a one-space separator reads LAMMPS's rows at ~75 MB/s, 3-4x
+    NumPy's ``fromstring`` (measured in benchmarks/bench_convert.py, identical float64
+    values); rows padded with several spaces (a ``%20.15g`` format) give empty fields
+    there, and fall back to ``fromstring``, which takes any whitespace.
+    """
+    if n == 0:
+        return np.empty(0), None
+    try:
+        table = pd.read_csv(io.BytesIO(block), sep=" ", header=None, dtype=np.float64,
+                            engine="c", na_filter=True).to_numpy()
+        if table.shape[0] == n and table.shape[1] >= ncol:
+            values, extra = table[:, :ncol], table[:, ncol:]
+            # a trailing space per row (dump local) is an empty last field, nothing else
+            if not np.isnan(values).any() and np.isnan(extra).all():
+                return np.ascontiguousarray(values).reshape(-1), None
+    except (ValueError, pd.errors.ParserError):
+        pass
+    with warnings.catch_warnings():
+        # numpy warns (DeprecationWarning) instead of raising on a trailing token
+        warnings.simplefilter("error")
+        try:
+            return np.fromstring(block, dtype=np.float64, sep=" "), None
+        except (ValueError, DeprecationWarning) as exc:
+            return None, exc
 
 
 def require_columns(path: str, frame: DumpFrame, names, what: str, fix: str) -> list[int]:
