@@ -101,6 +101,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         },
         "wall_columns": {"flag": "f_wall[1]", "force": ("f_wall[2]", "f_wall[3]", "f_wall[4]")},
     },
+    # LIGGGHTS: compute pgl all pair/gran/local pos id force -> x1(3) x2(3) id1 id2 periodic
+    # f(3), the force on id1; compute wgl all wall/gran/local pos id force -> contact
+    # point(3) x(3) mesh triangle id f(3), the force on the atom (a second dump local)
+    "liggghts": {
+        "contact_columns": {
+            "id1": "c_pgl[7]", "id2": "c_pgl[8]",
+            "force": ("c_pgl[10]", "c_pgl[11]", "c_pgl[12]"),
+        },
+        "wall_columns": {
+            "id": "c_wgl[9]", "force": ("c_wgl[10]", "c_wgl[11]", "c_wgl[12]"),
+            "point": ("c_wgl[1]", "c_wgl[2]", "c_wgl[3]"),
+        },
+    },
 }
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -149,7 +162,24 @@ def _check_contact_columns(cc: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _check_wall_columns(wc: Mapping[str, Any]) -> dict[str, Any]:
+def _check_wall_columns(wc: Mapping[str, Any], local: bool) -> dict[str, Any]:
+    if local:
+        # a dump local of wall contacts (LIGGGHTS wall/gran/local): one row per contact
+        if not isinstance(wc, Mapping) or "id" not in wc or "force" not in wc:
+            raise ValueError(
+                f"wall_columns={wc!r}; a wall_contacts dump local needs 'id' (the atom id), "
+                "'force' and optionally 'point', e.g. {'id': 'c_wgl[9]', 'force': "
+                "('c_wgl[10]', 'c_wgl[11]', 'c_wgl[12]'), 'point': ('c_wgl[1]', 'c_wgl[2]', "
+                "'c_wgl[3]')}"
+            )
+        out = {"id": str(wc["id"]), "force": _vector_columns(wc, "force", "wall_columns")}
+        if "point" in wc:
+            out["point"] = _vector_columns(wc, "point", "wall_columns")
+        unknown = set(wc) - {"id", "force", "point"}
+        if unknown:
+            raise ValueError(f"wall_columns: unknown key(s) {sorted(unknown)}; a wall_contacts "
+                             "dump takes id, force and optionally point")
+        return out
     if not isinstance(wc, Mapping) or "flag" not in wc or "force" not in wc:
         raise ValueError(
             f"wall_columns={wc!r}; expected a dict with 'flag' and 'force' (and optionally "
@@ -194,6 +224,7 @@ def convert(
     output: str | os.PathLike,
     *,
     contacts: str | os.PathLike | None = None,
+    wall_contacts: str | os.PathLike | None = None,
     dt: float,
     units: str = "si",
     contact_columns: Mapping[str, Any] | None = None,
@@ -219,8 +250,12 @@ def convert(
         The H5MD file to write.
     contacts : str or path-like, optional
         ``dump local`` file of the pair contacts, frames at the steps of ``atoms``.
+    wall_contacts : str or path-like, optional
+        ``dump local`` file of the wall contacts, one row each (LIGGGHTS's
+        ``compute wall/gran/local``); ``wall_columns`` then names ``id``, ``force`` and
+        optionally ``point`` of that file.
     dt : float
-        The run's time step [s]; ``time = step * dt``.
+        The run's time step (run units of time); ``time = step * dt``.
     units : {"si", "cgs"}
         The run's LAMMPS ``units`` style.
     contact_columns : dict, optional
@@ -244,8 +279,8 @@ def convert(
         Bead material density (run units), for dumps without ``mass``.
     overwrite : bool
         Replace ``output`` if it exists.
-    preset : {"lammps"}, optional
-        Default column mappings (:data:`PRESETS`).
+    preset : {"lammps", "liggghts"}, optional
+        Default column mappings (:data:`PRESETS`) of the recipes of ``docs/importers.rst``.
     balance_tolerance : float
         Largest per-bead force-balance residual, relative to the median contact force,
         before a :class:`ForceBalanceWarning` (default 0.5; frames after a set-up step reach
@@ -280,6 +315,7 @@ def convert(
 
     atoms, output = os.fspath(atoms), os.fspath(output)
     contacts = None if contacts is None else os.fspath(contacts)
+    wall_contacts = None if wall_contacts is None else os.fspath(wall_contacts)
     key = str(units).lower()
     if key not in UNITS:
         raise UnitError(
@@ -303,8 +339,9 @@ def convert(
             raise ValueError(f"preset={preset!r}; expected one of {sorted(PRESETS)}")
         if contact_columns is None and contacts is not None:
             contact_columns = PRESETS[preset]["contact_columns"]
-        if wall_columns is None:
-            wall_columns = PRESETS[preset]["wall_columns"]
+        preset_wall = PRESETS[preset]["wall_columns"]
+        if wall_columns is None and (wall_contacts is not None) == ("id" in preset_wall):
+            wall_columns = preset_wall
     if contacts is not None and contact_columns is None:
         raise ValueError(
             f"{contacts}: contact_columns is needed to read a dump local (its c_...[k] "
@@ -312,11 +349,15 @@ def convert(
             "contact_columns={'id1': 'c_pid[1]', 'id2': 'c_pid[2]', 'force': (...)}"
         )
     cc = None if contact_columns is None else _check_contact_columns(contact_columns)
-    wc = None if wall_columns is None else _check_wall_columns(wall_columns)
+    if wall_contacts is not None and wall_columns is None:
+        raise ValueError(f"{wall_contacts}: wall_columns is needed to read a wall contacts dump "
+                         "local; pass e.g. preset='liggghts' or wall_columns={'id': ..., "
+                         "'force': (...), 'point': (...)}")
+    wc = None if wall_columns is None else _check_wall_columns(wall_columns, wall_contacts is not None)
     if os.path.exists(output) and not overwrite:
         raise FileExistsError(f"{output}: file already exists; pass overwrite=True "
                               "(--overwrite) to replace it, or choose another output path")
-    for path in (atoms, contacts):
+    for path in (atoms, contacts, wall_contacts):
         if path is not None and not os.path.isfile(path):
             raise FileNotFoundError(f"{path}: no such dump file")
 
@@ -325,8 +366,9 @@ def convert(
                                dir=directory)
     os.close(fd)
     factors = (length, mass_u, velocity_u, force_u, 1.0 / time_u)
-    conv = _Conversion(atoms, contacts, cc, wc, perm, factors,
+    conv = _Conversion(atoms, contacts, wall_contacts, cc, wc, perm, factors,
                        dt, R, g, rho_given, balance_tolerance, key, drum_axis)
+    conv.engine = "liggghts" if preset == "liggghts" else "lammps"
     try:
         conv.run(tmp, TrajectoryWriter, progress)
         os.replace(tmp, output)
@@ -343,8 +385,10 @@ def convert(
 class _Conversion:
     """The state of one conversion: the first frame's beads, the notes, the residuals."""
 
-    def __init__(self, atoms, contacts, cc, wc, perm, factors, dt, R, g, rho, tol, units, axis):
+    def __init__(self, atoms, contacts, wall_contacts, cc, wc, perm, factors, dt, R, g, rho, tol,
+                 units, axis):
         self.atoms, self.contacts, self.cc, self.wc = atoms, contacts, cc, wc
+        self.wall_contacts = wall_contacts
         self.perm = perm
         self.length, self.mass_u, self.velocity_u, self.force_u, self.omega_u = factors
         self.dt, self.R, self.g, self.rho_given, self.tol = dt, R, g, rho, tol
@@ -385,7 +429,12 @@ class _Conversion:
                            if all(c in cols for c in ("fx", "fy", "fz")) else None)
         self.omega_cols = (require_columns(path, frame, ("omegax", "omegay", "omegaz"), "", "")
                            if all(c in cols for c in ("omegax", "omegay", "omegaz")) else None)
-        if self.wc is not None:
+        if self.wc is not None and self.wall_contacts is not None:
+            self.wall_point = "point" in self.wc or None
+            if self.wall_point is None and self.R is None:
+                raise ValueError(f"{self.wall_contacts}: wall contacts need their contact "
+                                 "points: pass drum_radius or map wall_columns['point']")
+        elif self.wc is not None:
             fix = ("Dump the columns of 'fix ID all wall/gran/region ... contacts' (f_ID[1] to "
                    "f_ID[4]), or pass wall_columns=None for a run without wall contacts")
             self.wall_flag = require_columns(path, frame, [self.wc["flag"]], "wall_columns flag", fix)[0]
@@ -534,21 +583,52 @@ class _Conversion:
             branch[:, k] -= box_len[k] * np.round(branch[:, k] / box_len[k])
         return np.stack([a, b], axis=1).astype(np.int32), force, branch
 
+    def _wall_local_records(self, wframe: DumpFrame, pos: np.ndarray):
+        path, wc = self.wall_contacts, self.wc
+        fix = ("Name the wall contacts dump's columns in wall_columns (for the recipe of "
+               "docs/importers.rst: preset='liggghts')")
+        (i,) = require_columns(path, wframe, [wc["id"]], "wall_columns id", fix)
+        fcols = require_columns(path, wframe, wc["force"], "wall_columns force", fix)
+        pcols = (require_columns(path, wframe, wc["point"], "wall_columns point", fix)
+                 if "point" in wc else None)
+        ids = wframe.data[:, i].astype(np.int64)
+        bead = np.searchsorted(self.ids, ids)
+        bead[bead >= self.n] = 0
+        bad = self.ids[bead] != ids
+        if bad.any():
+            raise DumpError(
+                f"{path}: frame {wframe.index} (step {wframe.step}): {int(bad.sum())} wall "
+                f"contact(s) name atom ids that the atoms dump {self.atoms} does not hold at "
+                f"that step (first: {wc['id']} = {ids[bad][0]}). Dump the atoms and the wall "
+                "contacts of the same group at the same steps"
+            )
+        force = self._vectors(wframe.data, fcols, self.force_u)
+        keep = np.any(force != 0.0, axis=1)
+        bead, force = bead[keep], force[keep]
+        if pcols is not None:
+            point = self._vectors(wframe.data[keep], pcols, self.length)
+        else:
+            point = self._drum_points(wframe, pos[bead])
+        return bead.astype(np.int32), force, pos[bead] - point
+
+    def _drum_points(self, frame: DumpFrame, p: np.ndarray) -> np.ndarray:
+        """Projections of bead centres ``p`` on the drum (axis y through the origin)."""
+        rho = np.hypot(p[:, 0], p[:, 2])
+        if np.any(rho == 0.0):
+            raise DumpError(f"{self.atoms}: frame {frame.index}: a bead in wall contact "
+                            "sits on the drum axis; its contact point is undefined")
+        point = p.copy()
+        point[:, 0] *= self.R / rho
+        point[:, 2] *= self.R / rho
+        return point
+
     def _wall_records(self, frame: DumpFrame, data: np.ndarray, pos: np.ndarray):
-        flag = data[:, self.wall_flag] != 0.0
-        bead = np.flatnonzero(flag)
+        bead = np.flatnonzero(data[:, self.wall_flag] != 0.0)
         force = self._vectors(data[bead], self.wall_force, self.force_u)
         if self.wall_point is not None:
             point = self._vectors(data[bead], self.wall_point, self.length)
         else:
-            p = pos[bead]
-            rho = np.hypot(p[:, 0], p[:, 2])
-            if np.any(rho == 0.0):
-                raise DumpError(f"{self.atoms}: frame {frame.index}: a bead in wall contact "
-                                "sits on the drum axis; its contact point is undefined")
-            point = p.copy()
-            point[:, 0] *= self.R / rho
-            point[:, 2] *= self.R / rho
+            point = self._drum_points(frame, pos[bead])
         return bead.astype(np.int32), force, pos[bead] - point
 
     # ------------------------------------------------------------------ the run
@@ -556,9 +636,8 @@ class _Conversion:
         from tqdm.auto import tqdm
 
         areader = DumpReader(self.atoms, "ATOMS")
-        creader = DumpReader(self.contacts, "ENTRIES") if self.contacts else None
-        cframes = iter(creader) if creader else None
-        cframe = None
+        clocal = _LocalFrames(self.contacts) if self.contacts else None
+        wlocal = _LocalFrames(self.wall_contacts) if self.wall_contacts else None
         writer = None
         last_step = None
         bar = tqdm(total=areader.size, unit="B", unit_scale=True, disable=(
@@ -588,34 +667,22 @@ class _Conversion:
                 periodic = frame.periodic[self.perm]
                 pairs, pforce, pbranch = (np.zeros((0, 2), np.int32), np.zeros((0, 3)),
                                           np.zeros((0, 3)))
-                if cframes is not None:
-                    while cframe is None or cframe.step < frame.step:
-                        prev = None if cframe is None else cframe.step
-                        cframe = next(cframes, None)
-                        if cframe is None:
-                            break
-                        if prev is not None and cframe.step <= prev:
-                            raise DumpError(
-                                f"{self.contacts}: frame {cframe.index} (line {cframe.line}) is "
-                                f"at step {cframe.step}, not after step {prev}: two runs "
-                                "appended; cut the file, or convert each run on its own")
+                if clocal is not None:
+                    cframe = clocal.at(frame, self.atoms)
                     if cframe is None:
-                        if creader.truncated:
-                            self.notes.append(creader.truncated + "; the atoms frames from step "
-                                              f"{frame.step} on were dropped with it.")
-                            break
-                        raise DumpError(
-                            f"{self.contacts}: has no frame at step {frame.step} (frame "
-                            f"{frame.index} of {self.atoms}); dump the contacts every N steps "
-                            "with the N of the atoms dump")
-                    if cframe.step != frame.step:
-                        raise DumpError(
-                            f"{self.contacts}: has no frame at step {frame.step} (frame "
-                            f"{frame.index} of {self.atoms}; the next is at step {cframe.step}); "
-                            "dump the contacts every N steps with the N of the atoms dump")
+                        self.notes.append(clocal.reader.truncated + "; the atoms frames from "
+                                          f"step {frame.step} on were dropped with it.")
+                        break
                     pairs, pforce, pbranch = self._pair_records(cframe, pos, box_len, periodic)
                 wbead, wforce, wbranch = (np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3)))
-                if self.wc is not None:
+                if wlocal is not None:
+                    wframe = wlocal.at(frame, self.atoms)
+                    if wframe is None:
+                        self.notes.append(wlocal.reader.truncated + "; the atoms frames from "
+                                          f"step {frame.step} on were dropped with it.")
+                        break
+                    wbead, wforce, wbranch = self._wall_local_records(wframe, pos)
+                elif self.wc is not None:
                     wbead, wforce, wbranch = self._wall_records(frame, data, pos)
                 contact_sum = np.zeros((self.n, 3))
                 np.add.at(contact_sum, pairs[:, 0], pforce)
@@ -664,8 +731,9 @@ class _Conversion:
         finally:
             bar.close()
             areader.close()
-            if creader:
-                creader.close()
+            for local in (clocal, wlocal):
+                if local is not None:
+                    local.reader.close()
             if writer is not None:
                 writer.close()
         self._write_notes(tmp)
@@ -712,6 +780,39 @@ class _Conversion:
             )
 
 
+class _LocalFrames:
+    """The frames of a dump local, taken at the steps of the atoms dump."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.reader = DumpReader(path, "ENTRIES")
+        self._frames = iter(self.reader)
+        self._frame: DumpFrame | None = None
+
+    def at(self, frame: DumpFrame, atoms: str) -> DumpFrame | None:
+        """The frame at ``frame.step`` (skipping earlier ones); None if the file was cut off."""
+        while self._frame is None or self._frame.step < frame.step:
+            prev = None if self._frame is None else self._frame.step
+            self._frame = next(self._frames, None)
+            if self._frame is None:
+                if self.reader.truncated:
+                    return None
+                raise DumpError(
+                    f"{self.path}: has no frame at step {frame.step} (frame {frame.index} of "
+                    f"{atoms}); dump it every N steps with the N of the atoms dump")
+            if prev is not None and self._frame.step <= prev:
+                raise DumpError(
+                    f"{self.path}: frame {self._frame.index} (line {self._frame.line}) is at "
+                    f"step {self._frame.step}, not after step {prev}: two runs appended; cut "
+                    "the file, or convert each run on its own")
+        if self._frame.step != frame.step:
+            raise DumpError(
+                f"{self.path}: has no frame at step {frame.step} (frame {frame.index} of "
+                f"{atoms}; the next is at step {self._frame.step}); dump it every N steps with "
+                "the N of the atoms dump")
+        return self._frame
+
+
 class TrajectoryWriterArgs:
     """The writer's keyword arguments for a conversion (built from its first frame)."""
 
@@ -724,6 +825,7 @@ class TrajectoryWriterArgs:
             "importer": "granflow.readers.lammps",
             "atoms": os.path.abspath(c.atoms),
             "contacts": None if c.contacts is None else os.path.abspath(c.contacts),
+            "wall_contacts": None if c.wall_contacts is None else os.path.abspath(c.wall_contacts),
             "units": c.units,
             "drum_axis": c.axis,
             "positions": list(c.pos_kind),
@@ -736,8 +838,8 @@ class TrajectoryWriterArgs:
             "particle_density": float(c.density),
             "drum_radius": c.R,
             "gravity": c.g,
-            "source": "lammps",
-            "source_files": [record["atoms"]] + ([record["contacts"]] if c.contacts else []),
+            "source": c.engine,
+            "source_files": [record[k] for k in ("atoms", "contacts", "wall_contacts") if record[k]],
             "source_units": c.units,
             "column_mapping": json.dumps(record, sort_keys=True),
             "force_includes_gravity": bool(c.force_cols is not None and c.g is None),

@@ -23,4 +23,13 @@ run -var style cgs -var L 100 -var M 1000 -var stage dump -var datain data.settl
 cp atoms.si.dump "$out/"
 for f in contacts.si.dump atoms.cgs.dump contacts.cgs.dump; do gzip -9n -c "$f" > "$out/$f.gz"; done
 grep -m1 '^LAMMPS' log.si > "$out/VERSION"
-ls -l "$out"
+# LIGGGHTS preset (apt-get install -y liggghts): a mesh drum, pair/gran/local + wall/gran/local
+liggghts="${LIGGGHTS:-$(command -v liggghts || true)}"
+if [ -n "$liggghts" ]; then
+  mkdir -p "$out/liggghts" lig
+  (cd lig && cp "$here"/liggghts/in.drum . && python3 "$here/liggghts/drum_stl.py" 0.018 0.012 72 \
+     && "$liggghts" -in in.drum -log log.liggghts > /dev/null \
+     && for f in atoms pairs walls; do gzip -9n -c "$f.liggghts.dump" > "$out/liggghts/$f.liggghts.dump.gz"; done \
+     && grep -m1 '^LIGGGHTS' log.liggghts > "$out/liggghts/VERSION" || true)
+fi
+ls -lR "$out"

@@ -356,3 +356,50 @@ def test_cli_refusals_name_the_fix(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["convert", "lammps", SI_ATOMS, "--dt", "1", "--wall-columns", "force=f_wall[2]",
               "-o", str(tmp_path / "o.h5")])
+
+
+# ------------------------------------------------------------------ LIGGGHTS
+LIG = os.path.join(DATA, "liggghts")
+LIG_FILES = dict(contacts=os.path.join(LIG, "pairs.liggghts.dump.gz"),
+                 wall_contacts=os.path.join(LIG, "walls.liggghts.dump.gz"))
+LIG_ATOMS = os.path.join(LIG, "atoms.liggghts.dump.gz")
+PRESET_WALL_LIG = lammps.PRESETS["liggghts"]["wall_columns"]
+
+
+@pytest.fixture(scope="module")
+def lig_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("liggghts") / "lig.h5"
+    return _convert(LIG_ATOMS, out, dt=5e-6, preset="liggghts", drum_radius=0.018,
+                    gravity=9.81, **LIG_FILES)
+
+
+def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
+    """pair/gran/local's force is on id1, wall/gran/local's on the atom: the balance says so.
+
+    LIGGGHTS's set-up frame (frame 0) does not close (its dumped per-atom forces disagree
+    with the local computes there); the next frame closes to the O(dt) level of LAMMPS's.
+    """
+    rel = _frame(lig_file, 0)["relative"]
+    assert rel[1] < 0.5
+    # the force taken as on id2 instead (ids swapped), or wall components in the wrong order
+    pairs = dict(lammps.PRESETS["liggghts"]["contact_columns"], id1="c_pgl[8]", id2="c_pgl[7]")
+    wall = dict(PRESET_WALL_LIG, force=PRESET_WALL_LIG["force"][::-1])
+    for name, kw in (("p", {"contact_columns": pairs}), ("w", {"wall_columns": wall})):
+        other = _convert(LIG_ATOMS, tmp_path / f"{name}.h5", dt=5e-6, preset="liggghts",
+                         drum_radius=0.018, gravity=9.81, **kw, **LIG_FILES)
+        assert _frame(other, 0)["relative"][1] > 2.0, name
+    with h5py.File(lig_file) as f:
+        assert f["parameters"].attrs["source"] == "liggghts"
+        assert f["particles/beads/position/step"][:].tolist() == [40000, 40200]
+
+
+def test_liggghts_virial_and_open(lig_file):
+    ds = granflow.open(lig_file)
+    assert (ds["count"].sum(("x", "z")) == 174).all()
+    total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
+    for t in range(2):
+        fr = _frame(lig_file, t)
+        assert fr["bead_wall"]["bead"].size > 20
+        virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
+                     for k in ("bead_bead", "bead_wall"))
+        np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
