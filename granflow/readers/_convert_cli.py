@@ -1,4 +1,4 @@
-"""``granflow convert lammps ATOMS ...``: another engine's dumps into granflow's layout.
+"""``granflow convert lammps|liggghts ATOMS ...``: another engine's dumps into granflow's layout.
 
 Column mappings are given as ``key=column`` pairs separated by commas, a vector as a
 range ``c_pl[2:4]`` (= ``c_pl[2] c_pl[3] c_pl[4]``)::
@@ -70,12 +70,14 @@ def _command(args: argparse.Namespace) -> int:
     gravity = None
     if args.gravity is not None:
         gravity = args.gravity[0] if len(args.gravity) == 1 else args.gravity
+    preset = args.preset or ("liggghts" if args.engine == "liggghts" else None)
     try:
         out = lammps.convert(
-            args.atoms, args.output, contacts=args.contacts, dt=args.dt, units=args.units,
+            args.atoms, args.output, contacts=args.contacts, wall_contacts=args.wall_contacts,
+            dt=args.dt, units=args.units,
             drum_radius=args.drum_radius, drum_axis=args.drum_axis, gravity=gravity,
             particle_density=args.particle_density, overwrite=args.overwrite,
-            preset=args.preset, progress=None if not args.quiet else False, **mapping,
+            preset=preset, progress=None if not args.quiet else False, **mapping,
         )
     except (ValueError, OSError) as exc:  # every refusal names the file and the fix
         print(f"granflow convert: {exc}", file=sys.stderr)
@@ -91,25 +93,31 @@ def add_parser(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     engines = parser.add_subparsers(dest="engine", metavar="ENGINE", required=True)
-    p = engines.add_parser("lammps", help="LAMMPS dump custom (+ dump local contacts)",
-                           description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("atoms", help="dump custom text file (plain or .gz)")
-    p.add_argument("-o", "--output", required=True, help="H5MD file to write")
-    p.add_argument("--contacts", help="dump local file of the pair contacts")
-    p.add_argument("--dt", type=float, required=True, help="the run's time step (run units)")
-    p.add_argument("--units", default="si", help="the run's LAMMPS units style: si or cgs")
-    p.add_argument("--contact-columns", type=parse_columns, default=None,
-                   help="id1=...,id2=...,force=a[1:3] or normal_force=...,tangential_force=...")
-    p.add_argument("--wall-columns", type=parse_columns, default=None,
-                   help="flag=f_wall[1],force=f_wall[2:4][,point=f_wall[5:7]]")
-    p.add_argument("--columns", help="TOML file with [contact_columns] and [wall_columns]")
-    p.add_argument("--preset", choices=["lammps"], default=None,
-                   help="the column names of the recipe of docs/importers.rst")
-    p.add_argument("--drum-radius", type=float, help="drum radius (run units)")
-    p.add_argument("--drum-axis", default="y", choices=["x", "y", "z"], help="drum axis")
-    p.add_argument("--gravity", type=float, nargs="+",
-                   help="fix gravity acceleration: g (meaning 0 0 -g) or gx gy gz (run units)")
-    p.add_argument("--particle-density", type=float, help="bead density for dumps without mass")
-    p.add_argument("--overwrite", action="store_true", help="replace the output file")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_command)
+    for engine, helptext in (
+        ("lammps", "LAMMPS dump custom (+ dump local contacts)"),
+        ("liggghts", "LIGGGHTS dump custom + pair/gran/local and wall/gran/local dumps"),
+    ):
+        p = engines.add_parser(engine, help=helptext, description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.add_argument("atoms", help="dump custom text file (plain or .gz)")
+        p.add_argument("-o", "--output", required=True, help="H5MD file to write")
+        p.add_argument("--contacts", help="dump local file of the pair contacts")
+        p.add_argument("--wall-contacts", help="dump local file of the wall contacts (LIGGGHTS)")
+        p.add_argument("--dt", type=float, required=True, help="the run's time step (run units)")
+        p.add_argument("--units", default="si", help="the run's LAMMPS units style: si or cgs")
+        p.add_argument("--contact-columns", type=parse_columns, default=None,
+                       help="id1=...,id2=...,force=a[1:3] or normal_force=...,tangential_force=...")
+        p.add_argument("--wall-columns", type=parse_columns, default=None,
+                       help="flag=f_wall[1],force=f_wall[2:4][,point=f_wall[5:7]]; with "
+                            "--wall-contacts: id=...,force=...[,point=...]")
+        p.add_argument("--columns", help="TOML file with [contact_columns] and [wall_columns]")
+        p.add_argument("--preset", choices=["lammps", "liggghts"], default=None,
+                       help="the column names of the recipe of docs/importers.rst")
+        p.add_argument("--drum-radius", type=float, help="drum radius (run units)")
+        p.add_argument("--drum-axis", default="y", choices=["x", "y", "z"], help="drum axis")
+        p.add_argument("--gravity", type=float, nargs="+",
+                       help="fix gravity acceleration: g (meaning 0 0 -g) or gx gy gz (run units)")
+        p.add_argument("--particle-density", type=float, help="bead density for dumps without mass")
+        p.add_argument("--overwrite", action="store_true", help="replace the output file")
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=_command)
