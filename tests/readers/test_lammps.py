@@ -403,3 +403,34 @@ def test_liggghts_virial_and_open(lig_file):
         virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
                      for k in ("bead_bead", "bead_wall"))
         np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
+
+
+def test_drum_along_x_is_rotated_onto_y(tmp_path, si_file):
+    """The si run relabelled so that its drum lies along x converts to the same file."""
+    # new axes (X, Y, Z) = old (y, z, x): the drum axis (old y) becomes X
+    rename = {"x": "z", "y": "x", "z": "y"}
+    frames = []
+    for text in _frames_text(SI_ATOMS):
+        lines = text.splitlines(keepends=True)
+        lines[4] = "ITEM: BOX BOUNDS pp ff ff\n"
+        lines[5:8] = [lines[6], lines[7], lines[5]]
+        cols = lines[8].split()
+        for k, c in enumerate(cols):
+            stem, axis = (c[:-1], c[-1]) if c[-1] in "xyz" and c[:-1] in ("", "v", "f", "omega") else (None, None)
+            if stem is not None:
+                cols[k] = stem + rename[axis]
+        lines[8] = " ".join(cols) + "\n"
+        frames.append("".join(lines))
+    atoms = _write(tmp_path / "atoms.x.dump", frames)
+    old_xyz = lambda cols: (cols[1], cols[2], cols[0])  # noqa: E731  new components from old
+    cc = dict(CONTACTS, normal_force=old_xyz(CONTACTS["normal_force"]),
+              tangential_force=old_xyz(CONTACTS["tangential_force"]))
+    wc = dict(WALL, force=old_xyz(WALL["force"]))
+    out = _convert(atoms, tmp_path / "x.h5", contacts=SI_CONTACTS, dt=5e-6, contact_columns=cc,
+                   wall_columns=wc, drum_radius=0.018, gravity=(0.0, -9.81, 0.0), drum_axis="x")
+    with h5py.File(out) as f, h5py.File(si_file) as g:
+        for name in ("particles/beads/position/value", "particles/beads/force/value",
+                     "particles/beads/angular_velocity/value", "contacts/bead_bead/branch",
+                     "contacts/bead_wall/force", "observables/force_balance_residual/value"):
+            np.testing.assert_array_equal(f[name][:], g[name][:], err_msg=name)
+        assert f["parameters"].attrs["period"] == g["parameters"].attrs["period"]
