@@ -47,7 +47,7 @@ What is computed:
   against the dumped force. ``pair/local`` re-evaluates the forces after the step with
   end-of-step velocities, so the balance closes to round-off only on a frame written at
   a run's set-up step (the first frame of a ``run``); later frames differ by O(dt) in
-  the damping terms (~5 % of the median contact force on the fixture drum). The
+  the damping terms (0.04 to 0.26 of the median contact force on the fixture drum). The
   residual of each frame is stored as the observables ``force_balance_residual`` [N]
   (largest over beads) and ``force_balance_relative`` (that over the median contact
   force), summarised in ``/parameters`` ``import_notes``, and a
@@ -57,9 +57,11 @@ What is computed:
 The file is written under a temporary name beside ``output`` and renamed at the end, so a
 failed conversion leaves nothing behind. Memory is one frame of each dump.
 
-Measured: on the fixture drum the set-up frame balances to 2e-12 of the median contact
-force (si and cgs alike) and later frames to ~5e-2. Conversion speed: see
-``docs/importers.rst`` (``benchmarks/bench_convert.py``).
+Measured on the fixture drum (174 beads, ``%.13g`` dumps, LAMMPS 29 Sep 2021): the set-up
+frame balances to 1.9e-11 of the median contact force (si; 2.4e-11 cgs), later frames to
+4e-2 and 2.6e-1. The whole conversion runs at ~54 MB/s of dump text on 7k-bead frames, the
+parser alone at 0.95x ``pandas.read_csv`` (``docs/importers.rst``,
+``benchmarks/bench_convert.py``).
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ import math
 import os
 import tempfile
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -209,6 +211,11 @@ def _gravity_vector(gravity, acc: float) -> np.ndarray | None:
     return g * acc
 
 
+def _optional(columns: tuple[str, ...], names: tuple[str, ...]) -> list[int] | None:
+    """Indices of ``names`` when all are among ``columns``, else None."""
+    return [columns.index(c) for c in names] if all(c in columns for c in names) else None
+
+
 def _positive(name: str, value, unit: str) -> float:
     try:
         v = float(value)
@@ -283,8 +290,8 @@ def convert(
         Default column mappings (:data:`PRESETS`) of the recipes of ``docs/importers.rst``.
     balance_tolerance : float
         Largest per-bead force-balance residual, relative to the median contact force,
-        before a :class:`ForceBalanceWarning` (default 0.5; frames after a set-up step reach
-        ~0.25 on the fixture drum, a wrong mapping O(1)).
+        before a :class:`ForceBalanceWarning` (default 0.5: frames after a set-up step reach
+        0.26 on the fixture drum, a wrong mapping several).
     progress : bool, optional
         Show a progress bar (default: when stderr is a terminal).
 
@@ -412,7 +419,7 @@ class _Conversion:
                 f"zu, xs ys zs or xsu ysu zsu); its columns are {' '.join(cols)}. Add 'x y z' "
                 "to the dump custom line"
             )
-        self.pos_cols = require_columns(path, frame, self.pos_kind, "positions", "")
+        self.pos_cols = [cols.index(c) for c in self.pos_kind]
         self.vel_cols = require_columns(path, frame, ("vx", "vy", "vz"), "velocities",
                                         "Add 'vx vy vz' to the dump custom line")
         if "radius" in cols:
@@ -425,10 +432,8 @@ class _Conversion:
                 f"column; its columns are {' '.join(cols)}. granflow needs every bead's size: "
                 "add 'radius' (atom_style sphere) to the dump custom line"
             )
-        self.force_cols = (require_columns(path, frame, ("fx", "fy", "fz"), "forces", "")
-                           if all(c in cols for c in ("fx", "fy", "fz")) else None)
-        self.omega_cols = (require_columns(path, frame, ("omegax", "omegay", "omegaz"), "", "")
-                           if all(c in cols for c in ("omegax", "omegay", "omegaz")) else None)
+        self.force_cols = _optional(cols, ("fx", "fy", "fz"))
+        self.omega_cols = _optional(cols, ("omegax", "omegay", "omegaz"))
         if self.wc is not None and self.wall_contacts is not None:
             self.wall_point = "point" in self.wc or None
             if self.wall_point is None and self.R is None:
@@ -496,7 +501,7 @@ class _Conversion:
             self.notes.append("contacts: no contact dump, so no bead-bead records.")
         if self.wc is None:
             self.notes.append("contacts: no wall columns, so no bead-wall records.")
-        return TrajectoryWriterArgs(self, box)
+        return _WriterArgs(self, box)
 
     # ------------------------------------------------------------------ each frame
     def _beads(self, frame: DumpFrame) -> np.ndarray:
@@ -813,7 +818,7 @@ class _LocalFrames:
         return self._frame
 
 
-class TrajectoryWriterArgs:
+class _WriterArgs:
     """The writer's keyword arguments for a conversion (built from its first frame)."""
 
     def __init__(self, conv: _Conversion, box: np.ndarray) -> None:
