@@ -434,3 +434,28 @@ def test_drum_along_x_is_rotated_onto_y(tmp_path, si_file):
                      "contacts/bead_wall/force", "observables/force_balance_residual/value"):
             np.testing.assert_array_equal(f[name][:], g[name][:], err_msg=name)
         assert f["parameters"].attrs["period"] == g["parameters"].attrs["period"]
+
+
+def test_padded_columns_parse_the_same(tmp_path, si_file):
+    """Rows written with a padded format (several spaces, as %20.15g gives) read the same."""
+    frames = []
+    for text in _frames_text(SI_ATOMS):
+        lines = text.splitlines(keepends=True)
+        rows = ["".join(f"{w:>22s}" for w in line.split()) + "\n" for line in lines[9:]]
+        frames.append("".join(lines[:9] + rows))
+    atoms = _write(tmp_path / "padded.dump", frames)
+    out = _convert(atoms, tmp_path / "padded.h5", contacts=SI_CONTACTS, **SI)
+    with h5py.File(out) as f, h5py.File(si_file) as g:
+        for name in ("particles/beads/position/value", "particles/beads/force/value"):
+            np.testing.assert_array_equal(f[name][:], g[name][:])
+
+
+def test_malformed_middle_frame_is_an_error(tmp_path):
+    frames = _frames_text(SI_ATOMS)
+    lines = frames[1].splitlines(keepends=True)
+    lines[12] = lines[12].replace(" ", " abc ", 1)
+    frames[1] = "".join(lines)
+    atoms = _write(tmp_path / "bad.dump", frames)
+    with pytest.raises(DumpError, match=r"bad\.dump: frame 1 \(line 184\): its block holds "
+                       r"non-numeric text, expected 174 rows of 23 numbers"):
+        lammps.convert(atoms, tmp_path / "o.h5", **SI)
