@@ -120,7 +120,7 @@ class DumpReader:
         self._file.close()
         self._raw.close()
 
-    def __enter__(self) -> "DumpReader":
+    def __enter__(self) -> DumpReader:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -151,7 +151,7 @@ class DumpReader:
                 self.truncated = (f"{self.path}: frame {index} (line {start}) is cut off in its "
                                   "header; it was dropped and the frames before it kept")
                 return
-            step_text, n_item, n_text, box_item = lines[0], lines[1], lines[2], lines[3]
+            step_text, n_text, box_item = lines[0], lines[2], lines[3]
             try:
                 step = int(step_text)
                 n = int(n_text)

@@ -422,7 +422,9 @@ def test_drum_along_x_is_rotated_onto_y(tmp_path, si_file):
         lines[8] = " ".join(cols) + "\n"
         frames.append("".join(lines))
     atoms = _write(tmp_path / "atoms.x.dump", frames)
-    old_xyz = lambda cols: (cols[1], cols[2], cols[0])  # noqa: E731  new components from old
+    def old_xyz(cols):  # the new frame's components, named by the old columns
+        return (cols[1], cols[2], cols[0])
+
     cc = dict(CONTACTS, normal_force=old_xyz(CONTACTS["normal_force"]),
               tangential_force=old_xyz(CONTACTS["tangential_force"]))
     wc = dict(WALL, force=old_xyz(WALL["force"]))
