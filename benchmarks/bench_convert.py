@@ -8,6 +8,8 @@ The test dump is made of the committed fixture (tests/data/lammps, 174 beads, 3 
   atoms dump (headers, ids, one float64 block per frame);
 * ``pandas.read_csv`` and ``numpy.loadtxt``: the same numbers, the frame headers removed
   beforehand (they cannot skip LAMMPS's headers themselves), so they do less work;
+* ``MDAnalysis`` ``LAMMPSDUMP``: its reader over the atoms dump (topology, frame index
+  and every column, ``additional_columns=True``), the route of a ``Universe``;
 * ``granflow convert``: the whole conversion of atoms + contacts (parse, reorder, branch
   vectors, force balance, H5MD write with gzip), in MB of dump text per second.
 
@@ -109,6 +111,16 @@ def main(argv=None) -> int:
         def loadtxt():
             np.loadtxt(rows, dtype=np.float64)
 
+        def mdanalysis():
+            import MDAnalysis as mda
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                u = mda.Universe(str(atoms), topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
+                                 lammps_coordinate_convention="unscaled", additional_columns=True)
+                for _ in u.trajectory:
+                    pass
+
         def convert():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -120,6 +132,7 @@ def main(argv=None) -> int:
             ("granflow parse (atoms)", mb_atoms, _best(parse, args.repeat)),
             ("pandas.read_csv (atoms rows)", rows.stat().st_size / 1e6, _best(read_csv, args.repeat)),
             ("numpy.loadtxt (atoms rows)", rows.stat().st_size / 1e6, _best(loadtxt, args.repeat)),
+            ("MDAnalysis LAMMPSDUMP (atoms)", mb_atoms, _best(mdanalysis, args.repeat)),
             ("granflow convert (atoms+contacts)", mb_all, _best(convert, args.repeat)),
         ]
     print(f"{args.frames} frames of {174 * args.copies} beads; atoms dump {mb_atoms:.2f} MB, with contacts "
