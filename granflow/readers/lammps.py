@@ -59,8 +59,8 @@ failed conversion leaves nothing behind. Memory is one frame of each dump.
 
 Measured on the fixture drum (174 beads, ``%.13g`` dumps, LAMMPS 29 Sep 2021): the set-up
 frame balances to 1.9e-11 of the median contact force (si; 2.4e-11 cgs), later frames to
-4e-2 and 2.6e-1. The whole conversion runs at ~54 MB/s of dump text on 7k-bead frames, the
-parser alone at 0.95x ``pandas.read_csv`` (``docs/importers.rst``,
+4e-2 and 2.6e-1. The whole conversion runs at 35-54 MB/s of dump text on 7k-bead frames, the
+parser alone at 0.91-0.95x ``pandas.read_csv`` (``docs/importers.rst``,
 ``benchmarks/bench_convert.py``).
 """
 
