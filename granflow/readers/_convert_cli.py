@@ -89,7 +89,7 @@ def _command(args: argparse.Namespace) -> int:
 def add_parser(subparsers) -> None:
     """Register ``granflow convert lammps ATOMS [--contacts FILE] --dt DT ... -o run.h5``."""
     parser = subparsers.add_parser(
-        "convert", help="convert another engine's dumps (LAMMPS) into a granflow H5MD file",
+        "convert", help="convert another engine's dumps (LAMMPS, LIGGGHTS) into a granflow H5MD file",
         description=__doc__.split("\n\n")[0],
     )
     engines = parser.add_subparsers(dest="engine", metavar="ENGINE", required=True)
