@@ -843,6 +843,22 @@ class TrajectoryWriter:
         if not self._file:
             raise ValueError(f"{self.path}: the trajectory writer is closed")
 
+    def annotate(self, **attrs) -> None:
+        """Add attributes to ``/parameters``: values known only at the end of a run or import.
+
+        They reach the file at the next :meth:`flush` or :meth:`close`, like every other
+        metadata change (the crash-safety ordering of the module docstring).
+
+        Parameters
+        ----------
+        **attrs
+            Numbers, strings or small numeric arrays, stored as HDF5 attributes.
+        """
+        self._check_open()
+        params = self._file[PARAMETERS].attrs
+        for key, value in attrs.items():
+            params[key] = _attr_value(key, value)
+
     def flush(self) -> None:
         """Push everything written so far to the operating system."""
         self._check_open()

@@ -318,7 +318,7 @@ def convert(
     ...                preset="lammps")
     'run.h5'
     """
-    from granflow.dem import TrajectoryWriter
+    from granflow.h5md import TrajectoryWriter
 
     atoms, output = os.fspath(atoms), os.fspath(output)
     contacts = None if contacts is None else os.fspath(contacts)
@@ -733,6 +733,7 @@ class _Conversion:
                                 + "; nothing to convert")
             if areader.truncated:
                 self.notes.append(areader.truncated + ".")
+            self._write_notes(writer)
         finally:
             bar.close()
             areader.close()
@@ -741,7 +742,6 @@ class _Conversion:
                     local.reader.close()
             if writer is not None:
                 writer.close()
-        self._write_notes(tmp)
 
     def _balance_summary(self) -> str:
         if not self.residuals:
@@ -754,22 +754,19 @@ class _Conversion:
                 "It closes to round-off only on a frame written at a run's set-up step: "
                 "pair/local re-evaluates the forces with end-of-step velocities.")
 
-    def _write_notes(self, path: str) -> None:
-        import h5py
-
+    def _write_notes(self, writer) -> None:
         if self.dropped_zero:
             self.notes.append(f"contacts: {self.dropped_zero} dump local entries with zero "
                               "force (pairs within the cutoff, not touching) were skipped.")
         summary = self._balance_summary()
         if summary:
             self.notes.append(summary)
-        # known only once every frame is read, so added after the writer closed the file
-        with h5py.File(path, "a") as f:
-            attrs = f["parameters"].attrs
-            attrs["import_notes"] = "\n".join(self.notes)
-            if self.residuals:
-                attrs["force_balance_residual_max"] = max(r[1] for r in self.residuals)
-                attrs["force_balance_relative_max"] = max(r[2] for r in self.residuals)
+        # known only once every frame is read
+        attrs = {"import_notes": "\n".join(self.notes)}
+        if self.residuals:
+            attrs["force_balance_residual_max"] = max(r[1] for r in self.residuals)
+            attrs["force_balance_relative_max"] = max(r[2] for r in self.residuals)
+        writer.annotate(**attrs)
 
     def finish_warnings(self) -> None:
         bad = [r for r in self.residuals if not r[2] <= self.tol]
