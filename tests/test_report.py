@@ -237,9 +237,9 @@ def test_report_of_a_flowing_run_draws_every_figure(tmp_path):
 
     Its flowing layer is ~4 beads thick, so bins of 1.5 d resolve the slices.
     """
-    from granflow._demo import example_run
+    from granflow.data import drum_run
 
-    rep = report(example_run("drum"), tmp_path, bin_size=1.5)
+    rep = report(drum_run(), tmp_path, bin_size=1.5)
     assert not rep.notes, {f.name: f.note for f in rep.notes}
     assert all(pixel_std(f.path) > 0.02 for f in rep.figures)
     text = rep.index.read_text(encoding="utf-8")

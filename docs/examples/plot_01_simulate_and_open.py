@@ -18,9 +18,9 @@ import tempfile
 import matplotlib.pyplot as plt
 
 import granflow as gf
-from granflow._demo import EXAMPLES, example_run
+from granflow.data import RUNS, drum_run
 
-scene = gf.Scene.drum(**EXAMPLES["drum"]["scene"])
+scene = gf.Scene.drum(**RUNS["drum"]["scene"])
 print(scene)
 
 # %%
@@ -37,7 +37,7 @@ print(result)
 # The run the examples share
 # --------------------------
 # The same scene simulated for 1.2 s (frames every 10 ms) — simulated once and cached.
-path = example_run("drum")
+path = drum_run()
 ds = gf.open(path)
 ds
 

@@ -12,9 +12,9 @@ import numpy as np
 
 import granflow as gf
 import granflow.plot
-from granflow._demo import example_run
+from granflow.data import drum_run
 
-path = example_run("drum")
+path = drum_run()
 steady = gf.laws.steady_state(gf.laws.settling(path))
 ds = gf.open(path, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()

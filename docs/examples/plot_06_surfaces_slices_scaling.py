@@ -11,9 +11,9 @@ give the thickness h and the flux; the scaled flux follows ``√Q* = a (h/d)^m``
 import matplotlib.pyplot as plt
 
 import granflow as gf
-from granflow._demo import example_run
+from granflow.data import drum_run
 
-path = example_run("drum")
+path = drum_run()
 steady = gf.laws.steady_state(gf.laws.settling(path))
 # This small drum's flowing layer is only ~4 beads thick: bins of 1.5 d (instead of the
 # reference's 2.5 d) resolve it with the two bins per slice the slices need.

@@ -16,9 +16,9 @@ from distributed import Client, LocalCluster
 
 import granflow as gf
 import granflow.plot
-from granflow._demo import example_run
+from granflow.data import drum_run
 
-path = example_run("drum")
+path = drum_run()
 
 with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
                   silence_logs=logging.CRITICAL) as cluster, \

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import granflow as gf
-from granflow._demo import example_run
+from granflow.data import drum_run
 
 # %%
 # The time step: restitution of a head-on collision
@@ -45,7 +45,7 @@ plt.show()
 # %%
 # Bin size and window: noise against cost
 # ---------------------------------------
-path = example_run("drum")
+path = drum_run()
 rows = []
 for bin_size in (1.5, 2.5, 4.0):
     for window in (5, 20):
