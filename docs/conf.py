@@ -1,9 +1,13 @@
 """Sphinx configuration of the granflow documentation (``make docs``).
 
-The gallery (docs/examples/) is executed by the build. Examples share one small simulated
-run, made once per build tree and cached in ``docs/_build/cache`` (environment variable
-``GRANFLOW_EXAMPLE_CACHE``), so the build generates its own data and no binary is
-committed.
+The gallery (docs/examples/) is executed by the build. Examples share the example runs of
+:mod:`granflow.data`, simulated once per build tree and cached in ``docs/_build/cache``
+(environment variable ``GRANFLOW_DATA``), so the build generates its own data and no
+binary is committed.
+
+The pages render offline: math is MathJax served from the build's own ``_static/``
+(``sphinx-mathjax-offline``), and the build fails when a page loads a script or a style
+sheet from another host (:func:`_check_offline`).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-os.environ.setdefault("GRANFLOW_EXAMPLE_CACHE", str(HERE / "_build" / "cache"))
+os.environ.setdefault("GRANFLOW_DATA", str(HERE / "_build" / "cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import granflow  # noqa: E402
@@ -30,6 +34,7 @@ release = version = granflow.__version__
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax from _static/, not a CDN (its module name has dashes)
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
@@ -64,6 +69,7 @@ API_MODULES = {
     "granflow.plot": "Plots",
     "granflow.report": "Report",
     "granflow.sweep": "Sweeps",
+    "granflow.data": "Example runs",
 }
 
 
@@ -189,11 +195,11 @@ def _example_report(app, exception):
     import matplotlib
 
     matplotlib.use("Agg")
-    from granflow._demo import example_run
+    from granflow.data import drum_run
     from granflow.report import report
 
     # the gallery's drum has a ~4-bead flowing layer: bins of 1.5 d resolve its slices
-    rep = report(example_run("drum"), pathlib.Path(app.outdir) / "report-example",
+    rep = report(drum_run(), pathlib.Path(app.outdir) / "report-example",
                  bin_size=1.5, title="granflow report of the gallery's drum run")
     if rep.notes:
         from sphinx.util import logging
@@ -203,9 +209,35 @@ def _example_report(app, exception):
             "; ".join(f"{f.name}: {f.note}" for f in rep.notes))
 
 
+def _check_offline(app, exception):
+    """Warn (an error under ``-W``) for each page that loads a script or style from a host.
+
+    The docs are read offline (a CI artefact, a laptop on a train): every script, style
+    sheet and font must come from the build itself.
+    """
+    import re
+
+    if exception is not None or app.builder.format != "html":
+        return
+    remote = re.compile(r"<(?:script|link)\b[^>]*?\b(?:src|href)=[\"']((?:https?:)?//[^\"']+)")
+    found = {}
+    for page in pathlib.Path(app.outdir).rglob("*.html"):
+        urls = remote.findall(page.read_text(encoding="utf-8", errors="replace"))
+        if urls:
+            found[page.relative_to(app.outdir)] = sorted(set(urls))
+    if found:
+        from sphinx.util import logging
+
+        first = next(iter(found))
+        logging.getLogger(__name__).warning(
+            "%d page(s) load scripts or styles from another host, so they do not render "
+            "offline; e.g. %s loads %s", len(found), first, ", ".join(found[first]))
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _docstring_pipes, priority=600)
     app.connect("build-finished", _example_report)
+    app.connect("build-finished", _check_offline)
 
 
 _write_api_pages()
