@@ -11,16 +11,16 @@ Entries
 -------
 :func:`drum_run` (``run("drum")``)
     A 75 mm drum, 12 mm (4 beads) long, of 915 glass beads of 3 mm at 35 rpm, 40 % fill:
-    1.2 s simulated, a frame every 10 ms; steady from 0.6 s (frame 60), which
-    :func:`granflow.laws.steady_state` confirms on its settling series.
+    1.2 s simulated, a frame every 10 ms; the examples use it from 0.6 s (frame 60), and
+    :func:`granflow.laws.steady_state` finds its settling series steady from 0.5 s.
 :func:`sweep_runs`
     The same machinery as ``granflow sweep`` on a 48 mm drum of 246 beads at 20, 40 and
-    60 rpm: each speed settles 0.4 s from the settled state of the slower one (the first
-    from the grid), then records 0.25 s, a frame every 2 ms.
+    60 rpm: each speed settles 0.5 s from the settled state of the slower one (the first
+    from the grid), then records 0.5 s of flow, a frame every 2 ms.
 
 The recipes are :data:`RUNS` and :data:`SWEEP`. The cost of every entry is given in
 particle-steps (beads x time steps of 2 us) because the wall time depends on the machine:
-about 1e6 particle-steps a second per core here.
+the drum's 5.5e8 took 110 s and the sweep's 3.7e8 about 4 min on two loaded cores.
 
 Cache
 -----

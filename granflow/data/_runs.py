@@ -28,12 +28,17 @@ RUNS: dict[str, dict] = {
 #: Recipe of :func:`sweep_runs`: the keyword arguments of :func:`granflow.sweep.sweep`.
 #:
 #: Each speed settles ``settle`` seconds at its own speed before it records ``duration``
-#: seconds. 0.05 s of settling (the former gallery sweep) left the 20 rpm run in its first
-#: avalanche and the 40 and 60 rpm runs in nearly solid rotation; 0.4 s turns the drum by
-#: 48 degrees at 20 rpm, past the bed's avalanche angle, and at 40 and 60 rpm (which start
-#: from the flowing bed of the slower speed) the surface speed of the last 0.1 s of the
-#: settling run and of the production run agree within a few per cent. Cost: 246 beads x
-#: 3 speeds x 325 000 steps of 2 us = 2.4e8 particle-steps, run on 2 worker processes.
+#: seconds. 0.05 s of settling (the former gallery sweep) left the 20 rpm run in the fall
+#: from the initial grid and the 40 and 60 rpm runs in nearly solid rotation: their
+#: kinetic energy per unit mass in the drum's rotating frame was 0.09 and 0.06 of
+#: (omega x 15 mm)^2 / 2, the rigid rotation's own scale at mid-bed. 0.5 s turns the drum
+#: by 60 degrees at 20 rpm, past the bed's avalanche angle (its first avalanche starts at
+#: 0.4 s); 40 and 60 rpm start from the flowing bed of the slower speed. Every production
+#: run then flows all along (that ratio 1.2-2.0), in the intermittent avalanches of a drum
+#: only 16 beads across: quarters of a run differ by up to 2x, its two halves by 3 %
+#: (20 rpm), 23 % (40) and 11 % (60), and the 95th percentile of bead speed by 10, 7 and
+#: 8 %. Cost: 246 beads x 3 speeds x 500 000 steps of 2 us = 3.7e8 particle-steps, on 2
+#: worker processes.
 SWEEP: dict = {
     "rpm": [20, 40, 60],
     "scene": {"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35},
@@ -232,10 +237,11 @@ def sweep_runs(*, workers: int = 2, progress: bool = False) -> "SweepResult":
     """The gallery's sweep: three speeds of a small drum, each in steady flow.
 
     :func:`granflow.sweep.sweep` with :data:`SWEEP`: a 48 mm drum, 9 mm (3 beads) long,
-    of 246 beads of 3 mm at 20, 40 and 60 rpm. Each speed settles 0.4 s (from the settled
+    of 246 beads of 3 mm at 20, 40 and 60 rpm. Each speed settles 0.5 s (from the settled
     state of the next slower one, the first from the grid), then its production run
-    records 0.25 s, a frame every 2 ms (126 frames), all of it steady flow. The first
-    call simulates it (2.4e8 particle-steps) into ``cache_dir()/sweep-<hash>``.
+    records 0.5 s, a frame every 2 ms (251 frames), all of it flowing (intermittent
+    avalanches, see :data:`SWEEP`). The first call simulates it (3.7e8 particle-steps,
+    minutes on two cores) into ``cache_dir()/sweep-<hash>``.
 
     Parameters
     ----------
