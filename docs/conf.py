@@ -220,11 +220,16 @@ def _check_offline(app, exception):
     if exception is not None or app.builder.format != "html":
         return
     remote = re.compile(r"<(?:script|link)\b[^>]*?\b(?:src|href)=[\"']((?:https?:)?//[^\"']+)")
+    out = pathlib.Path(app.outdir)
+    # this build's pages (not stale ones of an earlier build in the same folder) and the
+    # example report written beside them
+    pages = [out / app.builder.get_target_uri(doc) for doc in sorted(app.env.found_docs)]
+    pages += sorted((out / "report-example").glob("*.html"))
     found = {}
-    for page in pathlib.Path(app.outdir).rglob("*.html"):
+    for page in (p for p in pages if p.is_file()):
         urls = remote.findall(page.read_text(encoding="utf-8", errors="replace"))
         if urls:
-            found[page.relative_to(app.outdir)] = sorted(set(urls))
+            found[page.relative_to(out)] = sorted(set(urls))
     if found:
         from sphinx.util import logging
 
@@ -268,6 +273,8 @@ sphinx_gallery_conf = {
     "reset_modules": ("matplotlib",),
     "show_memory": False,
     "min_reported_time": 1,
+    # the execution-times pages load their table scripts from a CDN: not offline
+    "write_computation_times": False,
     "capture_repr": ("_repr_html_", "__repr__"),
     "plot_gallery": "True",
 }
