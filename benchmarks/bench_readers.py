@@ -45,6 +45,9 @@ def _write(path, n, m, frames, seed=0):
             x = np.c_[r * np.cos(th), rng.uniform(0, P, n), r * np.sin(th)]
             b = rng.integers(1, n, m)
             a = np.maximum(b - rng.integers(1, 50, m), 0)
+            # the layout lists each pair once, sorted by (alpha, beta): a few of the m
+            # random pairs repeat and are dropped
+            a, b = np.unique(np.c_[a, b], axis=0).T
             br = x[a] - x[b]
             br[:, 1] -= P * np.round(br[:, 1] / P)
             br *= D / np.linalg.norm(br, axis=1)[:, None]
@@ -53,7 +56,7 @@ def _write(path, n, m, frames, seed=0):
                      pair_force=0.1 * br, pair_branch=br, wall_bead=np.arange(100),
                      wall_id=np.full(100, -1), wall_force=np.ones((100, 3)),
                      wall_branch=np.full((100, 3), 1e-3),
-                     observables=dict(kinetic_energy=0.0, contact_count=m, wall_contact_count=100,
+                     observables=dict(kinetic_energy=0.0, contact_count=len(a), wall_contact_count=100,
                                       head=0.0, shoulder=0.0, centre_of_mass=x.mean(0)))
 
 

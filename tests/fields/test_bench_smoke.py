@@ -19,14 +19,14 @@ def test_bench_fields_quick_runs(capsys):
     assert "componentwise" in out
 
 
-def _granflow_cli(args, *, pythonpath, cwd, env_extra=None):
+def _granflow_cli(args, *, pythonpath, cwd):
     """Run ``granflow ARGS`` in a fresh interpreter that imports granflow from ``pythonpath``."""
     import os
     import subprocess
     import sys
 
     env = {k: v for k, v in os.environ.items() if k != "GRANFLOW_BENCHMARKS"}
-    env.update(PYTHONPATH=str(pythonpath), **(env_extra or {}))
+    env["PYTHONPATH"] = str(pythonpath)
     code = "import sys; from granflow.cli import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
@@ -48,24 +48,27 @@ def test_bench_from_an_installed_package_says_it_needs_a_checkout(tmp_path):
                  "GRANFLOW_BENCHMARKS"):
         assert hint in lines[0], hint
 
-    # --benchmarks-dir, or the environment variable, points at a checkout's folder
+
+def test_bench_dir_from_the_option_or_the_environment(tmp_path, monkeypatch, capsys):
+    from granflow.cli import main
+
+    # a checkout's benchmarks/ elsewhere: --benchmarks-dir, or the environment variable
     bench = tmp_path / "bench"
     bench.mkdir()
     (bench / "bench_hello.py").write_text(
         "def main(argv):\n    print('hello', *argv)\n    return 0\n")
-    proc = _granflow_cli(["bench", "--benchmarks-dir", str(bench), "hello", "--x", "1"],
-                         pythonpath=site, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == ["== granflow bench hello", "hello --x 1"]
-    proc = _granflow_cli(["bench", "all"], pythonpath=site, cwd=tmp_path,
-                         env_extra={"GRANFLOW_BENCHMARKS": str(bench)})
-    assert proc.returncode == 0 and "hello" in proc.stdout, proc.stderr
-    proc = _granflow_cli(["bench", "--benchmarks-dir", str(tmp_path / "nope"), "dem"],
-                         pythonpath=site, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.strip() == (f"granflow bench: --benchmarks-dir '{tmp_path / 'nope'}' is "
-                                   "not a folder; point it at the benchmarks/ folder of a "
-                                   "granflow source checkout")
+    monkeypatch.delenv("GRANFLOW_BENCHMARKS", raising=False)
+    assert main(["bench", "--benchmarks-dir", str(bench), "hello", "--x", "1"]) == 0
+    assert capsys.readouterr().out.splitlines() == ["== granflow bench hello", "hello --x 1"]
+    monkeypatch.setenv("GRANFLOW_BENCHMARKS", str(bench))
+    assert main(["bench", "all"]) == 0 and "hello" in capsys.readouterr().out
+    assert main(["bench", "--benchmarks-dir", str(tmp_path / "nope"), "dem"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"granflow bench: --benchmarks-dir '{tmp_path / 'nope'}' is not a folder; point it at "
+        "the benchmarks/ folder of a granflow source checkout")
+    monkeypatch.setenv("GRANFLOW_BENCHMARKS", str(tmp_path / "nope"))
+    assert main(["bench", "dem"]) == 2
+    assert capsys.readouterr().err.startswith("granflow bench: $GRANFLOW_BENCHMARKS '")
 
 
 def test_bench_in_the_checkout_finds_its_benchmarks():
@@ -74,3 +77,14 @@ def test_bench_in_the_checkout_finds_its_benchmarks():
     folder = _bench.benchmarks_dir()
     assert folder == pathlib.Path(__file__).parents[2] / "benchmarks"
     assert {"dem", "fields", "readers"} <= set(_bench.available(folder))
+
+
+def test_bench_readers_tiny_runs(capsys):
+    """The readers benchmark on a tiny file: it writes a valid trajectory and prints its table."""
+    path = pathlib.Path(__file__).parents[2] / "benchmarks" / "bench_readers.py"
+    spec = importlib.util.spec_from_file_location("granflow_bench_readers_smoke", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--beads", "300", "--contacts", "600", "--frames", "2", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "raw h5py: position, velocity, contacts" in out and "peak traced memory" in out
