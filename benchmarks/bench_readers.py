@@ -56,7 +56,8 @@ def _write(path, n, m, frames, seed=0):
                      pair_force=0.1 * br, pair_branch=br, wall_bead=np.arange(100),
                      wall_id=np.full(100, -1), wall_force=np.ones((100, 3)),
                      wall_branch=np.full((100, 3), 1e-3),
-                     observables=dict(kinetic_energy=0.0, contact_count=len(a), wall_contact_count=100,
+                     observables=dict(kinetic_energy=0.0, contact_count=len(a),
+                                      wall_contact_count=100,
                                       head=0.0, shoulder=0.0, centre_of_mass=x.mean(0)))
 
 

@@ -14,7 +14,7 @@ import pytest
 matplotlib.use("Agg")
 
 import granflow._demo as demo_mod  # noqa: E402
-import granflow.data as data  # noqa: E402
+from granflow import data  # noqa: E402
 from granflow.cli import build_parser, main  # noqa: E402
 from granflow.report import FIGURES  # noqa: E402
 from granflow.sweep import run_complete  # noqa: E402
@@ -121,7 +121,8 @@ def test_granflow_demo_default_scene(tmp_path, capsys):
     """``make demo``: the default drum end to end (minutes on 2 cores)."""
     assert main(["demo", "-o", str(tmp_path), "-q"]) == 0
     run, index = capsys.readouterr().out.strip().splitlines()[-2:]
-    assert run == str((tmp_path / "run.h5").resolve()) and run_complete(run, demo_mod.DEMO["duration"])
+    assert run == str((tmp_path / "run.h5").resolve())
+    assert run_complete(run, demo_mod.DEMO["duration"])
     text = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
     assert index == str((tmp_path / "report" / "index.html").resolve())
     assert 'class="note"' not in text  # every figure drawn on the default drum

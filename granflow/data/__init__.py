@@ -32,7 +32,8 @@ Examples
 --------
 >>> import granflow
 >>> path = granflow.data.drum_run()            # doctest: +SKIP
->>> ds = granflow.open(path).isel(time=slice(granflow.data.steady_frame(path), None))  # doctest: +SKIP
+>>> first = granflow.data.steady_frame(path)     # doctest: +SKIP
+>>> ds = granflow.open(path).isel(time=slice(first, None))  # doctest: +SKIP
 """
 
 from ._runs import (

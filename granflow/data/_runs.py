@@ -233,7 +233,7 @@ def steady_frame(path: str | os.PathLike, settle: float | None = None) -> int:
     return int(min(np.searchsorted(t, settle - 1e-12), max(t.size - 1, 0)))
 
 
-def sweep_runs(*, workers: int = 2, progress: bool = False) -> "SweepResult":
+def sweep_runs(*, workers: int = 2, progress: bool = False) -> SweepResult:
     """The gallery's sweep: three speeds of a small drum, each in steady flow.
 
     :func:`granflow.sweep.sweep` with :data:`SWEEP`: a 48 mm drum, 9 mm (3 beads) long,

@@ -29,7 +29,7 @@ def _granflow_cli(args, *, pythonpath, cwd):
     env["PYTHONPATH"] = str(pythonpath)
     code = "import sys; from granflow.cli import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, check=False)
 
 
 def test_bench_from_an_installed_package_says_it_needs_a_checkout(tmp_path):
