@@ -21,7 +21,7 @@ import importlib
 
 __version__ = "0.1.0"
 
-_SUBPACKAGES = ("errors", "h5md", "dem", "readers", "fields", "laws", "plot", "sweep", "report")
+_SUBPACKAGES = ("errors", "h5md", "dem", "readers", "fields", "laws", "plot", "sweep", "report", "data")
 
 # name -> module that defines it
 _NAMES = {
