@@ -119,13 +119,22 @@ def _worst(disp):
 
 
 @njit(parallel=True, cache=True)
-def drift(x, v, f, w, tq, inv_m, inv_i, g, dt, x_ref, vp, wp):
+def drift(beads, params):
     """First half kick and drift. Returns the largest squared displacement since x_ref.
 
     Also the predicted end-of-step velocities ``vp = v + dt a`` (``wp`` likewise) that
     the dashpots use: damping with the half-step velocity lags by dt/2 and shortens the
     contact by ~0.8 % at tc/dt = 50; with the prediction the error is second order.
+
+    ``beads`` (:class:`~granflow.dem._state.Beads`) is updated in place; ``params``
+    (:class:`~granflow.dem._state.Params`) gives dt and gravity.
     """
+    x, v, w, vp, wp, f, tq, x_ref = (beads.x, beads.v, beads.w, beads.vp, beads.wp, beads.f,
+                                     beads.tq, beads.x_ref)
+    inv_m = beads.inv_m
+    inv_i = beads.inv_i
+    g = params.g
+    dt = params.dt
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
@@ -204,10 +213,12 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gx, gy, gz, gd):
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period, coef,
-                       no_tension, dt, f, chunks, spill_off, spill_f, selk, gx, gy, gz, gd,
-                       store):
+def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
     """Normal forces only (bead-bead friction zero): no history, no torques.
+
+    Groups (``granflow.dem._state``): ``beads`` (``f`` written), ``params``, ``nlist``
+    (the list), ``pstate`` (flags ``touch`` and ``fpair`` written), ``chunking`` (the
+    chunks and their spill buffers, written), ``scratch`` (pass 1's rows).
 
     The beads are cut into fixed chunks ``chunks`` (by entry count, independent of the
     thread count), one unit of parallel work each. Chunk c owns the forces of its beads
@@ -223,6 +234,14 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
     force on the first bead is written to ``fpair`` only with ``store`` (a snapshot's
     contact list; entries listed then were all written in that step).
     """
+    # the groups as local arrays (the loops below, and their parallel region, see plain
+    # arrays: the compiled loops are those of the positional version)
+    x, v, vp, f, rad, mass = beads.x, beads.v, beads.vp, beads.f, beads.rad, beads.mass
+    period, coef, no_tension, dt = params.period, params.coef, params.no_tension, params.dt
+    start, owner, nbr = nlist.start, nlist.owner, nlist.nbr
+    fpair, touch = pstate.fpair, pstate.touch
+    chunks, spill_off, spill_f = chunking.bounds, chunking.spill_off, chunking.spill_f
+    selk, gx, gy, gz, gd = scratch.selk, scratch.gx, scratch.gy, scratch.gz, scratch.gd
     kf = coef[0]
     gf = coef[1]
     nchunk = chunks.shape[0] - 1
@@ -295,10 +314,7 @@ def pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, per
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair, touch,
-                     period, coef, no_tension, dt, f, tq, chunks, spill_off, spill_f, spill_t,
-                     selk, gx, gy, gz, gd, ofx, ofy, ofz, ocx, ocy, ocz, ohx, ohy, ohz, otc,
-                     store):
+def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
     """Normal and tangential forces with spring history and the Coulomb cap.
 
     Chunks, spill buffers (forces ``spill_f``, torques ``spill_t``) and ``store`` as in
@@ -312,7 +328,23 @@ def pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair,
     The scratch arrays are distinct arrays (no views of each other inside the kernel:
     numba then marks them non-aliasing, which the vectoriser needs). Pass 2 with SIMD:
     0.85x the time of the branchy scalar contact loop.
+
+    Groups as in :func:`pairs_frictionless`; ``beads.tq`` and ``pstate.hist`` are
+    written too.
     """
+    # the groups as local arrays (the contact pass below then vectorises as with
+    # positional arguments: measured in docs/benchmarks/dem.rst)
+    x, v, w, vp, wp = beads.x, beads.v, beads.w, beads.vp, beads.wp
+    f, tq, rad, mass = beads.f, beads.tq, beads.rad, beads.mass
+    period, coef, no_tension, dt = params.period, params.coef, params.no_tension, params.dt
+    start, owner, nbr = nlist.start, nlist.owner, nlist.nbr
+    hist, fpair, touch = pstate.hist, pstate.fpair, pstate.touch
+    chunks, spill_off = chunking.bounds, chunking.spill_off
+    spill_f, spill_t = chunking.spill_f, chunking.spill_t
+    selk, gx, gy, gz, gd = scratch.selk, scratch.gx, scratch.gy, scratch.gz, scratch.gd
+    ofx, ofy, ofz, ocx, ocy, ocz = (scratch.ofx, scratch.ofy, scratch.ofz, scratch.ocx,
+                                    scratch.ocy, scratch.ocz)
+    ohx, ohy, ohz, otc = scratch.ohx, scratch.ohy, scratch.ohz, scratch.otc
     kf = coef[0]
     gf = coef[1]
     ktf = coef[2]
@@ -590,14 +622,13 @@ def _end_wall_contact(slot, hist, touch, rot):
 
 
 @njit(parallel=True, cache=True)
-def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill_off,
-           spill_f, spill_t, fric_pairs,
-           drum_radius, omega, drum_coef, drum_hist, drum_touch, drum_force,
-           wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force,
-           no_tension, kick, x_ref, drift_next):
+def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
     """Gather pair forces per bead (fixed order), add drum and flat-wall contacts, kick.
 
-    ``drum_radius <= 0`` means no drum; ``wall_p.shape[0] == 0`` means no flat walls.
+    Groups (``granflow.dem._state``): ``beads`` (updated), ``params``, ``chunking`` (the
+    spills to add), ``drum`` (:class:`~granflow.dem._state.DrumState`; its contacts
+    updated) turning at ``omega`` [rad s-1] in this step, ``walls`` (likewise).
+    ``drum.radius <= 0`` means no drum; no rows in ``walls.p`` means no flat walls.
     ``w.shape[0] == 0`` means no rotations (frictionless scene). With ``kick`` False the
     forces are computed but the velocities left alone (the initial force evaluation).
     ``f`` and ``tq`` hold the pair kernel's sums; the spill buffers of the chunks
@@ -608,6 +639,16 @@ def finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill
     the beads and one parallel region fewer per step), and the largest squared
     displacement since ``x_ref`` is returned as :func:`drift` returns it (else 0).
     """
+    x, v, w, vp, wp, f, tq, x_ref = (beads.x, beads.v, beads.w, beads.vp, beads.wp, beads.f,
+                                     beads.tq, beads.x_ref)
+    rad, mass, inv_m, inv_i = beads.rad, beads.mass, beads.inv_m, beads.inv_i
+    g, dt, no_tension, fric_pairs = params.g, params.dt, params.no_tension, params.fric_pairs
+    chunks, spill_off = chunking.bounds, chunking.spill_off
+    spill_f, spill_t = chunking.spill_f, chunking.spill_t
+    drum_radius, drum_coef, drum_hist = drum.radius, drum.coef, drum.hist
+    drum_touch, drum_force = drum.touch, drum.force
+    wall_p, wall_n, wall_coef = walls.p, walls.n, walls.coef
+    wall_hist, wall_touch, wall_force = walls.hist, walls.touch, walls.force
     n = x.shape[0]
     h = 0.5 * dt
     rot = w.shape[0] == n
@@ -736,19 +777,16 @@ def _omega_at(step, rpm, rpm_final, ramp_steps):
 
 
 @njit(cache=True)
-def advance(n_steps, step0, half_skin2, d2, fric_pairs,
-            x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt,
-            start, owner, nbr, hist, fpair, touch, period, coef, no_tension,
-            chunks, spill_off, spill_f, spill_t, selk, scratch, scratch_touch,
-            drum_radius, rpm, rpm_final, ramp_steps, drum_coef, drum_hist, drum_touch,
-            drum_force, wall_p, wall_n, wall_coef, wall_hist, wall_touch, wall_force, x_ref):
+def advance(n_steps, step0, half_skin2, d2, beads, params, nlist, pstate, chunking, scratch,
+            drum, walls):
     """Up to ``n_steps`` steps (pairs, then kick + next drift), from step ``step0``.
 
     The step loop of ``Engine.step`` in compiled code (no interpreter work per step: it
     was ~5 % of the step at one thread). The drift of the first step is done and its
     displacement ``d2`` checked by the caller; the loop returns to the caller before a
     step whose neighbour list is no longer valid (a bead moved more than half the skin,
-    or a NaN). The per-contact forces are stored in the last step of the call.
+    or a NaN). The per-contact forces are stored in the last step of the call. The groups
+    are those of :func:`pairs_frictional` and :func:`finish`.
 
     Returns
     -------
@@ -758,28 +796,19 @@ def advance(n_steps, step0, half_skin2, d2, fric_pairs,
         Largest squared displacement since the list was built, after the last step's
         drift (0 when the last step of the call was taken: its drift is not done).
     """
+    fric_pairs = params.fric_pairs
     s = 0
     while s < n_steps:
         if s > 0 and not d2 <= half_skin2:  # (NaN fails the test too)
             break
         last = s + 1 == n_steps
         if fric_pairs:
-            pairs_frictional(x, v, w, vp, wp, rad, mass, start, owner, nbr, hist, fpair, touch,
-                             period, coef, no_tension, dt, f, tq, chunks, spill_off, spill_f,
-                             spill_t, selk, scratch[0], scratch[1], scratch[2], scratch[3],
-                             scratch[4], scratch[5], scratch[6], scratch[7], scratch[8],
-                             scratch[9], scratch[10], scratch[11], scratch[12], scratch_touch,
-                             last)
+            pairs_frictional(beads, params, nlist, pstate, chunking, scratch, last)
         else:
-            pairs_frictionless(x, v, vp, rad, mass, start, owner, nbr, fpair, touch, period,
-                               coef, no_tension, dt, f, chunks, spill_off, spill_f, selk,
-                               scratch[0], scratch[1], scratch[2], scratch[3], last)
+            pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, last)
         omega = 0.0
-        if drum_radius > 0.0:
-            omega = _omega_at(step0 + s + 1, rpm, rpm_final, ramp_steps)
-        d2 = finish(x, v, w, vp, wp, f, tq, rad, mass, inv_m, inv_i, g, dt, chunks, spill_off,
-                    spill_f, spill_t, fric_pairs, drum_radius, omega, drum_coef, drum_hist,
-                    drum_touch, drum_force, wall_p, wall_n, wall_coef, wall_hist, wall_touch,
-                    wall_force, no_tension, True, x_ref, not last)
+        if drum.radius > 0.0:
+            omega = _omega_at(step0 + s + 1, drum.rpm, drum.rpm_final, drum.ramp_steps)
+        d2 = finish(beads, params, chunking, drum, walls, omega, True, not last)
         s += 1
     return s, d2

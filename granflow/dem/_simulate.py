@@ -32,6 +32,8 @@ from granflow.errors import TimeStepError, TimeStepWarning
 
 from ._materials import contact_factors
 from ._scene import Scene, SceneError
+from ._state import (Beads, Chunks, DrumState, NeighbourList, PairScratch, PairState, Params,
+                     Walls, field)
 
 __all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_limit",
            "TimeStepError", "TimeStepWarning"]
@@ -193,6 +195,10 @@ class Engine:
         without friction), contact forces [N] and torques [N m] of the last step.
     step_index : int
         Steps taken since the scene's start.
+    beads, params, nlist, pstate, chunking, pair_scratch, drum_state, walls : NamedTuple
+        The state as the kernels take it, in named groups (``granflow.dem._state``); the
+        array attributes above (and ``hist``, ``touch``, ``drum_hist``, ...) are their
+        fields, and assigning one replaces the field.
 
     Examples
     --------
@@ -206,57 +212,103 @@ class Engine:
     True
     """
 
+    # the fields of the kernels' groups, as attributes
+    x = field("beads", "x")
+    v = field("beads", "v")
+    w = field("beads", "w")
+    vp = field("beads", "vp")
+    wp = field("beads", "wp")
+    f = field("beads", "f")
+    tq = field("beads", "tq")
+    x_ref = field("beads", "x_ref")
+    rad = field("beads", "rad")
+    mass = field("beads", "mass")
+    inv_m = field("beads", "inv_m")
+    inv_i = field("beads", "inv_i")
+    dt = field("params", "dt")
+    g = field("params", "g")
+    period = field("params", "period")
+    coef_bb = field("params", "coef")
+    no_tension = field("params", "no_tension")
+    fric_pairs = field("params", "fric_pairs")
+    start = field("nlist", "start")
+    owner = field("nlist", "owner")
+    nbr_u = field("nlist", "nbr")
+    hist = field("pstate", "hist")
+    fpair = field("pstate", "fpair")
+    touch = field("pstate", "touch")
+    chunks = field("chunking", "bounds")
+    spill_off = field("chunking", "spill_off")
+    spill_f = field("chunking", "spill_f")
+    spill_t = field("chunking", "spill_t")
+    drum_radius = field("drum_state", "radius")
+    coef_drum = field("drum_state", "coef")
+    drum_hist = field("drum_state", "hist")
+    drum_touch = field("drum_state", "touch")
+    drum_force = field("drum_state", "force")
+    wall_p = field("walls", "p")
+    wall_n = field("walls", "n")
+    coef_walls = field("walls", "coef")
+    wall_hist = field("walls", "hist")
+    wall_touch = field("walls", "touch")
+    wall_force = field("walls", "force")
+
     def __init__(self, scene: Scene, dt: float | None = None, *, skin: float | None = None,
                  state: dict | None = None, threads: int | None = None):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
         self.scene = scene
         self.threads = _check_threads(threads)
-        self.dt = check_dt(scene, default_dt(scene) if dt is None else dt)
+        dt = check_dt(scene, default_dt(scene) if dt is None else dt)
         dmax = 2.0 * float(scene.radii.max())
         self.skin = 0.1 * dmax if skin is None else float(skin)
         if not (math.isfinite(self.skin) and self.skin > 0):
             raise ValueError(f"skin must be > 0 m; got {skin!r}")
         n = scene.n_beads
         self.n = n
-        self.rad = np.ascontiguousarray(scene.radii, dtype=np.float64)
-        self.mass = np.ascontiguousarray(scene.masses)
-        self.inv_m = 1.0 / self.mass
-        self.inv_i = 1.0 / (0.4 * self.mass * self.rad**2)
-        self.g = np.ascontiguousarray(scene.gravity, dtype=np.float64)
-        self.period = float(scene.period) if scene.period else 0.0
+        rad = np.ascontiguousarray(scene.radii, dtype=np.float64)
+        mass = np.ascontiguousarray(scene.masses)
         self.rot = scene.has_friction
         self.bead_friction = scene.material.friction > 0
-        self.no_tension = scene.no_tension
-        self.coef_bb, self.coef_drum, self.coef_walls = _coefficients(scene)
-        self.drum_radius = scene.drum.radius if scene.drum is not None else 0.0
+        coef_bb, coef_drum, coef_walls = _coefficients(scene)
+        self.params = Params(dt=float(dt), g=np.ascontiguousarray(scene.gravity, dtype=np.float64),
+                             period=float(scene.period) if scene.period else 0.0,
+                             coef=coef_bb, no_tension=bool(scene.no_tension),
+                             fric_pairs=bool(self.bead_friction and self.rot))
+        drum = scene.drum
+        ramp = drum is not None and drum.rpm_final is not None
+        nd = n if drum is not None else 0
+        self.drum_state = DrumState(
+            radius=float(drum.radius) if drum is not None else 0.0,
+            rpm=float(drum.rpm) if drum is not None else 0.0,
+            rpm_final=float(drum.rpm_final) if ramp else math.nan,
+            ramp_steps=int(drum.ramp_steps) if ramp else 1, coef=coef_drum,
+            hist=np.zeros((nd if self.rot else 0, 3)), touch=np.zeros(nd, np.uint8),
+            force=np.zeros((nd, 3)))
         nw = len(scene.walls)
-        self.wall_p = np.array([w.point for w in scene.walls], dtype=np.float64).reshape(nw, 3)
-        self.wall_n = np.array([w.normal for w in scene.walls], dtype=np.float64).reshape(nw, 3)
+        self.walls = Walls(
+            p=np.array([w.point for w in scene.walls], dtype=np.float64).reshape(nw, 3),
+            n=np.array([w.normal for w in scene.walls], dtype=np.float64).reshape(nw, 3),
+            coef=coef_walls, hist=np.zeros((n * nw if self.rot else 0, 3)),
+            touch=np.zeros(n * nw, np.uint8), force=np.zeros((n * nw, 3)))
         self.n_rebuilds = 0
-        self.drum_force = np.zeros((n if scene.drum is not None else 0, 3))
-        self.wall_force = np.zeros((n * nw, 3))
         if state is not None:
+            self.beads = Beads(*(np.zeros((0, 3)),) * 8, rad=rad, mass=mass, inv_m=1.0 / mass,
+                               inv_i=1.0 / (0.4 * mass * rad**2))
             self._load(state)
             return
         self.step_index = 0
-        self.x = np.array(scene.positions, dtype=np.float64)
-        self.v = np.array(scene.velocities, dtype=np.float64)
-        self.w = (np.array(scene.angular_velocities, dtype=np.float64) if self.rot
-                  else np.zeros((0, 3)))
-        self.f = np.zeros((n, 3))
-        self.tq = np.zeros((n, 3)) if self.rot else np.zeros((0, 3))
-        hist_rows = n if (self.rot and scene.drum is not None) else 0
-        self.drum_hist = np.zeros((hist_rows, 3))
-        self.drum_touch = np.zeros(n if scene.drum is not None else 0, np.uint8)
-        self.wall_hist = np.zeros((n * nw if self.rot else 0, 3))
-        self.wall_touch = np.zeros(n * nw, np.uint8)
-        self.start = np.zeros(n + 1, np.int64)
+        x = np.array(scene.positions, dtype=np.float64)
+        v = np.array(scene.velocities, dtype=np.float64)
+        w = (np.array(scene.angular_velocities, dtype=np.float64) if self.rot
+             else np.zeros((0, 3)))
+        self.beads = Beads(x=x, v=v, w=w, vp=v.copy(), wp=w.copy(), f=np.zeros((n, 3)),
+                           tq=np.zeros((n, 3)) if self.rot else np.zeros((0, 3)),
+                           x_ref=x.copy(), rad=rad, mass=mass, inv_m=1.0 / mass,
+                           inv_i=1.0 / (0.4 * mass * rad**2))
         self.nbr = np.zeros(0, np.int64)
-        self.hist = np.zeros((0, 3))
-        self.touch = np.zeros(0, np.uint8)
-        self.vp = self.v.copy()
-        self.wp = self.w.copy()
+        self._alloc_pair_buffers(np.zeros(n + 1, np.int64), np.zeros((0, 3)),
+                                 np.zeros(0, np.uint8))
         self._rebuild()
         self._mark_initial_contacts()
         self._pairs()
@@ -295,54 +347,67 @@ class Engine:
         missing = [k for k in (*_STATE_ARRAYS, "step") if k not in state]
         if missing:
             raise ValueError(f"checkpoint lacks {missing}; it was not written by granflow.dem.Engine")
-        for name in _STATE_ARRAYS:
-            setattr(self, name, np.ascontiguousarray(state[name]))
+        arrays = {name: np.ascontiguousarray(state[name]) for name in _STATE_ARRAYS}
         for name in ("x", "v", "w", "f", "tq", "x_ref", "hist", "drum_hist", "wall_hist"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.float64))
+            arrays[name] = np.ascontiguousarray(arrays[name], dtype=np.float64)
         for name in ("start", "nbr"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64))
-        if self.x.shape != (self.n, 3):
-            raise ValueError(f"checkpoint has {self.x.shape[0]} beads; the scene has {self.n}")
+            arrays[name] = np.ascontiguousarray(arrays[name], dtype=np.int64)
+        if arrays["x"].shape != (self.n, 3):
+            raise ValueError(f"checkpoint has {arrays['x'].shape[0]} beads; the scene has {self.n}")
+        self.beads = self.beads._replace(
+            x=arrays["x"], v=arrays["v"], w=arrays["w"], f=arrays["f"], tq=arrays["tq"],
+            x_ref=arrays["x_ref"],
+            vp=np.empty_like(arrays["v"]), wp=np.empty_like(arrays["w"]))  # (set by the next drift)
+        self.drum_state = self.drum_state._replace(hist=arrays["drum_hist"],
+                                                   touch=arrays["drum_touch"])
+        self.walls = self.walls._replace(hist=arrays["wall_hist"], touch=arrays["wall_touch"])
         self.step_index = int(state["step"])
         self.skin = float(state.get("skin", self.skin))
         self.n_rebuilds = int(state.get("n_rebuilds", 0))
-        self._alloc_pair_buffers()
-        self.vp = np.empty_like(self.v)  # set by the next drift
-        self.wp = np.empty_like(self.w)
+        self.nbr = arrays["nbr"]
+        self._alloc_pair_buffers(arrays["start"], arrays["hist"], arrays["touch"])
 
-    def _alloc_pair_buffers(self):
+    def _alloc_pair_buffers(self, start, hist, touch):
+        """The groups that follow the neighbour list (``self.nbr``, CSR ``start``), with the
+        entries' springs ``hist`` and flags ``touch``: list, contact state, chunks, scratch."""
         m = self.nbr.shape[0]
-        self.fpair = np.zeros((m, 3))
-        self.fric_pairs = bool(self.bead_friction and self.rot)
-        if self.hist.shape[0] != m:
-            self.hist = np.zeros((m if self.fric_pairs else 0, 3))
+        n = self.n
+        fric = self.fric_pairs
+        if hist.shape[0] != m:
+            hist = np.zeros((m if fric else 0, 3))
+        self.pstate = PairState(hist=hist, fpair=np.zeros((m, 3)), touch=touch)
         # the kernels index with unsigned integers (no negative-index wraparound code)
-        if max(self.n, m) >= 2**32:
-            raise ValueError(f"{self.n} beads / {m} neighbour pairs: the pair kernels index "
+        if max(n, m) >= 2**32:
+            raise ValueError(f"{n} beads / {m} neighbour pairs: the pair kernels index "
                              "with 32-bit unsigned integers (at most 4 294 967 295)")
-        self.owner = np.repeat(np.arange(self.n, dtype=np.uint32), np.diff(self.start))
-        self.nbr_u = self.nbr.astype(np.uint32)
+        self.nlist = NeighbourList(
+            start=start, owner=np.repeat(np.arange(n, dtype=np.uint32), np.diff(start)),
+            nbr=self.nbr.astype(np.uint32))
         # scratch of the pair kernels: selected entries, their geometry (rows 0-3) and, when
-        # frictional, the per-contact results (rows 4-12; see pairs_frictional)
-        self.selk = np.empty(m, np.uint32)
-        self.scratch = np.empty((13 if self.fric_pairs else 4, m))
-        self.scratch_touch = np.empty(m if self.fric_pairs else 0, np.uint8)
+        # frictional, the per-contact results (rows 4-12; see pairs_frictional); the rows are
+        # distinct 1-D arrays to the kernels
+        rows = np.empty((13 if fric else 4, m))
+        empty = np.empty(0)
+        self.pair_scratch = PairScratch(
+            np.empty(m, np.uint32), *rows, *((empty,) * (13 - rows.shape[0])),
+            otc=np.empty(m if fric else 0, np.uint8))
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number does not depend on the thread count)
-        nchunk = max(1, min(N_CHUNKS, self.n))
+        nchunk = max(1, min(N_CHUNKS, n))
         targets = np.linspace(0, m, nchunk + 1)
-        chunks = np.searchsorted(self.start, targets, side="left").astype(np.int64)
-        chunks[0], chunks[-1] = 0, self.n
-        self.chunks = np.maximum.accumulate(chunks)
+        chunks = np.searchsorted(start, targets, side="left").astype(np.int64)
+        chunks[0], chunks[-1] = 0, n
+        chunks = np.maximum.accumulate(chunks)
         # each chunk's spill: the second beads of its entries beyond its own beads
         spill = np.zeros(nchunk + 1, np.int64)
         for c in range(nchunk):
-            row = self.nbr[self.start[self.chunks[c]]:self.start[self.chunks[c + 1]]]
+            row = self.nbr[start[chunks[c]]:start[chunks[c + 1]]]
             top = int(row.max()) if row.size else -1
-            spill[c + 1] = max(0, top - int(self.chunks[c + 1]) + 1)
-        self.spill_off = np.cumsum(spill)
-        self.spill_f = np.zeros((int(self.spill_off[-1]), 3))
-        self.spill_t = np.zeros((int(self.spill_off[-1]) if self.fric_pairs else 0, 3))
+            spill[c + 1] = max(0, top - int(chunks[c + 1]) + 1)
+        spill_off = np.cumsum(spill)
+        self.chunking = Chunks(bounds=chunks, spill_off=spill_off,
+                               spill_f=np.zeros((int(spill_off[-1]), 3)),
+                               spill_t=np.zeros((int(spill_off[-1]) if fric else 0, 3)))
 
     # ------------------------------------------------------------------ kernels
     def _rebuild(self):
@@ -351,46 +416,31 @@ class Engine:
         start, nbr = NB.build_list(self.x, self.rad, self.skin, self.period)
         m = nbr.shape[0]
         touch = np.zeros(m, np.uint8)
-        fric = self.bead_friction and self.rot
+        fric = self.fric_pairs
         hist = np.zeros((m if fric else 0, 3))
         if fric:
             NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
         else:  # no springs, but the contact flags (dashpot onset/separation) carry over too
             NB.carry_history(self.start, self.nbr, np.zeros((self.nbr.shape[0], 0)), self.touch,
                              start, nbr, np.zeros((m, 0)), touch)
-        self.start, self.nbr, self.hist, self.touch = start, nbr, hist, touch
-        self._alloc_pair_buffers()
+        self.nbr = nbr
+        self._alloc_pair_buffers(start, hist, touch)
         self.x_ref = self.x.copy()
         self.n_rebuilds += 1
 
     def _pairs(self, store: bool = True):
         """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
-        if self.fric_pairs:
-            K.pairs_frictional(self.x, self.v, self.w, self.vp, self.wp, self.rad, self.mass,
-                               self.start, self.owner, self.nbr_u, self.hist, self.fpair,
-                               self.touch, self.period, self.coef_bb, self.no_tension, self.dt,
-                               self.f, self.tq, self.chunks, self.spill_off, self.spill_f,
-                               self.spill_t, self.selk, *self.scratch, self.scratch_touch,
-                               store)
-        else:
-            K.pairs_frictionless(self.x, self.v, self.vp, self.rad, self.mass, self.start,
-                                 self.owner, self.nbr_u, self.fpair, self.touch, self.period,
-                                 self.coef_bb, self.no_tension, self.dt, self.f, self.chunks,
-                                 self.spill_off, self.spill_f, self.selk, *self.scratch, store)
+        kernel = K.pairs_frictional if self.fric_pairs else K.pairs_frictionless
+        kernel(self.beads, self.params, self.nlist, self.pstate, self.chunking,
+               self.pair_scratch, store)
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
 
     def _finish(self, kick: bool, drift_next: bool = False) -> float:
         """Forces, kick; with ``drift_next`` also the next step's drift (returns its d2)."""
-        return K.finish(self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad,
-                        self.mass, self.inv_m, self.inv_i, self.g, self.dt, self.chunks,
-                        self.spill_off, self.spill_f, self.spill_t, self.fric_pairs,
-                        self.drum_radius, self._omega(self.step_index),
-                        self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
-                        self.wall_p, self.wall_n, self.coef_walls, self.wall_hist,
-                        self.wall_touch, self.wall_force, self.no_tension, kick, self.x_ref,
-                        drift_next)
+        return K.finish(self.beads, self.params, self.chunking, self.drum_state, self.walls,
+                        self._omega(self.step_index), kick, drift_next)
 
     def step(self, n_steps: int = 1) -> None:
         """Advance ``n_steps`` velocity-Verlet steps."""
@@ -410,13 +460,7 @@ class Engine:
         half_skin2 = (0.5 * self.skin) ** 2
         if n_steps <= 0:
             return
-        d2 = K.drift(self.x, self.v, self.f, self.w, self.tq, self.inv_m, self.inv_i,
-                     self.g, self.dt, self.x_ref, self.vp, self.wp)
-        drum = self.scene.drum
-        rpm = float(drum.rpm) if drum is not None else 0.0
-        ramp = drum is not None and drum.rpm_final is not None
-        rpm_final = float(drum.rpm_final) if ramp else math.nan
-        ramp_steps = int(drum.ramp_steps) if ramp else 1
+        d2 = K.drift(self.beads, self.params)
         done = 0
         while done < n_steps:
             # (the drift of the next step is done: above for the first, else by advance)
@@ -439,16 +483,9 @@ class Engine:
                 d2 = 0.0
             # the steps until the next rebuild, in compiled code; per-contact forces are
             # stored in the last step of the call (where contacts() can read them)
-            taken, d2 = K.advance(
-                n_steps - done, self.step_index, half_skin2, d2, self.fric_pairs,
-                self.x, self.v, self.w, self.vp, self.wp, self.f, self.tq, self.rad, self.mass,
-                self.inv_m, self.inv_i, self.g, self.dt, self.start, self.owner, self.nbr_u,
-                self.hist, self.fpair, self.touch, self.period, self.coef_bb, self.no_tension,
-                self.chunks, self.spill_off, self.spill_f, self.spill_t, self.selk,
-                self.scratch, self.scratch_touch, self.drum_radius, rpm, rpm_final,
-                ramp_steps, self.coef_drum, self.drum_hist, self.drum_touch, self.drum_force,
-                self.wall_p, self.wall_n, self.coef_walls, self.wall_hist, self.wall_touch,
-                self.wall_force, self.x_ref)
+            taken, d2 = K.advance(n_steps - done, self.step_index, half_skin2, d2, self.beads,
+                                  self.params, self.nlist, self.pstate, self.chunking,
+                                  self.pair_scratch, self.drum_state, self.walls)
             self.step_index += taken
             done += taken
 
