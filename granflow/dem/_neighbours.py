@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from . import _threads
+
 _MAX_CELLS = 1 << 22
 
 
@@ -189,8 +191,18 @@ def _compact(rows, start, nbr):
             nbr[b + 1] = v
 
 
-@njit(cache=True)
 def build_list(x, rad, skin, period):
+    """Half neighbour list (CSR) of pairs with surface gap < skin (see :func:`_build_list`).
+
+    numba's threading is set up first (``_threads.configure``; the scan is the first
+    parallel kernel that a scene's validation or an engine runs).
+    """
+    _threads.configure()
+    return _build_list(x, rad, skin, period)
+
+
+@njit(cache=True)
+def _build_list(x, rad, skin, period):
     """Half neighbour list (CSR) of pairs with surface gap < skin.
 
     One scan of the cells into rows of fixed capacity (16; again with the largest row

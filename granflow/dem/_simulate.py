@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import pathlib
 import time as _time
 import warnings
@@ -30,6 +29,9 @@ import numpy as np
 
 from granflow.errors import TimeStepError, TimeStepWarning
 
+from . import _kernels as K
+from . import _neighbours as NB
+from . import _threads
 from ._materials import contact_factors
 from ._scene import Scene, SceneError
 from ._state import (Beads, Chunks, DrumState, NeighbourList, PairScratch, PairState, Params,
@@ -38,37 +40,6 @@ from ._state import (Beads, Chunks, DrumState, NeighbourList, PairScratch, PairS
 __all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_limit",
            "TimeStepError", "TimeStepWarning"]
 
-
-def _configure_threading():
-    """Prefer numba's OpenMP threading layer (1.7x faster than TBB at two threads here).
-
-    Also, unless ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` is set, ``GOMP_SPINCOUNT=3000``:
-    an idle OpenMP worker spins briefly (a few hundred microseconds at most), then sleeps.
-    Unbounded spinning (``OMP_WAIT_POLICY=ACTIVE``) steals the cores of an oversubscribed
-    machine (two threads measured 0.56x one thread at load average 5 on 2 cores);
-    ``PASSIVE`` (sleep at once) pays a wake-up in every parallel region, which cost 30 %
-    at two threads on a quiet machine (scaled drum: 1.25e7 -> 1.77e7 particle-steps/s with
-    the bounded spin), and the bounded spin was no slower than ``PASSIVE`` with two
-    busy-looping processes on the same 2 cores (docs/benchmarks/dem.rst).
-    """
-    if "OMP_WAIT_POLICY" not in os.environ:
-        os.environ.setdefault("GOMP_SPINCOUNT", "3000")
-    if "NUMBA_THREADING_LAYER" in os.environ:
-        return
-    import numba
-
-    try:
-        from numba.np.ufunc import omppool  # noqa: F401
-    except ImportError:
-        return
-    if numba.config.THREADING_LAYER == "default":
-        numba.config.THREADING_LAYER = "omp"
-
-
-_configure_threading()
-
-from . import _kernels as K  # noqa: E402
-from . import _neighbours as NB  # noqa: E402
 
 #: Default time step as a fraction of the shortest contact duration.
 DT_FRACTION = 1.0 / 50.0
@@ -91,21 +62,6 @@ N_CHUNKS = _n_chunks()
 #: Scenes with fewer beads run on one thread unless threads are given: the per-step work is
 #: too small to pay for the threads' launch (3-5x slower on two busy cores at 146 beads).
 AUTO_SERIAL_BELOW = 2000
-
-
-def _check_threads(threads):
-    if threads is None:
-        return None
-    import numba
-
-    try:
-        t = int(threads)
-    except (TypeError, ValueError):
-        raise ValueError(f"threads must be a whole number; got {threads!r}") from None
-    top = numba.config.NUMBA_NUM_THREADS
-    if not 1 <= t <= top:
-        raise ValueError(f"threads must be in 1..{top} (NUMBA_NUM_THREADS); got {threads!r}")
-    return t
 
 
 def _coefficients(scene: Scene):
@@ -258,7 +214,8 @@ class Engine:
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
         self.scene = scene
-        self.threads = _check_threads(threads)
+        _threads.configure()  # (once per process, before numba's threads start)
+        self.threads = _threads.check_threads(threads)
         dt = check_dt(scene, default_dt(scene) if dt is None else dt)
         dmax = 2.0 * float(scene.radii.max())
         self.skin = 0.1 * dmax if skin is None else float(skin)
@@ -777,7 +734,7 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
         raise ValueError(f"duration must be >= 0 s; got {duration!r}")
     path = pathlib.Path(path)
     t0 = _time.perf_counter()
-    threads = _check_threads(threads)
+    threads = _threads.check_threads(threads)
     if resume:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no run to resume (file not found)")

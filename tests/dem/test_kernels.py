@@ -6,6 +6,8 @@ torques and springs of one force evaluation agree to round-off (1e-9 relative; t
 kernels use fastmath).
 """
 
+import os
+
 import numpy as np
 
 import granflow as gf
@@ -88,3 +90,32 @@ def test_frictionless_kernel_matches_the_naive_reference():
     assert np.count_nonzero(e.touch == 1) > 50
     assert np.abs(t_ref).max() < 1e-9 * np.abs(f_ref).max() * R  # central forces only
     np.testing.assert_allclose(e.f, f_ref, rtol=1e-9, atol=1e-9 * np.abs(f_ref).max())
+
+
+def test_import_sets_up_no_threading_and_the_engine_does():
+    """Importing granflow changes neither os.environ nor numba's settings; the engine's
+    first parallel kernel sets them up (OpenMP layer, bounded spin; _threads.py)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os, numba\n"
+        "env = dict(os.environ)\n"
+        "import granflow, granflow.dem\n"
+        "assert dict(os.environ) == env, set(os.environ.items()) ^ set(env.items())\n"
+        "assert numba.config.THREADING_LAYER == 'default', numba.config.THREADING_LAYER\n"
+        "s = granflow.Scene([[0, 0, 0], [0.0031, 0, 0]], 0.0015, gravity=(0, 0, 0))\n"
+        "granflow.dem.Engine(s).step(2)\n"
+        "print(os.environ.get('GOMP_SPINCOUNT'), numba.threading_layer())\n"
+    )
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "NUMBA_THREADING_LAYER")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    spin, layer = out.stdout.split()
+    assert spin == "3000"
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401  (OpenMP available here)
+    except ImportError:
+        return
+    assert layer == "omp"
