@@ -256,7 +256,10 @@ def main(argv=None) -> int:
     except OSError:
         load = float("nan")
     scene = _ENGINE_CACHE["scene"] = flowing_scene()
-    print(f"scaled drum: {scene.n_beads} beads, dt = {DT} s, load average {load:.1f} "
+    from granflow.dem._simulate import chunk_count
+
+    print(f"scaled drum: {scene.n_beads} beads ({chunk_count(scene.n_beads)} work chunks: "
+          f"the same bits at any thread count), dt = {DT} s, load average {load:.1f} "
           f"on {os.cpu_count()} cores")
     lammps, why_not = _lammps(args.lammps)
     measure(1, 50)  # compile

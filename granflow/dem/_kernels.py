@@ -20,11 +20,12 @@ contact starts and ends; ``_onset_weight`` and ``_separation_damping`` give thos
 the impulse of the part of the step actually in contact. Together: restitution within
 0.2 % and contact duration within 0.05 % of the two-body answer at tc/dt = 50
 (``benchmarks/bench_dem.py``). Each contact is computed once (half list). The beads are
-cut into a fixed number of chunks (``Engine.chunks``, by entry count, independent of the
-thread count); a chunk is one unit of parallel work and owns the forces of its beads; the
-forces on second beads beyond its range (a thin layer, the beads being in cell order) go
-to its spill buffer, added in chunk order: the results are the same bit for bit whatever
-the number of threads, without atomics or a serial reduction.
+cut into a fixed number of chunks (``Engine.chunks``, by entry count; their number is the
+run's, ``_simulate.chunk_count`` of the bead count, kept in the checkpoint); a chunk is
+one unit of parallel work and owns the forces of its beads; the forces on second beads
+beyond its range (a thin layer, the beads being in cell order) go to its spill buffer,
+added in chunk order: the results are the same bit for bit whatever the number of threads
+and whatever the machine (``NUMBA_NUM_THREADS``), without atomics or a serial reduction.
 
 Indices are unsigned (``uint32`` lists, ``uint64`` loop counters) in the pair kernels:
 numba adds a negative-index wraparound to every access with a signed index it cannot
@@ -220,8 +221,8 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
     (the list), ``pstate`` (flags ``touch`` and ``fpair`` written), ``chunking`` (the
     chunks and their spill buffers, written), ``scratch`` (pass 1's rows).
 
-    The beads are cut into fixed chunks ``chunks`` (by entry count, independent of the
-    thread count), one unit of parallel work each. Chunk c owns the forces of its beads
+    The beads are cut into fixed chunks ``chunks`` (by entry count; their number is the
+    run's, independent of the thread count and the machine), one unit of parallel work each. Chunk c owns the forces of its beads
     ``chunks[c]:chunks[c+1]`` and accumulates them in ``f`` directly; the forces on second
     beads beyond its range (a thin layer: the beads are in cell order) go to its spill
     buffer ``spill_f[spill_off[c]:spill_off[c+1]]`` (bead ``chunks[c+1] + s``), which

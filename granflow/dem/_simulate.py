@@ -47,17 +47,33 @@ DT_FRACTION = 1.0 / 50.0
 WARN_TC_OVER_DT = 20.0
 
 
-#: Fixed number of work chunks of the pair loop (each owns the forces of its beads, with a
-#: spill buffer for the second beads beyond them): at most this many threads share the pair
-#: loop, and the sums do not depend on the thread count. numba's thread pool size, capped
-#: at 8.
-def _n_chunks() -> int:
+#: The pair loop's beads are cut into a fixed number of chunks, a property of the run
+#: (chosen from the bead count, stored in the checkpoint): each chunk owns the forces of
+#: its beads, with a spill buffer for the second beads beyond them, so the sums, and the
+#: trajectory, are the same bit for bit whatever the number of threads and whatever the
+#: machine (``NUMBA_NUM_THREADS``). At most this many threads share the pair loop.
+MAX_CHUNKS = 16
+#: Beads per chunk, at least (a chunk's spill layer is a fixed cost per chunk).
+CHUNK_MIN_BEADS = 1024
+
+
+def chunk_count(n_beads: int) -> int:
+    """The run's chunk count: the largest power of two (so that 1, 2, 4, ... threads share
+    the chunks evenly) up to :data:`MAX_CHUNKS` with at least :data:`CHUNK_MIN_BEADS`
+    beads per chunk; 1 for small scenes."""
+    c = 1
+    while 2 * c <= MAX_CHUNKS and n_beads >= 2 * c * CHUNK_MIN_BEADS:
+        c *= 2
+    return c
+
+
+def _legacy_chunk_count(n_beads: int) -> int:
+    """The chunk count of a checkpoint that does not record one (granflow before the
+    count was a property of the run: numba's thread pool size, capped at 8)."""
     import numba
 
-    return max(1, min(8, int(numba.config.NUMBA_NUM_THREADS)))
+    return max(1, min(8, int(numba.config.NUMBA_NUM_THREADS), n_beads))
 
-
-N_CHUNKS = _n_chunks()
 
 #: Scenes with fewer beads run on one thread unless threads are given: the per-step work is
 #: too small to pay for the threads' launch (3-5x slower on two busy cores at 146 beads).
@@ -249,6 +265,7 @@ class Engine:
             coef=coef_walls, hist=np.zeros((n * nw if self.rot else 0, 3)),
             touch=np.zeros(n * nw, np.uint8), force=np.zeros((n * nw, 3)))
         self.n_rebuilds = 0
+        self.n_chunks = chunk_count(n)
         if state is not None:
             self.beads = Beads(*(np.zeros((0, 3)),) * 8, rad=rad, mass=mass, inv_m=1.0 / mass,
                                inv_i=1.0 / (0.4 * mass * rad**2))
@@ -297,7 +314,8 @@ class Engine:
         """The complete integrator state (a checkpoint): resuming from it is bit-exact."""
         st = {name: np.array(getattr(self, name)) for name in _STATE_ARRAYS}
         st.update(step=int(self.step_index), time=float(self.time), dt=float(self.dt),
-                  skin=float(self.skin), n_rebuilds=int(self.n_rebuilds))
+                  skin=float(self.skin), n_rebuilds=int(self.n_rebuilds),
+                  n_chunks=int(self.n_chunks))
         return st
 
     def _load(self, state: dict):
@@ -321,6 +339,12 @@ class Engine:
         self.step_index = int(state["step"])
         self.skin = float(state.get("skin", self.skin))
         self.n_rebuilds = int(state.get("n_rebuilds", 0))
+        # the run's chunk count (the bits of its sums); a checkpoint without one was cut by
+        # the thread pool size of the machine that wrote it
+        nc = state.get("n_chunks")
+        self.n_chunks = _legacy_chunk_count(self.n) if nc is None else int(nc)
+        if not 1 <= self.n_chunks <= max(1, self.n):
+            raise ValueError(f"checkpoint has n_chunks = {nc!r}; expected 1..{self.n}")
         self.nbr = arrays["nbr"]
         self._alloc_pair_buffers(arrays["start"], arrays["hist"], arrays["touch"])
 
@@ -349,8 +373,8 @@ class Engine:
             np.empty(m, np.uint32), *rows, *((empty,) * (13 - rows.shape[0])),
             otc=np.empty(m if fric else 0, np.uint8))
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
-        # number does not depend on the thread count)
-        nchunk = max(1, min(N_CHUNKS, n))
+        # number is the run's, independent of the thread count and the machine)
+        nchunk = max(1, min(self.n_chunks, n))
         targets = np.linspace(0, m, nchunk + 1)
         chunks = np.searchsorted(start, targets, side="left").astype(np.int64)
         chunks[0], chunks[-1] = 0, n
@@ -694,7 +718,8 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
         Show a progress bar (tqdm) with simulated time, ETA and particle-steps/s.
     threads : int, optional
         numba threads for this run (default: numba's current setting). Results do not
-        depend on it.
+        depend on it, nor on ``NUMBA_NUM_THREADS`` (the run's chunk count, kept in the
+        checkpoint; at most :data:`MAX_CHUNKS` threads share the pair loop).
     skin : float, optional
         Verlet skin [m] (default 0.1 bead diameter).
     overwrite : bool

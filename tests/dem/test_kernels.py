@@ -119,3 +119,78 @@ def test_import_sets_up_no_threading_and_the_engine_does():
     except ImportError:
         return
     assert layer == "omp"
+
+
+_RUN = r"""
+import sys, numpy as np, granflow as gf
+threads, out, ckpt = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+# a compressed frictional lattice (contacts from the first step, across the chunk cuts)
+R = 0.0015
+rng = np.random.default_rng(0)
+g = np.arange(13) * 2 * R * 0.995
+X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+pos = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.normal(0, 2e-6, (13**3, 3))
+scene = gf.Scene(pos, R, rng.normal(0, 0.05, pos.shape), rng.normal(0, 30, pos.shape),
+                 material=gf.Material(2500, 0.4, 0.56, 0.46, 1e-4), period=13 * g[1],
+                 walls=[gf.Wall((0, 0, -R), (0, 0, 1))])
+e = gf.dem.Engine(scene, threads=threads)
+if ckpt.endswith("write"):  # half the run, a checkpoint, the other half
+    e.step(200)
+    np.savez(ckpt[:-len("write")], **e.state())
+    e.step(200)
+    res = {"x": e.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds}
+else:  # the whole run, then the other process's checkpoint resumed here
+    e.step(400)
+    st = dict(np.load(ckpt))
+    r = gf.dem.Engine(scene, float(st["dt"]), state=st, threads=threads)
+    r.step(200)
+    res = {"x": e.x, "resumed": r.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds}
+np.savez(out, **res)
+"""
+
+
+def test_results_do_not_depend_on_numba_num_threads(tmp_path):
+    """The same scene under NUMBA_NUM_THREADS=1 and =2 (each with all its threads), and a
+    checkpoint written under 1 resumed under 2: the same positions, bit for bit (the chunk
+    count is the run's, chunk_count(n), not the machine's)."""
+    import subprocess
+    import sys
+
+    from granflow.dem._simulate import chunk_count
+
+    script = tmp_path / "run.py"
+    script.write_text(_RUN)
+    ckpt = tmp_path / "ckpt.npz"
+    for nt, extra in (("1", str(ckpt) + "write"), ("2", str(ckpt))):
+        env = dict(os.environ, NUMBA_NUM_THREADS=nt)
+        out = subprocess.run([sys.executable, str(script), nt, str(tmp_path / f"t{nt}.npz"),
+                              extra], capture_output=True, text=True, env=env)
+        assert out.returncode == 0, out.stderr
+    one = np.load(tmp_path / "t1.npz")
+    two = np.load(tmp_path / "t2.npz")
+    n = one["x"].shape[0]
+    assert int(one["n_chunks"]) == int(two["n_chunks"]) == chunk_count(n) >= 2
+    assert int(one["n_rebuilds"]) >= 2  # the list was rebuilt (new chunk cuts) in the run
+    assert one["x"].tobytes() == two["x"].tobytes()
+    assert two["resumed"].tobytes() == one["x"].tobytes()
+
+
+def test_checkpoint_records_the_chunk_count():
+    """The chunk count travels with the checkpoint; one without it (written before the
+    count was the run's) is cut as the machine then cut it; a bad one is refused."""
+    import numba
+    import pytest
+
+    from granflow.dem._simulate import chunk_count
+
+    s = gf.Scene([[0, 0, 0], [0.0031, 0, 0]], R, gravity=(0, 0, 0))
+    e = gf.dem.Engine(s)
+    st = e.state()
+    assert st["n_chunks"] == chunk_count(2) == 1
+    st["n_chunks"] = 2
+    assert gf.dem.Engine(s, state=st).n_chunks == 2
+    del st["n_chunks"]
+    assert gf.dem.Engine(s, state=st).n_chunks == min(8, numba.config.NUMBA_NUM_THREADS, 2)
+    st["n_chunks"] = 0
+    with pytest.raises(ValueError, match="n_chunks = 0; expected 1..2"):
+        gf.dem.Engine(s, state=st)
