@@ -53,14 +53,16 @@ WARN_TC_OVER_DT = 20.0
 #: trajectory, are the same bit for bit whatever the number of threads and whatever the
 #: machine (``NUMBA_NUM_THREADS``). At most this many threads share the pair loop.
 MAX_CHUNKS = 16
-#: Beads per chunk, at least (a chunk's spill layer is a fixed cost per chunk).
+#: Beads per chunk, at least: a chunk's spill layer is a fixed cost (8 chunks of the
+#: scaled drum's 7320 beads: 0.97x the speed of 2 at one thread; docs/benchmarks/dem.rst).
 CHUNK_MIN_BEADS = 1024
 
 
 def chunk_count(n_beads: int) -> int:
     """The run's chunk count: the largest power of two (so that 1, 2, 4, ... threads share
     the chunks evenly) up to :data:`MAX_CHUNKS` with at least :data:`CHUNK_MIN_BEADS`
-    beads per chunk; 1 for small scenes."""
+    beads per chunk. Scenes under 2048 beads get one chunk: their pair loop runs on one
+    thread whatever ``threads`` (the engine's other loops still use them)."""
     c = 1
     while 2 * c <= MAX_CHUNKS and n_beads >= 2 * c * CHUNK_MIN_BEADS:
         c *= 2
@@ -167,6 +169,9 @@ class Engine:
         without friction), contact forces [N] and torques [N m] of the last step.
     step_index : int
         Steps taken since the scene's start.
+    n_chunks : int
+        Work chunks of the pair loop (:func:`chunk_count`; from the checkpoint when
+        resuming): the run's, so that its bits do not depend on the threads or the machine.
     beads, params, nlist, pstate, chunking, pair_scratch, drum_state, walls : NamedTuple
         The state as the kernels take it, in named groups (``granflow.dem._state``); the
         array attributes above (and ``hist``, ``touch``, ``drum_hist``, ...) are their
