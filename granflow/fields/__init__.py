@@ -23,6 +23,7 @@ __all__ = [
 
 # --- tensors, eigen-decompositions, coaxiality (laws engineer) ---
 from ._tensors import (  # noqa: E402
+    alignment,
     coaxiality,
     colinearity,
     compressibility,
@@ -33,6 +34,7 @@ from ._tensors import (  # noqa: E402
 )
 
 _TENSOR_NAMES = [
+    "alignment",
     "coaxiality",
     "colinearity",
     "compressibility",

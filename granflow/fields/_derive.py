@@ -22,7 +22,9 @@ field                  from the moments
 ``inertial_number``    :math:`I = \sqrt2 |D| d \sqrt{\rho_p / p}`, NaN where p <= 0
 ``friction``           :math:`\mu = |\tau|_J / p`, :math:`|\tau|_J = \sqrt{\tau_{ij}\tau_{ij}/2}`, NaN where p <= 0
 ``coaxiality``         θ between the principal directions of τ and D in (x, z)
-                       (:func:`granflow.fields._tensors.coaxiality`)
+                       (:func:`granflow.fields._tensors.coaxiality`), folded into [0°, 45°]
+``alignment``          :math:`\tau:D/(|\tau||D|)`, the sense θ folds away
+                       (:func:`granflow.fields._tensors.alignment`)
 =====================  ==============================================================
 
 Regression (positions relative to the bin centre, sums centred by the bin means,
@@ -54,7 +56,7 @@ branch segments cross it. Residual sums of squares below zero by round-off are s
 Absent moments make absent fields, with a sentence in ``ds.attrs["notes"]``: no
 ``moment_virial`` (no contacts stored) → no ``stress_contact`` and, because a kinetic-only
 stress is not the stress of a dense flow, no ``stress``, ``pressure``, ``shear_stress``,
-``inertial_number``, ``friction``, ``coaxiality`` either (``stress_kinetic`` stays).
+``inertial_number``, ``friction``, ``coaxiality``, ``alignment`` either (``stress_kinetic`` stays).
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ FIELD_ATTRS: dict[str, tuple[str, str]] = {
     "inertial_number": ("1", "inertial number sqrt(2)|D| d sqrt(rho_p/p)"),
     "friction": ("1", "effective friction |tau|_J / p (Jop norm)"),
     "coaxiality": ("degree", "angle between principal directions of tau and D in (x, z)"),
+    "alignment": ("1", "alignment cosine tau:D / (|tau| |D|)"),
 }
 FIELD_NAMES = tuple(FIELD_ATTRS)
 
@@ -295,7 +298,7 @@ def derive(
         _add_note(
             attrs,
             "stress_contact, stress, pressure, shear_stress, inertial_number, friction, "
-            "coaxiality: absent, no contacts were stored (a kinetic-only stress would "
+            "coaxiality, alignment: absent, no contacts were stored (a kinetic-only stress would "
             "misstate the stress of a dense flow, so it is not substituted).",
         )
     regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
@@ -303,7 +306,7 @@ def derive(
         outputs += ["velocity_gradient", "velocity_gradient_stderr", "strain_rate", "divergence", "shear_rate"]
     else:
         _add_note(attrs, "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
-                         "coaxiality: absent, the file gives no velocities.")
+                         "coaxiality, alignment: absent, the file gives no velocities.")
     inertial = stress and regress and d is not None and rho_p is not None
     if inertial:
         outputs.append("inertial_number")
@@ -335,12 +338,13 @@ def derive(
         f[name] = arr.transpose(*lead, *core)
     if stress and regress:
         try:
-            from ._tensors import coaxiality
+            from ._tensors import alignment, coaxiality
         except ImportError:
             coaxiality = None
-            _add_note(attrs, "coaxiality: absent, granflow.fields._tensors.coaxiality is not available.")
+            _add_note(attrs, "coaxiality, alignment: absent, granflow.fields._tensors is not available.")
         if coaxiality is not None:
             f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
+            f["alignment"] = alignment(f["shear_stress"], f["strain_rate"])
 
     new = {}
     for name, arr in f.items():

@@ -36,6 +36,8 @@ __all__ = [
     "principal_3d",
     "compressibility",
     "skew_ratio",
+    "alignment_cosine",
+    "pair_by_direction",
 ]
 
 HALF_PI = 0.5 * np.pi
@@ -223,3 +225,39 @@ def skew_ratio(t: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         out = skew / (2.0 * full)
     return np.where(full > 0, out, np.nan)
+
+
+def alignment_cosine(t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """``t1 : t2 / (|t1| |t2|)`` of stacked square tensors (symmetric parts), in [-1, 1].
+
+    1 for ``t1 = c t2`` with c > 0, -1 for c < 0, 0 for orthogonal tensors; NaN where
+    either is zero or has a non-finite entry. Each tensor is scaled by its max-abs entry
+    first, so the products neither overflow nor underflow.
+    """
+    out = []
+    for t in (t1, t2):
+        t = np.asarray(t, dtype=np.float64)
+        t = 0.5 * (t + np.swapaxes(t, -1, -2))
+        scale = np.max(np.abs(t), axis=(-2, -1))
+        safe = np.where(scale > 0, scale, 1.0)  # NaN input stays NaN through the sums
+        s = t / safe[..., None, None]
+        out.append((s, np.sqrt(np.sum(s**2, axis=(-2, -1))), scale))
+    (a, na, sa), (b, nb, sb) = out
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.sum(a * b, axis=(-2, -1)) / (na * nb)
+    c = np.clip(c, -1.0, 1.0)  # round-off past +-1 for colinear tensors
+    return np.where((sa > 0) & (sb > 0), c, np.nan)
+
+
+def pair_by_direction(values1: np.ndarray, t1: np.ndarray, t2: np.ndarray, tol: float) -> np.ndarray:
+    """Reorder the in-plane principal values of ``t1`` to follow the directions of ``t2``.
+
+    ``values1`` (..., 2) are ``t1``'s values, major first. Entry k of the result is the
+    value of ``t1`` whose direction lies closer to direction k of ``t2``: swapped where the
+    major axes are more than 45 deg apart (e.g. t1 = -t2), kept where either set of
+    directions is undefined (equal values, nothing to pair).
+    """
+    s = signed_major_angle(t1, t2, tol)
+    with np.errstate(invalid="ignore"):
+        swap = np.abs(s) > 0.25 * np.pi  # False for NaN
+    return np.where(swap[..., None], values1[..., ::-1], values1)

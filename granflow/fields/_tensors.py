@@ -9,7 +9,15 @@ the reference's §6.3-6.4). The reference splits that into
    principal direction of one and any of the other, in [0°, 45°] (Figure 6.3).
    :func:`major_axis_angle` is the signed angle between the major axes, in (-90°, 90°].
 2. **equal scaling** of the in-plane principal values: :math:`\zeta_1/\delta_1 = \zeta_2/\delta_2`
-   (:func:`colinearity`).
+   (:func:`colinearity`), each value of τ paired with the value of D whose principal
+   direction is closer to its own.
+
+θ has no sign: it is folded into [0°, 45°], so τ = -2D (stress *opposing* the strain rate)
+has θ = 0, and major axes 80-90° apart count as nearly coaxial. The reference's θ is kept as
+it is, for comparison; the sense is given by :func:`alignment`, the cosine
+:math:`\tau:D/(|\tau||D|)` (1 for τ = cD with c > 0, -1 for c < 0), and by the directed
+:func:`major_axis_angle` ψ (coaxial in the law's sense: ψ near 0, not near ±90°). For
+in-plane pure shears the alignment is cos 2ψ.
 
 θ means something only where both tensors have distinct in-plane principal values; the
 reference checks that with the *uniqueness* :math:`\zeta_\Delta = |\zeta_1 - \zeta_2| /
@@ -50,6 +58,7 @@ __all__ = [
     "uniqueness",
     "colinearity",
     "compressibility",
+    "alignment",
     "tensor_measures",
 ]
 
@@ -270,7 +279,9 @@ def coaxiality(
     r"""Coaxiality θ of two tensors in the plane of rotation (the reference's §6.3).
 
     θ is the smallest angle between any in-plane principal direction of ``tau`` and any of
-    ``D``: 0° for coaxial tensors, at most 45°.
+    ``D``: 0° for coaxial tensors, at most 45°. It has no sense: τ = -2D has θ = 0, as
+    does a τ whose major axis lies along the minor axis of D. Use :func:`alignment` or
+    :func:`major_axis_angle` for the sense (τ along D or against it).
 
     Parameters
     ----------
@@ -412,7 +423,10 @@ def colinearity(
     r"""Ratios of corresponding in-plane principal values, :math:`\zeta_k/\delta_k` (§6.4).
 
     Colinear tensors (τ = c D) have equal ratios, both c. Under Jop's law
-    :math:`c = \sqrt2 \mu p / |D|`.
+    :math:`c = \sqrt2 \mu p / |D|`. The values correspond by principal direction, not by
+    rank: :math:`\delta_k` is D's k-th value (major first) and :math:`\zeta_k` the value
+    of τ whose direction is closer to D's k-th direction, so τ = -2D gives (-2, -2), not the
+    (2, 2) of pairing sorted values.
 
     Parameters
     ----------
@@ -436,7 +450,7 @@ def colinearity(
     Dm = _maybe_dev(D, deviatoric, func, "D")
 
     def kern(a, b):
-        za = _k.plane_principal(a, tol)[0]
+        za = _k.pair_by_direction(_k.plane_principal(a, tol)[0], a, b, tol)
         db = _k.plane_principal(b, tol)[0]
         big = np.max(np.abs(db), axis=-1, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -451,7 +465,7 @@ def colinearity(
     r = _strip_ij(r).assign_coords(k=[1, 2]).rename("colinearity")
     r.attrs = {
         "units": _ratio_units(_units(tau), _units(D)),
-        "long_name": "ratio of in-plane principal values zeta_k / delta_k of tau and D",
+        "long_name": "ratio of in-plane principal values zeta_k / delta_k of tau and D, paired by direction",
         "tol": tol,
         "deviatoric": int(bool(deviatoric)),
     }
@@ -486,6 +500,54 @@ def compressibility(D: xr.DataArray, *, tol: float = DEFAULT_TOL) -> xr.DataArra
     return c
 
 
+def alignment(
+    tau: xr.DataArray,
+    D: xr.DataArray,
+    *,
+    deviatoric: bool = False,
+) -> xr.DataArray:
+    r"""Alignment cosine :math:`\tau:D / (|\tau||D|)` of two tensors (3-D, Frobenius).
+
+    The sense that θ (:func:`coaxiality`) folds away: 1 where τ = cD with c > 0 (Jop's
+    law), -1 where the stress opposes the strain rate, 0 for orthogonal tensors. For
+    in-plane pure shears whose major axes make the angle ψ (:func:`major_axis_angle`) it
+    is cos 2ψ. A traceless τ against a compressible D gives at most
+    :math:`|D_{dev}|/|D|`; ``deviatoric=True`` measures the direction alone.
+
+    Parameters
+    ----------
+    tau, D : xarray.DataArray
+        Dims (..., "i", "j"), coords ``i = j = ["x", "y", "z"]``; symmetrised first.
+    deviatoric : bool
+        Use :math:`D_{dev}` for ``D``.
+
+    Returns
+    -------
+    xarray.DataArray
+        [1] in [-1, 1], named "alignment"; NaN where either tensor is zero or NaN.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> D = xr.DataArray(np.diag([1.0, 0.0, -1.0]), dims=("i", "j"),
+    ...                  coords={"i": ["x", "y", "z"], "j": ["x", "y", "z"]})
+    >>> round(float(alignment(-2 * D, D)), 12), float(coaxiality(-2 * D, D))
+    (-1.0, 0.0)
+    """
+    func = "alignment"
+    _check_tensor(tau, "tau", func, labels=_AXES3)
+    _check_tensor(D, "D", func, labels=_AXES3)
+    D = _maybe_dev(D, deviatoric, func, "D")
+    c = _ufunc(_k.alignment_cosine, _full(tau), _full(D), core=[["i", "j"], ["i", "j"]], out_core=[[]])
+    c = _strip_ij(c).rename("alignment")
+    c.attrs = {
+        "units": "1",
+        "long_name": "alignment cosine tau:D / (|tau| |D|)",
+        "deviatoric": int(bool(deviatoric)),
+    }
+    return c
+
+
 def tensor_measures(
     tau: xr.DataArray | xr.Dataset,
     D: xr.DataArray | None = None,
@@ -509,7 +571,8 @@ def tensor_measures(
     Returns
     -------
     xarray.Dataset
-        ``coaxiality`` [degree], ``major_axis_angle`` [degree], ``stress_uniqueness``
+        ``coaxiality`` [degree], ``major_axis_angle`` [degree], ``alignment`` [1],
+        ``stress_uniqueness``
         (ζΔ) [1], ``strain_rate_uniqueness`` (δΔ) [1], ``colinearity`` (..., k) (ζk/δk),
         ``compressibility`` [1].
 
@@ -534,6 +597,7 @@ def tensor_measures(
         {
             "coaxiality": coaxiality(tau, D, deviatoric=deviatoric, tol=tol),
             "major_axis_angle": major_axis_angle(tau, D, deviatoric=deviatoric, tol=tol),
+            "alignment": alignment(tau, D, deviatoric=deviatoric),
             "stress_uniqueness": uniqueness(tau),
             "strain_rate_uniqueness": uniqueness(D, deviatoric=deviatoric),
             "colinearity": colinearity(tau, D, deviatoric=deviatoric, tol=tol),

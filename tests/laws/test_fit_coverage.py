@@ -1,0 +1,98 @@
+"""Intervals of fits to pooled Datasets: a bin seen in many windows is one sample.
+
+Synthetic pooled runs as the issue describes them: 200 bins × 40 windows, each bin with
+its own fixed deviation from the law (sd ``BIN_SD``) and window-to-window noise on top
+(sd ``WIN_SD``). The truth is the law itself, so a 95 % interval of each parameter must
+cover it in about 95 % of seeds; the bar is ≥ 90 % of 40 seeds (36 hits; a correct
+interval fails it with probability ~5 % per parameter). The seeds are fixed, one stream
+per law (``default_rng([2027, law, seed])``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+from _law_data import FRICTION_TRUE, PACKING_TRUE
+
+import granflow.laws as gl
+from granflow.laws import evaluate, get_law
+
+NX, NZ, NWIN, SEEDS = 20, 10, 40, 40
+# the issue's sizes for mu; phi scatters ten times less (the reference's RMSE 0.003)
+SD = {"friction": 0.03, "packing": 0.003}
+CASES = [("friction", k, v) for k, v in FRICTION_TRUE.items()] + [
+    ("packing", k, v) for k, v in PACKING_TRUE.items()
+]
+IDS = [f"{c[0]}-{c[1]}" for c in CASES]
+
+
+def pooled(kind, law, true, seed, *, bin_sd=None, win_sd=None, hetero=False):
+    """A contract-like Dataset (window, x, z): I fixed per bin, y = law + bin + window."""
+    sd = SD[kind]
+    bin_sd = sd if bin_sd is None else bin_sd
+    win_sd = sd if win_sd is None else win_sd
+    rng = np.random.default_rng([2027, IDS.index(f"{kind}-{law}"), seed])
+    I = 10.0 ** rng.uniform(-6, 0, (NX, NZ))
+    scale = (1.0 + 2.0 * (I < 1e-3)) if hetero else 1.0  # more scatter at low I (the hook)
+    y = (evaluate(law, I, true, kind=kind) + scale * bin_sd * rng.normal(size=I.shape))[None]
+    y = y + scale * win_sd * rng.normal(size=(NWIN, NX, NZ))
+    name = "friction" if kind == "friction" else "packing_fraction"
+    dims = ("time", "x", "z")
+    return xr.Dataset(
+        {
+            "inertial_number": (dims, np.broadcast_to(I, y.shape), {"units": "1"}),
+            name: (dims, y, {"units": "1"}),
+            "count": (dims, np.full(y.shape, 50), {"units": "1"}),
+        },
+        coords={"time": np.arange(NWIN) * 1.0, "x": np.arange(NX) * 1.0, "z": np.arange(NZ) * 1.0},
+    )
+
+
+def coverage(kind, law, true, seeds=SEEDS, **fit_kw):
+    fitter = gl.fit_friction if kind == "friction" else gl.fit_packing
+    names = list(get_law(law, kind).params)
+    truth = np.array([true[p] for p in names])
+    hits = np.zeros(len(names), dtype=int)
+    data_kw = {k: fit_kw.pop(k) for k in ("bin_sd", "win_sd", "hetero") if k in fit_kw}
+    for seed in range(seeds):
+        fit = fitter(pooled(kind, law, true, seed, **data_kw), law, inside_only=False, **fit_kw)
+        hits += (fit["ci_low"].values <= truth) & (truth <= fit["ci_high"].values)
+    return dict(zip(names, hits / seeds)), fit
+
+
+@pytest.mark.parametrize("kind,law,true", CASES, ids=IDS)
+def test_per_bin_default_covers_in_90_percent_of_40_seeds(kind, law, true):
+    cover, fit = coverage(kind, law, true)
+    assert all(c >= 0.9 for c in cover.values()), cover
+    # the result says what it fitted: 200 independent bins from 8000 windows
+    assert int(fit["n"]) == NX * NZ and int(fit["n_samples"]) == NX * NZ
+    assert fit.attrs["samples"] == "bin" and fit.attrs["window_dims"] == "time"
+    assert fit.attrs["grouping"].startswith("bin:")
+
+
+@pytest.mark.parametrize("kind,law,true", CASES, ids=IDS)
+def test_flattened_fit_fails_the_bar(kind, law, true):
+    """Every window taken as independent: the intervals shrink by ~√40/√2 and miss."""
+    cover, fit = coverage(kind, law, true, seeds=20, samples="flat")
+    assert min(cover.values()) < 0.6, cover
+    assert int(fit["n"]) == NX * NZ * NWIN
+
+
+@pytest.mark.parametrize("kind,law,true", CASES, ids=IDS)
+def test_cluster_robust_covers_in_90_percent_of_40_seeds(kind, law, true):
+    cover, fit = coverage(kind, law, true, samples="cluster")
+    assert all(c >= 0.9 for c in cover.values()), cover
+    assert int(fit["n"]) == NX * NZ and int(fit["n_samples"]) == NX * NZ * NWIN
+    assert fit.attrs["covariance"] == "cluster" and fit.attrs["dof"] == NX * NZ - 1
+
+
+@pytest.mark.parametrize("kind,law,true", CASES, ids=IDS)
+def test_hc3_and_sem_weights_cover_with_scatter_growing_at_low_I(kind, law, true):
+    """Three times the scatter below I = 1e-3: HC3 and 1/sem² weights stay honest."""
+    cover, fit = coverage(kind, law, true, hetero=True, covariance="hc3")
+    assert all(c >= 0.9 for c in cover.values()), cover
+    assert fit.attrs["covariance"] == "hc3"
+    cover, fit = coverage(kind, law, true, hetero=True, weights="sem")
+    assert all(c >= 0.9 for c in cover.values()), cover
+    assert fit.attrs["weights"].startswith("1/sigma^2") and "sigma" in fit
