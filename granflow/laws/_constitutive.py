@@ -5,6 +5,13 @@ r"""The constitutive prediction of Jop et al. (2006) and its misfit against meas
 with :math:`|D|` the Frobenius norm and μ in Jop's norm (μ = |τ|_J / p; SCIENCE.md). A law
 fitted with ``norm="frobenius"`` (μ = |τ|/p) predicts :math:`\tau = \mu\,p\,D/|D|`: the
 factor follows the fit's ``norm`` attribute, so prediction and fit always agree.
+
+By default D is replaced by its deviator :math:`D_{dev} = D - \operatorname{tr}(D) I/3`
+(the incompressible form of the law). The measured τ is traceless by construction
+(:math:`\tau = \sigma + pI`), so a prediction along the full D carries an isotropic part
+the measurement cannot have: the relative misfit then has a floor of about
+:math:`|D_{vol}|/|D|` wherever the flow dilates or compacts (the rising layer), whatever the
+law. ``deviatoric=False`` keeps the full D (Jop's formula as written).
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ def predict_shear_stress(
     *,
     params: Mapping[str, float] | Sequence[float] | None = None,
     norm: str = "jop",
-    deviatoric: bool = False,
+    deviatoric: bool = True,
 ) -> xr.DataArray:
     r"""Shear stress predicted by a μ(I) law from the measured D, p and I of each bin.
 
@@ -71,7 +78,9 @@ def predict_shear_stress(
     norm : {"jop", "frobenius"}
         Norm of μ when ``fit`` is a name (a fit result carries its own).
     deviatoric : bool
-        Use :math:`D_{dev}` in place of D (the incompressible form of the law).
+        Use :math:`D_{dev}` in place of D (default True: the measured τ is traceless, so
+        only the deviatoric prediction can match it). False: the full D, whose trace gives
+        a misfit floor of about :math:`|D_{vol}|/|D|` where the flow is compressible.
 
     Returns
     -------
@@ -118,7 +127,7 @@ def constitutive_misfit(
     *,
     params: Mapping[str, float] | Sequence[float] | None = None,
     norm: str = "jop",
-    deviatoric: bool = False,
+    deviatoric: bool = True,
     plane: str | None = None,
 ) -> xr.Dataset:
     r"""Per-bin misfit between the measured shear stress and the law's prediction.
@@ -139,8 +148,8 @@ def constitutive_misfit(
     -------
     xarray.Dataset
         ``shear_stress_predicted`` [Pa]; ``misfit`` = :math:`|\tau - \tau_{pred}|` [Pa];
-        ``relative_misfit`` = misfit / :math:`|\tau|` [1] (0 for a perfect law, √2 for
-        opposite tensors of equal size); ``friction_measured`` and ``friction_law`` [1]
+        ``relative_misfit`` = misfit / :math:`|\tau|` [1] (0 for a perfect law, 2 for
+        opposite tensors of equal size, √2 for orthogonal ones of equal size); ``friction_measured`` and ``friction_law`` [1]
         in the fit's norm and their difference ``friction_residual``; ``direction_misfit``,
         the angle [degree] between τ and τ_pred as vectors of R^9 (R^4 with
         ``plane="xz"``; 0 when colinear).

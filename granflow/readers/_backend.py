@@ -154,6 +154,13 @@ class FieldSource:
                 "masses: the file has none; m = particle_density * pi d^3 / 6 "
                 f"(d = {self.bead_diameter:g} m{', from the radii' if self.radius is not None else ''})."
             )
+        if self.radius is None and bead_diameter is not None:
+            # the caller's d already gives every bead its mass; it gives its volume as well
+            self.radius = np.full(src.n_atoms, self.bead_diameter / 2)
+            self.notes.append(
+                "radii: the file has none; every bead has the given bead_diameter "
+                f"d = {self.bead_diameter:g} m (packing_fraction from it)."
+            )
         if "velocity" not in src.elements:
             self.notes.append("velocities: the file has none (fields from velocities absent).")
 

@@ -58,6 +58,10 @@ def law_dataset(
     I is log-uniform over ``I_range``. Then τ = sqrt2 μ(I) (1 + noise) p D_dir/|D_dir|
     rotated by a random angle in [0, ``misalign_deg``] (coaxiality θ = that angle).
     ``friction`` = |τ|_J / p, ``packing_fraction`` = φ(I) + noise.
+
+    A bin keeps its flow state (I, p, D) in every entry of ``time``, as a steady flow seen
+    in ``nt`` windows does (the fits average each bin over its windows); the noise, the
+    misalignment and the count change from window to window.
     """
     rng = np.random.default_rng(seed)
     shape = (nt, nx, nz)
@@ -69,6 +73,10 @@ def law_dataset(
     base = np.zeros(shape + (3, 3))
     base[..., 0, 0], base[..., 2, 2] = 1.0, -1.0
     base[..., 1, 1] = rng.uniform(-0.05, 0.05, shape)
+    # the state of window 0 in every window (drawn as before, so window 0 is unchanged)
+    I, p, nD = (np.broadcast_to(a[:1], shape).copy() for a in (I, p, nD))
+    R = np.broadcast_to(R[:1], R.shape).copy()
+    base = np.broadcast_to(base[:1], base.shape).copy()
     shear = R @ base @ np.swapaxes(R, -1, -2)
     shear = shear + compressible * np.linalg.norm(shear, axis=(-2, -1))[..., None, None] * np.eye(3)
     Dt = shear / np.linalg.norm(shear, axis=(-2, -1))[..., None, None] * nD[..., None, None]

@@ -151,17 +151,31 @@ def test_ci_uses_t_distribution_with_n_minus_p_dof():
 
 def test_selection_matches_naive_mask():
     ds = law_dataset(1, mu_noise=0.01, misalign_deg=20.0)
-    fit = gl.fit_friction(ds, "linear", max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
+    sel = dict(max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
     inside = np.broadcast_to(ds["inside"].values, ds["count"].shape)
     th = ds["coaxiality"].values
     I = ds["inertial_number"].values
+    mu = ds["friction"].values
     m = inside & (ds["count"].values >= 20) & (th < 10.0) & (I >= 1e-3) & (I <= 0.5)
-    assert int(fit["n"]) == int(m.sum())
-    np.testing.assert_array_equal(np.sort(fit["I"].values), np.sort(I[m]))
-    b, a = np.polyfit(I[m], ds["friction"].values[m], 1)
+    # every window a sample (the old default)
+    flat = gl.fit_friction(ds, "linear", samples="flat", **sel)
+    assert int(flat["n"]) == int(m.sum()) == int(flat["n_samples"])
+    np.testing.assert_array_equal(np.sort(flat["I"].values), np.sort(I[m]))
+    b, a = np.polyfit(I[m], mu[m], 1)
+    np.testing.assert_allclose(flat["value"].values, [a, b], rtol=1e-10)
+    # the default: each bin the mean of its windows that pass the cuts
+    fit = gl.fit_friction(ds, "linear", **sel)
+    nw = m.sum(axis=0)
+    keep = nw > 0
+    Ib = np.where(m, I, 0.0).sum(axis=0)[keep] / nw[keep]
+    mub = np.where(m, mu, 0.0).sum(axis=0)[keep] / nw[keep]
+    assert int(fit["n"]) == int(keep.sum()) == int(fit["n_samples"]) < int(m.sum())
+    np.testing.assert_allclose(np.sort(fit["I"].values), np.sort(Ib), rtol=1e-12)
+    b, a = np.polyfit(Ib, mub, 1)
     np.testing.assert_allclose(fit["value"].values, [a, b], rtol=1e-10)
-    # the attrs record how many bins passed each cut
-    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(fit["n"])
+    # the attrs record how many entries passed each cut, and how many bins that made
+    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(m.sum())
+    assert fit.attrs["n_selected_bins"] == int(fit["n"]) and fit.attrs["samples"] == "bin"
 
 
 def test_friction_from_shear_stress_and_pressure_and_norms():
@@ -313,9 +327,13 @@ def test_samples_remember_where_they_came_from():
         r = s.isel(sample=k)
         src = sweep["inertial_number"].sel(rpm=r.rpm, time=r.time, x=r.x, z=r.z)
         assert float(src) == float(r["inertial_number"])
-    # a sweep flattens into one fit over both runs
+    # a sweep makes one fit over both runs: flat, every sample; by default one per bin
+    # (rpm, x, z), the mean over its windows
+    flat = gl.fit_friction(sweep, "jop", samples="flat")
+    assert int(flat["n"]) == s.sizes["sample"]
     fit = gl.fit_friction(sweep, "jop")
-    assert int(fit["n"]) == s.sizes["sample"]
+    bins = {(float(r), float(x), float(z)) for r, x, z in zip(s.rpm.values, s.x.values, s.z.values)}
+    assert int(fit["n"]) == len(bins) < s.sizes["sample"]
 
 
 def test_fit_by_run():

@@ -50,7 +50,8 @@ def test_packing_plot_with_given_fits_on_given_axes(ds):
     fits = [gl.fit_packing(ds, "power"), gl.fit_packing(ds, "linear")]
     out = gl.plot_packing(ds, fits, ax=ax, max_coaxiality=10.0)
     assert out is ax and len(ax.get_lines()) == 2
-    assert _points(ax) == int(gl.fit_packing(ds, "linear", max_coaxiality=10.0)["n"])
+    # the plot draws every window; the fit's default n counts bins (windows averaged)
+    assert _points(ax) == int(gl.fit_packing(ds, "linear", max_coaxiality=10.0, samples="flat")["n"])
 
 
 def test_coaxiality_vs_inertial(ds):

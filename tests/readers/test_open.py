@@ -294,10 +294,15 @@ def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
         granflow.open(path)
     d = 4e-10  # an "atomic" bead, 4 Angstrom
     ds = granflow.open(path, bead_diameter=d, particle_density=DENSITY)
-    check_contract(ds, expect_absent=("packing_fraction", "stress_contact", "stress", "pressure",
-                                      "shear_stress", "inertial_number", "friction", "coaxiality"))
+    check_contract(ds, expect_absent=("stress_contact", "stress", "pressure", "shear_stress",
+                                      "inertial_number", "friction", "coaxiality"))
     notes = ds.attrs["notes"]
-    assert "no contacts were stored" in notes and "no particle radii" in notes
+    assert "no contacts were stored" in notes and "no particle radii" not in notes
+    # the given diameter is every bead's diameter: packing fraction from it, and said so
+    assert "radii: the file has none; every bead has the given bead_diameter" in notes
+    f0 = ds.isel(time=0).load()
+    np.testing.assert_allclose((f0.packing_fraction * f0.bin_volume).sum().item(),
+                               n * np.pi / 6 * d**3, rtol=1e-6)
     assert "masses: the file has none" in notes
     np.testing.assert_allclose(ds.time.values, [0.0, 2e-12])
     f = ds.isel(time=1).load()
