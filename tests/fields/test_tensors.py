@@ -217,10 +217,23 @@ def test_deviatoric_leaves_angles_but_changes_uniqueness_and_ratios():
     tr = np.trace(d, axis1=1, axis2=2)
     r_full = gff.colinearity(tau, D)
     r_dev = gff.colinearity(tau, D, deviatoric=True)
-    zeta = gff.principal(tau)["value"].values
-    delta = gff.principal(D)["value"].values - tr[:, None] / 3.0
-    np.testing.assert_allclose(r_dev.values, zeta / delta, rtol=1e-10)
+    ddev = d - tr[:, None, None] / 3.0 * np.eye(3)
+    np.testing.assert_allclose(r_dev.values, _paired_ratios(t, ddev), rtol=1e-10)
     assert not np.allclose(r_full.values, r_dev.values)
+
+
+def _paired_ratios(t, d):
+    """zeta/delta with each D direction paired to the tau value whose eigenvector is closer
+    (numpy eigh of the symmetrised (x, z) blocks, independent of the closed forms)."""
+    t, d = np.asarray(t, float), np.asarray(d, float)
+    out = []
+    for T, Dm in zip(t.reshape(-1, 3, 3), d.reshape(-1, 3, 3)):
+        wt, vt = np.linalg.eigh(0.5 * (T + T.T)[np.ix_([0, 2], [0, 2])])
+        wd, vd = np.linalg.eigh(0.5 * (Dm + Dm.T)[np.ix_([0, 2], [0, 2])])
+        wt, vt, wd, vd = wt[::-1], vt[:, ::-1], wd[::-1], vd[:, ::-1]  # major first
+        closer = np.abs(vd.T @ vt).argmax(axis=1)  # for each D direction, the tau one
+        out.append(wt[closer] / wd)
+    return np.array(out).reshape(t.shape[:-2] + (2,))
 
 
 def test_colinearity_of_proportional_tensors_and_units():
@@ -275,15 +288,14 @@ def test_scale_invariance(alpha, beta, a, b, sa, sb, ea, eb):
     shift = 0.0 if sa == sb else 90.0
     d = (s1 - s0 - shift) % 180.0
     assert min(d, 180.0 - d) < 1e-9
-    # ratios scale by ka/kb (with the order flipped by negative factors)
+    # ratios scale by ka/kb; values pair by direction, so only a negative factor on D
+    # (which swaps D's major and minor) reorders them
     r0 = base["colinearity"].values
     r1 = scaled["colinearity"].values
-    perm_a = [0, 1] if sa > 0 else [1, 0]
     perm_b = [0, 1] if sb > 0 else [1, 0]
-    zeta = gff.principal(labelled(ta, lead=()))["value"].values
-    delta = gff.principal(labelled(db, lead=()))["value"].values
-    np.testing.assert_allclose(r1, (ka * zeta[perm_a]) / (kb * delta[perm_b]), rtol=1e-10)
-    np.testing.assert_allclose(r0, zeta / delta, rtol=1e-12)
+    np.testing.assert_allclose(r0, _paired_ratios(ta, db), rtol=1e-10)
+    if abs(abs(s0) - 45.0) > 1e-6:  # exactly 45 deg apart the pairing is a tie
+        np.testing.assert_allclose(r1, ka / kb * r0[perm_b], rtol=1e-10)
 
 
 @settings(max_examples=60, deadline=None)

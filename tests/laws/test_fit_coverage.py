@@ -25,7 +25,6 @@ packing power          0.93, 0.93, 0.98            0.30, 0.33, 0.25
 packing exponential    1.00, 0.98, 0.95            0.48, 0.33, 0.33
 =====================  ==========================  ==========================
 """
-OPTION_BAR = 0.85
 
 from __future__ import annotations
 
@@ -38,6 +37,7 @@ import granflow.laws as gl
 from granflow.laws import evaluate, get_law
 
 NX, NZ, NWIN, SEEDS = 20, 10, 40, 40
+OPTION_BAR = 0.85
 # the issue's sizes for mu; phi scatters ten times less (the reference's RMSE 0.003)
 SD = {"friction": 0.03, "packing": 0.003}
 CASES = [("friction", k, v) for k, v in FRICTION_TRUE.items()] + [
