@@ -1,8 +1,13 @@
 r"""Least-squares fits of the μ(I) and φ(I) laws to binned fields.
 
 :func:`fit_friction` and :func:`fit_packing` select bins from a Dataset of the contract
-(``granflow.open`` / ``granflow.fields.pool``), flatten every dimension into samples, and fit
-one law by non-linear least squares (unweighted, one point per bin, as the reference's §6.5).
+(``granflow.open`` / ``granflow.fields.pool``), average each bin over the windows (``time``)
+that pass the selection, and fit one law to the bin means by non-linear least squares
+(unweighted, one point per bin, as the reference's §6.5). A bin seen in 40 windows is one
+sample, not 40: its own deviation from the law repeats in every window, so counting the
+windows as independent made the 95 % intervals cover the truth in only ~30 % of seeds
+(``tests/laws/test_fit_coverage.py``). ``samples="cluster"`` keeps every window with a
+covariance cluster-robust by bin; ``samples="flat"`` is the old, overconfident fit.
 
 Method
 ------
@@ -14,7 +19,8 @@ Method
    Jacobian) in the internal parameters, log-parameters as logarithms within bounds.
 3. **Errors** from the Jacobian at the optimum, :math:`C = s^2 (J^TJ)^{-1}`,
    :math:`s^2 = \mathrm{SSE}/(n-p)`; 95 % intervals :math:`\hat\theta \pm t_{0.975,n-p}\,
-   \mathrm{se}`. For log-parameters the interval is built on the log scale and mapped back
+   \mathrm{se}`. Options: the HC3 sandwich (scatter changing with I), the cluster-robust
+   sandwich (CR1, t with G - 1 dof for G bins), weights 1/sem² (relative). For log-parameters the interval is built on the log scale and mapped back
    (positive and asymmetric) and ``stderr`` is the delta-method value.
 4. **Failure** raises :class:`FitError` saying why: too few bins for the parameters, no
    spread in I, a parameter driven to its bound (the data do not constrain it), a

@@ -115,3 +115,74 @@ def test_hc3_and_sem_weights_cover_with_scatter_growing_at_low_I(kind, law, true
     cover, fit = coverage(kind, law, true, hetero=True, weights="sem")
     assert all(c >= OPTION_BAR for c in cover.values()), cover
     assert fit.attrs["weights"].startswith("1/sigma^2") and "sigma" in fit
+
+
+# ------------------------------------------------------------------ oracles and errors
+def test_hc3_cluster_and_weights_match_naive_linear_algebra():
+    """The linear law: HC3, CR1 and weighted least squares written out with the hat
+    matrix, loops over clusters and lstsq (independent of the SVD in fit_law)."""
+    rng = np.random.default_rng(45)
+    n = 120
+    I = rng.uniform(0, 1, n)
+    g = np.repeat(np.arange(30), 4)
+    y = 0.3 + 1.2 * I + 0.05 * rng.normal(size=30)[g] + 0.02 * (1 + 3 * I) * rng.normal(size=n)
+    X = np.stack([np.ones(n), I], axis=1)
+    XtXi = np.linalg.inv(X.T @ X)
+    beta = XtXi @ X.T @ y
+    e = y - X @ beta
+    h = np.einsum("ij,jk,ik->i", X, XtXi, X)
+    hc3 = XtXi @ (X.T * (e / (1 - h)) ** 2) @ X @ XtXi
+    fit = gl.fit_law("linear", I, y, covariance="hc3")
+    np.testing.assert_allclose(fit["value"].values, beta, rtol=1e-10)
+    np.testing.assert_allclose(fit["covariance"].values, hc3, rtol=1e-8)
+    meat = sum(np.outer(X[g == k].T @ e[g == k], X[g == k].T @ e[g == k]) for k in range(30))
+    cr1 = XtXi @ meat @ XtXi * 30 / 29 * (n - 1) / (n - 2)
+    fit = gl.fit_law("linear", I, y, covariance="cluster", groups=g)
+    np.testing.assert_allclose(fit["covariance"].values, cr1, rtol=1e-8)
+    assert int(fit["n"]) == 30 and int(fit["n_samples"]) == n and fit.attrs["dof"] == 29
+    from scipy import stats
+
+    t = stats.t.ppf(0.975, 29)
+    np.testing.assert_allclose(fit["ci_high"] - fit["value"], t * fit["stderr"], rtol=1e-12)
+    sigma = 0.02 * (1 + 3 * I)
+    bw, *_ = np.linalg.lstsq(X / sigma[:, None], y / sigma, rcond=None)
+    ew = (y - X @ bw) / sigma
+    covw = np.linalg.inv((X / sigma[:, None]).T @ (X / sigma[:, None])) * (ew @ ew) / (n - 2)
+    fit = gl.fit_law("linear", I, y, sigma=sigma)
+    np.testing.assert_allclose(fit["value"].values, bw, rtol=1e-10)
+    np.testing.assert_allclose(fit["covariance"].values, covw, rtol=1e-8)
+    np.testing.assert_allclose(float(fit["rmse"]), np.sqrt(np.mean((y - X @ bw) ** 2)), rtol=1e-10)
+
+
+def test_sem_weights_read_from_an_averaged_dataset():
+    """pool(..., average=True) gives <name>_sem and no window dim: weights use them."""
+    ds = pooled("friction", "linear", FRICTION_TRUE["linear"], 0)
+    mean = ds.mean("time")
+    mean["friction_sem"] = ds["friction"].std("time", ddof=1) / np.sqrt(NWIN)
+    a = gl.fit_friction(mean, "linear", inside_only=False, weights="sem")
+    b = gl.fit_friction(ds, "linear", inside_only=False, weights="sem")
+    np.testing.assert_allclose(a["value"].values, b["value"].values, rtol=1e-10)
+    np.testing.assert_allclose(a["covariance"].values, b["covariance"].values, rtol=1e-8)
+    assert a.attrs["samples"] == "bin" and a.attrs["window_dims"] == "none"
+    # unweighted, the average and the pooled windows give the same default fit
+    c = gl.fit_friction(mean, "linear", inside_only=False)
+    d = gl.fit_friction(ds, "linear", inside_only=False)
+    np.testing.assert_allclose(c["value"].values, d["value"].values, rtol=1e-10)
+
+
+def test_option_errors_say_what_and_how():
+    ds = pooled("friction", "linear", FRICTION_TRUE["linear"], 0)
+    with pytest.raises(ValueError, match=r"fit_friction: samples must be 'bin' .*got 'windows'"):
+        gl.fit_friction(ds, "linear", samples="windows")
+    with pytest.raises(ValueError, match=r"weights='sem' .* needs samples='bin', got samples='flat'"):
+        gl.fit_friction(ds, "linear", samples="flat", weights="sem")
+    with pytest.raises(ValueError, match=r"covariance must be 'classical' or 'hc3'"):
+        gl.fit_packing(ds.rename(friction="packing_fraction"), "linear", covariance="cluster")
+    with pytest.raises(ValueError, match=r"samples='cluster' needs a window dim .* Fix: use samples='bin'"):
+        gl.fit_friction(ds.mean("time"), "linear", inside_only=False, samples="cluster")
+    with pytest.raises(ValueError, match=r"weights='sem' but ds has no window dim .* and no 'friction_sem'"):
+        gl.fit_friction(ds.mean("time"), "linear", inside_only=False, weights="sem")
+    with pytest.raises(ValueError, match=r"covariance='cluster' needs groups"):
+        gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), covariance="cluster")
+    with pytest.raises(ValueError, match=r"sigma must be finite and positive; got 1 of 10"):
+        gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), sigma=np.r_[np.ones(9), 0.0])
