@@ -142,6 +142,12 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
         As :func:`fit_power_law`, with attrs ``velocity``, ``s``, ``normal_to`` where the
         slices agree on them, and ``formula = "sqrt(Q*) = a (h/d)^m"``.
 
+    Notes
+    -----
+    Each slice is one sample: :func:`slices` collapses the time dim first, so no window
+    of one slice counts twice (the pseudo-replication that :func:`fit_friction` avoids by
+    averaging each bin over its windows cannot arise here); ``n`` counts slices.
+
     Examples
     --------
     >>> fit = fit_scaling(slices(ds, s=10))                       # doctest: +SKIP
