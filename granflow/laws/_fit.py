@@ -974,7 +974,9 @@ def comparison_table(
         Default: all laws of ``kind``.
     **selection
         Passed to :func:`fit_friction` / :func:`fit_packing` (``I_range``,
-        ``max_coaxiality``, ``inside_only``, ``min_count``, ``norm``).
+        ``max_coaxiality``, ``inside_only``, ``min_count``, ``norm``, ``samples``,
+        ``covariance``, ``weights``, ``window_dims``); by default each bin is averaged over
+        its windows and ``n`` counts bins.
 
     Returns
     -------
@@ -1017,12 +1019,13 @@ def comparison_table(
                 arr[k][a, b] = float(fit[k].sel(param=p))
         rmse[a] = float(fit["rmse"])
         n[a] = int(fit["n"])
-        attrs = {k: v for k, v in fit.attrs.items() if k in ("selection", "norm", "confidence")}
+        attrs = {k: v for k, v in fit.attrs.items()
+                 if k in ("selection", "norm", "confidence", "samples", "grouping", "covariance", "weights")}
     out = xr.Dataset(
         {
             **{k: (("law", "param"), v, {"units": "1"}) for k, v in arr.items()},
             "rmse": ("law", rmse, {"units": "1", "long_name": "root-mean-square error"}),
-            "n": ("law", n, {"units": "1", "long_name": "bins fitted"}),
+            "n": ("law", n, {"units": "1", "long_name": "independent bins fitted"}),
             "formula": ("law", np.array(formulas, dtype=object)),
             "error": ("law", np.array(errors, dtype=object)),
         },

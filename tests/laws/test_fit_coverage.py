@@ -186,3 +186,17 @@ def test_option_errors_say_what_and_how():
         gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), covariance="cluster")
     with pytest.raises(ValueError, match=r"sigma must be finite and positive; got 1 of 10"):
         gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), sigma=np.r_[np.ones(9), 0.0])
+
+
+def test_select_samples_per_bin_gives_means_sem_and_window_counts():
+    ds = pooled("friction", "jop", FRICTION_TRUE["jop"], 1)
+    ds["count"] = ds["count"].where(ds["time"] < 30, 5)  # the last 10 windows fail min_count
+    s = gl.select_samples(ds, samples="bin", inside_only=False)
+    assert s.sizes["sample"] == NX * NZ and s.attrs["samples"] == "bin"
+    np.testing.assert_array_equal(s["n_windows"].values, 30)
+    mu = ds["friction"].isel(time=slice(0, 30))
+    np.testing.assert_allclose(s["friction"].values, mu.mean("time").values.ravel(), rtol=1e-12)
+    np.testing.assert_allclose(s["friction_sem"].values,
+                               (mu.std("time", ddof=1) / np.sqrt(30)).values.ravel(), rtol=1e-10)
+    assert s["friction_sem"].attrs["units"] == "1" and "standard error" in s["friction_sem"].attrs["long_name"]
+    assert gl.select_samples(ds, inside_only=False).sizes["sample"] == NX * NZ * 30  # flat: every window
