@@ -303,15 +303,18 @@ PLAUSIBLE = {
 def test_fits_on_a_real_drum_run_are_physically_plausible(drum_run):
     for (kind, law), ranges in PLAUSIBLE.items():
         fitter = gl.fit_friction if kind == "friction" else gl.fit_packing
-        fit = fitter(drum_run, law, I_range=(1e-3, 1.0))
-        assert int(fit["n"]) >= 50
+        # the 407-bead drum has only ~11 bins in this I range, seen in 20 windows: too few
+        # for three-parameter laws as bin means (jop's I0 runs to its bound), so fit every
+        # window with intervals cluster-robust by bin (the same values as the flat fit)
+        fit = fitter(drum_run, law, I_range=(1e-3, 1.0), samples="cluster")
+        assert int(fit["n_samples"]) >= 50 and int(fit["n"]) >= 10
         for p, (lo, hi) in ranges.items():
             v = float(fit["value"].sel(param=p))
             assert lo <= v <= hi, (kind, law, p, v)
         if kind == "friction":
             # scatter of mu about any law, per pooled bin (the reference: 0.06 over 9 runs)
             assert float(fit["rmse"]) < 0.25
-    jop = gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0))
+    jop = gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster")
     assert float(jop["value"].sel(param="mu2")) > float(jop["value"].sel(param="mu1"))
     # the flow is not everywhere coaxial: theta spreads over 0-45 deg
     th = gl.select_samples(drum_run)["coaxiality"].values
@@ -383,9 +386,11 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     # shear stress and strain rate of a sheared bed have opposite-signed in-plane values
     assert float(m["stress_uniqueness"].where(ins).median()) > 0.9
     assert float(m["strain_rate_uniqueness"].where(ins).median()) > 0.9
-    tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0))
+    # ~11 bins: see test_fits_on_a_real_drum_run_are_physically_plausible
+    tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0), samples="cluster")
     assert np.all(np.isfinite(tab["rmse"].values)), gl.format_comparison(tab)
-    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0)))
+    assert tab.attrs["samples"] == "cluster"
+    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster"))
     assert np.isfinite(cmp["rmse_on_data"].sel(source="jop_2005"))
     for ax in (gl.plot_friction(drum_run), gl.plot_packing(drum_run, xscale="linear"),
                gl.plot_coaxiality_vs_inertial(drum_run), gl.plot_coaxiality_histograms([drum_run]),
