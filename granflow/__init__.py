@@ -18,7 +18,9 @@ import importlib
 
 __version__ = "0.1.0"
 
-_SUBPACKAGES = ("errors", "dem", "readers", "fields", "laws", "plot", "sweep", "report")
+_SUBPACKAGES = (
+    "errors", "dem", "readers", "fields", "laws", "features", "plot", "sweep", "report",
+)
 
 # name -> module that defines it
 _NAMES = {

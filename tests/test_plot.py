@@ -8,19 +8,27 @@ the field, blank where the contract says a bin is outside the drum.
 
 from __future__ import annotations
 
+import os
+import pathlib
+import subprocess
+import sys
+
 import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+import xarray as xr
+from _synthetic_fields import drum_dataset, sweep_dataset
+from matplotlib.colors import LogNorm
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
+import granflow
+import granflow.features
+import granflow.fields
+import granflow.laws
+import granflow.plot as gp
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import xarray as xr  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
-
-import granflow.plot as gp  # noqa: E402
-from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
+matplotlib.use("Agg")  # no window, whatever the default backend
 
 
 @pytest.fixture(autouse=True)
@@ -61,18 +69,30 @@ def test_compressibility_is_nan_for_a_purely_volumetric_or_zero_strain_rate():
 
 def test_compressibility_agrees_with_the_tensor_module(ds):
     # two independent implementations (this map quantity, granflow.fields.compressibility)
-    gf_fields = pytest.importorskip("granflow.fields")
     mine = gp.quantity(ds, "compressibility").values
-    theirs = gf_fields.compressibility(ds.strain_rate).values
+    theirs = granflow.fields.compressibility(ds.strain_rate).values
     np.testing.assert_array_equal(np.isfinite(mine), np.isfinite(theirs))
     np.testing.assert_allclose(mine, theirs, rtol=1e-12, equal_nan=True)
 
 
-def test_law_plots_are_re_exported():
-    laws = pytest.importorskip("granflow.laws")
-    for name in ("plot_friction", "plot_packing", "plot_features", "plot_scaling",
-                 "plot_settling", "plot_coaxiality_histograms"):
-        assert getattr(gp, name) is getattr(laws, name) and name in gp.__all__
+def test_every_figure_is_drawn_by_plot():
+    # the law and feature figures are plot's own; laws names their new home
+    for name in ("plot_friction", "plot_packing", "plot_coaxiality_vs_inertial",
+                 "coaxiality_histograms", "plot_coaxiality_histograms", "plot_colinearity",
+                 "plot_feature", "plot_features", "plot_scaling", "plot_settling"):
+        assert name in gp.__all__ and getattr(gp, name).__module__.startswith("granflow.plot.")
+        assert not hasattr(granflow.features, name)
+        with pytest.raises(AttributeError, match=f"moved to granflow.plot.{name}$"):
+            getattr(granflow.laws, name)
+
+
+def test_laws_and_features_import_no_plotting():
+    code = ("import sys, granflow.laws, granflow.features; "
+            "bad = sorted(m for m in sys.modules if m.startswith(('matplotlib', 'granflow.plot'))); "
+            "assert not bad, bad")
+    root = str(pathlib.Path(granflow.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
 
 
 def test_norm_quantities_match_numpy(ds):

@@ -1,12 +1,19 @@
 """Continuum fields from particles: bin moments, derived fields, tensors, pooling."""
 
-# --- binning, moments, derived fields, pooling (fields engineer) ---
-from ._derive import FIELD_ATTRS, derive, regression  # noqa: E402
-from ._grid import Grid  # noqa: E402
-from ._moments import MOMENT_ATTRS, MOMENT_DIMS, frame_moments, moments_to_dataset  # noqa: E402
-from ._pool import average, pool  # noqa: E402
+from ._derive import FIELD_ATTRS, derive, regression
+from ._grid import Grid
+from ._moments import MOMENT_ATTRS, MOMENT_DIMS, frame_moments, moments_to_dataset
+from ._pool import average, pool
+from ._tensors import (
+    coaxiality,
+    colinearity,
+    compressibility,
+    major_axis_angle,
+    principal,
+    tensor_measures,
+    uniqueness,
+)
 
-# the laws engineer appends the tensor names to __all__ in their section
 __all__ = [
     "Grid",
     "frame_moments",
@@ -18,21 +25,6 @@ __all__ = [
     "MOMENT_DIMS",
     "MOMENT_ATTRS",
     "FIELD_ATTRS",
-]
-# --- end binning, moments, derived fields, pooling (fields engineer) ---
-
-# --- tensors, eigen-decompositions, coaxiality (laws engineer) ---
-from ._tensors import (  # noqa: E402
-    coaxiality,
-    colinearity,
-    compressibility,
-    major_axis_angle,
-    principal,
-    tensor_measures,
-    uniqueness,
-)
-
-_TENSOR_NAMES = [
     "coaxiality",
     "colinearity",
     "compressibility",
@@ -41,5 +33,3 @@ _TENSOR_NAMES = [
     "tensor_measures",
     "uniqueness",
 ]
-__all__ += _TENSOR_NAMES
-# --- end tensors (laws engineer) ---

@@ -1,8 +1,22 @@
-"""Constitutive laws and flow features of the rotating drum."""
+"""Constitutive laws of dense granular flow: μ(I) and φ(I), their fits and predictions.
 
-# --- mu(I) and phi(I) laws, fits, literature constants, constitutive prediction ---
-from ._constitutive import constitutive_misfit, predict_shear_stress  # noqa: E402
-from ._fit import (  # noqa: E402
+Public names:
+
+* the laws: :class:`Law`, :data:`FRICTION_LAWS`, :data:`PACKING_LAWS`, :func:`get_law`,
+  :func:`law_names`, :func:`evaluate`;
+* fits to the binned fields: :func:`fit_friction`, :func:`fit_packing`, :func:`fit_law`,
+  :func:`select_samples`, :func:`comparison_table`, :func:`format_comparison`,
+  :class:`FitError` (also :class:`granflow.errors.FitError`);
+* published constants: :func:`literature`, :func:`citations`,
+  :func:`compare_with_literature`, :func:`format_literature_comparison`;
+* the constitutive prediction: :func:`predict_shear_stress`, :func:`constitutive_misfit`.
+
+The flow features (surfaces, slices, fluxes, repose, scaling, settling) are in
+:mod:`granflow.features`, and every figure is in :mod:`granflow.plot`.
+"""
+
+from ._constitutive import constitutive_misfit, predict_shear_stress
+from ._fit import (
     FitError,
     comparison_table,
     fit_friction,
@@ -11,56 +25,57 @@ from ._fit import (  # noqa: E402
     format_comparison,
     select_samples,
 )
-from ._law_plots import (  # noqa: E402
-    coaxiality_histograms,
-    plot_coaxiality_histograms,
-    plot_coaxiality_vs_inertial,
-    plot_colinearity,
-    plot_friction,
-    plot_packing,
-)
-from ._laws import FRICTION_LAWS, PACKING_LAWS, Law, evaluate, get_law, law_names  # noqa: E402
-from ._literature import (  # noqa: E402
+from ._laws import FRICTION_LAWS, PACKING_LAWS, Law, evaluate, get_law, law_names
+from ._literature import (
     citations,
     compare_with_literature,
     format_literature_comparison,
     literature,
 )
 
-_LAW_NAMES = [
-    "FRICTION_LAWS", "PACKING_LAWS", "Law", "FitError", "citations", "coaxiality_histograms",
-    "compare_with_literature",
-    "comparison_table", "constitutive_misfit", "evaluate", "fit_friction", "fit_law",
-    "fit_packing", "format_comparison", "format_literature_comparison", "get_law",
-    "law_names", "literature", "plot_coaxiality_histograms", "plot_coaxiality_vs_inertial",
-    "plot_colinearity", "plot_friction", "plot_packing", "predict_shear_stress",
+__all__ = [
+    "Law",
+    "FRICTION_LAWS",
+    "PACKING_LAWS",
+    "get_law",
+    "law_names",
+    "evaluate",
+    "fit_friction",
+    "fit_packing",
+    "fit_law",
     "select_samples",
+    "comparison_table",
+    "format_comparison",
+    "FitError",
+    "literature",
+    "citations",
+    "compare_with_literature",
+    "format_literature_comparison",
+    "predict_shear_stress",
+    "constitutive_misfit",
 ]
-# the flow-features section below appends its names: __all__ += _FEATURE_NAMES
-__all__ = list(_LAW_NAMES)
-# --- end mu(I) and phi(I) laws ---
 
-# --- flow features: settling, surfaces, slices, fluxes, ellipse, repose, scaling ---
-from ._ellipse import dynamic_repose, fit_ellipse  # noqa: E402
-from ._errors import FeatureError  # noqa: E402
-from ._feature_plots import plot_feature, plot_features, plot_scaling, plot_settling  # noqa: E402
-from ._flux import rising_flux  # noqa: E402
-from ._scaling import fit_power_law, fit_scaling, format_scaling_table, scaling_table  # noqa: E402
-from ._settling import settling, settling_from_positions, steady_state  # noqa: E402
-from ._slices import slices  # noqa: E402
-from ._surfaces import (  # noqa: E402
-    centre_of_circulation,
-    equilibrium_surface,
-    free_surface,
-    head_and_toe,
-)
+# names that lived here before the flow features and the figures got their own packages
+_MOVED = {
+    **dict.fromkeys(
+        ("FeatureError", "free_surface", "equilibrium_surface", "head_and_toe",
+         "centre_of_circulation", "slices", "rising_flux", "fit_ellipse", "dynamic_repose",
+         "fit_power_law", "fit_scaling", "scaling_table", "format_scaling_table",
+         "settling", "settling_from_positions", "steady_state"),
+        "granflow.features",
+    ),
+    **dict.fromkeys(
+        ("plot_friction", "plot_packing", "plot_coaxiality_vs_inertial",
+         "coaxiality_histograms", "plot_coaxiality_histograms", "plot_colinearity",
+         "plot_feature", "plot_features", "plot_scaling", "plot_settling"),
+        "granflow.plot",
+    ),
+}
 
-_FEATURE_NAMES = [
-    "FeatureError", "centre_of_circulation", "dynamic_repose", "equilibrium_surface",
-    "fit_ellipse", "fit_power_law", "fit_scaling", "format_scaling_table", "free_surface",
-    "head_and_toe",
-    "plot_feature", "plot_features", "plot_scaling", "plot_settling", "rising_flux",
-    "scaling_table", "settling", "settling_from_positions", "slices", "steady_state",
-]
-__all__ += _FEATURE_NAMES
-# --- end flow features ---
+
+def __getattr__(name: str):
+    # a moved name says where it lives now; forwarding it would make laws import its
+    # sibling features and plot, which sits above it
+    if name in _MOVED:
+        raise AttributeError(f"granflow.laws.{name} moved to {_MOVED[name]}.{name}")
+    raise AttributeError(f"module 'granflow.laws' has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""Plots of granflow Datasets: field maps with the drum outline, sweep panels, series.
+"""Every figure of granflow: field maps, sweep panels, series, the laws and the features.
 
 Every function takes labelled xarray objects and returns matplotlib objects (Axes or
 Figure), so it composes with a notebook's own figures::
@@ -11,18 +11,37 @@ Figure), so it composes with a notebook's own figures::
     ds.granflow.map("speed")                 # the same by quantity name (accessor)
     gf.plot.panels(gf.plot.quantity(sweep, "speed"), "rpm")   # 3 x 3 test-space layout
 
-The plots of the laws and flow features live beside their analyses in
-:mod:`granflow.laws` and are re-exported here (``plot_friction``, ``plot_packing``,
-``plot_features``, ``plot_scaling``, ...), imported on first use.
+Public names:
 
-Importing this package registers the ``ds.granflow`` Dataset accessor; matplotlib is
-imported only when something is drawn.
+* field maps: :func:`map`, :func:`panels`, :func:`quantity_map`, :func:`quantity_panels`,
+  :func:`drum_outline`, :func:`occupied`, and the map quantities :func:`quantity`,
+  :class:`Quantity`, :data:`QUANTITIES`;
+* settling series: :func:`read_observables`, :func:`series`;
+* the constitutive laws (:mod:`granflow.laws`): :func:`plot_friction`,
+  :func:`plot_packing`, :func:`plot_coaxiality_vs_inertial`,
+  :func:`plot_coaxiality_histograms` and its data :func:`coaxiality_histograms`,
+  :func:`plot_colinearity`;
+* the flow features (:mod:`granflow.features`): :func:`plot_features`,
+  :func:`plot_feature`, :func:`plot_scaling`, :func:`plot_settling`;
+* the ``ds.granflow`` accessor, :class:`GranflowAccessor`.
+
+Importing this package registers the accessor; matplotlib is imported only when
+something is drawn.
 """
 
 from __future__ import annotations
 
 import xarray as xr
 
+from ._features import plot_feature, plot_features, plot_scaling, plot_settling
+from ._laws import (
+    coaxiality_histograms,
+    plot_coaxiality_histograms,
+    plot_coaxiality_vs_inertial,
+    plot_colinearity,
+    plot_friction,
+    plot_packing,
+)
 from ._maps import drum_outline, map, occupied, panels, quantity_map, quantity_panels
 from ._quantities import QUANTITIES, Quantity, quantity
 from ._series import read_observables, series
@@ -40,30 +59,17 @@ __all__ = [
     "quantity_panels",
     "read_observables",
     "series",
-]
-
-# plots defined beside their analyses in granflow.laws, re-exported on first use (so that
-# importing granflow.plot stays light)
-_LAW_PLOTS = (
     "plot_friction",
     "plot_packing",
     "plot_coaxiality_vs_inertial",
+    "coaxiality_histograms",
     "plot_coaxiality_histograms",
     "plot_colinearity",
-    "plot_features",
     "plot_feature",
+    "plot_features",
     "plot_scaling",
     "plot_settling",
-)
-__all__ += list(_LAW_PLOTS)
-
-
-def __getattr__(name: str):
-    if name in _LAW_PLOTS:
-        from granflow import laws
-
-        return getattr(laws, name)
-    raise AttributeError(f"module 'granflow.plot' has no attribute {name!r}")
+]
 
 
 @xr.register_dataset_accessor("granflow")

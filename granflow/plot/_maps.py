@@ -13,23 +13,10 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from ._common import edges, pyplot
 from ._quantities import QUANTITIES, quantity
 
 __all__ = ["map", "panels", "drum_outline"]
-
-
-def _pyplot():
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _edges(centres: np.ndarray) -> np.ndarray:
-    c = np.asarray(centres, dtype=float)
-    if c.size == 1:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    mid = 0.5 * (c[1:] + c[:-1])
-    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
 def _label(da: xr.DataArray) -> str:
@@ -128,7 +115,7 @@ def _draw(ax, da: xr.DataArray, norm, cmap, drum_radius):
         if isinstance(norm, LogNorm):
             bad |= values <= 0
         masked = np.ma.masked_array(values, mask=bad)
-    mesh = ax.pcolormesh(_edges(x), _edges(z), masked.T, norm=norm, cmap=cmap,
+    mesh = ax.pcolormesh(edges(x), edges(z), masked.T, norm=norm, cmap=cmap,
                          shading="flat")
     if drum_radius:
         drum_outline(ax, float(drum_radius))
@@ -203,7 +190,7 @@ def map(  # noqa: A001 - the natural name, as in xarray's plot.map
     >>> import granflow.plot
     >>> ax = granflow.plot.map(ds.pressure)  # doctest: +SKIP
     """
-    plt = _pyplot()
+    plt = pyplot()
     if drum_radius is None:
         drum_radius = da.attrs.get("drum_radius")
     attrs = dict(da.attrs)
@@ -261,7 +248,7 @@ def panels(
         The figure; its axes are ``fig.axes[:n]`` in the order of ``dim``, the colour bar
         last.
     """
-    plt = _pyplot()
+    plt = pyplot()
     if dim not in da.dims:
         raise ValueError(
             f"panels lays out the dim {dim!r} but {da.name!r} has dims {da.dims}; open several "

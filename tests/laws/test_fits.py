@@ -10,6 +10,7 @@ from scipy import optimize
 from _law_data import FRICTION_TRUE, PACKING_TRUE, law_dataset
 
 import granflow.laws as gl
+import granflow.plot as gp
 from granflow.laws import FitError, evaluate, fit_law, get_law
 
 CASES = [("friction", k, v, 0.02) for k, v in FRICTION_TRUE.items()] + [
@@ -369,9 +370,9 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     assert np.all(np.isfinite(tab["rmse"].values)), gl.format_comparison(tab)
     cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0)))
     assert np.isfinite(cmp["rmse_on_data"].sel(source="jop_2005"))
-    for ax in (gl.plot_friction(drum_run), gl.plot_packing(drum_run, xscale="linear"),
-               gl.plot_coaxiality_vs_inertial(drum_run), gl.plot_coaxiality_histograms([drum_run]),
-               gl.plot_colinearity(drum_run)):
+    for ax in (gp.plot_friction(drum_run), gp.plot_packing(drum_run, xscale="linear"),
+               gp.plot_coaxiality_vs_inertial(drum_run), gp.plot_coaxiality_histograms([drum_run]),
+               gp.plot_colinearity(drum_run)):
         assert ax.figure is not None
     plt.close("all")
 

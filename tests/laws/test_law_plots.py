@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+import xarray as xr
+from _law_data import law_dataset
 
-matplotlib.use("Agg")
+import granflow.laws as gl
+import granflow.plot as gp
+from granflow.fields import colinearity
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import xarray as xr  # noqa: E402
-from _law_data import law_dataset  # noqa: E402
-
-import granflow.laws as gl  # noqa: E402
-from granflow.fields import colinearity  # noqa: E402
+matplotlib.use("Agg")  # no window, whatever the default backend
 
 
 @pytest.fixture(autouse=True)
@@ -33,7 +33,7 @@ def _points(ax):
 
 @pytest.mark.parametrize("xscale", ["log", "linear"])
 def test_friction_plot_draws_selected_bins_and_each_fitted_law(ds, xscale):
-    ax = gl.plot_friction(ds, xscale=xscale, min_count=5)
+    ax = gp.plot_friction(ds, xscale=xscale, min_count=5)
     n = int(gl.select_samples(ds, min_count=5)["friction"].notnull().sum())
     assert _points(ax) == n
     assert len(ax.get_lines()) == 3  # linear, jop, loglinear
@@ -48,13 +48,13 @@ def test_friction_plot_draws_selected_bins_and_each_fitted_law(ds, xscale):
 def test_packing_plot_with_given_fits_on_given_axes(ds):
     fig, ax = plt.subplots()
     fits = [gl.fit_packing(ds, "power"), gl.fit_packing(ds, "linear")]
-    out = gl.plot_packing(ds, fits, ax=ax, max_coaxiality=10.0)
+    out = gp.plot_packing(ds, fits, ax=ax, max_coaxiality=10.0)
     assert out is ax and len(ax.get_lines()) == 2
     assert _points(ax) == int(gl.fit_packing(ds, "linear", max_coaxiality=10.0)["n"])
 
 
 def test_coaxiality_vs_inertial(ds):
-    ax = gl.plot_coaxiality_vs_inertial(ds)
+    ax = gp.plot_coaxiality_vs_inertial(ds)
     s = gl.select_samples(ds)
     assert _points(ax) == int((s["coaxiality"].notnull() & (s["inertial_number"] > 0)).sum())
     assert ax.get_ylim() == (0.0, 45.0)
@@ -62,7 +62,7 @@ def test_coaxiality_vs_inertial(ds):
 
 def test_coaxiality_histograms_match_numpy(ds):
     runs = xr.concat([ds, law_dataset(1, misalign_deg=5.0)], dim="rpm").assign_coords(rpm=[7, 63])
-    H = gl.coaxiality_histograms(runs, bins=20, min_count=0)
+    H = gp.coaxiality_histograms(runs, bins=20, min_count=0)
     assert H.dims == ("run", "theta") and list(H["run"].values) == [7, 63]
     edges = H.attrs["theta_edges"]
     np.testing.assert_allclose(np.diff(np.log(edges)), np.log(45.0 / 1e-2) / 20)
@@ -73,16 +73,16 @@ def test_coaxiality_histograms_match_numpy(ds):
         np.testing.assert_allclose(H.values[k], h / h.sum())
     np.testing.assert_allclose(H.sum("theta").values, 1.0)
     # a list of runs works the same
-    H2 = gl.coaxiality_histograms([runs.sel(rpm=7), runs.sel(rpm=63)], bins=20)
+    H2 = gp.coaxiality_histograms([runs.sel(rpm=7), runs.sel(rpm=63)], bins=20)
     np.testing.assert_allclose(H2.values, H.values)
-    ax = gl.plot_coaxiality_histograms(runs, bins=20)
+    ax = gp.plot_coaxiality_histograms(runs, bins=20)
     assert [t.get_text() for t in ax.get_yticklabels()] == ["7", "63"]
     with pytest.raises(ValueError, match=r"theta_range must satisfy 0 < low < high"):
-        gl.coaxiality_histograms(runs, theta_range=(0.0, 45.0))
+        gp.coaxiality_histograms(runs, theta_range=(0.0, 45.0))
 
 
 def test_colinearity_hexbin_counts_every_finite_bin(ds):
-    ax = gl.plot_colinearity(ds, inside_only=False, gridsize=15)
+    ax = gp.plot_colinearity(ds, inside_only=False, gridsize=15)
     r = colinearity(ds["shear_stress"], ds["strain_rate"])
     n = int((r.sel(k=1).notnull() & r.sel(k=2).notnull()).sum())
     hb = ax.collections[0]
@@ -90,12 +90,12 @@ def test_colinearity_hexbin_counts_every_finite_bin(ds):
     assert ax.get_xscale() == "log"  # all ratios positive here
     assert "Pa s" in ax.get_xlabel()
     with pytest.raises(TypeError, match=r"plot_colinearity: pass a Dataset"):
-        gl.plot_colinearity(np.zeros(3))
+        gp.plot_colinearity(np.zeros(3))
 
 
 def test_friction_plot_coloured_by_run(ds):
     sweep = xr.concat([ds, law_dataset(2, nt=3, mu_noise=0.01)], dim="rpm").assign_coords(rpm=[7, 63])
-    ax = gl.plot_friction(sweep, fits=None, color_by="rpm")
+    ax = gp.plot_friction(sweep, fits=None, color_by="rpm")
     sc = ax.collections[0]
     s = gl.select_samples(sweep)
     ok = s["friction"].notnull() & (s["inertial_number"] > 0)

@@ -8,25 +8,16 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
-from ._geometry import steady_field
+from granflow.errors import FeatureError
+from granflow.features import steady_field
+
+from ._common import axes, edges
 
 __all__ = ["plot_features", "plot_feature", "plot_scaling", "plot_settling"]
 
 
-def _axes(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=(6, 6))
-    return ax
-
-
-def _edges(c: np.ndarray) -> np.ndarray:
-    if c.size < 2:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    mid = 0.5 * (c[1:] + c[:-1])
-    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+#: figure size of a new figure (a square: the maps are drawn at equal aspect)
+_FIGURE = {"figsize": (6, 6)}
 
 
 def plot_feature(feature: xr.Dataset, ax=None, **kwargs):
@@ -35,7 +26,7 @@ def plot_feature(feature: xr.Dataset, ax=None, **kwargs):
     The kind is read from ``feature.attrs["feature"]``; keyword arguments go to
     matplotlib.
     """
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     kind = feature.attrs.get("feature")
     if kind in ("free_surface", "equilibrium_surface"):
         style = {"color": "tab:red" if kind == "free_surface" else "tab:cyan", "lw": 2,
@@ -93,7 +84,7 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
     background : str
         ``"speed"`` (|v|, m s-1), ``"count"``, or any variable on (x, z) / (time, x, z).
     """
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     field = steady_field(ds, who="plot_features", need_velocity="velocity" in ds)
     if background == "speed":
         val, label = field.speed, "|v| (m s-1)"
@@ -108,7 +99,7 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
     else:
         raise FeatureError(f"plot_features: background {background!r} is neither 'speed', "
                            "'count' nor a variable of the Dataset")
-    m = ax.pcolormesh(_edges(field.x), _edges(field.z), val.T, cmap=cmap, shading="flat")
+    m = ax.pcolormesh(edges(field.x), edges(field.z), val.T, cmap=cmap, shading="flat")
     ax.figure.colorbar(m, ax=ax, label=label, shrink=0.8)
     th = np.linspace(0, 2 * np.pi, 361)
     ax.plot(field.centre[0] + field.drum_radius * np.cos(th),
@@ -125,7 +116,7 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
 
 def plot_scaling(sl, fit: xr.Dataset | None = None, *, velocity: str = "tangential", ax=None):
     """``sqrt(Q*)`` against ``h/d`` for slices (one Dataset or a list), with a fitted law."""
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     items = sl if isinstance(sl, (list, tuple)) else [sl]
     var = "flux" if velocity == "tangential" else "flux_total"
     for s_ in items:
@@ -146,7 +137,7 @@ def plot_scaling(sl, fit: xr.Dataset | None = None, *, velocity: str = "tangenti
 
 def plot_settling(series: xr.Dataset, steady: xr.Dataset | None = None, ax=None):
     """Head, shoulder and centre-of-mass height against time, with the steady start."""
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     t = series["time"].values
     for name in ("head", "shoulder", "centre_of_mass"):
         if name in series:

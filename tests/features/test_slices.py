@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from _drum_fields import drum
 
-import granflow.laws as gl
-from granflow.laws import FeatureError
+import granflow.features as feat
+from granflow.features import FeatureError
 
 B = 2.5 * 0.003
 
@@ -25,20 +25,20 @@ B = 2.5 * 0.003
 @pytest.fixture(scope="module")
 def smooth():
     ds, tr = drum(ratio=1.0)
-    fs = gl.free_surface(ds, method="packing")
-    return ds, tr, fs, gl.equilibrium_surface(ds, free=fs)
+    fs = feat.free_surface(ds, method="packing")
+    return ds, tr, fs, feat.equilibrium_surface(ds, free=fs)
 
 
 @pytest.fixture(scope="module")
 def kinked():
     ds, tr = drum(ratio=9.0)
-    fs = gl.free_surface(ds, method="packing")
-    return ds, tr, fs, gl.equilibrium_surface(ds, free=fs)
+    fs = feat.free_surface(ds, method="packing")
+    return ds, tr, fs, feat.equilibrium_surface(ds, free=fs)
 
 
 def test_slices_normal_to_free_surface_as_built(smooth):
     ds, tr, fs, es = smooth
-    sl = gl.slices(ds, s=10, n=20, normal_to="free", free=fs, equilibrium=es)
+    sl = feat.slices(ds, s=10, n=20, normal_to="free", free=fs, equilibrium=es)
     assert sl.sizes["slice"] == 20 and sl.attrs["s"] == 10
     assert sl["flux"].attrs["units"] == "1" and sl["thickness"].attrs["units"] == "m"
     u, _ = tr.un(sl.x0.values, sl.z0.values)
@@ -61,7 +61,7 @@ def test_slices_normal_to_free_surface_as_built(smooth):
 
 def test_local_repose_of_the_equilibrium_surface(smooth):
     ds, tr, fs, es = smooth
-    sl = gl.slices(ds, s=20, normal_to="equilibrium", free=fs, equilibrium=es)
+    sl = feat.slices(ds, s=20, normal_to="equilibrium", free=fs, equilibrium=es)
     u, _ = tr.un(sl.x0.values, sl.z0.values)
     np.testing.assert_allclose(sl.repose_equilibrium, tr.local_repose_eq(u), atol=1.0)
     np.testing.assert_allclose(sl.repose_free, 30.0, atol=1.0)
@@ -73,7 +73,7 @@ def test_slices_agree_with_the_continuum_field(kinked, normal_to):
     directly along the same slices (an independent, bin-free computation): within 3 %,
     the bilinear interpolation error of a piecewise-linear field on 7.5 mm bins."""
     ds, tr, fs, es = kinked
-    sl = gl.slices(ds, s=10, normal_to=normal_to, free=fs, equilibrium=es)
+    sl = feat.slices(ds, s=10, normal_to=normal_to, free=fs, equilibrium=es)
     a = (np.arange(400) + 0.5) / 400
     for q in range(sl.sizes["slice"]):
         x = sl.x0.values[q] + a * (sl.x1.values[q] - sl.x0.values[q])
@@ -86,7 +86,7 @@ def test_slices_agree_with_the_continuum_field(kinked, normal_to):
 
 def test_kinked_layer_thickness_and_flux(kinked):
     ds, tr, fs, es = kinked
-    sl = gl.slices(ds, s=10, normal_to="free", free=fs, equilibrium=es)
+    sl = feat.slices(ds, s=10, normal_to="free", free=fs, equilibrium=es)
     u, _ = tr.un(sl.x0.values, sl.z0.values)
     h = tr.thickness(u)
     assert np.all(np.abs(sl.thickness - h) < 0.6 * B)
@@ -96,7 +96,7 @@ def test_kinked_layer_thickness_and_flux(kinked):
 def test_mirrored_drum_gives_the_same_slices():
     a, _ = drum()
     b, _ = drum(mirror=True)
-    sa, sb = gl.slices(a), gl.slices(b)
+    sa, sb = feat.slices(a), feat.slices(b)
     for v in ("thickness", "velocity_tangential", "flux", "flux_total", "repose_free",
               "repose_equilibrium"):
         np.testing.assert_allclose(sa[v], sb[v], rtol=1e-9, atol=1e-12)
@@ -105,23 +105,23 @@ def test_mirrored_drum_gives_the_same_slices():
 
 def test_layer_thinner_than_min_thickness_is_unresolved(kinked):
     ds, tr, fs, es = kinked
-    sl = gl.slices(ds, free=fs, equilibrium=es, min_thickness=1.0)
+    sl = feat.slices(ds, free=fs, equilibrium=es, min_thickness=1.0)
     assert not np.any(sl.resolved)
     assert np.all(np.isnan(sl.flux)) and np.all(np.isfinite(sl.thickness))
     with pytest.raises(FeatureError, match="only 0 of 20 slices are resolved"):
-        gl.fit_scaling(sl)
+        feat.fit_scaling(sl)
 
 
 def test_slice_arguments_are_checked(kinked):
     ds, _, fs, es = kinked
     with pytest.raises(FeatureError, match=r"s must be one of \(10, 20, 30, 40\).*received 15"):
-        gl.slices(ds, s=15)
+        feat.slices(ds, s=15)
     with pytest.raises(FeatureError, match="normal_to must be 'free' or 'equilibrium'"):
-        gl.slices(ds, normal_to="bulk", free=fs, equilibrium=es)
+        feat.slices(ds, normal_to="bulk", free=fs, equilibrium=es)
     with pytest.raises(FeatureError, match="n must be a positive number"):
-        gl.slices(ds, n=0)
+        feat.slices(ds, n=0)
     with pytest.raises(FeatureError, match="free must be a surface Dataset"):
-        gl.slices(ds, free=ds["count"], equilibrium=es)
+        feat.slices(ds, free=ds["count"], equilibrium=es)
 
 
 def test_layer_thinner_than_two_bins_is_unresolved():
@@ -130,17 +130,17 @@ def test_layer_thinner_than_two_bins_is_unresolved():
     so every slice is unresolved and the scaling fit refuses, with the reason."""
     ds, tr = drum(ratio=400.0)
     assert tr.thickness(0.0) < B
-    sl = gl.slices(ds, free=gl.free_surface(ds, method="packing"))
+    sl = feat.slices(ds, free=feat.free_surface(ds, method="packing"))
     assert not np.any(sl.resolved) and sl.attrs["min_thickness"] == pytest.approx(2 * B)
     assert np.all(sl.thickness < 2 * B)
     with pytest.raises(FeatureError, match=r"only 0 of 20 slices are resolved \(thicker than "
                                            r"min_thickness = 0.015 m"):
-        gl.fit_scaling(sl)
+        feat.fit_scaling(sl)
 
 
 # ------------------------------------------------ the interpolation and ray helpers
 def test_bilinear_is_exact_for_linear_fields_and_convex_near_gaps():
-    from granflow.laws._geometry import bilinear
+    from granflow.features._geometry import bilinear
 
     rng = np.random.default_rng(0)
     x = np.linspace(-1, 1, 9)
@@ -164,7 +164,7 @@ def test_bilinear_is_exact_for_linear_fields_and_convex_near_gaps():
 
 
 def test_ray_polyline_against_the_analytic_crossing():
-    from granflow.laws._geometry import Polyline, ray_polyline
+    from granflow.features._geometry import Polyline, ray_polyline
 
     line = Polyline(np.array([[-1.0, 1.0], [0.0, 0.5], [1.0, 0.0]]))  # z = 0.5 - x / 2
     o = np.array([[0.2, -1.0], [0.0, 2.0], [5.0, 5.0]])

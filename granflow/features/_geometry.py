@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
 
 #: default occupancy threshold, as a fraction of the mean count of a full bin
 MIN_FILL = 0.05
@@ -101,7 +101,7 @@ def _attr(ds: xr.Dataset, name: str, given, who: str) -> float:
 def steady_field(
     ds: xr.Dataset,
     *,
-    who: str,
+    who: str = "steady_field",
     min_count: float | None = None,
     inside_only: bool = True,
     need_velocity: bool = True,
@@ -111,7 +111,38 @@ def steady_field(
 ) -> Field:
     """Collapse ``ds`` (dims [time,] x, z[, i]) to one :class:`Field`.
 
-    Raises :class:`FeatureError` naming ``who`` for a Dataset that is not of the contract.
+    The map every flow feature is measured on (see the module docstring): the
+    density-weighted mean velocity, the mean count and packing fraction, and the occupied
+    bins.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Fields of one run (granflow contract: dims x, z, optionally time; ``count``,
+        ``velocity`` unless ``need_velocity`` is False).
+    who : str
+        The caller's name, which starts every error message.
+    min_count : float, optional
+        Bins with a smaller mean count per time entry are unoccupied (default 5 % of a
+        full bin's mean count).
+    inside_only : bool
+        Only bins entirely inside the drum are occupied.
+    need_velocity : bool
+        Refuse a Dataset without ``velocity``.
+    drum_radius, bead_diameter : float, optional
+        m; default the Dataset's attrs of the same names.
+    centre : (float, float)
+        The drum axis (x, z), m.
+
+    Returns
+    -------
+    Field
+        Plain NumPy arrays in m and m s-1.
+
+    Raises
+    ------
+    FeatureError
+        Naming ``who``, for a Dataset that is not of the contract.
     """
     if not isinstance(ds, xr.Dataset):
         raise FeatureError(
@@ -139,7 +170,7 @@ def steady_field(
         raise FeatureError(
             f"{who}: the Dataset has extra dimension(s) {extra}: features are computed for "
             f"one run; select one (e.g. ds.sel({extra[0]}=...)) or use "
-            "granflow.laws.scaling_table, which loops over runs"
+            "granflow.features.scaling_table, which loops over runs"
         )
     R = _attr(ds, "drum_radius", drum_radius, who)
     d = _attr(ds, "bead_diameter", bead_diameter, who)

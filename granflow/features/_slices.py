@@ -37,7 +37,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
+
 from ._geometry import Polyline, bilinear, ray_polyline, steady_field
 from ._surfaces import both_surfaces
 
@@ -49,7 +50,7 @@ ALLOWED_S = (10, 20, 30, 40)
 def _polyline(surface: xr.Dataset, name: str) -> Polyline:
     if not isinstance(surface, xr.Dataset) or "x" not in surface or "z" not in surface:
         raise FeatureError(f"slices: {name} must be a surface Dataset with 'x' and 'z' "
-                           f"(granflow.laws.{name}_surface), received {type(surface).__name__}")
+                           f"(granflow.features.{name}_surface), received {type(surface).__name__}")
     line = Polyline(np.stack([surface["x"].values, surface["z"].values], axis=1))
     if line.points.shape[0] < 2:
         raise FeatureError(f"slices: the {name} surface has fewer than 2 finite points")

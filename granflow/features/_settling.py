@@ -30,7 +30,7 @@ import os
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
 
 __all__ = ["settling", "settling_from_positions", "steady_state"]
 

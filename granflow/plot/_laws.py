@@ -11,8 +11,17 @@ from typing import Mapping
 import numpy as np
 import xarray as xr
 
-from ._fit import FitError, fit_friction, fit_packing, select_samples
-from ._laws import evaluate, get_law, law_names
+from granflow.laws import (
+    FitError,
+    evaluate,
+    fit_friction,
+    fit_packing,
+    get_law,
+    law_names,
+    select_samples,
+)
+
+from ._common import axes
 
 __all__ = [
     "plot_friction",
@@ -26,12 +35,8 @@ __all__ = [
 _SELECT = ("I_range", "max_coaxiality", "inside_only", "min_count")
 
 
-def _axes(ax):
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6.0, 4.2), layout="constrained")
-    return ax
+#: a new figure for one of these plots
+_FIGURE = {"figsize": (6.0, 4.2), "layout": "constrained"}
 
 
 def _fits_for(ds, fits, kind, selection):
@@ -66,7 +71,7 @@ def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection
     I = s["inertial_number"].values
     y = s[yname].values
     ok = np.isfinite(y) & ((I > 0) if xscale == "log" else np.ones_like(I, bool))
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     if color_by is not None and color_by in s:
         c = s[color_by].values[ok]
         sc = ax.scatter(I[ok], y[ok], c=c, s=6, cmap="viridis", alpha=0.8, linewidths=0)
@@ -124,8 +129,8 @@ def plot_friction(
 
     Examples
     --------
-    >>> ax = gf.laws.plot_friction(pooled, xscale="log")               # doctest: +SKIP
-    >>> ax = gf.laws.plot_friction(sweep, fits=None, color_by="rpm")   # doctest: +SKIP
+    >>> ax = gf.plot.plot_friction(pooled, xscale="log")               # doctest: +SKIP
+    >>> ax = gf.plot.plot_friction(sweep, fits=None, color_by="rpm")   # doctest: +SKIP
     """
     ylabel = "friction μ = |τ|_J / p" if norm == "jop" else "friction μ = |τ| / p"
     return _scatter_vs_I(ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection, norm)
@@ -165,7 +170,7 @@ def plot_coaxiality_vs_inertial(
     I = s["inertial_number"].values
     th = s["coaxiality"].values
     ok = np.isfinite(th) & (I > 0)
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     if color_by is not None and color_by in s:
         sc = ax.scatter(I[ok], th[ok], c=s[color_by].values[ok], s=6, cmap="viridis", linewidths=0)
         ax.figure.colorbar(sc, ax=ax, label=color_by)
@@ -265,10 +270,10 @@ def plot_coaxiality_histograms(runs, *, ax=None, dim: str = "rpm", bins: int = 5
 
     Examples
     --------
-    >>> ax = gf.laws.plot_coaxiality_histograms(gf.open_sweep("sweep/"))  # doctest: +SKIP
+    >>> ax = gf.plot.plot_coaxiality_histograms(gf.open_sweep("sweep/"))  # doctest: +SKIP
     """
     H = coaxiality_histograms(runs, dim=dim, bins=bins, theta_range=theta_range, **kwargs)
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     edges = H.attrs["theta_edges"]
     yed = np.arange(H.sizes["run"] + 1) - 0.5
     mesh = ax.pcolormesh(edges, yed, np.ma.masked_invalid(H.values), cmap="viridis", shading="flat")
@@ -337,7 +342,7 @@ def plot_colinearity(
     a, b = a[ok], b[ok]
     if log is None:
         log = bool(a.size) and bool(np.all(a > 0) and np.all(b > 0))
-    ax = _axes(ax)
+    ax = axes(ax, **_FIGURE)
     scale = "log" if log else "linear"
     hb = ax.hexbin(a, b, gridsize=gridsize, xscale=scale, yscale=scale, mincnt=1, cmap="viridis", bins="log")
     ax.figure.colorbar(hb, ax=ax, label="bins")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from _drum_fields import drum
 
-import granflow.laws as gl
-from granflow.laws import FeatureError
+import granflow.features as feat
+from granflow.features import FeatureError
 
 
 def _ellipse(a, b, ang_deg, cx, cz, t):
@@ -30,7 +30,7 @@ def test_exact_points_give_the_ellipse_back_to_round_off(a, b, ang, cx, cz):
     for t in (np.linspace(0, 2 * np.pi, 40, endpoint=False),
               np.linspace(-0.1, np.pi + 0.1, 25)):  # a half arc, as a surface gives
         x, z = _ellipse(a, b, ang, cx, cz, t)
-        e = gl.fit_ellipse(x, z)
+        e = feat.fit_ellipse(x, z)
         scale = max(a, abs(cx), abs(cz))
         assert float(e.semi_major) == pytest.approx(a, rel=1e-8)
         assert float(e.semi_minor) == pytest.approx(b, rel=1e-8)
@@ -71,7 +71,7 @@ def test_noisy_points_agree_with_scikit_image(seed):
     x, z = _ellipse(a, b, ang, cx, cz, t)
     x = x + 0.02 * rng.standard_normal(t.size)
     z = z + 0.02 * rng.standard_normal(t.size)
-    e = gl.fit_ellipse(x, z)
+    e = feat.fit_ellipse(x, z)
     xc, yc, ra, rb, th = _skimage_fit(x, z)
     # the same estimator computed two ways: agreement to conditioning, far below the noise
     assert float(e.center_x) == pytest.approx(xc, abs=1e-7)
@@ -83,22 +83,22 @@ def test_noisy_points_agree_with_scikit_image(seed):
 
 def test_degenerate_point_sets_raise_clear_errors():
     with pytest.raises(FeatureError, match="need at least 5 finite points.*received 4"):
-        gl.fit_ellipse([0, 1, 2, 3], [0, 1, 0, 1])
+        feat.fit_ellipse([0, 1, 2, 3], [0, 1, 0, 1])
     with pytest.raises(FeatureError, match="received 4"):  # NaN points are left out
-        gl.fit_ellipse([0, 1, 2, 3, np.nan], [0, 1, 0, 1, 2])
+        feat.fit_ellipse([0, 1, 2, 3, np.nan], [0, 1, 0, 1, 2])
     x = np.linspace(0, 1, 20)
     with pytest.raises(FeatureError, match="collinear"):
-        gl.fit_ellipse(x, 2 * x + 1)
+        feat.fit_ellipse(x, 2 * x + 1)
     rng = np.random.default_rng(0)
     with pytest.raises(FeatureError, match=r"\(nearly\) collinear.*singular-value ratio"):
-        gl.fit_ellipse(x, 2 * x + 1e-9 * rng.standard_normal(x.size))
+        feat.fit_ellipse(x, 2 * x + 1e-9 * rng.standard_normal(x.size))
     with pytest.raises(FeatureError, match="differ in length"):
-        gl.fit_ellipse([0, 1, 2], [0, 1])
+        feat.fit_ellipse([0, 1, 2], [0, 1])
 
 
 def test_circle_has_no_major_axis_angle():
     t = np.linspace(0, 2 * np.pi, 30, endpoint=False)
-    e = gl.fit_ellipse(2 + np.cos(t), np.sin(t))
+    e = feat.fit_ellipse(2 + np.cos(t), np.sin(t))
     assert float(e.semi_major) == pytest.approx(1.0, rel=1e-9)
     assert np.isnan(float(e.angle))
 
@@ -110,11 +110,11 @@ def test_dynamic_repose_of_the_synthetic_drum(ratio, beta):
     the bound set by the equilibrium surface's bin-resolution error (< 0.6 bin, systematic
     along the arc, over a 0.3 m chord: atan(2 * 0.6 * 7.5 mm / 300 mm) ~ 1.7 deg at worst)."""
     ds, tr = drum(ratio=ratio, beta_deg=beta)
-    r = gl.dynamic_repose(gl.equilibrium_surface(ds))
+    r = feat.dynamic_repose(feat.equilibrium_surface(ds))
     assert float(r.repose) == pytest.approx(beta, abs=1.0)
     assert float(r.angle) < 0  # falls towards +x
     assert float(r.semi_major) == pytest.approx(tr.R, rel=0.05)
-    mirrored = gl.dynamic_repose(gl.equilibrium_surface(drum(ratio=ratio, beta_deg=beta,
+    mirrored = feat.dynamic_repose(feat.equilibrium_surface(drum(ratio=ratio, beta_deg=beta,
                                                              mirror=True)[0]))
     assert float(mirrored.repose) == pytest.approx(float(r.repose), abs=1e-6)
     assert float(mirrored.angle) == pytest.approx(-float(r.angle), abs=1e-6)

@@ -56,7 +56,8 @@ import xarray as xr
 from scipy import ndimage
 from scipy.spatial import Delaunay
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
+
 from ._geometry import Field, Polyline, bilinear, circle_exit, moving_average, steady_field
 
 __all__ = [
@@ -226,7 +227,7 @@ def free_surface(
         Default 5 for ``"occupied"`` (a staircase of bin centres), 3 for ``"packing"``.
     min_count : float, optional
         A bin is occupied when its mean count per time entry is at least this; default 5 %
-        of a full bin's mean count (see ``granflow.laws._geometry``).
+        of a full bin's mean count (see ``granflow.features._geometry``).
     level : float, optional
         Packing fraction of the iso-line; default half the bulk packing fraction.
     inside_only : bool
@@ -452,8 +453,8 @@ def both_surfaces(ds: xr.Dataset, free: xr.Dataset | None, equilibrium: xr.Datas
     """The free and equilibrium surfaces of ``ds``, computing those not given.
 
     ``normal_to`` (the surface a caller measures across) is checked here, once for the
-    analyses that need both surfaces (:func:`~granflow.laws.slices`,
-    :func:`~granflow.laws.rising_flux`); ``who`` names the caller in the message.
+    analyses that need both surfaces (:func:`~granflow.features.slices`,
+    :func:`~granflow.features.rising_flux`); ``who`` names the caller in the message.
     """
     if normal_to not in ("free", "equilibrium"):
         raise FeatureError(f"{who}: normal_to must be 'free' or 'equilibrium', "

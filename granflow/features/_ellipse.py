@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
 
 __all__ = ["fit_ellipse", "dynamic_repose", "conic_to_ellipse"]
 
@@ -183,7 +183,7 @@ def dynamic_repose(equilibrium: xr.Dataset, **kwargs) -> xr.Dataset:
     Parameters
     ----------
     equilibrium : xarray.Dataset
-        An equilibrium surface (:func:`granflow.laws.equilibrium_surface`), or any Dataset
+        An equilibrium surface (:func:`granflow.features.equilibrium_surface`), or any Dataset
         of points with ``x`` and ``z``.
     **kwargs
         Passed to :func:`fit_ellipse`.

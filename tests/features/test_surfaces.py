@@ -23,8 +23,9 @@ import pytest
 import xarray as xr
 from _drum_fields import drum, empty_drum, static_drum
 
-import granflow.laws as gl
-from granflow.laws import FeatureError
+import granflow.features as feat
+import granflow.plot as gp
+from granflow.features import FeatureError
 
 B = 2.5 * 0.003  # bin side of the fixture (m)
 
@@ -48,7 +49,7 @@ def _n_err(tr, surf, raw=False):
 
 def test_free_surface_occupied_within_half_a_bin(kinked):
     ds, tr = kinked
-    fs = gl.free_surface(ds, method="occupied")
+    fs = feat.free_surface(ds, method="occupied")
     assert fs.attrs["feature"] == "free_surface" and fs["x"].attrs["units"] == "m"
     u, n = _n_err(tr, fs)
     err = n + tr.c  # distance above the plane free surface n = -c
@@ -62,7 +63,7 @@ def test_free_surface_occupied_within_half_a_bin(kinked):
 
 def test_free_surface_packing_isoline_within_b_over_8(kinked):
     ds, tr = kinked
-    fs = gl.free_surface(ds, method="packing")
+    fs = feat.free_surface(ds, method="packing")
     assert fs.attrs["level"] == pytest.approx(0.3, rel=1e-9)  # half the bulk phi0 = 0.6
     _, n = _n_err(tr, fs)
     assert np.max(np.abs(n + tr.c)) < B / 8
@@ -71,7 +72,7 @@ def test_free_surface_packing_isoline_within_b_over_8(kinked):
 def test_head_and_toe_on_the_right_sides():
     for mirror in (False, True):
         ds, tr = drum(mirror=mirror)
-        ht = gl.head_and_toe(gl.free_surface(ds, method="packing"))
+        ht = feat.head_and_toe(feat.free_surface(ds, method="packing"))
         head, toe = ht.sel(point="head"), ht.sel(point="toe")
         # the free surface meets the wall at u = -/+ sqrt(R^2 - c^2), n = -c
         hx, hz = tr.xz(-np.sqrt(tr.R**2 - tr.c**2), -tr.c)
@@ -83,7 +84,7 @@ def test_head_and_toe_on_the_right_sides():
 
 def test_equilibrium_surface_as_built_without_shear_jump(smooth):
     ds, tr = smooth
-    es = gl.equilibrium_surface(ds)
+    es = feat.equilibrium_surface(ds)
     for raw in (False, True):
         u, n = _n_err(tr, es, raw=raw)
         err = np.abs(n - tr.n_eq(u))
@@ -97,7 +98,7 @@ def test_equilibrium_surface_as_built_without_shear_jump(smooth):
 
 def test_equilibrium_surface_within_the_interpolation_bound(kinked):
     ds, tr = kinked
-    es = gl.equilibrium_surface(ds, n=30, smooth=3)
+    es = feat.equilibrium_surface(ds, n=30, smooth=3)
     u, n = _n_err(tr, es, raw=True)
     err = n - tr.n_eq(u)
     assert np.max(np.abs(err)) < 0.6 * B
@@ -107,8 +108,8 @@ def test_equilibrium_surface_within_the_interpolation_bound(kinked):
 
 def test_equilibrium_surface_lies_below_the_free_surface(kinked):
     ds, tr = kinked
-    fs = gl.free_surface(ds)
-    es = gl.equilibrium_surface(ds, free=fs)
+    fs = feat.free_surface(ds)
+    es = feat.equilibrium_surface(ds, free=fs)
     # at the x of every equilibrium point, the free surface is higher
     order = np.argsort(fs.x.values)
     zf = np.interp(es.x.values, fs.x.values[order], fs.z.values[order])
@@ -118,8 +119,8 @@ def test_equilibrium_surface_lies_below_the_free_surface(kinked):
 def test_surfaces_mirror_with_the_drum():
     a, _ = drum()
     b, _ = drum(mirror=True)
-    for f in (lambda d: gl.free_surface(d), lambda d: gl.free_surface(d, method="packing"),
-              lambda d: gl.equilibrium_surface(d)):
+    for f in (lambda d: feat.free_surface(d), lambda d: feat.free_surface(d, method="packing"),
+              lambda d: feat.equilibrium_surface(d)):
         sa, sb = f(a), f(b)
         np.testing.assert_allclose(sa.x.values, -sb.x.values, atol=1e-9)
         np.testing.assert_allclose(sa.z.values, sb.z.values, atol=1e-9)
@@ -127,14 +128,14 @@ def test_surfaces_mirror_with_the_drum():
 
 def test_noisy_field_over_time_still_within_bounds():
     ds, tr = drum(ratio=9.0, noise=0.01, n_time=4, seed=3)
-    es = gl.equilibrium_surface(ds)
+    es = feat.equilibrium_surface(ds)
     u, n = tr.un(es.x.values, es.z.values)
     assert np.max(np.abs(n - tr.n_eq(u))) < 0.75 * B
 
 
 def test_centre_of_circulation_is_the_stationary_point(kinked, smooth):
     for ds, tr in (smooth, kinked):
-        cc = gl.centre_of_circulation(ds)
+        cc = feat.centre_of_circulation(ds)
         assert cc.attrs["method"] == "zero"
         cx, cz = tr.centre
         assert np.hypot(float(cc.x) - cx, float(cc.z) - cz) < 0.6 * B
@@ -147,37 +148,37 @@ def test_centre_of_circulation_is_the_stationary_point(kinked, smooth):
 def test_empty_bed_is_a_clear_error():
     ds = empty_drum()
     with pytest.raises(FeatureError, match="no occupied bins"):
-        gl.free_surface(ds)
+        feat.free_surface(ds)
     with pytest.raises(FeatureError, match="the bed is empty"):
-        gl.equilibrium_surface(ds)
+        feat.equilibrium_surface(ds)
 
 
 def test_static_bed_has_no_equilibrium_surface():
     ds = static_drum()
-    gl.free_surface(ds)  # a static bed still has a free surface
+    feat.free_surface(ds)  # a static bed still has a free surface
     with pytest.raises(FeatureError, match=r"the bed is static \(largest bin speed 0 m/s"):
-        gl.equilibrium_surface(ds)
+        feat.equilibrium_surface(ds)
 
 
 def test_bad_inputs_are_named():
     ds, _ = drum()
     with pytest.raises(FeatureError, match="method must be 'occupied' or 'packing'"):
-        gl.free_surface(ds, method="delaunay")
+        feat.free_surface(ds, method="delaunay")
     with pytest.raises(FeatureError, match="n must be at least 3 lines"):
-        gl.equilibrium_surface(ds, n=2)
+        feat.equilibrium_surface(ds, n=2)
     with pytest.raises(FeatureError, match="smooth must be an odd positive"):
-        gl.free_surface(ds, smooth=4)
+        feat.free_surface(ds, smooth=4)
     with pytest.raises(FeatureError, match="no attribute 'drum_radius'.*pass drum_radius"):
-        gl.free_surface(ds.drop_attrs())
+        feat.free_surface(ds.drop_attrs())
     two = xr.concat([ds, ds], dim="rpm")
     with pytest.raises(FeatureError, match=r"extra dimension\(s\) \['rpm'\].*ds.sel\(rpm=...\)"):
-        gl.free_surface(two)
+        feat.free_surface(two)
     with pytest.raises(FeatureError, match="lacks the variable.*'velocity'"):
-        gl.equilibrium_surface(ds.drop_vars("velocity"))
+        feat.equilibrium_surface(ds.drop_vars("velocity"))
     with pytest.raises(FeatureError, match="no 'packing_fraction'.*use method='occupied'"):
-        gl.free_surface(ds.drop_vars("packing_fraction"), method="packing")
+        feat.free_surface(ds.drop_vars("packing_fraction"), method="packing")
     with pytest.raises(FeatureError, match="expected an xarray.Dataset"):
-        gl.free_surface(ds["count"])
+        feat.free_surface(ds["count"])
 
 
 def test_tiny_bed_fails_clearly():
@@ -188,7 +189,7 @@ def test_tiny_bed_fails_clearly():
     cnt[0, 21, 5] = 50.0
     few["count"] = (ds["count"].dims, cnt)
     with pytest.raises(FeatureError, match="only 2 occupied bin"):
-        gl.free_surface(few)
+        feat.free_surface(few)
 
 
 def test_plot_features_draws_the_surfaces(kinked):
@@ -196,16 +197,16 @@ def test_plot_features_draws_the_surfaces(kinked):
 
     matplotlib.use("Agg")
     ds, _ = kinked
-    fs = gl.free_surface(ds)
-    es = gl.equilibrium_surface(ds, free=fs)
-    cc = gl.centre_of_circulation(ds, equilibrium=es)
-    ax = gl.plot_features(ds, fs, es, gl.head_and_toe(fs), cc, gl.slices(ds, free=fs,
+    fs = feat.free_surface(ds)
+    es = feat.equilibrium_surface(ds, free=fs)
+    cc = feat.centre_of_circulation(ds, equilibrium=es)
+    ax = gp.plot_features(ds, fs, es, feat.head_and_toe(fs), cc, feat.slices(ds, free=fs,
                                                                          equilibrium=es))
     drawn = [ln for ln in ax.get_lines() if ln.get_label() == "free surface"]
     assert len(drawn) == 1
     np.testing.assert_array_equal(drawn[0].get_xdata(), fs.x.values)
     with pytest.raises(FeatureError, match="unknown feature"):
-        gl.plot_feature(xr.Dataset(), ax=ax)
+        gp.plot_feature(xr.Dataset(), ax=ax)
     import matplotlib.pyplot as plt
 
     plt.close("all")
@@ -223,8 +224,8 @@ lie between these)."""
 def _check_drum_features(ds):
     """Both surfaces exist and do not cross, the centre of circulation is inside the bed,
     the dynamic repose angle is plausible (REPOSE_WHY)."""
-    fs = gl.free_surface(ds)
-    es = gl.equilibrium_surface(ds, free=fs)
+    fs = feat.free_surface(ds)
+    es = feat.equilibrium_surface(ds, free=fs)
     assert fs.sizes["point"] >= 5 and es.sizes["point"] >= 10
     order = np.argsort(fs.x.values)
     xf, zf = fs.x.values[order], fs.z.values[order]
@@ -233,13 +234,13 @@ def _check_drum_features(ds):
     assert np.all(np.interp(es.x.values[inside], xf, zf) > es.z.values[inside])
     R = ds.attrs["drum_radius"]
     assert np.all(np.hypot(es.x, es.z) < R)
-    cc = gl.centre_of_circulation(ds, equilibrium=es)
+    cc = feat.centre_of_circulation(ds, equilibrium=es)
     cx, cz = float(cc.x), float(cc.z)
     assert np.hypot(cx, cz) < R
     assert cz < np.interp(cx, xf, zf)  # below the free surface
     count = ds["count"].mean("time") if "time" in ds["count"].dims else ds["count"]
     assert float(count.sel(x=cx, z=cz, method="nearest")) >= 1.0  # in an occupied bin
-    rep = gl.dynamic_repose(es)
+    rep = feat.dynamic_repose(es)
     assert REPOSE_RANGE[0] < float(rep.repose) < REPOSE_RANGE[1], REPOSE_WHY
     return fs, es, cc, rep
 
@@ -264,11 +265,11 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
                           material=glass, drum_material=steel)
     path = tmp_path / "drum35.h5"
     gf.simulate(scene, path, duration=0.8, snapshot_every=1250, progress=False, threads=1)
-    series = gl.settling(path)
+    series = feat.settling(path)
     assert series.attrs["source"] == "observables"
-    np.testing.assert_allclose(series["head"], gl.settling(path, source="frames")["head"],
+    np.testing.assert_allclose(series["head"], feat.settling(path, source="frames")["head"],
                                rtol=1e-12)
-    steady = gl.steady_state(series)
+    steady = feat.steady_state(series)
     first = int(steady.first_frame)
     half = series.sizes["time"] // 2
     # the bed's height and centre of mass settle within the first half of the run; the
@@ -282,9 +283,9 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     ds = gf.open(path, bin_size=1.0, frames=slice(first, None))
     ds = ds[["count", "density", "packing_fraction", "velocity"]].load()
     fs, es, cc, rep = _check_drum_features(ds)
-    sl = gl.slices(ds, free=fs, equilibrium=es)
+    sl = feat.slices(ds, free=fs, equilibrium=es)
     assert np.sum(sl.resolved) >= 10 and np.all(sl.flux.where(sl.resolved) > 0)
-    rf = gl.rising_flux(ds, free=fs, equilibrium=es, centre=cc)
+    rf = feat.rising_flux(ds, free=fs, equilibrium=es, centre=cc)
     assert float(rf.rising_flux) > 0 and float(rf.falling_flux) > 0
 
 
@@ -302,6 +303,6 @@ def test_scaled_reference_drum_at_35_rpm(tmp_path):
     ds = gf.open(path, bin_size=2.5)
     ds = ds[["count", "density", "packing_fraction", "velocity"]].sel(time=slice(0.4, None))
     fs, es, cc, rep = _check_drum_features(ds.load())
-    sl = gl.slices(ds, free=fs, equilibrium=es)
+    sl = feat.slices(ds, free=fs, equilibrium=es)
     assert np.sum(sl.resolved) >= 10  # a thin layer at the ends is marked, not measured
     assert np.all(sl.flux.where(sl.resolved, drop=True) > 0)

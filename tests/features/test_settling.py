@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import granflow.laws as gl
-from granflow.laws import FeatureError
+import granflow.features as feat
+import granflow.plot as gp
+from granflow.features import FeatureError
 
 R = 0.075
 
@@ -32,17 +33,17 @@ def _beads(T=6, N=40, seed=0):
 
 def test_settling_from_positions_definitions():
     pos, rad = _beads()
-    s = gl.settling_from_positions(pos, rad, R)
+    s = feat.settling_from_positions(pos, rad, R)
     np.testing.assert_array_equal(s["head"], pos[..., 2].max(axis=1))
     np.testing.assert_array_equal(s.shoulder, pos[:, :5, 2].max(axis=1))
     np.testing.assert_allclose(s.centre_of_mass, pos.mean(axis=1), rtol=1e-14)
     assert s["head"].attrs["units"] == "m" and s.attrs["source"] == "frames"
     # mass-weighted centre of mass
     m = np.linspace(1, 2, pos.shape[1])
-    s2 = gl.settling_from_positions(pos, rad, R, mass=m)
+    s2 = feat.settling_from_positions(pos, rad, R, mass=m)
     np.testing.assert_allclose(s2.centre_of_mass, np.einsum("n,tnk->tk", m, pos) / m.sum())
     # with no bead on the wall the shoulder is NaN
-    s3 = gl.settling_from_positions(pos[:, 5:], rad[5:], R)
+    s3 = feat.settling_from_positions(pos[:, 5:], rad[5:], R)
     assert np.all(np.isnan(s3.shoulder))
 
 
@@ -75,13 +76,13 @@ def _write(path, pos, rad, *, observables=None, wall=None):
 
 def test_settling_from_file_frames_and_observables_agree(tmp_path):
     pos, rad = _beads()
-    ref = gl.settling_from_positions(pos, rad, R)
+    ref = feat.settling_from_positions(pos, rad, R)
     obs = {"head": ref["head"].values, "shoulder": ref.shoulder.values,
            "centre_of_mass": ref.centre_of_mass.values}
     path = tmp_path / "run.h5"
     _write(path, pos, rad, observables=obs)
-    a = gl.settling(path)
-    b = gl.settling(path, source="frames")
+    a = feat.settling(path)
+    b = feat.settling(path, source="frames")
     assert a.attrs["source"] == "observables" and b.attrs["source"] == "frames"
     for v in ("head", "shoulder", "centre_of_mass"):
         np.testing.assert_allclose(a[v], b[v], rtol=1e-14)
@@ -93,20 +94,20 @@ def test_settling_uses_recorded_wall_contacts(tmp_path):
     path = tmp_path / "run.h5"
     # only beads 1 and 3 recorded on the drum (-1); bead 2 on a flat wall (0)
     _write(path, pos, rad, wall=(np.array([1, 3, 2]), np.array([-1, -1, 0])))
-    s = gl.settling(path)
+    s = feat.settling(path)
     np.testing.assert_array_equal(s.shoulder, pos[:, [1, 3], 2].max(axis=1))
 
 
 def test_settling_file_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such file"):
-        gl.settling(tmp_path / "missing.h5")
+        feat.settling(tmp_path / "missing.h5")
     pos, rad = _beads()
     path = tmp_path / "run.h5"
     _write(path, pos, rad)
     with pytest.raises(FeatureError, match="/observables lacks one of.*use source='frames'"):
-        gl.settling(path, source="observables")
+        feat.settling(path, source="observables")
     with pytest.raises(FeatureError, match="source must be"):
-        gl.settling(path, source="guess")
+        feat.settling(path, source="guess")
 
 
 def _relaxing(tau, seed, n=400, A=0.03, sigma=5e-4, dt=0.1):
@@ -123,7 +124,7 @@ def test_steady_state_of_an_exponential_relaxation(seed):
     detector must start within two windows of t* (the spread estimated from 20 windows
     moves t* by about tau * 0.16 = 3 frames; the window grid by up to 10)."""
     tau, A, sigma, w, z = 2.0, 0.03, 5e-4, 10, 3.0
-    ss = gl.steady_state(_relaxing(tau, seed), window=w, z=z, names=["head"])
+    ss = feat.steady_state(_relaxing(tau, seed), window=w, z=z, names=["head"])
     t_star = tau * np.log(A * np.sqrt(w) / (z * sigma)) / 0.1  # frames
     assert abs(int(ss.first_frame) - t_star) <= 2 * w
     assert float(ss.first_time) == pytest.approx(0.1 * int(ss.first_frame))
@@ -134,15 +135,15 @@ def test_steady_state_of_steady_and_drifting_series():
     t = np.arange(300) * 0.1
     flat = xr.Dataset({"head": ("time", 0.05 + 1e-4 * rng.standard_normal(300))},
                       coords={"time": t})
-    assert int(gl.steady_state(flat, names=["head"]).first_frame) <= 10
+    assert int(feat.steady_state(flat, names=["head"]).first_frame) <= 10
     const = xr.Dataset({"head": ("time", np.full(300, 0.05))}, coords={"time": t})
-    assert int(gl.steady_state(const, names=["head"]).first_frame) == 0
+    assert int(feat.steady_state(const, names=["head"]).first_frame) == 0
     drift = xr.Dataset({"head": ("time", 0.05 + 1e-4 * t + 1e-4 * rng.standard_normal(300))},
                        coords={"time": t})
     with pytest.raises(FeatureError, match="'head' still drifts over the last 50% of the run"):
-        gl.steady_state(drift, names=["head"])
+        feat.steady_state(drift, names=["head"])
     with pytest.raises(FeatureError, match="need at least 5 windows"):
-        gl.steady_state(flat.isel(time=slice(0, 30)), names=["head"])
+        feat.steady_state(flat.isel(time=slice(0, 30)), names=["head"])
 
 
 def test_steady_state_takes_the_latest_series_and_skips_nan():
@@ -152,7 +153,7 @@ def test_steady_state_takes_the_latest_series_and_skips_nan():
                      "centre_of_mass": (("time", "i"),
                                         np.stack([b["head"] * 0, b["head"] * 0, b["head"]], axis=1))},
                     coords={"time": a.time, "i": ["x", "y", "z"]})
-    ss = gl.steady_state(ds)
+    ss = feat.steady_state(ds)
     assert list(ss.series.values) == ["head", "centre_of_mass_x", "centre_of_mass_z"]
     assert ss.attrs["skipped"] == "shoulder"
     assert int(ss.first_frame) == int(ss.series_first_frame.max())
@@ -164,13 +165,13 @@ def test_leading_nan_is_transient_later_nan_skips_the_series():
     a = _relaxing(1.0, 0)
     y = a["head"].values.copy()
     y[:37] = np.nan
-    lead = gl.steady_state(xr.Dataset({"shoulder": ("time", y)}, coords={"time": a.time}),
+    lead = feat.steady_state(xr.Dataset({"shoulder": ("time", y)}, coords={"time": a.time}),
                            names=["shoulder"])
     assert int(lead.first_frame) >= 37
     y = a["head"].values.copy()
     y[200] = np.nan
     ds = xr.Dataset({"shoulder": ("time", y), "head": a["head"]}, coords={"time": a.time})
-    ss = gl.steady_state(ds)
+    ss = feat.steady_state(ds)
     assert ss.attrs["skipped"] == "shoulder" and list(ss.series.values) == ["head"]
 
 
@@ -181,8 +182,8 @@ def test_plot_settling_marks_the_steady_start():
     import matplotlib.pyplot as plt
 
     ds = _relaxing(2.0, 0)
-    ss = gl.steady_state(ds, names=["head"])
-    ax = gl.plot_settling(ds, ss)
+    ss = feat.steady_state(ds, names=["head"])
+    ax = gp.plot_settling(ds, ss)
     lines = ax.get_lines()
     np.testing.assert_array_equal(lines[0].get_ydata(), ds["head"].values)
     assert lines[-1].get_xdata()[0] == pytest.approx(float(ss.first_time))

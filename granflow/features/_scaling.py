@@ -29,7 +29,8 @@ import numpy as np
 import xarray as xr
 from scipy import stats
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
+
 from ._slices import ALLOWED_S, slices
 from ._surfaces import equilibrium_surface, free_surface
 
@@ -119,7 +120,7 @@ def _pooled(sl) -> xr.Dataset:
     if isinstance(sl, Sequence) and len(sl) and all(isinstance(s, xr.Dataset) for s in sl):
         return xr.concat([s.reset_coords(drop=True) for s in sl], dim="slice",
                          combine_attrs="drop_conflicts")
-    raise FeatureError(f"fit_scaling: expected a slices Dataset (granflow.laws.slices) or a "
+    raise FeatureError(f"fit_scaling: expected a slices Dataset (granflow.features.slices) or a "
                        f"list of them, received {type(sl).__name__}")
 
 
@@ -129,7 +130,7 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
     Parameters
     ----------
     sl : xarray.Dataset or list of Dataset
-        Slices from :func:`granflow.laws.slices` (any extra dims, e.g. ``rpm``, are
+        Slices from :func:`granflow.features.slices` (any extra dims, e.g. ``rpm``, are
         pooled), or a list of them (pooled).
     velocity : {"tangential", "total"}
         Fit ``Q*`` (the tangential velocity) or ``Q*_tot`` (the speed).
@@ -154,11 +155,11 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
     for v in ("thickness", _VELOCITY[velocity]):
         if v not in ds:
             raise FeatureError(f"fit_scaling: the slices lack {v!r}; pass the output of "
-                               "granflow.laws.slices")
+                               "granflow.features.slices")
     d = ds.attrs.get("bead_diameter")
     if d is None:
         raise FeatureError("fit_scaling: the slices have no 'bead_diameter' attribute to scale "
-                           "h by; pass the output of granflow.laws.slices")
+                           "h by; pass the output of granflow.features.slices")
     if "resolved" in ds and int(ds["resolved"].sum()) < 3:
         hmin = ds.attrs.get("min_thickness", np.nan)
         raise FeatureError(

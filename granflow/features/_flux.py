@@ -27,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ._errors import FeatureError
+from granflow.errors import FeatureError
+
 from ._geometry import Polyline, bilinear, circle_exit, ray_polyline, steady_field
 from ._surfaces import both_surfaces, centre_of_circulation
 
