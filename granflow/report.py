@@ -1,7 +1,7 @@
 """``granflow report``: the reference study's figure set for one run or a sweep, as HTML.
 
 :func:`report` opens a run (or the runs of a sweep), pools its snapshots into windows,
-derives the fields, runs the analyses of :mod:`granflow.laws` and writes one PNG per
+derives the fields, runs the analyses of granflow's laws and features and writes one PNG per
 figure and an ``index.html`` that shows them with captions. The figures are those of the
 thesis (chapters 5–7): maps of |v|, |σk|, |σc|, |τ|, p, φ, |L|, |S_L|/|L|, I, div v,
 |D_vol|/|D_dev| and θ with the drum outline; the equilibrium and free surfaces over |v|;
@@ -118,10 +118,10 @@ class _Context:
 
 
 def _series(path) -> xr.Dataset:
-    """Head, shoulder and centre-of-mass series of a run (granflow.laws.settling)."""
-    from granflow import laws
+    """Head, shoulder and centre-of-mass series of a run (granflow.features.settling)."""
+    from granflow import features
 
-    series = laws.settling(path)
+    series = features.settling(path)
     try:
         import h5py
 
@@ -133,11 +133,11 @@ def _series(path) -> xr.Dataset:
 
 
 def _steady_frame(series: xr.Dataset) -> tuple[int, str]:
-    """First steady frame by granflow.laws.steady_state, and a line saying how it was chosen."""
-    from granflow import laws
+    """First steady frame by features.steady_state, and a line saying how it was chosen."""
+    from granflow import features
 
     try:
-        st = laws.steady_state(series)
+        st = features.steady_state(series)
     except Exception as exc:  # noqa: BLE001 - analyse every frame, and say why
         return 0, f"all frames (no steady state detected: {exc})"
     first = int(st["first_frame"])
@@ -259,13 +259,13 @@ def _map_figure(quantity_name: str):
 
 def _features(ctx: _Context, rpm, ds):
     """Free and equilibrium surfaces and the centre of circulation of one run (cached)."""
-    from granflow import laws
+    from granflow import features
 
     def compute():
-        free = laws.free_surface(ds)
-        eq = laws.equilibrium_surface(ds, free=free)
+        free = features.free_surface(ds)
+        eq = features.equilibrium_surface(ds, free=free)
         try:
-            centre = laws.centre_of_circulation(ds, equilibrium=eq)
+            centre = features.centre_of_circulation(ds, equilibrium=eq)
         except Exception:  # noqa: BLE001 - the surfaces are drawn without it
             centre = None
         return free, eq, centre
@@ -274,11 +274,11 @@ def _features(ctx: _Context, rpm, ds):
 
 
 def _slices(ctx: _Context, rpm, ds):
-    from granflow import laws
+    from granflow import features
 
     def compute():
         free, eq, _ = _features(ctx, rpm, ds)
-        return laws.slices(ds, s=10, n=20, normal_to="free", free=free, equilibrium=eq)
+        return features.slices(ds, s=10, n=20, normal_to="free", free=free, equilibrium=eq)
 
     return ctx.cached(f"slices:{rpm}", compute)
 
@@ -306,33 +306,33 @@ def _title(ax, rpm, extra: str = ""):
 
 
 def _draw_surfaces(ctx: _Context):
-    from granflow import laws
+    from granflow import plot
 
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
     for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
         free, eq, centre = _features(ctx, rpm, ds)
         feats = [eq, free] + ([centre] if centre is not None else [])
-        laws.plot_features(ds, *feats, ax=ax, legend=(k == 0))
+        plot.plot_features(ds, *feats, ax=ax, legend=(k == 0))
         _title(ax, rpm)
     return fig
 
 
 def _draw_slices(ctx: _Context):
-    from granflow import laws
+    from granflow import plot
 
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
     for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
         free, eq, _ = _features(ctx, rpm, ds)
-        laws.plot_features(ds, free, eq, _slices(ctx, rpm, ds), ax=ax, legend=(k == 0))
+        plot.plot_features(ds, free, eq, _slices(ctx, rpm, ds), ax=ax, legend=(k == 0))
         _title(ax, rpm)
     return fig
 
 
 def _draw_law(ctx: _Context, family: str):
     """μ(I) or φ(I) of every bin and window with every law that could be fitted."""
-    from granflow import laws
+    from granflow import laws, plot
 
     plt = _plt()
     fitter = laws.fit_friction if family == "friction" else laws.fit_packing
@@ -345,8 +345,8 @@ def _draw_law(ctx: _Context, family: str):
     if not fits:
         raise ValueError(f"no {family} law could be fitted: " + "; ".join(failures))
     fig, ax = plt.subplots(figsize=(7.0, 4.8), layout="constrained")
-    plot = laws.plot_friction if family == "friction" else laws.plot_packing
-    plot(ctx.pooled, fits=fits, ax=ax)
+    draw = plot.plot_friction if family == "friction" else plot.plot_packing
+    draw(ctx.pooled, fits=fits, ax=ax)
     if failures:
         ax.set_title("not fitted: " + ", ".join(f.split(" (")[0] for f in failures),
                      fontsize="small")
@@ -361,14 +361,14 @@ def _draw_law(ctx: _Context, family: str):
 
 
 def _draw_coaxiality_histogram(ctx: _Context):
-    from granflow import laws
+    from granflow import plot
 
     plt = _plt()
     if ctx.sweep:
         fig, ax = plt.subplots(figsize=(7.0, 4.6), layout="constrained")
-        laws.plot_coaxiality_histograms(ctx.pooled, ax=ax, dim="rpm")
+        plot.plot_coaxiality_histograms(ctx.pooled, ax=ax, dim="rpm")
         return fig
-    H = laws.coaxiality_histograms({"run": ctx.pooled})
+    H = plot.coaxiality_histograms({"run": ctx.pooled})
     frac = np.asarray(H.values[0], float)
     if not np.isfinite(frac).any():
         raise ValueError("no bin has a defined coaxiality (all NaN)")
@@ -384,7 +384,7 @@ def _draw_coaxiality_histogram(ctx: _Context):
 
 
 def _draw_scaling(ctx: _Context):
-    from granflow import laws
+    from granflow import features, plot
 
     plt = _plt()
     runs = ctx.runs()
@@ -392,10 +392,10 @@ def _draw_scaling(ctx: _Context):
     for rpm, ds in runs:
         sl = _slices(ctx, rpm, ds)
         sls.append(sl)
-        fits.append(laws.fit_scaling(sl))
+        fits.append(features.fit_scaling(sl))
     if not ctx.sweep:
         fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
-        laws.plot_scaling(sls[0], fits[0], ax=ax)
+        plot.plot_scaling(sls[0], fits[0], ax=ax)
         ax.set_xscale("log")
         ax.set_yscale("log")
         m = fits[0]["value"].sel(param="m")
@@ -403,7 +403,7 @@ def _draw_scaling(ctx: _Context):
         _title(ax, runs[0][0], f"m = {float(m):.2f} (95 % CI {lo:.2f} – {hi:.2f})")
         return fig, _scaling_lines(runs, fits)
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
-    laws.plot_scaling(sls, laws.fit_scaling(sls), ax=ax)
+    plot.plot_scaling(sls, features.fit_scaling(sls), ax=ax)
     ax.set_xscale("log")
     ax.set_yscale("log")
     rpm = [r for r, _ in runs]
@@ -428,15 +428,15 @@ def _scaling_lines(runs, fits) -> str:
 
 
 def _draw_ellipse(ctx: _Context):
-    from granflow import laws
+    from granflow import features, plot
 
     runs = ctx.runs()
     fig, axes = _axes_grid(len(runs))
     lines = []
     for k, (ax, (rpm, ds)) in enumerate(zip(axes, runs)):
         _, eq, _ = _features(ctx, rpm, ds)
-        rep = laws.dynamic_repose(eq)
-        laws.plot_features(ds, eq, rep, ax=ax, legend=(k == 0))
+        rep = features.dynamic_repose(eq)
+        plot.plot_features(ds, eq, rep, ax=ax, legend=(k == 0))
         angle = abs(float(rep["angle"]))
         _title(ax, rpm, f"repose {angle:.1f}°")
         head = f"{rpm:g} rpm: " if rpm is not None else ""
@@ -446,7 +446,7 @@ def _draw_ellipse(ctx: _Context):
 
 
 def _draw_series(ctx: _Context):
-    from granflow import laws
+    from granflow import features, plot
 
     if not ctx.observables:
         raise KeyError("no /observables series in the run file(s) (head, shoulder, "
@@ -456,13 +456,13 @@ def _draw_series(ctx: _Context):
     for ax, (rpm, obs) in zip(axes, ctx.observables):
         head = f"{float(rpm):g} rpm: " if rpm is not None else ""
         try:
-            steady = laws.steady_state(obs)
+            steady = features.steady_state(obs)
             lines.append(f"{head}steady from frame {int(steady['first_frame'])} "
                          f"(t = {float(steady['first_time']):.4g} s)")
         except Exception as exc:  # noqa: BLE001 - a run still settling: no marker
             steady = None
             lines.append(f"{head}no steady state detected: {exc}")
-        laws.plot_settling(obs, steady, ax=ax)
+        plot.plot_settling(obs, steady, ax=ax)
         _title(ax, rpm)
     if len(axes) == 1:
         fig.set_size_inches(6.4, 4.2)
@@ -609,7 +609,7 @@ def report(
         of every window.
     first_frame : int, "auto" or None
         First snapshot to analyse. ``"auto"`` (default): the first steady frame that
-        :func:`granflow.laws.steady_state` proposes from the run's head, shoulder and
+        :func:`granflow.features.steady_state` proposes from the run's head, shoulder and
         centre-of-mass series (all frames, with a line on the page saying why, when it
         finds none); None or 0: every frame.
     observables : xarray.Dataset, optional
@@ -743,6 +743,6 @@ def add_parser(subparsers) -> None:
                         help="snapshots pooled per window (default 10)")
     parser.add_argument("--first-frame", default="auto",
                         help="first snapshot to analyse: 'auto' (default, the steady state "
-                             "granflow.laws.steady_state detects) or a frame index")
+                             "granflow.features.steady_state detects) or a frame index")
     parser.add_argument("-q", "--quiet", action="store_true", help="no per-figure lines")
     parser.set_defaults(func=_command)

@@ -88,7 +88,7 @@ def test_every_figure_is_drawn_by_plot():
 
 def test_laws_and_features_import_no_plotting():
     code = ("import sys, granflow.laws, granflow.features; "
-            "bad = sorted(m for m in sys.modules if m.startswith(('matplotlib', 'granflow.plot'))); "
+            "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'granflow.plot'))]; "
             "assert not bad, bad")
     root = str(pathlib.Path(granflow.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}

@@ -45,9 +45,9 @@ ds
 # Settling
 # --------
 # The head, departure shoulder and centre of mass of the bed (thesis §3.4.3), and the
-# first steady frame that :func:`granflow.laws.steady_state` proposes.
-series = gf.laws.settling(path)
-steady = gf.laws.steady_state(series)
-gf.laws.plot_settling(series, steady)
+# first steady frame that :func:`granflow.features.steady_state` proposes.
+series = gf.features.settling(path)
+steady = gf.features.steady_state(series)
+gf.plot.plot_settling(series, steady)
 print(f"steady from frame {int(steady.first_frame)} (t = {float(steady.first_time):.2f} s)")
 plt.show()

@@ -15,7 +15,7 @@ import granflow.plot  # registers the ds.granflow accessor
 from granflow._demo import example_run
 
 path = example_run("drum")
-steady = gf.laws.steady_state(gf.laws.settling(path))
+steady = gf.features.steady_state(gf.features.settling(path))
 ds = gf.open(path, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()
 

@@ -16,7 +16,7 @@ import granflow.plot
 from granflow._demo import example_run
 
 path = example_run("drum")
-steady = gf.laws.steady_state(gf.laws.settling(path))
+steady = gf.features.steady_state(gf.features.settling(path))
 ds = gf.open(path, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()
 
@@ -25,7 +25,7 @@ pooled = gf.fields.pool(ds, time=10).load()
 # -----------------------------------
 fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
 pooled.granflow.map("coaxiality", ax=a)
-H = gf.laws.coaxiality_histograms({"35 rpm": pooled})
+H = gf.plot.coaxiality_histograms({"35 rpm": pooled})
 b.stairs(H.values[0], H.attrs["theta_edges"], fill=True)
 b.set_xscale("log")
 b.set_xlabel("θ (degree)")
@@ -42,5 +42,5 @@ print(f"median θ = {np.nanmedian(theta):.1f}°, {np.mean(theta[np.isfinite(thet
 # and the colinearity ratios ζ1/δ1 and ζ2/δ2.
 measures = gf.fields.tensor_measures(pooled)
 print(list(measures.data_vars))
-gf.laws.plot_colinearity(pooled)
+gf.plot.plot_colinearity(pooled)
 plt.show()

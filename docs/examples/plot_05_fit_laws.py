@@ -14,7 +14,7 @@ import granflow as gf
 from granflow._demo import example_run
 
 path = example_run("drum")
-steady = gf.laws.steady_state(gf.laws.settling(path))
+steady = gf.features.steady_state(gf.features.settling(path))
 ds = gf.open(path, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()
 
@@ -39,6 +39,6 @@ print(gf.laws.format_literature_comparison(gf.laws.compare_with_literature(fit))
 # The scatter and the fits
 # ------------------------
 fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5), layout="constrained")
-gf.laws.plot_friction(pooled, ax=a)
-gf.laws.plot_packing(pooled, ax=b)
+gf.plot.plot_friction(pooled, ax=a)
+gf.plot.plot_packing(pooled, ax=b)
 plt.show()

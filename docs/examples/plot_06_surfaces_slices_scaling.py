@@ -14,30 +14,30 @@ import granflow as gf
 from granflow._demo import example_run
 
 path = example_run("drum")
-steady = gf.laws.steady_state(gf.laws.settling(path))
+steady = gf.features.steady_state(gf.features.settling(path))
 # This small drum's flowing layer is only ~4 beads thick: bins of 1.5 d (instead of the
 # reference's 2.5 d) resolve it with the two bins per slice the slices need.
 ds = gf.open(path, bin_size=1.5, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()
 
-free = gf.laws.free_surface(pooled)
-eq = gf.laws.equilibrium_surface(pooled, free=free)
-centre = gf.laws.centre_of_circulation(pooled, equilibrium=eq)
-sl = gf.laws.slices(pooled, s=10, n=20, normal_to="free", free=free, equilibrium=eq)
+free = gf.features.free_surface(pooled)
+eq = gf.features.equilibrium_surface(pooled, free=free)
+centre = gf.features.centre_of_circulation(pooled, equilibrium=eq)
+sl = gf.features.slices(pooled, s=10, n=20, normal_to="free", free=free, equilibrium=eq)
 
 fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5), layout="constrained")
-gf.laws.plot_features(pooled, free, eq, centre, ax=a)
-gf.laws.plot_features(pooled, free, eq, sl, ax=b, legend=False)
+gf.plot.plot_features(pooled, free, eq, centre, ax=a)
+gf.plot.plot_features(pooled, free, eq, sl, ax=b, legend=False)
 plt.show()
 
 # %%
 # The scaling law
 # ---------------
-fit = gf.laws.fit_scaling(sl)
+fit = gf.features.fit_scaling(sl)
 m = fit["value"].sel(param="m")
 print(f"m = {float(m):.2f}, 95 % interval [{float(fit.ci_low.sel(param='m')):.2f}, "
       f"{float(fit.ci_high.sel(param='m')):.2f}]; <v_t> ~ h^{2 * float(m) - 1:.2f}")
-ax = gf.laws.plot_scaling(sl, fit)
+ax = gf.plot.plot_scaling(sl, fit)
 ax.set_xscale("log")
 ax.set_yscale("log")
 plt.show()
@@ -45,4 +45,4 @@ plt.show()
 # %%
 # The rising flux through the centre of circulation
 # --------------------------------------------------
-gf.laws.rising_flux(pooled, free=free, equilibrium=eq, centre=centre)
+gf.features.rising_flux(pooled, free=free, equilibrium=eq, centre=centre)

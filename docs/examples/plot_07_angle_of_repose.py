@@ -13,22 +13,22 @@ import granflow as gf
 from granflow._demo import example_run
 
 path = example_run("drum")
-steady = gf.laws.steady_state(gf.laws.settling(path))
+steady = gf.features.steady_state(gf.features.settling(path))
 # This small drum's flowing layer is only ~4 beads thick: bins of 1.5 d (instead of the
 # reference's 2.5 d) resolve it with the two bins per slice the slices need.
 ds = gf.open(path, bin_size=1.5, frames=slice(int(steady.first_frame), None))
 pooled = gf.fields.pool(ds, time=10).load()
 
-eq = gf.laws.equilibrium_surface(pooled)
-repose = gf.laws.dynamic_repose(eq)
+eq = gf.features.equilibrium_surface(pooled)
+repose = gf.features.dynamic_repose(eq)
 print(f"dynamic angle of repose: {abs(float(repose.angle)):.1f}°")
-gf.laws.plot_features(pooled, eq, repose)
+gf.plot.plot_features(pooled, eq, repose)
 plt.show()
 
 # %%
 # Local angles along the layer
 # ----------------------------
-sl = gf.laws.slices(pooled)
+sl = gf.features.slices(pooled)
 fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
 ax.plot(sl.arc_fraction, sl.repose_free, "o-", label="free surface")
 ax.plot(sl.arc_fraction, sl.repose_equilibrium, "s-", label="equilibrium surface")

@@ -227,7 +227,7 @@ def free_surface(
         Default 5 for ``"occupied"`` (a staircase of bin centres), 3 for ``"packing"``.
     min_count : float, optional
         A bin is occupied when its mean count per time entry is at least this; default 5 %
-        of a full bin's mean count (see ``granflow.features._geometry``).
+        of a full bin's mean count (see :func:`steady_field`).
     level : float, optional
         Packing fraction of the iso-line; default half the bulk packing fraction.
     inside_only : bool
