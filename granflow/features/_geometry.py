@@ -111,9 +111,9 @@ def steady_field(
 ) -> Field:
     """Collapse ``ds`` (dims [time,] x, z[, i]) to one :class:`Field`.
 
-    The map every flow feature is measured on (see the module docstring): the
-    density-weighted mean velocity, the mean count and packing fraction, and the occupied
-    bins.
+    The map every flow feature is measured on: the density-weighted time mean of the
+    velocity (NaN in unoccupied bins), the time means of the count and the packing
+    fraction, and the occupied bins.
 
     Parameters
     ----------
