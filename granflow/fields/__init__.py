@@ -2,7 +2,13 @@
 
 from ._derive import FIELD_ATTRS, derive, regression
 from ._grid import Grid
-from ._moments import MOMENT_ATTRS, MOMENT_DIMS, frame_moments, moments_to_dataset
+from ._moments import (
+    MOMENT_ATTRS,
+    MOMENT_DIMS,
+    frame_moments,
+    frame_moments_start,
+    moments_to_dataset,
+)
 from ._pool import average, pool
 from ._tensors import (
     coaxiality,
@@ -17,6 +23,7 @@ from ._tensors import (
 __all__ = [
     "Grid",
     "frame_moments",
+    "frame_moments_start",
     "moments_to_dataset",
     "derive",
     "pool",

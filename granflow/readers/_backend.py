@@ -29,17 +29,9 @@ import xarray as xr
 from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
-from ._errors import FieldCacheWarning, MissingParameterError
-from ._h5md_reader import H5MDSource
-
-try:  # the pinned public API of granflow.fields
-    from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
-except ImportError:  # pragma: no cover - while fields/__init__ does not re-export yet
-    from granflow.fields._derive import derive
-    from granflow.fields._grid import Grid
-    from granflow.fields._moments import frame_moments, moments_to_dataset
-# private: start the kernels and return (the block binning reads the next frame meanwhile)
-from granflow.fields._moments import frame_moments_start  # noqa: E402
+from granflow.errors import FieldCacheWarning, MissingParameterError
+from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
+from granflow.h5md import H5MDSource, is_h5md
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
@@ -176,7 +168,6 @@ class FieldSource:
         self._n_vars = len(self._template.data_vars)
         self._served: dict[int, set] = {}
 
-    # -- geometry ---------------------------------------------------------------------
     def _period(self):
         src = self.source
         p = self.parameters.get("period")
@@ -237,7 +228,6 @@ class FieldSource:
                 ) from None
         return Grid.for_extent(x_range, z_range, length_y, b)
 
-    # -- computing ------------------------------------------------------------------
     def _moments(self, frame: int | None) -> dict:
         """Moments of one file frame (None: an empty frame, for the template)."""
         args, kw = self._inputs(frame)
@@ -331,7 +321,7 @@ class FieldSource:
         return self._template
 
     def _reopen_if_closed(self):
-        if not self.source._file.id.valid:  # closed by ds.close(): reopen on demand
+        if self.source.closed:  # closed by ds.close(): reopen on demand
             self.source = H5MDSource(self.path, units=self._kwargs["units"],
                                      particle_group=self._kwargs["particle_group"])
 
@@ -421,7 +411,7 @@ class FieldSource:
             self._cached = 0
             self._budget_evicted.clear()
 
-    # -- pickling: by name and options, to one shared object per process ------------
+    # pickled by name and options, unpickled to one shared object per process
     def registry_key(self) -> tuple:
         try:
             mtime = os.stat(self.path).st_mtime_ns
@@ -520,13 +510,7 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             return False
         if not os.path.splitext(path)[1].lower() in (".h5", ".h5md", ".hdf5", ".hdf"):
             return False
-        try:
-            import h5py
-
-            with h5py.File(path, "r") as f:
-                return "h5md" in f and "particles" in f
-        except (OSError, ValueError):
-            return False
+        return is_h5md(path)
 
 
 def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
