@@ -23,7 +23,7 @@ __version__ = "0.1.0"
 
 _SUBPACKAGES = (
     "errors", "h5md", "dem", "readers", "fields", "laws", "features", "plot", "sweep",
-    "report",
+    "report", "data",
 )
 
 # name -> module that defines it
