@@ -12,6 +12,8 @@ import os
 import numpy as np
 import xarray as xr
 
+from ._common import axes
+
 __all__ = ["read_observables", "series"]
 
 
@@ -72,10 +74,7 @@ def series(observables: xr.Dataset, ax=None):
     -------
     matplotlib.axes.Axes
     """
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    ax = axes(ax, figsize=(6.4, 4.0), layout="constrained")
     present = [n for n in ("head", "shoulder", "centre_of_mass") if n in observables]
     if not present:
         raise KeyError(
