@@ -12,7 +12,7 @@ Entries
 :func:`drum_run` (``run("drum")``)
     A 75 mm drum, 12 mm (4 beads) long, of 915 glass beads of 3 mm at 35 rpm, 40 % fill:
     1.2 s simulated, a frame every 10 ms; the examples use it from 0.6 s (frame 60), and
-    :func:`granflow.laws.steady_state` finds its settling series steady from 0.5 s.
+    :func:`granflow.features.steady_state` finds its settling series steady from 0.5 s.
 :func:`sweep_runs`
     The same machinery as ``granflow sweep`` on a 48 mm drum of 246 beads at 20, 40 and
     60 rpm: each speed settles 0.5 s from the settled state of the slower one (the first

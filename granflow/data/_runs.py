@@ -18,7 +18,7 @@ if TYPE_CHECKING:  # the sweep module pulls in dask.distributed: only when a swe
 #: ``"drum"``: 915 beads x 600 000 steps of 2 us = 5.5e8 particle-steps. 35 rpm turns
 #: the 75 mm drum by 126 degrees in its 0.6 s of settling: the bed has avalanched and
 #: flows steadily from then on (the gallery's first example shows
-#: :func:`granflow.laws.steady_state` on it).
+#: :func:`granflow.features.steady_state` on it).
 RUNS: dict[str, dict] = {
     "drum": {"scene": {"rpm": 35, "drum_diameter": 0.075, "drum_length": 0.012, "fill": 0.4,
                        "seed": 0},
