@@ -340,7 +340,7 @@ def bench_bins(rng, sizes, pos, zs, pairs, force, branch):
         full, _ = _classes(grid, zs, b)
         e, _, _, nb = _l_error(ds, full)
         phi = ds.packing_fraction.values[0][full]
-        cnt = ds["count"].values[0][full]
+        cnt = ds["bead_count"].values[0][full]
         rows.append((b, grid.nx * grid.nz, tm, td, float(cnt.mean()), e, float(phi.std() / phi.mean()), nb))
     return rows
 

@@ -16,7 +16,7 @@ defines it:
 * ``phi = phi_max - a I`` (the linear packing law),
 * ``sigma = tau - p I``, split into a kinetic part ``I/(I + 0.1)`` of it and a contact rest.
 
-Bins outside the bed have ``count == 0`` and NaN fields, bins crossing the drum wall are
+Bins outside the bed have ``bead_count == 0`` and NaN fields, bins crossing the drum wall are
 ``inside == False``, as the contract says. Tests use the known parameters stored in
 ``ds.attrs["synthetic_*"]``.
 """
@@ -155,7 +155,7 @@ def drum_dataset(
     T = tdims + ("i", "j")
     ds = xr.Dataset(
         {
-            "count": var(count, tdims, "1", "particle centres in the bin"),
+            "bead_count": var(count, tdims, "1", "particle centres in the bin"),
             "density": var(density, tdims, "kg m-3", "density"),
             "packing_fraction": var(phi, tdims, "1", "packing fraction"),
             "velocity": var(v, tdims + ("i",), "m s-1", "velocity"),

@@ -214,7 +214,7 @@ def test_read_observables_and_series(tmp_path):
 def test_accessor_blanks_empty_bins(ds):
     # sums over no particle give p = 0 in an empty bin: no material, so no map value
     zero_filled = ds.assign(pressure=ds.pressure.fillna(0.0).assign_attrs(ds.pressure.attrs))
-    empty = (ds["count"] == 0).all("time").values & ds.inside.values
+    empty = (ds["bead_count"] == 0).all("time").values & ds.inside.values
     assert empty.any()
     raw = gp.map(zero_filled.pressure).collections[0].get_array()
     shown = zero_filled.granflow.map("pressure").collections[0].get_array()

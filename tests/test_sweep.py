@@ -123,7 +123,7 @@ def test_open_sweep_stacks_the_speeds(swept):
     assert float(ds["time"][0]) == 0.0 and ds["run_time"].dims == ("time",)
     for rpm in (20, 40, 60):
         one = gf.open(swept / f"rpm{rpm:03d}.h5", bin_size=2.5)
-        np.testing.assert_array_equal(ds["count"].sel(rpm=rpm).values, one["count"].values)
+        np.testing.assert_array_equal(ds["bead_count"].sel(rpm=rpm).values, one["bead_count"].values)
     with pytest.raises(SweepError, match=r"runs share the speed\(s\) \[20.0\] rpm"):
         open_sweep([swept / "rpm020.h5", swept / "rpm020.h5"])
 
@@ -133,7 +133,7 @@ def test_open_of_several_runs_is_open_sweep(swept):
     several = gf.open(paths, bin_size=2.5)
     stacked = gf.open_sweep(paths, bin_size=2.5)
     assert list(several["rpm"].values) == [20, 40, 60]
-    np.testing.assert_array_equal(several["count"].values, stacked["count"].values)
+    np.testing.assert_array_equal(several["bead_count"].values, stacked["bead_count"].values)
     # the accessor is there without importing granflow.plot by hand
     assert several.granflow.quantity("speed").dims[:2] == ("rpm", "time")
     with pytest.raises(TypeError, match=r"frames= selects snapshots of one run"):

@@ -8,7 +8,7 @@ The binned field
 ----------------
 :func:`steady_field` collapses a Dataset of the DESIGN.md contract to one (x, z) map: the
 velocity is averaged over ``time`` with the density as weight (the mass-weighted mean,
-exact for bins of equal volume), ``count`` and ``packing_fraction`` are time means. A bin is
+exact for bins of equal volume), ``bead_count`` and ``packing_fraction`` are time means. A bin is
 *occupied* when its mean count per time entry is at least ``min_count`` (and, with
 ``inside_only``, when it lies entirely inside the drum); unoccupied bins are NaN for the
 velocity, whatever the Dataset holds there. The default ``min_count`` is 5 % of a full
@@ -118,7 +118,7 @@ def steady_field(
     Parameters
     ----------
     ds : xarray.Dataset
-        Fields of one run (granflow contract: dims x, z, optionally time; ``count``,
+        Fields of one run (granflow contract: dims x, z, optionally time; ``bead_count``,
         ``velocity`` unless ``need_velocity`` is False).
     who : str
         The caller's name, which starts every error message.
@@ -155,15 +155,15 @@ def steady_field(
                 f"{who}: the Dataset has no {dim!r} dimension (dims {tuple(ds.dims)}); "
                 "expected bin centres on dims x and z as granflow.open returns"
             )
-    need = ["count"] + (["velocity"] if need_velocity else [])
+    need = ["bead_count"] + (["velocity"] if need_velocity else [])
     missing = [v for v in need if v not in ds]
     if missing:
         raise FeatureError(
-            f"{who}: the Dataset lacks the variable(s) {missing}; expected 'count' and "
+            f"{who}: the Dataset lacks the variable(s) {missing}; expected 'bead_count' and "
             "'velocity' (time, x, z, i) of the granflow contract"
         )
     allowed = {"time", "x", "z", "i", "j"}
-    extra = [d for d in ds["count"].dims if d not in allowed]
+    extra = [d for d in ds["bead_count"].dims if d not in allowed]
     if need_velocity:
         extra += [d for d in ds["velocity"].dims if d not in allowed and d not in extra]
     if extra:
@@ -179,7 +179,7 @@ def steady_field(
     x = np.asarray(ds["x"].values, dtype=float)
     z = np.asarray(ds["z"].values, dtype=float)
 
-    count = ds["count"].transpose(..., "x", "z")
+    count = ds["bead_count"].transpose(..., "x", "z")
     has_time = "time" in count.dims
     cnt = np.asarray(count.values, dtype=float)
     cnt = np.where(np.isfinite(cnt), cnt, 0.0)

@@ -216,7 +216,7 @@ def free_surface(
     Parameters
     ----------
     ds : xarray.Dataset
-        Fields of one run (granflow contract: ``count``; ``packing_fraction`` for
+        Fields of one run (granflow contract: ``bead_count``; ``packing_fraction`` for
         ``method="packing"``; attrs ``drum_radius``, ``bead_diameter``).
     method : {"occupied", "packing"}
         ``"occupied"``: upper edges of the Delaunay triangulation of the occupied bin
@@ -361,7 +361,7 @@ def equilibrium_surface(
     Parameters
     ----------
     ds : xarray.Dataset
-        Fields of one run (``count``, ``velocity``; attrs ``drum_radius``,
+        Fields of one run (``bead_count``, ``velocity``; attrs ``drum_radius``,
         ``bead_diameter``).
     n : int
         Number of lines (points), equally spaced on the chord from head to toe.

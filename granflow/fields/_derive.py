@@ -7,7 +7,7 @@ snapshots pooled into it: ``moment_snapshots``) and the effective volume
 =====================  ==============================================================
 field                  from the moments
 =====================  ==============================================================
-``count``              :math:`N`
+``bead_count``         :math:`N`
 ``density``            :math:`\rho = \sum m / V`
 ``packing_fraction``   :math:`\phi = \sum V(\text{sphere} \cap \text{bin}) / V`
 ``velocity``           :math:`\bar v = \sum m v / \sum m`
@@ -72,7 +72,7 @@ __all__ = ["derive", "FIELD_ATTRS", "FIELD_NAMES"]
 
 #: field -> (units, long_name)
 FIELD_ATTRS: dict[str, tuple[str, str]] = {
-    "count": ("1", "particle centres in the bin"),
+    "bead_count": ("1", "bead centres in the bin"),
     "density": ("kg m-3", "bulk density"),
     "packing_fraction": ("1", "packing fraction (exact sphere-bin overlap)"),
     "velocity": ("m s-1", "density-weighted mean velocity"),
@@ -331,7 +331,7 @@ def derive(
         )
         if len(outputs) == 1:
             results = (results,)
-    f: dict[str, xr.DataArray] = {"count": ds["moment_count"]}
+    f: dict[str, xr.DataArray] = {"bead_count": ds["moment_count"]}
     for name, arr in zip(outputs, results):
         core = _FIELD_CORE[name]
         lead = [dd for dd in arr.dims if dd not in core]

@@ -72,7 +72,7 @@ def pool(
     >>> frames = [frame_moments(g, rng.random((20, 3)), rng.normal(size=(20, 3)), None,
     ...                         np.ones(20)) for _ in range(4)]
     >>> ds = moments_to_dataset(frames, g, np.arange(4.0), np.arange(4))
-    >>> pool(ds, time=2).sizes["time"], int(pool(ds, time=4)["count"].item())
+    >>> pool(ds, time=2).sizes["time"], int(pool(ds, time=4)["bead_count"].item())
     (2, 80)
     >>> mean = pool(ds, time=2, average=True)
     >>> sorted(v for v in mean.data_vars if v.startswith("density"))

@@ -474,7 +474,7 @@ def _select(ds, *, norm, I_range, max_coaxiality, inside_only, min_count, func):
             "pass the Dataset of granflow.open or granflow.fields.pool."
         )
     # load only what the selection reads (one compute for a dask-backed Dataset)
-    use = ["inertial_number", "packing_fraction", "coaxiality", "alignment", "count", "inside",
+    use = ["inertial_number", "packing_fraction", "coaxiality", "alignment", "bead_count", "inside",
            "friction_sem", "packing_fraction_sem"]
     if "friction" not in ds:
         use += ["shear_stress", "pressure"]
@@ -508,11 +508,11 @@ def _select(ds, *, norm, I_range, max_coaxiality, inside_only, min_count, func):
         mask = mask & ds["inside"].astype(bool)
         counts["n_inside"] = int(mask.sum())
     if min_count > 0:
-        if "count" not in ds:
+        if "bead_count" not in ds:
             raise ValueError(
-                f"{func}: min_count={min_count} but ds has no 'count' variable. Fix: pass min_count=0."
+                f"{func}: min_count={min_count} but ds has no 'bead_count' variable. Fix: pass min_count=0."
             )
-        mask = mask & (ds["count"] >= min_count)
+        mask = mask & (ds["bead_count"] >= min_count)
         counts[f"n_count_ge_{min_count}"] = int(mask.sum())
     if max_coaxiality is not None:
         if "coaxiality" not in ds:
@@ -613,7 +613,7 @@ def select_samples(
     ds : xarray.Dataset
         The contract Dataset: ``inertial_number`` and at least one of ``friction`` (or
         ``shear_stress`` + ``pressure``) and ``packing_fraction``; optional ``coaxiality``,
-        ``alignment``, ``count``, coord ``inside``.
+        ``alignment``, ``bead_count``, coord ``inside``.
     norm : {"jop", "frobenius"}
         μ = |τ|_J / p (default) or |τ| / p = √2 |τ|_J / p.
     I_range : (float, float), optional
@@ -861,7 +861,7 @@ def fit_friction(
     ds : xarray.Dataset
         Fields of the contract (``granflow.open``, ``granflow.fields.pool``): variables
         ``inertial_number`` and ``friction`` (or ``shear_stress`` and ``pressure``);
-        optional ``coaxiality``, ``alignment``, ``count``, coord ``inside``.
+        optional ``coaxiality``, ``alignment``, ``bead_count``, coord ``inside``.
     law : {"linear", "jop", "loglinear"}
         See :mod:`granflow.laws._laws`.
     norm : {"jop", "frobenius"}
@@ -932,7 +932,7 @@ def fit_packing(
     ----------
     ds : xarray.Dataset
         Fields of the contract: ``inertial_number``, ``packing_fraction``; optional
-        ``coaxiality``, ``alignment``, ``count``, coord ``inside``.
+        ``coaxiality``, ``alignment``, ``bead_count``, coord ``inside``.
     law : {"linear", "power", "exponential"}
     I_range, max_coaxiality, inside_only, min_count, confidence, by
         As :func:`fit_friction`.

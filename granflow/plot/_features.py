@@ -82,14 +82,14 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
     *features : xarray.Dataset
         Outputs of the feature functions, drawn in order.
     background : str
-        ``"speed"`` (|v|, m s-1), ``"count"``, or any variable on (x, z) / (time, x, z).
+        ``"speed"`` (|v|, m s-1), ``"bead_count"``, or any variable on (x, z) / (time, x, z).
     """
     ax = axes(ax, **_FIGURE)
     field = steady_field(ds, who="plot_features", need_velocity="velocity" in ds)
     if background == "speed":
         val, label = field.speed, "|v| (m s-1)"
-    elif background == "count":
-        val, label = np.where(field.occupied, field.count, np.nan), "count"
+    elif background == "bead_count":
+        val, label = np.where(field.occupied, field.count, np.nan), "bead count"
     elif background in ds:
         da = ds[background]
         if "time" in da.dims:
@@ -98,7 +98,7 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
         label = f"{da.attrs.get('long_name', background)} ({da.attrs.get('units', '')})"
     else:
         raise FeatureError(f"plot_features: background {background!r} is neither 'speed', "
-                           "'count' nor a variable of the Dataset")
+                           "'bead_count' nor a variable of the Dataset")
     m = ax.pcolormesh(edges(field.x), edges(field.z), val.T, cmap=cmap, shading="flat")
     ax.figure.colorbar(m, ax=ax, label=label, shrink=0.8)
     th = np.linspace(0, 2 * np.pi, 361)

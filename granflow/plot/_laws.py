@@ -242,8 +242,8 @@ def coaxiality_histograms(
             keep = xr.ones_like(th, dtype=bool)
             if inside_only and "inside" in r.coords:
                 keep = keep & r["inside"].astype(bool)
-            if min_count > 0 and "count" in r:
-                keep = keep & (r["count"] >= min_count)
+            if min_count > 0 and "bead_count" in r:
+                keep = keep & (r["bead_count"] >= min_count)
             v = th.where(keep).values.ravel()
         else:
             v = np.asarray(r.values if isinstance(r, xr.DataArray) else r, dtype=float).ravel()
@@ -326,8 +326,8 @@ def plot_colinearity(
         keep = xr.ones_like(r.isel(k=0), dtype=bool)
         if inside_only and "inside" in ds.coords:
             keep = keep & ds["inside"].astype(bool)
-        if min_count > 0 and "count" in ds:
-            keep = keep & (ds["count"] >= min_count)
+        if min_count > 0 and "bead_count" in ds:
+            keep = keep & (ds["bead_count"] >= min_count)
         r = r.where(keep)
     elif isinstance(ds, xr.DataArray) and "k" in ds.dims:
         r = ds

@@ -290,15 +290,15 @@ def panels(
 
 
 def occupied(ds: xr.Dataset, da: xr.DataArray) -> xr.DataArray:
-    """``da`` blank (NaN) where the bin holds no particle centre (``ds["count"] == 0``).
+    """``da`` blank (NaN) where the bin holds no particle centre (``ds["bead_count"] == 0``).
 
     An empty bin has no material: its stresses and pressure are 0 by the sums, not a
     measurement, and would otherwise paint the space above the bed as "zero stress".
     """
-    if "count" not in ds.variables:
+    if "bead_count" not in ds.variables:
         return da
     attrs = dict(da.attrs)
-    return da.where(ds["count"] > 0).assign_attrs(attrs)
+    return da.where(ds["bead_count"] > 0).assign_attrs(attrs)
 
 
 def quantity_map(ds: xr.Dataset, name: str, ax=None, *, occupied_only: bool = True, **kwargs):

@@ -119,8 +119,8 @@ QUANTITIES: dict[str, Quantity] = {
                  _variable("friction")),
         Quantity("coaxiality", "θ", "coaxiality of τ and D", "degree", ("coaxiality",),
                  _variable("coaxiality"), cmap="cividis"),
-        Quantity("count", "N", "particle centres per bin", "1", ("count",),
-                 _variable("count"), cmap="Greys"),
+        Quantity("bead_count", "N", "bead centres per bin", "1", ("bead_count",),
+                 _variable("bead_count"), cmap="Greys"),
     ]
 }
 

@@ -197,7 +197,7 @@ def drum(
     td = ("time", "x", "z")
     ds = xr.Dataset(
         {
-            "count": var(count, td, "1", "particle centres in the bin"),
+            "bead_count": var(count, td, "1", "particle centres in the bin"),
             "density": var(dens, td, "kg m-3", "density"),
             "packing_fraction": var(phi, td, "1", "packing fraction"),
             "velocity": var(vel, td + ("i",), "m s-1", "velocity"),
@@ -231,7 +231,7 @@ def static_drum(**kwargs) -> xr.Dataset:
 def empty_drum(**kwargs) -> xr.Dataset:
     """No beads: count 0, velocity NaN everywhere."""
     ds, _ = drum(**kwargs)
-    ds["count"] = ds["count"] * 0.0
+    ds["bead_count"] = ds["bead_count"] * 0.0
     ds["packing_fraction"] = ds["packing_fraction"] * 0.0
     ds["density"] = ds["density"] * 0.0
     ds["velocity"] = ds["velocity"] * np.nan

@@ -121,7 +121,7 @@ def test_slice_arguments_are_checked(kinked):
     with pytest.raises(FeatureError, match="n must be a positive number"):
         feat.slices(ds, n=0)
     with pytest.raises(FeatureError, match="free must be a surface Dataset"):
-        feat.slices(ds, free=ds["count"], equilibrium=es)
+        feat.slices(ds, free=ds["bead_count"], equilibrium=es)
 
 
 def test_layer_thinner_than_two_bins_is_unresolved():

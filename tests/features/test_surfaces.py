@@ -178,16 +178,16 @@ def test_bad_inputs_are_named():
     with pytest.raises(FeatureError, match="no 'packing_fraction'.*use method='occupied'"):
         feat.free_surface(ds.drop_vars("packing_fraction"), method="packing")
     with pytest.raises(FeatureError, match="expected an xarray.Dataset"):
-        feat.free_surface(ds["count"])
+        feat.free_surface(ds["bead_count"])
 
 
 def test_tiny_bed_fails_clearly():
     ds, _ = drum()
     few = ds.copy()
-    cnt = np.zeros_like(ds["count"].values)
+    cnt = np.zeros_like(ds["bead_count"].values)
     cnt[0, 20, 5] = 50.0
     cnt[0, 21, 5] = 50.0
-    few["count"] = (ds["count"].dims, cnt)
+    few["bead_count"] = (ds["bead_count"].dims, cnt)
     with pytest.raises(FeatureError, match="only 2 occupied bin"):
         feat.free_surface(few)
 
@@ -238,7 +238,7 @@ def _check_drum_features(ds):
     cx, cz = float(cc.x), float(cc.z)
     assert np.hypot(cx, cz) < R
     assert cz < np.interp(cx, xf, zf)  # below the free surface
-    count = ds["count"].mean("time") if "time" in ds["count"].dims else ds["count"]
+    count = ds["bead_count"].mean("time") if "time" in ds["bead_count"].dims else ds["bead_count"]
     assert float(count.sel(x=cx, z=cz, method="nearest")) >= 1.0  # in an occupied bin
     rep = feat.dynamic_repose(es)
     assert REPOSE_RANGE[0] < float(rep.repose) < REPOSE_RANGE[1], REPOSE_WHY
@@ -281,7 +281,7 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     assert int(settled.max()) < half
     assert first <= half + 1
     ds = gf.open(path, bin_size=1.0, frames=slice(first, None))
-    ds = ds[["count", "density", "packing_fraction", "velocity"]].load()
+    ds = ds[["bead_count", "density", "packing_fraction", "velocity"]].load()
     fs, es, cc, rep = _check_drum_features(ds)
     sl = feat.slices(ds, free=fs, equilibrium=es)
     assert np.sum(sl.resolved) >= 10 and np.all(sl.flux.where(sl.resolved) > 0)
@@ -301,7 +301,7 @@ def test_scaled_reference_drum_at_35_rpm(tmp_path):
     gf.simulate(gf.Scene.drum(rpm=35, seed=0), path, duration=0.8, snapshot_every=4000,
                 progress=False)
     ds = gf.open(path, bin_size=2.5)
-    ds = ds[["count", "density", "packing_fraction", "velocity"]].sel(time=slice(0.4, None))
+    ds = ds[["bead_count", "density", "packing_fraction", "velocity"]].sel(time=slice(0.4, None))
     fs, es, cc, rep = _check_drum_features(ds.load())
     sl = feat.slices(ds, free=fs, equilibrium=es)
     assert np.sum(sl.resolved) >= 10  # a thin layer at the ends is marked, not measured

@@ -46,7 +46,7 @@ def test_empty_one_particle_and_collinear_bins_follow_the_nan_rules():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no RuntimeWarning from numpy may escape
         f = derive(ds).isel(time=0, z=0)
-    assert f["count"].values.tolist() == [0, 1, 6]
+    assert f["bead_count"].values.tolist() == [0, 1, 6]
     # empty bin
     assert f.density.values[0] == 0.0 and f.packing_fraction.values[0] == 0.0
     assert np.isnan(f.velocity.values[0]).all()
@@ -121,7 +121,7 @@ def test_absent_moments_make_absent_fields_with_notes():
     f = derive(_ds(GRID, pos, None), bead_diameter=0.1, particle_density=1.0)
     assert "stress_contact" not in f and "stress" not in f and "pressure" not in f
     assert "packing_fraction" not in f and "velocity" not in f and "velocity_gradient" not in f
-    assert "density" in f and "count" in f
+    assert "density" in f and "bead_count" in f
     notes = f.attrs["notes"]
     assert "no contacts were stored" in notes and "not substituted" in notes
     assert "no particle radii" in notes and "no velocities" in notes

@@ -136,7 +136,7 @@ def test_fields_match_naive_per_bin_computation():
     wrapped = pos.copy()
     wrapped[:, 1] -= 0.01 * np.floor(wrapped[:, 1] / 0.01 + 0.5)
     ref = bin_fields(grid, wrapped, vel, mass)
-    np.testing.assert_array_equal(f["count"].values, ref["count"])
+    np.testing.assert_array_equal(f["bead_count"].values, ref["count"])
     np.testing.assert_allclose(f.density.values, ref["density"], rtol=1e-13)
     np.testing.assert_allclose(f.velocity.values, ref["velocity"], rtol=1e-11, atol=1e-14)
     np.testing.assert_allclose(f.stress_kinetic.values, ref["stress_kinetic"], rtol=1e-10, atol=1e-9)

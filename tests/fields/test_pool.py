@@ -145,7 +145,7 @@ def test_hypothesis_pooling_any_frames_equals_binning_them_together(seed, n_fram
     for w in range(reps):
         ref = derive(moments_to_dataset([_concatenated(grid, frames[w * n_frames:(w + 1) * n_frames])],
                                         grid, [0.0], [0], attrs=ATTRS))
-        for name in ("count", "density", "packing_fraction", "velocity", "stress", "pressure",
+        for name in ("bead_count", "density", "packing_fraction", "velocity", "stress", "pressure",
                      "velocity_gradient", "friction", "inertial_number"):
             np.testing.assert_allclose(pooled[name].values[w], ref[name].values[0], rtol=1e-10,
                                        atol=1e-10 * np.abs(np.nan_to_num(ref[name].values)).max(),

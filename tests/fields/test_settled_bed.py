@@ -33,7 +33,7 @@ def test_settled_bed_pressure_rises_linearly_with_depth(tmp_path):
     ds = gf.open(path, bin_size=2.0)
     p = pool(ds.isel(time=slice(-4, None)), time=4).isel(time=0)
     # settled: the mean speed is tiny compared with sqrt(g d)
-    speed = np.sqrt((p.velocity**2).sum("i")).where(p["count"] > 0)
+    speed = np.sqrt((p.velocity**2).sum("i")).where(p["bead_count"] > 0)
     assert float(speed.max()) < 0.02 * np.sqrt(G * 0.003)
     occupied = (p.inside & (p["count"] >= 20)).values
     full = occupied & (p.packing_fraction.values > 0.5)

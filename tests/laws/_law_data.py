@@ -95,7 +95,7 @@ def law_dataset(
     friction = np.sqrt(np.sum(tau**2, axis=(-2, -1)) / 2.0) / p
     ds = xr.Dataset(
         {
-            "count": (dims, count, {"units": "1", "long_name": "particle centres in the bin"}),
+            "bead_count": (dims, count, {"units": "1", "long_name": "particle centres in the bin"}),
             "pressure": (dims, p, {"units": "Pa", "long_name": "pressure"}),
             "strain_rate": (tdims, Dt, {"units": "s-1", "long_name": "strain rate"}),
             "shear_stress": (tdims, tau, {"units": "Pa", "long_name": "shear stress"}),

@@ -62,7 +62,7 @@ def pooled(kind, law, true, seed, *, bin_sd=None, win_sd=None, hetero=False):
         {
             "inertial_number": (dims, np.broadcast_to(I, y.shape), {"units": "1"}),
             name: (dims, y, {"units": "1"}),
-            "count": (dims, np.full(y.shape, 50), {"units": "1"}),
+            "bead_count": (dims, np.full(y.shape, 50), {"units": "1"}),
         },
         coords={"time": np.arange(NWIN) * 1.0, "x": np.arange(NX) * 1.0, "z": np.arange(NZ) * 1.0},
     )
@@ -190,7 +190,7 @@ def test_option_errors_say_what_and_how():
 
 def test_select_samples_per_bin_gives_means_sem_and_window_counts():
     ds = pooled("friction", "jop", FRICTION_TRUE["jop"], 1)
-    ds["count"] = ds["count"].where(ds["time"] < 30, 5)  # the last 10 windows fail min_count
+    ds["bead_count"] = ds["bead_count"].where(ds["time"] < 30, 5)  # the last 10 windows fail min_count
     s = gl.select_samples(ds, samples="bin", inside_only=False)
     assert s.sizes["sample"] == NX * NZ and s.attrs["samples"] == "bin"
     np.testing.assert_array_equal(s["n_windows"].values, 30)

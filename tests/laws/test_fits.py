@@ -153,11 +153,11 @@ def test_ci_uses_t_distribution_with_n_minus_p_dof():
 def test_selection_matches_naive_mask():
     ds = law_dataset(1, mu_noise=0.01, misalign_deg=20.0)
     sel = dict(max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
-    inside = np.broadcast_to(ds["inside"].values, ds["count"].shape)
+    inside = np.broadcast_to(ds["inside"].values, ds["bead_count"].shape)
     th = ds["coaxiality"].values
     I = ds["inertial_number"].values
     mu = ds["friction"].values
-    m = inside & (ds["count"].values >= 20) & (th < 10.0) & (I >= 1e-3) & (I <= 0.5)
+    m = inside & (ds["bead_count"].values >= 20) & (th < 10.0) & (I >= 1e-3) & (I <= 0.5)
     # every window a sample (the old default)
     flat = gl.fit_friction(ds, "linear", samples="flat", **sel)
     assert int(flat["n"]) == int(m.sum()) == int(flat["n_samples"])
@@ -379,7 +379,7 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     from granflow.fields import tensor_measures
 
     m = tensor_measures(drum_run["shear_stress"], drum_run["strain_rate"])
-    ins = drum_run["inside"] & (drum_run["count"] >= 10)
+    ins = drum_run["inside"] & (drum_run["bead_count"] >= 10)
     th = m["coaxiality"].where(ins)
     # the derived field of granflow.open is this function's answer
     np.testing.assert_array_equal(np.isnan(th.values), np.isnan(drum_run["coaxiality"].where(ins).values))

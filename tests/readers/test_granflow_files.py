@@ -73,7 +73,7 @@ def test_trajectory_writer_file(tmp_path):
         np.einsum("mi,mj->ij", fr["wall_force"], fr["wall_branch"])
     np.testing.assert_allclose((f.stress_contact * f.bin_volume).sum(["x", "z"]).values, -virial,
                                rtol=1e-12, atol=1e-20)
-    assert int(f["count"].sum()) == N
+    assert int(f["bead_count"].sum()) == N
     # without the wall records only the pairs count
     f2 = granflow.open(path, wall_contacts=False).isel(time=2).load()
     np.testing.assert_allclose((f2.stress_contact * f2.bin_volume).sum(["x", "z"]).values,
@@ -105,7 +105,7 @@ def test_tiny_simulation_opens(tmp_path):
     check_contract(ds)
     last = ds.isel(time=-1).load()
     u = gr.universe(out)
-    assert int(last["count"].sum()) == len(u.atoms)
+    assert int(last["bead_count"].sum()) == len(u.atoms)
     import h5py
 
     with h5py.File(out) as f:

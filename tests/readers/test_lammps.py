@@ -136,7 +136,7 @@ def test_open_gives_the_beads_and_scene(si_file):
     assert ds.attrs["period"] == pytest.approx(0.012)
     assert ds.attrs["drum_radius"] == pytest.approx(0.018)
     np.testing.assert_allclose(ds.attrs["gravity"], [0, 0, -9.81])
-    assert (ds["count"].sum(("x", "z")) == 174).all()
+    assert (ds["bead_count"].sum(("x", "z")) == 174).all()
     mass = 174 * 2500.0 * np.pi * 0.003**3 / 6
     np.testing.assert_allclose((ds.density * ds.bin_volume).sum(("x", "z")), mass, rtol=1e-12)
     notes = ds.attrs["import_notes"]
@@ -395,7 +395,7 @@ def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
 
 def test_liggghts_virial_and_open(lig_file):
     ds = granflow.open(lig_file)
-    assert (ds["count"].sum(("x", "z")) == 174).all()
+    assert (ds["bead_count"].sum(("x", "z")) == 174).all()
     total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
     for t in range(2):
         fr = _frame(lig_file, t)

@@ -23,7 +23,7 @@ from .synthetic import (
 )
 
 CONTRACT = {
-    "count": (("time", "x", "z"), "1"),
+    "bead_count": (("time", "x", "z"), "1"),
     "density": (("time", "x", "z"), "kg m-3"),
     "packing_fraction": (("time", "x", "z"), "1"),
     "velocity": (("time", "x", "z", "i"), "m s-1"),
@@ -146,7 +146,7 @@ def test_analytic_linear_flow(tmp_path, G, shear_rate):
         for b in np.unique(iz[(ix == a)]):
             sel = (ix == a) & (iz == b)
             k = sel.sum()
-            assert f1["count"].values[a, b] == k
+            assert f1["bead_count"].values[a, b] == k
             np.testing.assert_allclose(f1.density.values[a, b], m[sel].sum() / vbin[a, b], rtol=1e-12)
             vbar = (m[sel, None] * vel[sel]).sum(0) / m[sel].sum()
             np.testing.assert_allclose(f1.velocity.values[a, b], vbar, rtol=1e-12, atol=1e-15)
@@ -264,7 +264,7 @@ def test_missing_parameters_and_bad_options(tmp_path):
     # no drum, no period: the grid covers the beads of frame 0, with a note
     ds = granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY)
     assert "no drum in /parameters" in ds.attrs["notes"]
-    assert int(ds["count"].sum()) == 10
+    assert int(ds["bead_count"].sum()) == 10
     np.testing.assert_allclose((ds.packing_fraction * ds.bin_volume).sum().item(),
                                10 * np.pi / 6 * DIAMETER**3, rtol=1e-10)
 
@@ -306,7 +306,7 @@ def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
     assert "masses: the file has none" in notes
     np.testing.assert_allclose(ds.time.values, [0.0, 2e-12])
     f = ds.isel(time=1).load()
-    occupied = f["count"].values > 0
+    occupied = f["bead_count"].values > 0
     np.testing.assert_allclose(f.velocity.values[occupied], np.broadcast_to([300.0, 0.0, -100.0], (occupied.sum(), 3)),
                                rtol=1e-6)
     m = DENSITY * np.pi / 6 * d**3
@@ -371,7 +371,7 @@ def test_drum_without_period_and_explicit_extent(tmp_path):
     ds = granflow.open(path, extent=((-0.03, 0.03), (-0.02, 0.025)))
     assert ds.attrs["grid_x_edges"][0] == -0.03 and ds.attrs["grid_z_edges"][0] == -0.02
     assert ds.attrs["grid_x_edges"][-1] >= 0.03 and ds.attrs["grid_z_edges"][-1] >= 0.025
-    assert int(ds["count"].sum()) == 50
+    assert int(ds["bead_count"].sum()) == 50
     with pytest.raises(ValueError, match=r"extent=3; expected \(\(xmin, xmax\), \(zmin, zmax\)\) in m"):
         granflow.open(path, extent=3)
 
@@ -380,7 +380,7 @@ def test_xarray_guesses_the_engine(tmp_path):
     path = linear_flow_trajectory(tmp_path / "g.h5", n_frames=1, n=20)
     assert xr.backends.plugins.guess_engine(str(path)) == "granflow"
     ds = xr.open_dataset(path)
-    assert int(ds["count"].sum()) == 20
+    assert int(ds["bead_count"].sum()) == 20
 
 
 def test_streaming_frames_holds_one_frame(tmp_path):
