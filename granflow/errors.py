@@ -26,6 +26,9 @@ __all__ = [
     "GranflowWarning",
     "TrajectoryError",
     "TrajectoryFormatError",
+    "LiveRunError",
+    "DiskFullError",
+    "CheckpointError",
     "NotHDF5Error",
     "TruncatedFileError",
     "MissingDataError",
@@ -59,6 +62,23 @@ class TrajectoryError(GranflowError, ValueError):
 
 class TrajectoryFormatError(TrajectoryError):
     """A granflow H5MD file cannot be written, appended to or resumed as asked."""
+
+
+class LiveRunError(TrajectoryFormatError):
+    """The file is being written by a running simulation (it holds HDF5's write lock), or
+    it was replaced under a running one; overwriting or resuming it would destroy the run."""
+
+
+class DiskFullError(TrajectoryFormatError, OSError):
+    """The trajectory's file system has no space left; the frames committed before stay
+    readable and resumable."""
+
+    __str__ = ValueError.__str__
+
+
+class CheckpointError(TrajectoryFormatError):
+    """A checkpoint slot holds arrays of the wrong shape, range or finiteness; the message
+    says whether the previous slot is sound."""
 
 
 class NotHDF5Error(TrajectoryError):

@@ -58,10 +58,18 @@ from typing import Any
 import h5py
 import numpy as np
 
-from granflow.errors import TrajectoryFormatError
+from granflow.errors import DiskFullError, LiveRunError, TrajectoryFormatError
 
 from . import checkpoint as _checkpoint
-from ._files import attrs_to_dict, decode_attr, open_run
+from ._files import (
+    attrs_to_dict,
+    decode_attr,
+    disk_full_error,
+    is_disk_full,
+    open_run,
+    out_of_space,
+    refuse_live,
+)
 from .layout import (
     BOX,
     BOX_EDGES,
@@ -108,6 +116,8 @@ COMPRESSION_CHOICES: dict[str, dict[str, Any]] = {
 #: the measured best trade (docs/h5md.rst, section Writer)
 DEFAULT_COMPRESSION = "gzip"
 
+#: bytes kept free beyond a write's own size (HDF5 metadata rewritten at a flush)
+_SPACE_MARGIN = 32 * 1024
 _SERIES_CHUNK = 1024  # frames per chunk of scalar/small time series (step, observables)
 
 
@@ -306,7 +316,8 @@ class TrajectoryWriter:
         observable_units: Mapping[str, str] | None = None,
     ) -> None:
         self.path = pathlib.Path(path)
-        if self.path.exists() and not overwrite:
+        exists = os.path.lexists(self.path)
+        if exists and not overwrite:
             raise FileExistsError(
                 f"{self.path}: file already exists; pass overwrite=True (granflow simulate "
                 "--overwrite) to replace it, resume=True (--resume) to continue the run in "
@@ -314,6 +325,15 @@ class TrajectoryWriter:
             )
         if self.path.is_dir():
             raise IsADirectoryError(f"{self.path}: is a directory; give a file path (run.h5)")
+        if exists and self.path.exists() and not self.path.is_file():
+            raise TrajectoryFormatError(
+                f"{self.path}: is not a regular file (a device, a pipe or a socket); a "
+                "trajectory is written to a regular file: choose another output path"
+            )
+        if exists:
+            # refuse before touching the file: HDF5's "w" truncates first and asks for the
+            # lock after, which destroyed the live run it then failed to lock
+            refuse_live(self.path, "overwriting it")
         radius = _as_array("radius", radius, (None,), "f")
         n = radius.shape[0]
         if n == 0:
@@ -343,17 +363,47 @@ class TrajectoryWriter:
         self.parameters = {**_ANNOTATIONS.get(), **dict(parameters)}
         self.checkpoint: dict[str, Any] | None = None
 
+        # an existing file is replaced by renaming a complete new one over it, so that no
+        # instant leaves the path empty or truncated
+        target = self.path
+        need = 3 * radius.nbytes + len(scene_json.encode()) + 2 * _SPACE_MARGIN
+        if _free_bytes(self.path.parent) < need:
+            raise disk_full_error(self.path, f"creating the file ({need} bytes needed)")
+        if exists:
+            target = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         tmp_ok = False
-        self._file = h5py.File(self.path, "w")
+        try:
+            self._file = h5py.File(target, "w" if exists else "w-")
+        except FileExistsError:
+            raise FileExistsError(
+                f"{self.path}: was created by another process just now; choose another "
+                "output path"
+            ) from None
+        except OSError as exc:
+            if is_disk_full(exc):
+                raise disk_full_error(self.path, "creating the file") from None
+            raise
         _metadata_only_at_flush(self._file)
         try:
             self._create_layout(radius, mass, species, scene_json, self.parameters, author)
             self._file.flush()
+            if _free_bytes(target) < _SPACE_MARGIN // 4:  # the flush may have failed unseen
+                raise disk_full_error(self.path, "creating the file")
+            if exists:
+                refuse_live(self.path, "overwriting it")
+                os.replace(target, self.path)
             tmp_ok = True
+        except (OSError, RuntimeError) as exc:
+            if isinstance(exc, DiskFullError):
+                raise
+            if out_of_space(exc, target):
+                raise disk_full_error(self.path, "creating the file") from None
+            raise
         finally:
             if not tmp_ok:  # a half-made file would block the next try: remove it
-                self._file.close()
-                self.path.unlink(missing_ok=True)
+                _close_quietly(self._file)
+                target.unlink(missing_ok=True)
+        self._inode = _inode(self.path)
         self.n_frames = 0
         self.last_step: int | None = None
         self.last_time: float | None = None
@@ -608,6 +658,19 @@ class TrajectoryWriter:
             if self.period is not None:
                 edges[1] = self.period
 
+        self._check_same_file()
+        self._check_space(frame, {"bead_bead": pairs.shape[0], "bead_wall": wall_bead.shape[0]})
+        try:
+            self._write_frame(step, time, frame, edges, obs, pairs, pair_force, pair_branch,
+                              wall_bead, wall_id, wall_force, wall_branch)
+        except (OSError, RuntimeError) as exc:
+            if out_of_space(exc, self.path):
+                self._abandon()
+                raise disk_full_error(self.path, f"writing the frame of step {step}") from None
+            raise
+
+    def _write_frame(self, step, time, frame, edges, obs, pairs, pair_force, pair_branch,
+                     wall_bead, wall_id, wall_force, wall_branch) -> None:
         t = self.n_frames
         self._truncate_partial(t)
         # 1. every series but step/time: a kill from here to the commit leaves a partial
@@ -732,7 +795,16 @@ class TrajectoryWriter:
                 f"checkpoint step {cstep} differs from the last snapshot's step "
                 f"{self.last_step}; write the checkpoint right after append()"
             )
-        _checkpoint.write_checkpoint(self._file, state, cstep)
+        self._check_same_file()
+        nbytes = sum(np.asarray(v).nbytes for v in state.values())
+        self._require_space(nbytes, "writing the checkpoint")
+        try:
+            _checkpoint.write_checkpoint(self._file, state, cstep)
+        except (OSError, RuntimeError) as exc:
+            if out_of_space(exc, self.path):
+                self._abandon()
+                raise disk_full_error(self.path, f"writing the checkpoint of step {cstep}") from None
+            raise
         self.checkpoint = dict(state)
 
     @classmethod
@@ -838,10 +910,67 @@ class TrajectoryWriter:
         self.n_frames = keep
         self.last_step = int(steps[keep - 1])
         self.last_time = float(self._series_step[1][keep - 1])
+        self._inode = _inode(path)
 
     def _check_open(self) -> None:
         if not self._file:
             raise ValueError(f"{self.path}: the trajectory writer is closed")
+
+    def _check_same_file(self) -> None:
+        """Stop when the path no longer names our file (replaced or deleted under us)."""
+        now = _inode(self.path)
+        if now != getattr(self, "_inode", now):
+            self._abandon()
+            what = "deleted" if now is None else "replaced by another file"
+            raise LiveRunError(
+                f"{self.path}: was {what} while this run wrote it; the frames written so "
+                "far are lost with the old file. Fix: never overwrite or delete a running "
+                "run's file; start the run again (or resume another copy)"
+            )
+
+    def _require_space(self, nbytes: int, when: str) -> None:
+        """Refuse, before writing, a write the file system has no room for.
+
+        A write that fails half-way leaves HDF5's metadata half-flushed; refusing it while
+        the last commit is intact keeps every committed frame readable and resumable.
+        """
+        free = _free_bytes(self.path)
+        # the raw bytes (compression only shrinks them) plus room for the chunk indices
+        # and object headers HDF5 rewrites at a flush
+        need = nbytes + _SPACE_MARGIN
+        if free < need:
+            self._abandon()
+            raise disk_full_error(self.path, f"{when} ({free} bytes free, {need} needed)")
+
+    def _check_space(self, frame: dict, n_contacts: dict[str, int]) -> None:
+        """Refuse a frame whose new chunks do not fit (HDF5 allocates whole chunks)."""
+        t = self.n_frames
+        grow = [(ds, t + 1) for ds in (*self._values.values(), self._box_value,
+                                        *self._obs.values(), *self._series_step)]
+        for kind, entry in self._contacts.items():
+            rows = 0 if t == 0 else int(entry["offset"][t - 1] + entry["count"][t - 1])
+            for name, ds in entry.items():
+                grow.append((ds, t + 1 if name in CONTACT_INDEX else rows + n_contacts[kind]))
+        nbytes = 0
+        for ds, length in grow:
+            rows = ds.chunks[0] if ds.chunks else max(length, 1)
+            new_chunks = -(-length // rows) - -(-ds.shape[0] // rows)
+            if new_chunks > 0:
+                nbytes += new_chunks * rows * int(np.prod(ds.shape[1:], dtype=np.int64)) * ds.dtype.itemsize
+        self._require_space(nbytes, "writing a frame")
+
+    def _abandon(self) -> None:
+        """Close the file without another flush after a failed or refused write.
+
+        HDF5 flushes on close; after ENOSPC that flush fails again, and h5py's
+        dealloc of the broken file crashed the interpreter (SIGSEGV). Turning the
+        metadata cache's writes off first is not possible, so the file id is closed
+        once, its errors swallowed, and the writer is marked closed.
+        """
+        f = getattr(self, "_file", None)
+        if f is None:
+            return
+        _close_quietly(f)
 
     def flush(self) -> None:
         """Push everything written so far to the operating system."""
@@ -851,7 +980,18 @@ class TrajectoryWriter:
     def close(self) -> None:
         """Flush and close the file (idempotent)."""
         if getattr(self, "_file", None) and self._file:
-            self._file.flush()
+            if _free_bytes(self.path) < _SPACE_MARGIN // 4:
+                # a write failed unseen (h5py reports some only at dealloc); a flush now
+                # would crash HDF5 (SIGSEGV measured), so the file is left as last committed
+                self._abandon()
+                raise disk_full_error(self.path, "closing the file")
+            try:
+                self._file.flush()
+            except (OSError, RuntimeError) as exc:
+                self._abandon()
+                if out_of_space(exc, self.path):
+                    raise disk_full_error(self.path, "closing the file") from None
+                raise
             self._file.close()
 
     @property
@@ -867,6 +1007,32 @@ class TrajectoryWriter:
     def __repr__(self) -> str:
         state = "closed" if self.closed else "open"
         return f"<TrajectoryWriter {str(self.path)!r}: {self.n_atoms} beads, {self.n_frames} frames, {state}>"
+
+
+def _free_bytes(path) -> float:
+    """Bytes free for an unprivileged writer on the file system of ``path`` (inf: unknown)."""
+    try:
+        st = os.statvfs(path)
+    except (OSError, AttributeError):  # no statvfs (Windows): rely on the write errors
+        return math.inf
+    return st.f_bavail * st.f_frsize
+
+
+def _inode(path) -> tuple[int, int] | None:
+    """(device, inode) of ``path``: how a writer notices that its file was replaced."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _close_quietly(f) -> None:
+    """Close an h5py file after a failed write without letting a second error escape."""
+    try:
+        f.close()
+    except Exception:  # noqa: BLE001 - the first error is the one to report
+        pass
 
 
 def _as_int(name: str, value) -> int:
