@@ -225,6 +225,10 @@ def _check_sources(args) -> None:
             )
         if not args.resume.is_file():
             raise UserError(f"{args.resume}: no such run to resume")
+        if _is_live(args.resume):
+            raise UserError(f"{args.resume}: is being written by a running simulation; wait "
+                            "for it to finish (or stop it with Ctrl-C), then --resume "
+                            f"{args.resume}")
         return
     if args.write_scene is None and args.output is None:
         raise UserError("give the output file: -o OUT.h5")
@@ -239,6 +243,13 @@ def _check_sources(args) -> None:
         if out.exists() and not args.overwrite:
             raise UserError(f"{out}: already exists; add --overwrite to replace it, or "
                             f"--resume {out} to continue it")
+        if out.exists() and not out.is_file():
+            raise UserError(f"{out}: is not a regular file (a device, a pipe or a socket); "
+                            "give a file name for the trajectory, e.g. -o run.h5")
+        if out.exists() and _is_live(out):
+            raise UserError(f"{out}: is being written by a running simulation; --overwrite "
+                            "would destroy it. Wait for it to finish (or stop it and "
+                            f"--resume {out} later), or choose another -o")
         if not out.parent.exists():
             raise UserError(f"{out.parent}: folder does not exist (for -o {out})")
         for other in (args.from_run, pathlib.Path(args.scene) if args.scene else None):
@@ -304,12 +315,22 @@ def run(args: argparse.Namespace) -> int:
     except UserError as exc:
         return _fail(exc)
     except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
-            PermissionError) as exc:
-        # SceneError, TrajectoryFormatError, a refused dt ... are ValueErrors with messages
-        # written for users
+            PermissionError, FloatingPointError) as exc:
+        # SceneError, TrajectoryFormatError, DiskFullError, LiveRunError, a refused dt ...
+        # are ValueErrors with messages written for users; FloatingPointError is an
+        # integration that blew up, whose message says to lower dt
         return _fail(exc)
+    except OSError as exc:  # the file system refused (read-only, quota, a device node)
+        name = getattr(exc, "filename", None) or args.resume or args.output
+        return _fail(f"{name}: {exc.strerror or exc}")
     _report(target, result)
     return 0
+
+
+def _is_live(path: pathlib.Path) -> bool:
+    from granflow.h5md._files import is_live
+
+    return is_live(path)
 
 
 def _accepts(func, name: str) -> bool:

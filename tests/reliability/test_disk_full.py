@@ -1,0 +1,72 @@
+"""Issue 14 row 2: a full disk is one clear error; committed frames stay readable, resumable.
+
+Needs a small file system: a 300 kB tmpfs, mounted when the tests run as root.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from .helpers import env
+
+pytestmark = pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() != 0,
+    reason="mounting the small tmpfs that fills up needs root",
+)
+
+RUN = textwrap.dedent("""
+    import sys, granflow as gf
+    scene = gf.Scene.drum(rpm=35, drum_diameter=0.03, drum_length=0.012, fill=0.3)
+    gf.simulate(scene, sys.argv[1], duration=0.02, snapshot_every=100, progress=False)
+""")
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=350k", "tmpfs", str(mnt)],
+                          capture_output=True, text=True)
+    if done.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_disk_full_is_one_error_and_the_run_resumes(small_disk):
+    import granflow as gf
+    from granflow.h5md import has_checkpoint, n_frames
+
+    path = small_disk / "run.h5"
+    done = subprocess.run([sys.executable, "-c", RUN, str(path)], capture_output=True,
+                          text=True, env=env(), timeout=300)
+    assert done.returncode == 1, done.stderr  # an exception, not a signal
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("granflow.errors.DiskFullError: ") and "no space left" in last
+    assert "Segmentation" not in done.stderr and "dealloc" not in done.stderr
+    frames = n_frames(path)
+    assert frames >= 1 and has_checkpoint(path)
+    with gf.open(path) as ds:
+        assert ds.sizes["time"] == frames
+    # the CLI says it in one line on stderr, exit status 2
+    cli = subprocess.run([sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path),
+                          "--no-progress"], capture_output=True, text=True, env=env(),
+                         timeout=300)
+    assert cli.returncode == 2, cli.stderr
+    assert cli.stderr.count("\n") == 1 and "no space left on device" in cli.stderr
+    # with room again, the run continues from its checkpoint
+    subprocess.run(["mount", "-o", "remount,size=4m", str(small_disk)], check=True)
+    cli = subprocess.run([sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path),
+                          "--no-progress"], capture_output=True, text=True, env=env(),
+                         timeout=300)
+    assert cli.returncode == 0, cli.stderr
+    assert n_frames(path) > frames
+    with gf.open(path) as ds:
+        assert abs(float(ds.time[-1]) - 0.02) < 1e-6
