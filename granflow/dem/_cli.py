@@ -94,6 +94,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      help="frame of --from-run to start from (default -1: the last)")
     src.add_argument("--resume", metavar="RUN.h5", type=pathlib.Path,
                      help="continue a finished or killed run in place, from its checkpoint")
+    src.add_argument("--previous-checkpoint", action="store_true",
+                     help="with --resume: drop a damaged newest checkpoint and continue from "
+                     "the previous one (the error of a damaged checkpoint says when)")
 
     drum = p.add_argument_group("drum scene (Scene.drum; defaults: the scaled reference drum)")
     for flag, dest, kind, text in _DRUM_FLAGS + _SPEED_FLAGS:
@@ -203,6 +206,9 @@ def _check_sources(args) -> None:
     ) if given]
     if len(sources) > 1:
         raise UserError(f"give one of a scene file, --from-run or --resume; got {' and '.join(sources)}")
+    if args.previous_checkpoint and args.resume is None:
+        raise UserError("--previous-checkpoint chooses the checkpoint of --resume; give "
+                        "--resume RUN.h5 too")
     if args.frame != -1 and args.from_run is None:
         raise UserError("--frame selects a frame of --from-run; give --from-run RUN.h5 too")
     if args.resume is not None:
@@ -285,6 +291,12 @@ def run(args: argparse.Namespace) -> int:
             target = args.resume
             if "duration" not in kw:
                 kw["duration"] = _stored_duration(target)
+            if args.previous_checkpoint:
+                from granflow.h5md.checkpoint import discard_newest
+
+                step = discard_newest(target)
+                print(f"{target}: newest checkpoint dropped; continuing from step {step}",
+                      flush=True)
             print(f"resuming {target} up to t = {kw['duration']:g} s", flush=True)
             with run_annotations(duration=kw["duration"]):
                 result = simulate(None, target, resume=True, **kw)

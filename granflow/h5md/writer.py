@@ -888,13 +888,8 @@ class TrajectoryWriter:
         self._observable_units = {name: decode_attr(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()}
         self._observable_names = tuple(sorted(self._obs)) if self._obs else None
 
-        slots = _checkpoint.complete_slots(f)
-        if not slots:
-            raise TrajectoryFormatError(
-                f"{path}: holds no complete checkpoint under /granflow (the run was killed "
-                "before its first snapshot was complete); start it again with --overwrite"
-            )
-        cstep, slot_path = slots[-1]
+        # validated before any kernel sees it (issue 14 row 7)
+        cstep, slot_path, state = _checkpoint.usable_slot(f, path)
         steps = self._series_step[0][()]
         keep = int(np.searchsorted(steps, cstep, side="right"))
         if keep == 0 or steps[keep - 1] != cstep:
@@ -906,7 +901,7 @@ class TrajectoryWriter:
         self._truncate_partial(keep)
         _checkpoint.point_link(f, slot_path)
         f.flush()
-        self.checkpoint = _checkpoint.read_slot(f[slot_path])
+        self.checkpoint = state
         self.n_frames = keep
         self.last_step = int(steps[keep - 1])
         self.last_time = float(self._series_step[1][keep - 1])
