@@ -18,6 +18,7 @@ ignored: the number of frames is ``len(position/step)``.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 
 import h5py
@@ -26,12 +27,14 @@ import numpy as np
 from granflow.errors import (
     MissingDataError,
     NonFiniteError,
+    NotHDF5Error,
     ShapeMismatchError,
+    TrajectoryError,
     TruncatedFileError,
     UnitError,
 )
 
-from ._files import attrs_to_dict, is_granflow, open_run, open_trajectory
+from ._files import attrs_to_dict, is_granflow, is_live, open_run, open_trajectory
 from .layout import (
     CONSTANTS,
     H5MD,
@@ -49,6 +52,10 @@ from .layout import (
     STEP,
 )
 from .units import si_factor
+
+#: opens of a live run tried before its error is passed on, and the pause between them [s]
+_LIVE_OPEN_TRIES = 8
+_LIVE_RETRY_S = 0.05
 
 __all__ = ["H5MDSource", "Contacts", "Observables", "SI_UNITS", "read_observables",
            "read_parameters", "n_frames", "is_h5md"]
@@ -200,12 +207,33 @@ class H5MDSource:
         self._open()
 
     def _open(self):
-        self._file = open_trajectory(self.filename)
-        try:
-            self._discover()
-        except BaseException:
-            self._file.close()
-            raise
+        # a live run (another process holds the write lock) is read without locking; an
+        # open that lands in the middle of the writer's flush sees a half-updated file
+        # (3 of 58 opens measured), so such an open is retried a few times
+        self.live = is_live(self.filename)
+        for attempt in range(_LIVE_OPEN_TRIES if self.live else 1):
+            self._file = None
+            try:
+                self._file = open_trajectory(self.filename)
+                self._discover()
+                return
+            except TrajectoryError as exc:
+                if self._file is not None:
+                    self._file.close()
+                if attempt + 1 == (_LIVE_OPEN_TRIES if self.live else 1) or isinstance(
+                    exc, NotHDF5Error
+                ):
+                    if self.live:
+                        raise type(exc)(
+                            f"{exc} (the file is being written by a running process, and "
+                            f"{_LIVE_OPEN_TRIES} opens in a row met it mid-flush; try again)"
+                        ) from None
+                    raise
+                time.sleep(_LIVE_RETRY_S)
+            except BaseException:
+                if self._file is not None:
+                    self._file.close()
+                raise
 
     def _discover(self):
         f, fn = self._file, self.filename
@@ -464,6 +492,8 @@ class H5MDSource:
                 f"{self.filename}: {self._group.name} has no '{elem}' element "
                 f"(elements: {sorted(self.elements)})."
             )
+        if self.live:
+            self._check_committed(ts.value, t)
         arr = np.asarray(self._h5read(ts.value, t, f"frame {t}"), dtype=np.float64)
         if ts.factor != 1.0:
             arr *= ts.factor
@@ -480,11 +510,39 @@ class H5MDSource:
                 )
         return arr
 
+    def _check_committed(self, dset, t: int) -> None:
+        """Refuse a frame of a live run whose chunk this handle cannot see.
+
+        HDF5 without SWMR has no consistent concurrent reads: a handle opened earlier may
+        hold a stale chunk index, and an unallocated chunk reads as the fill value (all
+        zeros, silently: issue 14 row 4). A frame is read only when its chunk is there.
+        """
+        if not dset.chunks or dset.chunks[0] != 1:
+            return
+        try:
+            info = dset.id.get_chunk_info_by_coord((t,) + (0,) * (dset.ndim - 1))
+        except (AttributeError, RuntimeError, ValueError, KeyError, OSError):
+            info = None
+        if info is None or info.byte_offset is None or not info.size:
+            raise TruncatedFileError(
+                f"{self.filename}: {dset.name} frame {t} is not readable through this handle "
+                "yet: the file is being written by a running process and HDF5 offers no "
+                "consistent concurrent reads. Fix: close this Dataset (ds.close()) and open "
+                "the file again, or wait for the run to finish."
+            )
+
     def _h5read(self, dset, sel, what: str):
         """``dset[sel]``, with HDF5's read errors (damaged chunks) named and explained."""
         try:
             return dset[sel]
         except OSError as exc:
+            if self.live:
+                raise TruncatedFileError(
+                    f"{self.filename}: {dset.name} {what} could not be read ({exc}) while "
+                    "a running process writes the file (HDF5 offers no consistent "
+                    "concurrent reads). Fix: close this Dataset and open the file again, or "
+                    "wait for the run to finish."
+                ) from None
             raise TruncatedFileError(
                 f"{self.filename}: {dset.name} {what} could not be read ({exc}); the file "
                 "is damaged there (cut off or overwritten). Fix: copy it again from the "

@@ -519,8 +519,8 @@ class TrajectoryWriter:
     def _create_frame_value(self, grp, shape, unit):
         ds = grp.create_dataset(
             "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
-            chunks=(1, *shape), **self._filters,
-        )
+            chunks=(1, *shape), fillvalue=np.nan, **self._filters,
+        )  # NaN fill: a frame whose chunk a reader cannot see is never read as zeros
         ds.attrs["unit"] = unit
         return ds
 
