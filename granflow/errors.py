@@ -31,11 +31,13 @@ __all__ = [
     "CheckpointError",
     "NotHDF5Error",
     "TruncatedFileError",
+    "CorruptFileError",
     "MissingDataError",
     "ShapeMismatchError",
     "NonFiniteError",
     "UnitError",
     "MissingParameterError",
+    "GridSizeError",
     "SceneError",
     "TimeStepError",
     "FitError",
@@ -89,6 +91,12 @@ class TruncatedFileError(TrajectoryError):
     """The HDF5 file is shorter than its own header says (cut off while copied or written)."""
 
 
+class CorruptFileError(TrajectoryError):
+    """The file's structure is not what HDF5 or the layout allows: a link loop, a dangling
+    or external link, a group where a dataset belongs, text where numbers belong, a
+    non-UTF-8 attribute."""
+
+
 class MissingDataError(TrajectoryError, KeyError):
     """A group or dataset the reader needs is absent."""
 
@@ -110,6 +118,11 @@ class UnitError(TrajectoryError):
 
 class MissingParameterError(TrajectoryError):
     """A scene parameter (bead diameter, particle density) is neither in the file nor given."""
+
+
+class GridSizeError(TrajectoryError):
+    """The bin grid the file's geometry (drum radius, extent, bin size) asks for would not
+    fit in memory; the message gives its size."""
 
 
 # ------------------------------------------------------------------ the inputs of a run

@@ -12,7 +12,9 @@ Two doors, because the two kinds of callers need different promises:
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import functools
 import os
 import pathlib
 import warnings
@@ -27,6 +29,7 @@ import numpy as np
 
 from granflow.errors import (
     ConcurrentWriteWarning,
+    CorruptFileError,
     DiskFullError,
     LiveRunError,
     NotHDF5Error,
@@ -38,7 +41,51 @@ from granflow.errors import (
 from .layout import GRANFLOW_MODULE
 
 __all__ = ["open_trajectory", "open_run", "is_granflow", "decode_attr", "attrs_to_dict",
-           "is_live", "refuse_live", "is_disk_full", "out_of_space", "disk_full_error"]
+           "is_live", "refuse_live", "structural_errors", "guarded", "is_disk_full", "out_of_space", "disk_full_error"]
+
+
+# what h5py and numpy raise on a damaged structure: a link loop (RuntimeError), a dangling
+# or external link (KeyError), a group where a dataset belongs (TypeError), text where
+# numbers belong (ValueError), a scalar where an array belongs (IndexError, ValueError),
+# a non-UTF-8 attribute (UnicodeDecodeError), an out-of-range integer (OverflowError)
+_STRUCTURAL = (KeyError, RuntimeError, TypeError, ValueError, IndexError, UnicodeError,
+               OverflowError, AttributeError, OSError)
+
+
+@contextlib.contextmanager
+def structural_errors(path, what: str, *, index_errors: bool = True):
+    """Turn the errors of a damaged file's structure into :class:`CorruptFileError`.
+
+    granflow's own refusals (:class:`TrajectoryError`) and a missing file pass through;
+    with ``index_errors=False`` an :class:`IndexError` (a frame out of range, the caller's
+    mistake) does too.
+    """
+    try:
+        yield
+    except (TrajectoryError, FileNotFoundError, MemoryError):
+        raise
+    except _STRUCTURAL as exc:
+        if isinstance(exc, IndexError) and not index_errors:
+            raise
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise CorruptFileError(
+            f"{path}: the file is damaged: {what} met {type(exc).__name__} ({detail}). "
+            "Fix: restore the file from a copy or rerun the simulation; the frames before "
+            "the damage may still be readable with frames=slice(0, n)"
+        ) from exc
+
+
+def guarded(what: str, *, index_errors: bool = True):
+    """Decorate a reading method or function (first argument: the path or an object with
+    ``filename``) with :func:`structural_errors`."""
+    def wrap(func):
+        @functools.wraps(func)
+        def inner(first, *args, **kwargs):
+            path = getattr(first, "filename", first)
+            with structural_errors(path, what, index_errors=index_errors):
+                return func(first, *args, **kwargs)
+        return inner
+    return wrap
 
 
 def is_live(path) -> bool:

@@ -34,7 +34,7 @@ from granflow.errors import (
     UnitError,
 )
 
-from ._files import attrs_to_dict, is_granflow, is_live, open_run, open_trajectory
+from ._files import attrs_to_dict, guarded, is_granflow, is_live, open_run, open_trajectory
 from .layout import (
     CONSTANTS,
     H5MD,
@@ -235,6 +235,7 @@ class H5MDSource:
                     self._file.close()
                 raise
 
+    @guarded("reading its layout")
     def _discover(self):
         f, fn = self._file, self.filename
         if PARTICLES_ROOT not in f:
@@ -292,6 +293,7 @@ class H5MDSource:
             self._check_series(ts, (self.n_atoms, 3), elem)
         self.step = self.step[: self.n_frames]
         self.time = np.asarray(self.time[: self.n_frames], dtype=np.float64)
+        self._check_clock(pos.path)
 
         # per-particle constants
         self.radius, self.mass, self.species = (
@@ -340,8 +342,33 @@ class H5MDSource:
                     if item["value"].shape and item["value"].shape[0] >= self.n_frames:
                         self.observables[key] = item["value"]
 
+    def _check_clock(self, where: str) -> None:
+        """Times finite and non-decreasing, steps increasing: frames are ordered in time."""
+        fn = self.filename
+        if not np.isfinite(self.time).all():
+            t = int(np.flatnonzero(~np.isfinite(self.time))[0])
+            raise NonFiniteError(
+                f"{fn}: {where}/time[{t}] = {self.time[t]!r}; times must be finite. Fix: "
+                f"the file is damaged; read the frames before it (frames=slice(0, {t}))."
+            )
+        for name, values, ok in (("time", self.time, np.diff(self.time) >= 0),
+                                 ("step", self.step, np.diff(self.step) > 0)):
+            if not ok.all():
+                t = int(np.flatnonzero(~ok)[0]) + 1
+                raise ShapeMismatchError(
+                    f"{fn}: {where}/{name}[{t}] = {values[t]!r} is not after {name}[{t - 1}] "
+                    f"= {values[t - 1]!r}; frames must be in time order. Fix: the file is "
+                    f"damaged; read the frames before it (frames=slice(0, {t}))."
+                )
+
     def _check_series(self, ts: _TimeSeries, tail: tuple, elem: str):
         fn = self.filename
+        if ts.value.dtype.kind not in "iuf":
+            raise ShapeMismatchError(
+                f"{fn}: {ts.path}/value has dtype {ts.value.dtype}; expected real numbers "
+                "(float). Fix: the file is damaged or was written by another tool; rewrite "
+                f"{elem} as float64."
+            )
         if ts.value.ndim != 1 + len(tail) or ts.value.shape[1:] != tail:
             raise ShapeMismatchError(
                 f"{fn}: {ts.path}/value has shape {ts.value.shape}, expected (frames, "
@@ -371,6 +398,11 @@ class H5MDSource:
             ds = d
             arr = d[()]
         arr = np.asarray(arr)
+        if arr.dtype.kind not in "biuf":
+            raise ShapeMismatchError(
+                f"{self.filename}: {ds.name} has dtype {arr.dtype}; expected real numbers. "
+                "Fix: the file is damaged; rewrite the particle constants."
+            )
         if arr.shape != (self.n_atoms,):
             raise ShapeMismatchError(
                 f"{self.filename}: {ds.name} has shape {arr.shape}; expected "
@@ -426,14 +458,26 @@ class H5MDSource:
                         f"{', '.join(map(str, rec.trailing))})."
                     )
                 rows = d.shape[0] if rows is None else min(rows, d.shape[0])
-            end = offset + count
-            if np.any(count < 0) or np.any(offset < 0) or (len(end) and end.max() > rows):
-                t = int(np.flatnonzero((count < 0) | (offset < 0) | (end > rows))[0])
+            # offset > rows - count, not offset + count > rows: 2**62 + 2**62 overflows
+            bad = (count < 0) | (offset < 0) | (offset > rows - count)
+            if bad.any():
+                t = int(np.flatnonzero(bad)[0])
                 raise ShapeMismatchError(
-                    f"{fn}: {grp.name} frame {t} claims records {offset[t]}:{end[t]} but "
-                    f"the record arrays hold {rows} rows. Fix: the file is damaged "
-                    "(truncated contact arrays); rewrite it."
+                    f"{fn}: {grp.name} frame {t} claims records {int(offset[t])}:"
+                    f"{int(offset[t]) + int(count[t])} but the record arrays hold {rows} rows. "
+                    "Fix: the file is damaged (truncated contact arrays); rewrite it."
                 )
+            # each frame owns its own rows: overlapping frames would count contacts twice
+            if len(offset) > 1:
+                overlap = offset[1:] < offset[:-1] + count[:-1]
+                if overlap.any():
+                    t = int(np.flatnonzero(overlap)[0]) + 1
+                    raise ShapeMismatchError(
+                        f"{fn}: {grp.name}/offset frame {t} ({offset[t]}) starts inside the "
+                        f"records of frame {t - 1} ({offset[t - 1]}:{offset[t - 1] + count[t - 1]}); "
+                        "ragged frames must not overlap (docs/h5md.rst). Fix: the file is "
+                        "damaged; rewrite it."
+                    )
             factors = {
                 rec.name: self.unit_factor(grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}")
                 for rec in records if rec.quantity is not None
@@ -483,6 +527,7 @@ class H5MDSource:
             )
         return t
 
+    @guarded("reading a frame", index_errors=False)
     def read(self, elem: str, frame: int) -> np.ndarray:
         """One frame of a per-particle element (N, 3) as float64 SI; NaN checked."""
         t = self._frame_index(frame)
@@ -497,7 +542,8 @@ class H5MDSource:
         arr = np.asarray(self._h5read(ts.value, t, f"frame {t}"), dtype=np.float64)
         if ts.factor != 1.0:
             arr *= ts.factor
-        if elem in ("position", "velocity") and not _all_finite(arr):
+        # every element: NaN forces went on to MDAnalysis unnoticed
+        if not _all_finite(arr):
             finite = np.isfinite(arr).all(axis=1)
             if not finite.all():
                 bad = np.flatnonzero(~finite)
@@ -555,6 +601,7 @@ class H5MDSource:
         self.n_frame_reads += 1
         return {e: self.read(e, t) for e in elements if e in self.elements}
 
+    @guarded("reading the box", index_errors=False)
     def box(self, frame: int):
         """Box edges of ``frame`` (3,) or (3, 3) in metres, or None."""
         t = self._frame_index(frame)
@@ -565,6 +612,7 @@ class H5MDSource:
             return self._edges_fixed
         return None
 
+    @guarded("reading the contacts", index_errors=False)
     def read_contacts(self, frame: int) -> Contacts:
         """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent).
 
@@ -698,6 +746,7 @@ class Observables:
     units: dict
 
 
+@guarded("reading the observables")
 def read_observables(path) -> Observables:
     """The ``/observables`` series of an H5MD file (no particles needed).
 
@@ -751,6 +800,7 @@ def read_observables(path) -> Observables:
     )
 
 
+@guarded("reading /parameters")
 def read_parameters(path, *, granflow_only: bool = False) -> dict:
     """The ``/parameters`` attributes of a trajectory (empty when it has none).
 
@@ -777,6 +827,7 @@ def read_parameters(path, *, granflow_only: bool = False) -> dict:
         return attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
 
 
+@guarded("counting the frames")
 def n_frames(path) -> int:
     """Number of complete snapshots in a granflow trajectory: ``len(position/step)``.
 

@@ -10,6 +10,8 @@ particle, the quantity a per-particle trajectory means.
 
 from __future__ import annotations
 
+import math
+
 import re
 
 from granflow.errors import UnitError
@@ -142,8 +144,18 @@ def si_factor(unit: str | bytes, quantity: str, *, where: str) -> float:
         When the unit is unknown or has another dimension than ``quantity``.
     """
     if isinstance(unit, bytes):
-        unit = unit.decode()
-    unit = str(unit)
+        try:
+            unit = unit.decode()
+        except UnicodeDecodeError:
+            raise UnitError(
+                f"{where}: unit {unit!r} is not UTF-8 text. Fix: rewrite the 'unit' "
+                f"attribute as text such as {_EXAMPLES[quantity]!r}."
+            ) from None
+    elif not isinstance(unit, str):
+        raise UnitError(
+            f"{where}: unit {unit!r} is a {type(unit).__name__}, not text. Fix: rewrite the "
+            f"'unit' attribute as text such as {_EXAMPLES[quantity]!r}."
+        )
     expected = DIMENSIONS[quantity]
     try:
         factor, dim = parse_unit(unit)
@@ -161,6 +173,12 @@ def si_factor(unit: str | bytes, quantity: str, *, where: str) -> float:
             f"{_format_dim(dim)}, a {quantity} is {_format_dim(expected)}). Fix: correct "
             f"the 'unit' attribute, or pass units={{{_element_hint(where)!r}: "
             f"{_EXAMPLES[quantity]!r}}}."
+        )
+    if not (math.isfinite(factor) and factor > 0):
+        # "0 m" would zero every position, "-1 m s-1" flip every velocity
+        raise UnitError(
+            f"{where}: unit {unit!r} has the factor {factor!r}; a unit's factor must be "
+            f"finite and > 0. Fix: correct the 'unit' attribute (e.g. {_EXAMPLES[quantity]!r})."
         )
     return factor
 

@@ -29,7 +29,12 @@ import xarray as xr
 from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
-from granflow.errors import FieldCacheWarning, MissingParameterError
+from granflow.errors import (
+    FieldCacheWarning,
+    GridSizeError,
+    MissingParameterError,
+    ShapeMismatchError,
+)
 from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
 from granflow.h5md import H5MDSource, is_h5md
 
@@ -63,6 +68,45 @@ def _positive(name: str, value, path: str, unit: str) -> float:
             f"{path}: {name} = {value!r}; expected a positive number in {unit}."
         )
     return v
+
+
+def _check_period(period: float, backend, where: str) -> float:
+    """A periodic length shorter than a bead is a damaged file (1e-30 m gave phi = 4e27)."""
+    d = (2 * float(np.max(backend.radius)) if backend.radius is not None
+         else float(backend.bead_diameter))
+    if not (math.isfinite(period) and period > 0 and period >= d):
+        raise ShapeMismatchError(
+            f"{backend.path}: the period from {where} is {period!r} m, shorter than a bead "
+            f"({d!r} m). Fix: correct the period in the file, or give the radii it was run with."
+        )
+    return period
+
+
+#: the largest bin grid granflow.open plans, as a fraction of the machine's memory
+_GRID_MEMORY_FRACTION = 0.25
+#: bytes of one bin over all the variables of one frame (moments and fields, float64)
+_BYTES_PER_BIN = 64 * 8
+
+
+def _check_grid_size(width: float, height: float, b: float, path: str) -> None:
+    """Refuse a grid larger than memory before it is allocated (a 52 TiB MemoryError)."""
+    try:
+        nx, nz = math.ceil(float(width) / b) + 1, math.ceil(float(height) / b) + 1
+    except (OverflowError, ValueError, ZeroDivisionError):
+        nx = nz = math.inf
+    try:
+        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        memory = 16 << 30
+    need = nx * nz * _BYTES_PER_BIN
+    if not need <= _GRID_MEMORY_FRACTION * memory:
+        raise GridSizeError(
+            f"{path}: the bin grid would be {nx} x {nz} bins ({need / 2**30:.3g} GiB per "
+            f"frame, more than {_GRID_MEMORY_FRACTION:.0%} of this machine's "
+            f"{memory / 2**30:.3g} GiB); the drum radius or extent in the file is "
+            f"{width:.3g} m across for bins of {b:.3g} m. Fix: check drum_radius in "
+            "/parameters, or pass extent= or a larger bin_size"
+        )
 
 
 def _frames_index(frames, n_frames: int, path: str) -> np.ndarray:
@@ -172,13 +216,13 @@ class FieldSource:
         src = self.source
         p = self.parameters.get("period")
         if p is not None:
-            return _positive("period", p, self.path, "m")
+            return _check_period(_positive("period", p, self.path, "m"), self, "/parameters")
         if src.boundary[1] == "periodic":
             edges = src.box(0)
             if edges is not None:
                 ly = float(edges[1] if edges.ndim == 1 else edges[1, 1])
                 self.notes.append(f"period: from the box, y edge {ly:g} m.")
-                return ly
+                return _check_period(ly, self, "the box's y edge")
         return None
 
     def _frame0_extent(self):
@@ -208,7 +252,9 @@ class FieldSource:
                 f"({length_y:g} m)."
             )
         if radius is not None and extent is None:
-            return Grid.for_drum(_positive("drum_radius", radius, self.path, "m"), length_y, b)
+            radius = _positive("drum_radius", radius, self.path, "m")
+            _check_grid_size(2 * radius, 2 * radius, b, self.path)
+            return Grid.for_drum(radius, length_y, b)
         # no drum: bins over the given extent or the beads' extent in frame 0
         if extent is None:
             lo, hi = corners if corners is not None else self._frame0_extent()
@@ -226,6 +272,7 @@ class FieldSource:
                     f"{self.path}: extent={extent!r}; expected ((xmin, xmax), (zmin, zmax)) "
                     "in m."
                 ) from None
+        _check_grid_size(x_range[1] - x_range[0], z_range[1] - z_range[0], b, self.path)
         return Grid.for_extent(x_range, z_range, length_y, b)
 
     def _moments(self, frame: int | None) -> dict:
