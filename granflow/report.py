@@ -17,10 +17,12 @@ surface — becomes a captioned note in ``index.html`` that says why, never a cr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import html
 import json
 import os
 import pathlib
+import sys
 import time as _time
 import traceback
 from dataclasses import dataclass, field
@@ -650,11 +652,59 @@ def report(
         else:
             out_dir = pathlib.Path("report")
     out_dir = pathlib.Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-
+    # the source is opened (and refused) before the folder exists: no empty folder left
     ds, obs, frames_how = _open(source, bin_size=bin_size, first_frame=first_frame)
     if observables is not None:
         obs = [(observables.attrs.get("drum_rpm"), observables)]
+    if ds.sizes.get("time", 0) == 0:
+        from granflow.errors import MissingDataError
+
+        raise MissingDataError(
+            f"{source}: no frame to report on ({frames_how}); the run has written no "
+            "snapshot yet, or first_frame is past the last one. Fix: let the run write "
+            "frames, or pass first_frame=0"
+        )
+    created = _make_folder(out_dir)
+    try:
+        return _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi,
+                      progress)
+    except OSError as exc:  # a read-only or full folder: leave nothing half-written
+        _remove_written(out_dir, created)
+        raise _ReportWriteError(
+            f"{out_dir}: cannot write the report ({exc.strerror or exc}); nothing was left "
+            "there. Fix: choose another folder with -o, or free space"
+        ) from None
+
+
+class _ReportWriteError(OSError):
+    """The report folder refused a write (one line on the command line)."""
+
+
+def _make_folder(out_dir: pathlib.Path) -> bool:
+    """Create ``out_dir``; whether it was new (so a failed report removes it)."""
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _ReportWriteError(
+            f"{out_dir}: cannot create the report folder ({exc.strerror or exc}). Fix: "
+            "choose another folder with -o"
+        ) from None
+    return created
+
+
+def _remove_written(out_dir: pathlib.Path, created: bool) -> None:
+    names = [f"{name}.png" for name in FIGURES] + ["index.html", "report.json"]
+    for name in names:
+        with contextlib.suppress(OSError):
+            (out_dir / name).unlink(missing_ok=True)
+    if created:
+        with contextlib.suppress(OSError):
+            out_dir.rmdir()
+
+
+def _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi, progress):
+    """Draw the figures into ``out_dir`` and write the page (the body of :func:`report`)."""
     ctx = _Context(ds, obs, window)
     if title is None:
         title = "granflow report"
@@ -675,6 +725,8 @@ def report(
             path = out_dir / f"{name}.png"
             fig.savefig(path, dpi=dpi)
             entry.path = path
+        except OSError:  # the folder, not the analysis: the whole report fails
+            raise
         except _AnalysisError as exc:
             entry.note = str(exc)
         except Exception as exc:  # noqa: BLE001 - a failed figure is a note, not a crash
@@ -713,14 +765,16 @@ def _command(args: argparse.Namespace) -> int:
             first = int(first)
         except ValueError:
             print(f"granflow report: error: --first-frame {first!r}: expected 'auto' or a "
-                  "frame index (an integer)")
-            return 1
+                  "frame index (an integer)", file=sys.stderr)
+            return 2
     try:
         rep = report(source, args.output, bin_size=args.bin_size, window=args.window,
                      first_frame=first, progress=not args.quiet)
-    except (FileNotFoundError, ValueError, KeyError) as exc:
-        print(f"granflow report: error: {exc}")
-        return 1
+    except (FileNotFoundError, ValueError, KeyError, OSError) as exc:
+        text = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        print(f"granflow report: error: {text.strip().splitlines()[0] if text.strip() else type(exc).__name__}",
+              file=sys.stderr)
+        return 2
     print(f"{len(rep.written)} figures, {len(rep.notes)} notes")
     print(rep.index)
     return 0

@@ -227,8 +227,8 @@ def test_cli_report_of_a_real_run(tmp_path, capsys):
             assert f"{name}.png" in page.images, name  # real data always gives these
         if f"{name}.png" in page.images:
             assert pixel_std(out / f"{name}.png") > 0.02, name
-    assert main(["report", str(tmp_path / "missing.h5")]) == 1
-    assert "granflow report: error:" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "missing.h5")]) == 2
+    assert "granflow report: error:" in capsys.readouterr().err
 
 
 @pytest.mark.slow

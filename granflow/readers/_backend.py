@@ -196,6 +196,9 @@ class FieldSource:
         self.period = self._period()
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
+        if src.n_frames == 0:
+            self.notes.append("frames: the file has no committed frame yet (a run that has "
+                              "just started, or was killed before its first snapshot).")
         self.time = src.time[self.frames]
         self.step = src.step[self.frames]
 
