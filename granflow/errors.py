@@ -46,6 +46,8 @@ __all__ = [
     "TimeStepWarning",
     "FieldCacheWarning",
     "ConcurrentWriteWarning",
+    "LongRunWarning",
+    "EscapedBeadsWarning",
 ]
 
 
@@ -172,3 +174,11 @@ class FieldCacheWarning(GranflowWarning):
 
 class ConcurrentWriteWarning(GranflowWarning):
     """The file is being written by another process; it is read without file locking."""
+
+
+class LongRunWarning(GranflowWarning):
+    """A run whose plan is so many steps (over 10^8) that it looks hung; says the estimate."""
+
+
+class EscapedBeadsWarning(GranflowWarning):
+    """Beads outside the drum (a run that blew up) or outside the bin grid (not counted)."""

@@ -283,6 +283,26 @@ def _simulate_kwargs(args) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``granflow simulate`` (the parser's ``func``)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        return _run(args)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """granflow's warnings as one line on stderr (no source line)."""
+    from granflow.errors import GranflowWarning
+
+    if issubclass(category, GranflowWarning):
+        print(f"granflow simulate: warning: {message}", file=sys.stderr, flush=True)
+    else:
+        import warnings
+
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         _check_sources(args)
         _, simulate = _api()

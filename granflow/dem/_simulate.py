@@ -666,6 +666,32 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
     state = engine.state()
     state["order"] = order
     writer.write_checkpoint(state)
+    _check_escaped(writer, engine)
+
+
+#: a run planned beyond this many steps is announced with its estimated time
+MANY_STEPS = 10**8
+#: particle-steps per second assumed for that estimate (a typical laptop rate)
+_ASSUMED_RATE = 1e7
+
+
+def _check_escaped(writer, engine: Engine) -> None:
+    """Warn once per run when beads have left the drum (the integration blew up)."""
+    drum = engine.scene.drum
+    if drum is None or getattr(writer, "_warned_escaped", False):
+        return
+    r = np.hypot(engine.x[:, 0], engine.x[:, 2])
+    outside = int(np.count_nonzero(~(r - engine.rad <= drum.radius)))  # NaN counts
+    if outside:
+        writer._warned_escaped = True
+        from granflow.errors import EscapedBeadsWarning
+
+        warnings.warn(
+            f"{writer.path}: {outside} of {engine.n} beads are outside the drum at step "
+            f"{engine.step_index} (t = {engine.time:.6g} s): the integration is unstable "
+            f"(dt = {engine.dt:.4g} s, stability limit {stability_limit(engine.scene):.4g} "
+            "s) or the scene drives beads through the wall. Fix: lower dt, or the speeds "
+            "and gravity of the scene", EscapedBeadsWarning, stacklevel=3)
 
 
 def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None = None,
@@ -786,6 +812,15 @@ def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress:
     total = int(round(duration / engine.dt))
     first = engine.step_index
     todo = max(total - first, 0)
+    if todo > MANY_STEPS:
+        from granflow.errors import LongRunWarning
+
+        hours = engine.n * todo / _ASSUMED_RATE / 3600
+        warnings.warn(
+            f"{writer.path}: the run plans {todo:.3g} steps (duration {duration:g} s / dt "
+            f"{engine.dt:.3g} s) for {engine.n} beads: about {hours:.3g} h at "
+            f"{_ASSUMED_RATE:.0e} particle-steps/s. If that is not meant, check the "
+            "contact duration (dt follows it) or the duration", LongRunWarning, stacklevel=3)
     bar = None
     if progress and todo:
         from tqdm.auto import tqdm
@@ -799,7 +834,17 @@ def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress:
         while engine.step_index < total:
             to_snap = snapshot_every - engine.step_index % snapshot_every
             n = min(to_snap, total - engine.step_index, chunk)
-            engine.step(n)
+            try:
+                engine.step(n)
+            except (ValueError, OverflowError, MemoryError) as exc:
+                # huge but finite positions break the neighbour grid ("negative dimensions
+                # not allowed"): the run blew up; the file holds the frames before
+                raise FloatingPointError(
+                    f"the run became unstable near step {engine.step_index} (t = "
+                    f"{engine.time:.6g} s): {exc}. dt = {engine.dt:.4g} s is too large for "
+                    f"this scene (one-contact limit {stability_limit(engine.scene):.4g} s): "
+                    f"lower dt; {writer.path} holds the frames before"
+                ) from exc
             if engine.step_index % snapshot_every == 0 or engine.step_index == total:
                 _append(writer, engine, order)
             if bar is not None:
