@@ -30,10 +30,12 @@ from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
 from granflow.errors import (
+    EscapedBeadsWarning,
     FieldCacheWarning,
     GridSizeError,
     MissingParameterError,
     ShapeMismatchError,
+    TrajectoryError,
 )
 from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
 from granflow.h5md import H5MDSource, is_h5md
@@ -196,6 +198,7 @@ class FieldSource:
         self.period = self._period()
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
+        self._note_escaped(drum=self.parameters.get("drum_radius") is not None and extent is None)
         if src.n_frames == 0:
             self.notes.append("frames: the file has no committed frame yet (a run that has "
                               "just started, or was killed before its first snapshot).")
@@ -214,6 +217,31 @@ class FieldSource:
         self.frame_bytes = int(sum(v.nbytes for v in self._template.data_vars.values()))
         self._n_vars = len(self._template.data_vars)
         self._served: dict[int, set] = {}
+
+    def _note_escaped(self, drum: bool) -> None:
+        """Note (and, on a drum grid, warn about) beads of the last frame outside the grid.
+
+        The binning drops them silently; beads outside a drum mean the run blew up.
+        """
+        if not len(self.frames):
+            return
+        t = int(self.frames[-1])
+        try:
+            x = self.source.read("position", t)
+        except TrajectoryError:  # the frame itself says what is wrong when it is asked
+            return
+        g = self.grid
+        out = ~((x[:, 0] >= g.x_edges[0]) & (x[:, 0] < g.x_edges[-1])
+                & (x[:, 2] >= g.z_edges[0]) & (x[:, 2] < g.z_edges[-1]))
+        k = int(np.count_nonzero(out))
+        if not k:
+            return
+        text = (f"beads outside the grid: {k} of {len(x)} beads of frame {t} lie outside the "
+                "bin grid and are not counted in the fields")
+        self.notes.append(text + ".")
+        if drum:
+            warnings.warn(f"{self.path}: {text}; outside a drum, the run blew up (lower dt)",
+                          EscapedBeadsWarning, stacklevel=5)
 
     def _period(self):
         src = self.source

@@ -56,3 +56,20 @@ def test_a_blow_up_is_one_line_in_the_cli_and_the_file_stays_valid(tmp_path):
     with H5MDSource(out) as src:  # every committed frame reads and is finite
         for t in range(frames):
             assert np.isfinite(src.read("position", t)).all()
+
+
+def test_granflow_open_notes_beads_outside_the_grid(tmp_path):
+    from .helpers import frame, writer
+
+    path = tmp_path / "run.h5"
+    with writer(path) as w:
+        w._file["parameters"].attrs.update({"drum_radius": 0.01})
+        for k in range(2):
+            fr = frame(k)
+            if k == 1:
+                fr["position"][2] = [1.0, 0.0, 0.0]  # a bead 1 m from a 1 cm drum
+            w.append(10 * k, 1e-5 * k, **fr)
+    with pytest.warns(EscapedBeadsWarning, match="1 of 4 beads of frame 1 lie outside"):
+        ds = gf.open(path)
+    assert "beads outside the grid" in str(ds.attrs)
+    ds.close()
