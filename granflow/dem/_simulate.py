@@ -145,6 +145,10 @@ def default_dt(scene: Scene) -> float:
     return min(tcs) * DT_FRACTION
 
 
+#: fraction of the one-contact limit above which a dense packing is warned (measured)
+DENSE_STABLE_FRACTION = 0.5
+
+
 def check_dt(scene: Scene, dt: float) -> float:
     """Validate a time step: refuse above the stability limit, warn when tc/dt < 20."""
     try:
@@ -159,6 +163,15 @@ def check_dt(scene: Scene, dt: float) -> float:
             f"dt = {dt:.6g} s is above the stability limit {limit:.6g} s of the stiffest "
             f"contact; use dt <= {limit:.6g} s (default tc/50 = {default_dt(scene):.6g} s)"
         )
+    if dt > DENSE_STABLE_FRACTION * limit:
+        # measured on the small drum (110 beads, 0.3 s, 2 seeds): kinetic energy within
+        # 30 % of the tc/50 run up to 0.5 x the one-contact limit, x100 to x1000 from 0.6 x
+        # (a bead in several contacts oscillates faster than in one)
+        warnings.warn(
+            f"dt = {dt:.6g} s is {dt / limit:.2f} x the one-contact stability limit "
+            f"{limit:.6g} s; a dense packing blows up from about 0.6 x (measured on a drum: "
+            f"kinetic energy x100 and more). Use dt <= {DENSE_STABLE_FRACTION * limit:.6g} s",
+            TimeStepWarning, stacklevel=3)
     tc = default_dt(scene) / DT_FRACTION
     if tc / dt < WARN_TC_OVER_DT:
         warnings.warn(

@@ -73,3 +73,17 @@ def test_granflow_open_notes_beads_outside_the_grid(tmp_path):
         ds = gf.open(path)
     assert "beads outside the grid" in str(ds.attrs)
     ds.close()
+
+
+def test_dt_above_the_measured_dense_limit_warns():
+    from granflow.errors import TimeStepWarning
+
+    scene = gf.Scene.drum(**SMALL)
+    limit = _simulate.stability_limit(scene)
+    with pytest.warns(TimeStepWarning, match=r"0.60 x the one-contact stability limit"):
+        _simulate.check_dt(scene, 0.6 * limit)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TimeStepWarning)
+        _simulate.check_dt(scene, _simulate.default_dt(scene))
