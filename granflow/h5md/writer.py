@@ -403,6 +403,7 @@ class TrajectoryWriter:
             if not tmp_ok:  # a half-made file would block the next try: remove it
                 _close_quietly(self._file)
                 target.unlink(missing_ok=True)
+        self._abspath = os.path.abspath(self.path)  # a chdir of the caller is no replacement
         self._inode = _inode(self.path)
         self.n_frames = 0
         self.last_step: int | None = None
@@ -905,6 +906,7 @@ class TrajectoryWriter:
         self.n_frames = keep
         self.last_step = int(steps[keep - 1])
         self.last_time = float(self._series_step[1][keep - 1])
+        self._abspath = os.path.abspath(path)
         self._inode = _inode(path)
 
     def _check_open(self) -> None:
@@ -913,7 +915,7 @@ class TrajectoryWriter:
 
     def _check_same_file(self) -> None:
         """Stop when the path no longer names our file (replaced or deleted under us)."""
-        now = _inode(self.path)
+        now = _inode(getattr(self, "_abspath", self.path))
         if now != getattr(self, "_inode", now):
             self._abandon()
             what = "deleted" if now is None else "replaced by another file"

@@ -121,3 +121,13 @@ def test_cli_output_onto_a_device_node_is_one_line(tmp_path):
     done = _cli("--duration", "0.001", "-o", "/dev/null", "--overwrite", "--no-progress")
     assert done.returncode == 2 and done.stderr.count("\n") == 1
     assert "not a regular file" in done.stderr
+
+
+def test_a_chdir_is_not_a_replacement(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    w = writer("run.h5")
+    w.append(0, 0.0, **frame(0))
+    monkeypatch.chdir("/")
+    w.append(10, 1e-5, **frame(1))
+    w.close()
+    assert n_frames(tmp_path / "run.h5") == 2
