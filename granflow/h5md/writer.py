@@ -861,10 +861,13 @@ class TrajectoryWriter:
                     name: grp[name] for name in (*CONTACT_INDEX, *(rec.name for rec in records))
                 }
             self.scene_json = f[SCENE].asstr()[()]
-        except KeyError as exc:
+        except (KeyError, TypeError, ValueError, RuntimeError, UnicodeError) as exc:
+            # a dangling link (KeyError), a loop (RuntimeError), a group for a dataset
+            # (TypeError), a non-UTF-8 scene (UnicodeDecodeError)
             raise TrajectoryFormatError(
-                f"{path}: lacks a dataset of the granflow layout ({exc}); the file was not "
-                "written by granflow.simulate or was damaged"
+                f"{path}: lacks a readable dataset of the granflow layout "
+                f"({type(exc).__name__}: {exc}); the file was not written by "
+                "granflow.simulate or was damaged"
             ) from None
         for key, value in _ANNOTATIONS.get().items():  # e.g. a longer duration asked on resume
             if value is not None:

@@ -94,3 +94,20 @@ def test_check_state_accepts_the_engine_state(run):
         check_state({**state, "order": np.zeros(n, int)}, n, "here")
     with pytest.raises(CheckpointError, match="'dt' is -1.0"):
         check_state({**state, "dt": -1.0}, n, "here")
+
+
+def test_resume_of_a_file_with_a_non_utf8_scene_is_a_documented_error(run, tmp_path):
+    from granflow.errors import TrajectoryFormatError
+    from granflow.h5md import TrajectoryWriter
+
+    path = tmp_path / "bad.h5"
+    path.write_bytes(run.read_bytes())
+    with h5py.File(path, "r+") as f:
+        del f[layout.SCENE]
+        f[layout.SCENE] = np.bytes_(b"\xff\xfe{}")
+        f[layout.SCENE].attrs["x"] = 1
+    with h5py.File(path, "r+") as f:  # a variable-length UTF-8 string with bad bytes
+        del f[layout.SCENE]
+        f.create_dataset(layout.SCENE, data=b"\xff\xfe{}", dtype=h5py.string_dtype("utf-8"))
+    with pytest.raises(TrajectoryFormatError, match="readable dataset"):
+        TrajectoryWriter.resume(path)
