@@ -151,17 +151,31 @@ def test_ci_uses_t_distribution_with_n_minus_p_dof():
 
 def test_selection_matches_naive_mask():
     ds = law_dataset(1, mu_noise=0.01, misalign_deg=20.0)
-    fit = gl.fit_friction(ds, "linear", max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
+    sel = dict(max_coaxiality=10.0, min_count=20, I_range=(1e-3, 0.5))
     inside = np.broadcast_to(ds["inside"].values, ds["count"].shape)
     th = ds["coaxiality"].values
     I = ds["inertial_number"].values
+    mu = ds["friction"].values
     m = inside & (ds["count"].values >= 20) & (th < 10.0) & (I >= 1e-3) & (I <= 0.5)
-    assert int(fit["n"]) == int(m.sum())
-    np.testing.assert_array_equal(np.sort(fit["I"].values), np.sort(I[m]))
-    b, a = np.polyfit(I[m], ds["friction"].values[m], 1)
+    # every window a sample (the old default)
+    flat = gl.fit_friction(ds, "linear", samples="flat", **sel)
+    assert int(flat["n"]) == int(m.sum()) == int(flat["n_samples"])
+    np.testing.assert_array_equal(np.sort(flat["I"].values), np.sort(I[m]))
+    b, a = np.polyfit(I[m], mu[m], 1)
+    np.testing.assert_allclose(flat["value"].values, [a, b], rtol=1e-10)
+    # the default: each bin the mean of its windows that pass the cuts
+    fit = gl.fit_friction(ds, "linear", **sel)
+    nw = m.sum(axis=0)
+    keep = nw > 0
+    Ib = np.where(m, I, 0.0).sum(axis=0)[keep] / nw[keep]
+    mub = np.where(m, mu, 0.0).sum(axis=0)[keep] / nw[keep]
+    assert int(fit["n"]) == int(keep.sum()) == int(fit["n_samples"]) < int(m.sum())
+    np.testing.assert_allclose(np.sort(fit["I"].values), np.sort(Ib), rtol=1e-12)
+    b, a = np.polyfit(Ib, mub, 1)
     np.testing.assert_allclose(fit["value"].values, [a, b], rtol=1e-10)
-    # the attrs record how many bins passed each cut
-    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(fit["n"])
+    # the attrs record how many entries passed each cut, and how many bins that made
+    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(m.sum())
+    assert fit.attrs["n_selected_bins"] == int(fit["n"]) and fit.attrs["samples"] == "bin"
 
 
 def test_friction_from_shear_stress_and_pressure_and_norms():
@@ -289,15 +303,18 @@ PLAUSIBLE = {
 def test_fits_on_a_real_drum_run_are_physically_plausible(drum_run):
     for (kind, law), ranges in PLAUSIBLE.items():
         fitter = gl.fit_friction if kind == "friction" else gl.fit_packing
-        fit = fitter(drum_run, law, I_range=(1e-3, 1.0))
-        assert int(fit["n"]) >= 50
+        # the 407-bead drum has only ~11 bins in this I range, seen in 20 windows: too few
+        # for three-parameter laws as bin means (jop's I0 runs to its bound), so fit every
+        # window with intervals cluster-robust by bin (the same values as the flat fit)
+        fit = fitter(drum_run, law, I_range=(1e-3, 1.0), samples="cluster")
+        assert int(fit["n_samples"]) >= 50 and int(fit["n"]) >= 10
         for p, (lo, hi) in ranges.items():
             v = float(fit["value"].sel(param=p))
             assert lo <= v <= hi, (kind, law, p, v)
         if kind == "friction":
             # scatter of mu about any law, per pooled bin (the reference: 0.06 over 9 runs)
             assert float(fit["rmse"]) < 0.25
-    jop = gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0))
+    jop = gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster")
     assert float(jop["value"].sel(param="mu2")) > float(jop["value"].sel(param="mu1"))
     # the flow is not everywhere coaxial: theta spreads over 0-45 deg
     th = gl.select_samples(drum_run)["coaxiality"].values
@@ -313,9 +330,13 @@ def test_samples_remember_where_they_came_from():
         r = s.isel(sample=k)
         src = sweep["inertial_number"].sel(rpm=r.rpm, time=r.time, x=r.x, z=r.z)
         assert float(src) == float(r["inertial_number"])
-    # a sweep flattens into one fit over both runs
+    # a sweep makes one fit over both runs: flat, every sample; by default one per bin
+    # (rpm, x, z), the mean over its windows
+    flat = gl.fit_friction(sweep, "jop", samples="flat")
+    assert int(flat["n"]) == s.sizes["sample"]
     fit = gl.fit_friction(sweep, "jop")
-    assert int(fit["n"]) == s.sizes["sample"]
+    bins = {(float(r), float(x), float(z)) for r, x, z in zip(s.rpm.values, s.x.values, s.z.values)}
+    assert int(fit["n"]) == len(bins) < s.sizes["sample"]
 
 
 def test_fit_by_run():
@@ -365,9 +386,11 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     # shear stress and strain rate of a sheared bed have opposite-signed in-plane values
     assert float(m["stress_uniqueness"].where(ins).median()) > 0.9
     assert float(m["strain_rate_uniqueness"].where(ins).median()) > 0.9
-    tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0))
+    # ~11 bins: see test_fits_on_a_real_drum_run_are_physically_plausible
+    tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0), samples="cluster")
     assert np.all(np.isfinite(tab["rmse"].values)), gl.format_comparison(tab)
-    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0)))
+    assert tab.attrs["samples"] == "cluster"
+    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster"))
     assert np.isfinite(cmp["rmse_on_data"].sel(source="jop_2005"))
     for ax in (gl.plot_friction(drum_run), gl.plot_packing(drum_run, xscale="linear"),
                gl.plot_coaxiality_vs_inertial(drum_run), gl.plot_coaxiality_histograms([drum_run]),
