@@ -666,7 +666,7 @@ class TrajectoryWriter:
                               wall_bead, wall_id, wall_force, wall_branch)
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
-                self._abandon()
+                self._abandon_broken()
                 raise disk_full_error(self.path, f"writing the frame of step {step}") from None
             raise
 
@@ -803,7 +803,7 @@ class TrajectoryWriter:
             _checkpoint.write_checkpoint(self._file, state, cstep)
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
-                self._abandon()
+                self._abandon_broken()
                 raise disk_full_error(self.path, f"writing the checkpoint of step {cstep}") from None
             raise
         self.checkpoint = dict(state)
@@ -988,6 +988,31 @@ class TrajectoryWriter:
             return
         _close_quietly(f)
 
+    def _abandon_broken(self) -> None:
+        """Give up a file whose write failed inside HDF5 (an unforeseen ENOSPC).
+
+        HDF5 2.0 cannot close such a file: its close flushes again, fails, and crashes
+        (SIGSEGV, with or without free space again). Its descriptor is pointed at
+        /dev/null first, so that nothing HDF5 still writes reaches the real file (which
+        stays as the last flush left it: measured readable, with its committed frames
+        and checkpoint, where writing on had left an "addr overflow" file), and the
+        handle is kept, never closed: HDF5's own clean-up at exit may still crash.
+        """
+        f = getattr(self, "_file", None)
+        if not f:
+            return
+        try:
+            fd = f.id.get_vfd_handle()
+            null = os.open(os.devnull, os.O_RDWR)
+            try:
+                os.dup2(null, fd)
+            finally:
+                os.close(null)
+        except (OSError, RuntimeError, ValueError, AttributeError):
+            pass
+        _BROKEN_FILES.append(f)
+        self._file = _ClosedFile()
+
     def flush(self) -> None:
         """Push everything written so far to the operating system."""
         self._check_open()
@@ -1004,9 +1029,10 @@ class TrajectoryWriter:
             try:
                 self._file.flush()
             except (OSError, RuntimeError) as exc:
-                self._abandon()
                 if out_of_space(exc, self.path):
+                    self._abandon_broken()
                     raise disk_full_error(self.path, "closing the file") from None
+                self._abandon()
                 raise
             self._file.close()
 
@@ -1023,6 +1049,17 @@ class TrajectoryWriter:
     def __repr__(self) -> str:
         state = "closed" if self.closed else "open"
         return f"<TrajectoryWriter {str(self.path)!r}: {self.n_atoms} beads, {self.n_frames} frames, {state}>"
+
+
+#: h5py files whose close would crash HDF5 (see TrajectoryWriter._abandon_broken)
+_BROKEN_FILES: list = []
+
+
+class _ClosedFile:
+    """Stands for an abandoned h5py file: false, like a closed one."""
+
+    def __bool__(self) -> bool:
+        return False
 
 
 def _free_bytes(path) -> float:

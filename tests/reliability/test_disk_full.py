@@ -70,3 +70,33 @@ def test_disk_full_is_one_error_and_the_run_resumes(small_disk):
     assert n_frames(path) > frames
     with gf.open(path) as ds:
         assert abs(float(ds.time[-1]) - 0.02) < 1e-6
+
+
+def _unforeseen(path):
+    code = ("import granflow.h5md.writer as w\n"
+            "w.TrajectoryWriter._require_space = lambda *a, **k: None\n" + RUN)
+    return subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                          text=True, env=env(), timeout=300)
+
+
+def test_an_unforeseen_enospc_keeps_the_committed_frames(small_disk):
+    """The space check bypassed (another process filled the disk mid-write)."""
+    from granflow.h5md import H5MDSource, has_checkpoint
+
+    path = small_disk / "run.h5"
+    done = _unforeseen(path)
+    lines = [ln for ln in done.stderr.splitlines() if ln.startswith("granflow.errors.")]
+    assert lines and lines[-1].startswith("granflow.errors.DiskFullError: "), done.stderr[-2000:]
+    with H5MDSource(path) as src:  # the file is as the last good flush left it
+        assert src.n_frames >= 1
+        for t in range(src.n_frames):
+            src.read("position", t)
+    assert has_checkpoint(path)
+
+
+@pytest.mark.xfail(strict=True, reason="HDF5 2.0 crashes (SIGSEGV) when a file whose flush "
+                   "failed with ENOSPC is closed, even at interpreter exit; granflow can "
+                   "only keep the committed frames safe")
+def test_an_unforeseen_enospc_exits_without_a_signal(small_disk):
+    done = _unforeseen(small_disk / "run.h5")
+    assert done.returncode == 1
