@@ -26,13 +26,18 @@ __all__ = [
     "GranflowWarning",
     "TrajectoryError",
     "TrajectoryFormatError",
+    "LiveRunError",
+    "DiskFullError",
+    "CheckpointError",
     "NotHDF5Error",
     "TruncatedFileError",
+    "CorruptFileError",
     "MissingDataError",
     "ShapeMismatchError",
     "NonFiniteError",
     "UnitError",
     "MissingParameterError",
+    "GridSizeError",
     "SceneError",
     "TimeStepError",
     "FitError",
@@ -41,6 +46,8 @@ __all__ = [
     "TimeStepWarning",
     "FieldCacheWarning",
     "ConcurrentWriteWarning",
+    "LongRunWarning",
+    "EscapedBeadsWarning",
 ]
 
 
@@ -61,12 +68,35 @@ class TrajectoryFormatError(TrajectoryError):
     """A granflow H5MD file cannot be written, appended to or resumed as asked."""
 
 
+class LiveRunError(TrajectoryFormatError):
+    """The file is being written by a running simulation (it holds HDF5's write lock), or
+    it was replaced under a running one; overwriting or resuming it would destroy the run."""
+
+
+class DiskFullError(TrajectoryFormatError, OSError):
+    """The trajectory's file system has no space left; the frames committed before stay
+    readable and resumable."""
+
+    __str__ = ValueError.__str__
+
+
+class CheckpointError(TrajectoryFormatError):
+    """A checkpoint slot holds arrays of the wrong shape, range or finiteness; the message
+    says whether the previous slot is sound."""
+
+
 class NotHDF5Error(TrajectoryError):
     """The file is not an HDF5 file at all."""
 
 
 class TruncatedFileError(TrajectoryError):
     """The HDF5 file is shorter than its own header says (cut off while copied or written)."""
+
+
+class CorruptFileError(TrajectoryError):
+    """The file's structure is not what HDF5 or the layout allows: a link loop, a dangling
+    or external link, a group where a dataset belongs, text where numbers belong, a
+    non-UTF-8 attribute."""
 
 
 class MissingDataError(TrajectoryError, KeyError):
@@ -90,6 +120,11 @@ class UnitError(TrajectoryError):
 
 class MissingParameterError(TrajectoryError):
     """A scene parameter (bead diameter, particle density) is neither in the file nor given."""
+
+
+class GridSizeError(TrajectoryError):
+    """The bin grid the file's geometry (drum radius, extent, bin size) asks for would not
+    fit in memory; the message gives its size."""
 
 
 # ------------------------------------------------------------------ the inputs of a run
@@ -139,3 +174,11 @@ class FieldCacheWarning(GranflowWarning):
 
 class ConcurrentWriteWarning(GranflowWarning):
     """The file is being written by another process; it is read without file locking."""
+
+
+class LongRunWarning(GranflowWarning):
+    """A run whose plan is so many steps (over 10^8) that it looks hung; says the estimate."""
+
+
+class EscapedBeadsWarning(GranflowWarning):
+    """Beads outside the drum (a run that blew up) or outside the bin grid (not counted)."""

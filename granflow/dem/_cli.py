@@ -94,6 +94,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      help="frame of --from-run to start from (default -1: the last)")
     src.add_argument("--resume", metavar="RUN.h5", type=pathlib.Path,
                      help="continue a finished or killed run in place, from its checkpoint")
+    src.add_argument("--previous-checkpoint", action="store_true",
+                     help="with --resume: drop a damaged newest checkpoint and continue from "
+                     "the previous one (the error of a damaged checkpoint says when)")
 
     drum = p.add_argument_group("drum scene (Scene.drum; defaults: the scaled reference drum)")
     for flag, dest, kind, text in _DRUM_FLAGS + _SPEED_FLAGS:
@@ -203,6 +206,9 @@ def _check_sources(args) -> None:
     ) if given]
     if len(sources) > 1:
         raise UserError(f"give one of a scene file, --from-run or --resume; got {' and '.join(sources)}")
+    if args.previous_checkpoint and args.resume is None:
+        raise UserError("--previous-checkpoint chooses the checkpoint of --resume; give "
+                        "--resume RUN.h5 too")
     if args.frame != -1 and args.from_run is None:
         raise UserError("--frame selects a frame of --from-run; give --from-run RUN.h5 too")
     if args.resume is not None:
@@ -225,6 +231,10 @@ def _check_sources(args) -> None:
             )
         if not args.resume.is_file():
             raise UserError(f"{args.resume}: no such run to resume")
+        if _is_live(args.resume):
+            raise UserError(f"{args.resume}: is being written by a running simulation; wait "
+                            "for it to finish (or stop it with Ctrl-C), then --resume "
+                            f"{args.resume}")
         return
     if args.write_scene is None and args.output is None:
         raise UserError("give the output file: -o OUT.h5")
@@ -239,6 +249,13 @@ def _check_sources(args) -> None:
         if out.exists() and not args.overwrite:
             raise UserError(f"{out}: already exists; add --overwrite to replace it, or "
                             f"--resume {out} to continue it")
+        if out.exists() and not out.is_file():
+            raise UserError(f"{out}: is not a regular file (a device, a pipe or a socket); "
+                            "give a file name for the trajectory, e.g. -o run.h5")
+        if out.exists() and _is_live(out):
+            raise UserError(f"{out}: is being written by a running simulation; --overwrite "
+                            "would destroy it. Wait for it to finish (or stop it and "
+                            f"--resume {out} later), or choose another -o")
         if not out.parent.exists():
             raise UserError(f"{out.parent}: folder does not exist (for -o {out})")
         for other in (args.from_run, pathlib.Path(args.scene) if args.scene else None):
@@ -266,6 +283,26 @@ def _simulate_kwargs(args) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``granflow simulate`` (the parser's ``func``)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        return _run(args)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """granflow's warnings as one line on stderr (no source line)."""
+    from granflow.errors import GranflowWarning
+
+    if issubclass(category, GranflowWarning):
+        print(f"granflow simulate: warning: {message}", file=sys.stderr, flush=True)
+    else:
+        import warnings
+
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         _check_sources(args)
         _, simulate = _api()
@@ -274,6 +311,12 @@ def run(args: argparse.Namespace) -> int:
             target = args.resume
             if "duration" not in kw:
                 kw["duration"] = _stored_duration(target)
+            if args.previous_checkpoint:
+                from granflow.h5md.checkpoint import discard_newest
+
+                step = discard_newest(target)
+                print(f"{target}: newest checkpoint dropped; continuing from step {step}",
+                      flush=True)
             print(f"resuming {target} up to t = {kw['duration']:g} s", flush=True)
             with run_annotations(duration=kw["duration"]):
                 result = simulate(None, target, resume=True, **kw)
@@ -304,12 +347,22 @@ def run(args: argparse.Namespace) -> int:
     except UserError as exc:
         return _fail(exc)
     except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
-            PermissionError) as exc:
-        # SceneError, TrajectoryFormatError, a refused dt ... are ValueErrors with messages
-        # written for users
+            PermissionError, FloatingPointError) as exc:
+        # SceneError, TrajectoryFormatError, DiskFullError, LiveRunError, a refused dt ...
+        # are ValueErrors with messages written for users; FloatingPointError is an
+        # integration that blew up, whose message says to lower dt
         return _fail(exc)
+    except OSError as exc:  # the file system refused (read-only, quota, a device node)
+        name = getattr(exc, "filename", None) or args.resume or args.output
+        return _fail(f"{name}: {exc.strerror or exc}")
     _report(target, result)
     return 0
+
+
+def _is_live(path: pathlib.Path) -> bool:
+    from granflow.h5md._files import is_live
+
+    return is_live(path)
 
 
 def _accepts(func, name: str) -> bool:

@@ -29,7 +29,14 @@ import xarray as xr
 from xarray.backends import BackendArray, BackendEntrypoint
 from xarray.core import indexing
 
-from granflow.errors import FieldCacheWarning, MissingParameterError
+from granflow.errors import (
+    EscapedBeadsWarning,
+    FieldCacheWarning,
+    GridSizeError,
+    MissingParameterError,
+    ShapeMismatchError,
+    TrajectoryError,
+)
 from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
 from granflow.h5md import H5MDSource, is_h5md
 
@@ -63,6 +70,45 @@ def _positive(name: str, value, path: str, unit: str) -> float:
             f"{path}: {name} = {value!r}; expected a positive number in {unit}."
         )
     return v
+
+
+def _check_period(period: float, backend, where: str) -> float:
+    """A periodic length shorter than a bead is a damaged file (1e-30 m gave phi = 4e27)."""
+    d = (2 * float(np.max(backend.radius)) if backend.radius is not None
+         else float(backend.bead_diameter))
+    if not (math.isfinite(period) and period > 0 and period >= d):
+        raise ShapeMismatchError(
+            f"{backend.path}: the period from {where} is {period!r} m, shorter than a bead "
+            f"({d!r} m). Fix: correct the period in the file, or give the radii it was run with."
+        )
+    return period
+
+
+#: the largest bin grid granflow.open plans, as a fraction of the machine's memory
+_GRID_MEMORY_FRACTION = 0.25
+#: bytes of one bin over all the variables of one frame (moments and fields, float64)
+_BYTES_PER_BIN = 64 * 8
+
+
+def _check_grid_size(width: float, height: float, b: float, path: str) -> None:
+    """Refuse a grid larger than memory before it is allocated (a 52 TiB MemoryError)."""
+    try:
+        nx, nz = math.ceil(float(width) / b) + 1, math.ceil(float(height) / b) + 1
+    except (OverflowError, ValueError, ZeroDivisionError):
+        nx = nz = math.inf
+    try:
+        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        memory = 16 << 30
+    need = nx * nz * _BYTES_PER_BIN
+    if not need <= _GRID_MEMORY_FRACTION * memory:
+        raise GridSizeError(
+            f"{path}: the bin grid would be {nx} x {nz} bins ({need / 2**30:.3g} GiB per "
+            f"frame, more than {_GRID_MEMORY_FRACTION:.0%} of this machine's "
+            f"{memory / 2**30:.3g} GiB); the drum radius or extent in the file is "
+            f"{width:.3g} m across for bins of {b:.3g} m. Fix: check drum_radius in "
+            "/parameters, or pass extent= or a larger bin_size"
+        )
 
 
 def _frames_index(frames, n_frames: int, path: str) -> np.ndarray:
@@ -159,6 +205,10 @@ class FieldSource:
         self.period = self._period()
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
+        self._note_escaped(drum=self.parameters.get("drum_radius") is not None and extent is None)
+        if src.n_frames == 0:
+            self.notes.append("frames: the file has no committed frame yet (a run that has "
+                              "just started, or was killed before its first snapshot).")
         self.time = src.time[self.frames]
         self.step = src.step[self.frames]
 
@@ -175,17 +225,42 @@ class FieldSource:
         self._n_vars = len(self._template.data_vars)
         self._served: dict[int, set] = {}
 
+    def _note_escaped(self, drum: bool) -> None:
+        """Note (and, on a drum grid, warn about) beads of the last frame outside the grid.
+
+        The binning drops them silently; beads outside a drum mean the run blew up.
+        """
+        if not len(self.frames):
+            return
+        t = int(self.frames[-1])
+        try:
+            x = self.source.read("position", t)
+        except TrajectoryError:  # the frame itself says what is wrong when it is asked
+            return
+        g = self.grid
+        out = ~((x[:, 0] >= g.x_edges[0]) & (x[:, 0] < g.x_edges[-1])
+                & (x[:, 2] >= g.z_edges[0]) & (x[:, 2] < g.z_edges[-1]))
+        k = int(np.count_nonzero(out))
+        if not k:
+            return
+        text = (f"beads outside the grid: {k} of {len(x)} beads of frame {t} lie outside the "
+                "bin grid and are not counted in the fields")
+        self.notes.append(text + ".")
+        if drum:
+            warnings.warn(f"{self.path}: {text}; outside a drum, the run blew up (lower dt)",
+                          EscapedBeadsWarning, stacklevel=5)
+
     def _period(self):
         src = self.source
         p = self.parameters.get("period")
         if p is not None:
-            return _positive("period", p, self.path, "m")
+            return _check_period(_positive("period", p, self.path, "m"), self, "/parameters")
         if src.boundary[1] == "periodic":
             edges = src.box(0)
             if edges is not None:
                 ly = float(edges[1] if edges.ndim == 1 else edges[1, 1])
                 self.notes.append(f"period: from the box, y edge {ly:g} m.")
-                return ly
+                return _check_period(ly, self, "the box's y edge")
         return None
 
     def _frame0_extent(self):
@@ -215,7 +290,9 @@ class FieldSource:
                 f"({length_y:g} m)."
             )
         if radius is not None and extent is None:
-            return Grid.for_drum(_positive("drum_radius", radius, self.path, "m"), length_y, b)
+            radius = _positive("drum_radius", radius, self.path, "m")
+            _check_grid_size(2 * radius, 2 * radius, b, self.path)
+            return Grid.for_drum(radius, length_y, b)
         # no drum: bins over the given extent or the beads' extent in frame 0
         if extent is None:
             lo, hi = corners if corners is not None else self._frame0_extent()
@@ -233,6 +310,7 @@ class FieldSource:
                     f"{self.path}: extent={extent!r}; expected ((xmin, xmax), (zmin, zmax)) "
                     "in m."
                 ) from None
+        _check_grid_size(x_range[1] - x_range[0], z_range[1] - z_range[0], b, self.path)
         return Grid.for_extent(x_range, z_range, length_y, b)
 
     def _moments(self, frame: int | None) -> dict:
