@@ -252,7 +252,6 @@ def _positions(path):
 
 def test_end_to_end_simulate_then_resume_equals_one_run(tmp_path, capsys):
     """The CLI runs the engine; --resume to a longer duration equals the uninterrupted run."""
-    pytest.importorskip("granflow.dem._simulate")
     part, whole = tmp_path / "part.h5", tmp_path / "whole.h5"
     assert main(["simulate", *_TINY, "--duration", "0.001", "-o", str(part)]) == 0
     assert f"wrote {part.resolve()} (3 snapshots" in capsys.readouterr().out
@@ -267,7 +266,6 @@ def test_end_to_end_simulate_then_resume_equals_one_run(tmp_path, capsys):
 
 
 def test_end_to_end_scene_file_and_from_run(tmp_path, capsys):
-    pytest.importorskip("granflow.dem._simulate")
     import h5py
 
     scene = tmp_path / "scene.toml"
@@ -287,7 +285,6 @@ def test_end_to_end_scene_file_and_from_run(tmp_path, capsys):
 
 
 def test_end_to_end_engine_refusal_is_one_line(tmp_path, capsys):
-    pytest.importorskip("granflow.dem._simulate")
     # a time step far above the stability limit: the engine's TimeStepError, one line
     assert main(["simulate", *_TINY, "--dt", "1e-3", "-o", str(tmp_path / "r.h5")]) == 2
     err = capsys.readouterr().err
@@ -297,7 +294,6 @@ def test_end_to_end_engine_refusal_is_one_line(tmp_path, capsys):
 
 def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
     """Kill `granflow simulate` (SIGKILL) mid-run; `--resume` completes it, bit for bit."""
-    pytest.importorskip("granflow.dem._simulate")
     import os
     import signal
     import subprocess
@@ -342,7 +338,6 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
 
 def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
     """The CLI records the duration (and the command) so that a bare --resume knows the end."""
-    pytest.importorskip("granflow.dem._simulate")
     import h5py
 
     from granflow.h5md import TrajectoryWriter
@@ -373,7 +368,6 @@ def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
 
 
 def test_end_to_end_resume_past_the_end_says_so(tmp_path, capsys):
-    pytest.importorskip("granflow.dem._simulate")
     run = tmp_path / "run.h5"
     assert main(["simulate", *_TINY, "--duration", "0.0005", "-o", str(run)]) == 0
     capsys.readouterr()

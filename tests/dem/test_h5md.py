@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
+import granflow.readers as readers
 from granflow.errors import TrajectoryFormatError
 from granflow.h5md import TrajectoryWriter, n_frames, read_checkpoint
 
@@ -404,7 +405,6 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
 
 def test_granflow_reader_reads_what_the_writer_wrote(tmp_path):
     """The writer and granflow.readers agree on the layout (positions, contacts, frames)."""
-    readers = pytest.importorskip("granflow.readers")
     path = _write(tmp_path / "run.h5", 3)
     u = readers.universe(str(path))
     assert u.trajectory.n_frames == 3

@@ -9,6 +9,8 @@ import xarray as xr
 from scipy import optimize
 from _law_data import FRICTION_TRUE, PACKING_TRUE, law_dataset
 
+import granflow as gf
+import granflow.fields
 import granflow.laws as gl
 import granflow.plot as gp
 from granflow.laws import FitError, evaluate, fit_law, get_law
@@ -278,7 +280,6 @@ def drum_run(tmp_path_factory):
     """A real granflow run: 50 mm drum, 12 mm period, 3 mm glass beads (407), 40 rpm,
     1.5 s (750 000 steps, ~80 s on one loaded core), frames every 5 ms; fields of the
     flowing part (t >= 0.5 s) pooled over 10 frames."""
-    gf = pytest.importorskip("granflow")
     path = tmp_path_factory.mktemp("drum") / "run.h5"
     scene = gf.Scene.drum(rpm=40, drum_diameter=0.05, drum_length=0.012, fill=0.4, seed=0)
     gf.simulate(scene, path, duration=1.5, snapshot_every=2500, progress=False, threads=1)

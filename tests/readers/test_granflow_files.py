@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import granflow
+import granflow.fields as fields
 import granflow.readers as gr
 
 from .test_open import check_contract
@@ -83,7 +84,6 @@ def test_trajectory_writer_file(tmp_path):
 
 def test_pool_on_open_result(tmp_path):
     """granflow.fields.pool on a lazily opened file equals binning the frames together."""
-    fields = pytest.importorskip("granflow.fields")
     path = tmp_path / "w.h5"
     _writer_file(path, n_frames=4)
     ds = granflow.open(path)

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-hypothesis = pytest.importorskip("hypothesis")
+hypothesis = pytest.importorskip("hypothesis", reason="hypothesis (the `test` extra) is not installed")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
