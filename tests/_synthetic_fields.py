@@ -1,4 +1,4 @@
-"""A synthetic drum-like Dataset of the DESIGN.md contract, with known answers.
+"""A synthetic drum-like Dataset of the contract (docs/dataset.rst), with known answers.
 
 The bed of a drum of radius ``R`` fills the region below a free surface inclined at the
 angle ``beta`` (the dynamic angle of repose). Below the equilibrium surface, a distance
@@ -28,7 +28,7 @@ import xarray as xr
 
 COMPONENTS = ["x", "y", "z"]
 
-# Jop et al. (2005) constants (SCIENCE.md), and a linear phi(I) law
+# Jop et al. (2005) constants (docs/science.rst), and a linear phi(I) law
 MU1, MU2, I0 = np.tan(np.radians(20.9)), np.tan(np.radians(32.76)), 0.279
 PHI_MAX, PHI_A = 0.62, 0.25
 

@@ -31,9 +31,9 @@ Indices are unsigned (``uint32`` lists, ``uint64`` loop counters) in the pair ke
 numba adds a negative-index wraparound to every access with a signed index it cannot
 prove non-negative, which cost pass 1 ~1.8x. Measured levers: ``docs/benchmarks/dem.rst``.
 
-Sign conventions (SCIENCE.md): for the pair (i, j), ``n = (x_j - x_i)/|x_j - x_i|``,
-overlap ``delta = R_i + R_j - |x_j - x_i|``, contact-point velocity of j relative to i
-``v_c = v_j - v_i + n x (R_i w_i + R_j w_j)``. The normal force on j is
+Sign conventions (:doc:`/science`, the contact model): for the pair (i, j),
+``n = (x_j - x_i)/|x_j - x_i|``, overlap ``delta = R_i + R_j - |x_j - x_i|``, contact-point
+velocity of j relative to i ``v_c = v_j - v_i + n x (R_i w_i + R_j w_j)``. The normal force on j is
 ``(kn delta - gamma_n v_c.n) n``; the tangential spring ``xi_t`` integrates ``-v_t`` and
 the tangential force on j is ``kt xi_t - gamma_t v_t``, capped at ``mu |f_n|`` with the
 spring rescaled to match the cap (consistent sliding). Stored per entry: ``fpair`` = the

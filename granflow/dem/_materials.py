@@ -2,7 +2,7 @@
 
 A contact between bodies 1 and 2 is a linear spring-dashpot in the normal and tangential
 directions. Its stiffness and damping follow from the contact duration ``tc`` and the
-restitutions ``en``, ``et`` (SCIENCE.md, micro-scale model)::
+restitutions ``en``, ``et`` (:doc:`/science`, the contact model)::
 
     kn = m_eff (pi^2 + ln^2 en) / tc^2      gamma_n = -2 m_eff ln(en) / tc
     kt = m_t   (pi^2 + ln^2 et) / tc^2      gamma_t = -2 m_t   ln(et) / tc
@@ -107,7 +107,7 @@ class Material:
         return cls(**data)
 
 
-#: The reference study's glass beads (SCIENCE.md Table 3.1; density 2500 kg/m3 assumed).
+#: The reference study's glass beads (docs/science.rst, Table 3.1; density 2500 kg/m3 assumed).
 GLASS = Material(density=2500.0, friction=0.5, restitution_normal=0.56,
                  restitution_tangential=0.46, contact_duration=1e-4)
 #: The reference study's drum wall (Table 3.1); density is not used for walls.

@@ -6,7 +6,7 @@ functions that call these.
 
 The binned field
 ----------------
-:func:`steady_field` collapses a Dataset of the DESIGN.md contract to one (x, z) map: the
+:func:`steady_field` collapses a Dataset of the contract (:doc:`/dataset`) to one (x, z) map: the
 velocity is averaged over ``time`` with the density as weight (the mass-weighted mean,
 exact for bins of equal volume), ``bead_count`` and ``packing_fraction`` are time means. A bin is
 *occupied* when its mean count per time entry is at least ``min_count`` (and, with

@@ -232,7 +232,7 @@ def derive(
     Returns
     -------
     xarray.Dataset
-        The fields of DESIGN.md's contract (units and long_name on each), plus the
+        The fields of the contract (:doc:`/dataset`) (units and long_name on each), plus the
         ``moment_*`` variables (so :func:`pool` stays exact). ``attrs["notes"]`` says why
         any field is absent; ``attrs["fields_method"]`` and ``attrs["fields_min_count"]``
         record the choices.

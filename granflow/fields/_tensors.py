@@ -1,7 +1,7 @@
 r"""Labelled tensors: principal values and directions, coaxiality, colinearity.
 
 The constitutive law of Jop et al. (2006), :math:`\tau = \sqrt2\,\mu(I)\,p\,D/|D|`, assumes
-that the shear stress :math:`\tau` and the strain rate :math:`D` are *colinear* (SCIENCE.md,
+that the shear stress :math:`\tau` and the strain rate :math:`D` are *colinear* (:doc:`/science`,
 the reference's §6.3-6.4). The reference splits that into
 
 1. **coaxiality** -- the principal directions of :math:`\tau` and :math:`D` in the plane of

@@ -2,7 +2,7 @@ r"""The constitutive prediction of Jop et al. (2006) and its misfit against meas
 
 .. math::  \tau_{pred} = \sqrt2\,\mu(I)\,p\,\frac{D}{|D|}
 
-with :math:`|D|` the Frobenius norm and μ in Jop's norm (μ = |τ|_J / p; SCIENCE.md). A law
+with :math:`|D|` the Frobenius norm and μ in Jop's norm (μ = |τ|_J / p; :doc:`/science`). A law
 fitted with ``norm="frobenius"`` (μ = |τ|/p) predicts :math:`\tau = \mu\,p\,D/|D|`: the
 factor follows the fit's ``norm`` attribute, so prediction and fit always agree.
 

@@ -1,6 +1,6 @@
 r"""The μ(I) and φ(I) laws: definitions, parametrisations for fitting, evaluation.
 
-Friction laws (SCIENCE.md § constitutive law; the reference's §2.5, §6.5), μ = |τ|_J / p:
+Friction laws (:doc:`/science`, the μ(I) rheology; the reference's §2.5, §6.5), μ = |τ|_J / p:
 
 =========  ===========================================  ==========================
 name       formula                                      parameters

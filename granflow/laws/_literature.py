@@ -1,7 +1,7 @@
 """Published constants of the μ(I) and φ(I) laws, and the comparison of a fit with them.
 
 The constants live in ``granflow/laws/literature.json`` (package data) with their
-citations, as collected in SCIENCE.md from the reference thesis (§2.4, §6.5, §6.6).
+citations, as collected in :doc:`/science` from the reference thesis (§2.4, §6.5, §6.6).
 Frictions quoted as ``tan(angle)`` are stored as the published angle. Each friction entry
 records its stress norm: ``"jop"`` (μ = |τ|_J / p, the stress ratio of simple shear used by
 da Cruz et al. and Jop et al.) or ``"frobenius"`` (μ = |τ| / p, the reference's eq 6.12).

@@ -9,7 +9,7 @@ Continuum fields
 ----------------
 :func:`open` (also ``granflow.open`` and ``xarray.open_dataset(path, engine="granflow")``)
 returns at once an :class:`xarray.Dataset` of per-snapshot fields on the (x, z) bin grid
-(the Dataset contract of DESIGN.md), computed on demand::
+(the Dataset contract of :doc:`/dataset`), computed on demand::
 
     ds = granflow.open("run.h5")                      # reads metadata only
     ds.pressure.isel(time=slice(-10, None)).mean("time")   # bins the last 10 frames once

@@ -41,7 +41,7 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
     Returns at once: only metadata is read. Each variable is computed on demand for the
     frames asked for (``ds.isel(time=slice(0, 10)).pressure.values`` reads and bins ten
     frames), and all variables of a frame share one binning (a per-file cache). The
-    Dataset follows DESIGN.md's contract (dims ``time, x, z, i, j``; coords ``step``,
+    Dataset follows the contract of :doc:`/dataset` (dims ``time, x, z, i, j``; coords ``step``,
     ``frame``, ``inside``, ``bin_volume``; ``units`` and ``long_name`` on every variable;
     the ``moment_*`` sums kept, so :func:`granflow.fields.pool` pools exactly) and carries
     the scene's ``/parameters`` as attributes. This is
@@ -86,7 +86,7 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
     Returns
     -------
     xarray.Dataset
-        Fields of DESIGN.md's contract; ``attrs["notes"]`` says why a field is absent
+        Fields of the contract (:doc:`/dataset`); ``attrs["notes"]`` says why a field is absent
         (no contacts, no radii, ...) and what was assumed.
 
     Raises

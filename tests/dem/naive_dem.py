@@ -1,6 +1,6 @@
 """Slow, plain-numpy reference of one DEM force evaluation (for the kernel tests).
 
-Written from SCIENCE.md's formulas, vector by vector, without the kernels' algebra: for
+Written from the formulas of docs/science.rst, vector by vector, without the kernels' algebra: for
 each pair (i < j) and each bead-wall contact it returns the force and torque on every
 bead and the updated tangential springs, given the half-step velocities (springs) and the
 predicted end-of-step velocities (dashpots), as ``granflow.dem._kernels`` defines them.

@@ -1,7 +1,7 @@
 """Issue 2, test 1: two-body collisions realise en and tc (linear and no-tension laws).
 
 The linear spring-dashpot's exact two-body solution has restitution en and contact
-duration tc (SCIENCE.md); the no-tension law is calibrated to the same answer. The
+duration tc (docs/science.rst); the no-tension law is calibrated to the same answer. The
 integrator's error at the default dt (tc/50) is <= 0.25 % in e and <= 0.05 % in tc
 (measured, benchmarks/bench_dem.py), so the issue's 1 % bound holds with margin.
 """

@@ -1,4 +1,4 @@
-"""Contact coefficients (Pournin forms of SCIENCE.md) and the no-tension calibration."""
+"""Contact coefficients (Pournin forms of docs/science.rst) and the no-tension calibration."""
 
 import math
 

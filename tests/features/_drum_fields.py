@@ -134,7 +134,7 @@ def drum(
     mirror: bool = False,
     seed: int = 0,
 ) -> tuple[xr.Dataset, Truth]:
-    """The synthetic drum Dataset (contract of DESIGN.md) and its analytic truth.
+    """The synthetic drum Dataset (contract of docs/dataset.rst) and its analytic truth.
 
     ``offset`` is the free surface's distance below the axis in drum radii, ``ratio`` is
     gdot / Omega, ``noise`` a relative velocity noise (times Omega R, per bin and time).

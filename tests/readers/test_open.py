@@ -44,7 +44,7 @@ CONTRACT = {
 
 
 def check_contract(ds, expect_absent=()):
-    """DESIGN.md's Dataset contract."""
+    """The Dataset contract of docs/dataset.rst."""
     for name, (dims, units) in CONTRACT.items():
         if name in expect_absent:
             assert name not in ds.data_vars, name
