@@ -9,7 +9,8 @@ The layout (paths, record schemas, units, versions) is defined once in
   (:mod:`~granflow.h5md.checkpoint`; the writer writes it);
 * the one raw reader, :class:`H5MDSource` (:mod:`~granflow.h5md.source`): frames in SI,
   the ragged contact lists (:class:`Contacts`), plus :func:`read_observables`,
-  :func:`read_parameters` and :func:`n_frames` for what needs no particles;
+  :func:`read_parameters`, :func:`read_scene` and :func:`n_frames` for what needs no
+  particles;
 * the unit parser of H5MD ``unit`` attributes, :func:`si_factor`
   (:mod:`~granflow.h5md.units`).
 
@@ -35,6 +36,7 @@ from .source import (
     n_frames,
     read_observables,
     read_parameters,
+    read_scene,
 )
 from .units import si_factor
 from .writer import COMPRESSION_CHOICES, DEFAULT_COMPRESSION, TrajectoryWriter, run_annotations
@@ -53,6 +55,7 @@ __all__ = [
     "SI_UNITS",
     "read_observables",
     "read_parameters",
+    "read_scene",
     "n_frames",
     "is_h5md",
     "si_factor",

@@ -58,7 +58,7 @@ _LIVE_OPEN_TRIES = 8
 _LIVE_RETRY_S = 0.05
 
 __all__ = ["H5MDSource", "Contacts", "Observables", "SI_UNITS", "read_observables",
-           "read_parameters", "n_frames", "is_h5md"]
+           "read_parameters", "read_scene", "n_frames", "is_h5md"]
 
 #: the units of everything granflow's readers return (MDAnalysis notation)
 SI_UNITS = {"time": "s", "length": "m", "velocity": "m/s", "force": "N"}
@@ -825,6 +825,34 @@ def read_parameters(path, *, granflow_only: bool = False) -> dict:
     opener = open_run if granflow_only else open_trajectory
     with opener(path) as f:
         return attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
+
+
+@guarded("reading /parameters/scene")
+def read_scene(path) -> str | None:
+    """The scene JSON text of ``/parameters/scene``, or None when the file has none.
+
+    granflow's engine stores there the whole scene it ran (``Scene.to_json()``, every
+    bead's initial state included); an importer stores its import record. The Datasets of
+    :func:`granflow.open` carry only the small ``/parameters`` attributes, so this is how
+    the full scene is reached (:func:`granflow.readers.scene` turns it into a ``Scene``).
+
+    Parameters
+    ----------
+    path : str or path-like
+        An H5MD file.
+
+    Returns
+    -------
+    str or None
+        The JSON text; None for a file that stores no scene (another writer's H5MD).
+
+    Examples
+    --------
+    >>> json.loads(read_scene("run.h5"))["drum"]["rpm"]           # doctest: +SKIP
+    35.0
+    """
+    with open_trajectory(path) as f:
+        return _scene_json(f)
 
 
 @guarded("counting the frames")

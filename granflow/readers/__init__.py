@@ -21,7 +21,8 @@ a per-file cache (a quarter of RAM at most, ``cache_bytes=``) shares it, with ``
 the dask graph does. Bin size is in bead diameters (``bin_size=2.5``); the grid covers
 the drum (``/parameters`` ``drum_radius``, ``period``) or the beads' extent. The scene's
 ``/parameters`` are the Dataset's attributes; ``attrs["notes"]`` says what was absent or
-assumed.
+assumed. The scene itself, bead arrays and all, stays in the file: :func:`scene` reads it
+(``granflow.readers.scene(ds)`` or ``scene("run.h5")``).
 
 :func:`open_sweep` (also ``granflow.open_sweep``) stacks the runs of a sweep on an ``rpm``
 dimension: a folder written by ``granflow sweep`` (:func:`sweep_paths` lists its run files;
@@ -74,6 +75,7 @@ from granflow.h5md import SI_UNITS, Contacts, H5MDSource
 
 from ._contacts import contacts
 from ._mdanalysis import GranflowParser, GranflowReader, universe
+from ._scene import scene
 
 __all__ = [
     "universe",
@@ -82,6 +84,7 @@ __all__ = [
     "open_sweep",
     "sweep_paths",
     "SWEEP_MANIFEST",
+    "scene",
     "Contacts",
     "H5MDSource",
     "GranflowReader",

@@ -55,6 +55,9 @@ def _default_cache_bytes() -> int:
 DEFAULT_CACHE_BYTES = _default_cache_bytes()
 #: frames binned and derived together when a request misses the cache
 BLOCK_FRAMES = 16
+#: a /parameters attribute with more values than this (a per-bead array) is not copied to
+#: the Dataset's attributes; gravity (3) and the like are
+MAX_ATTR_VALUES = 16
 
 _REGISTRY: "weakref.WeakValueDictionary[tuple, FieldSource]" = weakref.WeakValueDictionary()
 _REGISTRY_LOCK = threading.Lock()
@@ -370,9 +373,16 @@ class FieldSource:
         return (self.grid, pos, vel, radius, mass), kw
 
     def attrs(self) -> dict:
-        a = {}
+        # The Dataset's attributes are the scene parameters (docs/dataset.rst), kept small
+        # because every pooled, selected and stacked Dataset copies them: no scene JSON
+        # (every bead's state; readers.scene reads it from the file) and no per-bead array
+        # that a writer may have put in /parameters.
+        a, left_out = {}, []
         for k, v in self.parameters.items():
-            a[k] = v
+            if np.size(v) > MAX_ATTR_VALUES:
+                left_out.append(f"{k} ({np.size(v)} values)")
+            else:
+                a[k] = v
         a.update(
             source=self.path,
             particle_group=self.source.particle_group,
@@ -382,10 +392,13 @@ class FieldSource:
             particle_density=self.particle_density,
             wall_contacts_in_stress=int(self.wall_contacts and self.source.has_wall_contacts),
         )
-        if self.source.scene_json is not None:
-            a["scene"] = self.source.scene_json
-        if self.notes:
-            a["notes"] = "\n".join(self.notes)
+        notes = list(self.notes)
+        if left_out:
+            notes.append(f"/parameters {', '.join(left_out)}: arrays of over "
+                         f"{MAX_ATTR_VALUES} values, not copied to the attributes; read them "
+                         "with granflow.h5md.read_parameters(path)")
+        if notes:
+            a["notes"] = "\n".join(notes)
         return a
 
     def _derive_frames(self, frames: list[int], template: bool = False) -> xr.Dataset:

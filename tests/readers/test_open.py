@@ -217,7 +217,8 @@ def test_scene_parameters_and_frames(tmp_path):
     assert list(ds.step.values) == [500, 1000]
     for key, val in drum_parameters().items():
         np.testing.assert_array_equal(ds.attrs[key], val)
-    assert ds.attrs["scene"] == '{"synthetic": true}'
+    # the scene JSON stays in the file (granflow.readers.scene reads it): attrs stay small
+    assert "scene" not in ds.attrs
     np.testing.assert_allclose(np.diff(ds.x.values), 4.0 * DIAMETER)
     assert ds.inside.values.any() and not ds.inside.values.all()
     # the xarray route is the same thing
