@@ -25,8 +25,13 @@ Contact laws
     the normal force never pulls, damping and stiffness recalibrated so that en and tc
     are still realised.
 Threads
-    numba's OpenMP layer; ``threads=`` per run (results do not depend on it); scenes under
-    2000 beads run on one thread.
+    numba's OpenMP layer, set up when the first engine starts (nothing happens at import);
+    ``threads=`` per run (``--threads``); without it numba's current thread count, or one
+    thread for scenes under 2000 beads. Results are bit-identical whatever
+    ``NUMBA_NUM_THREADS`` and ``threads=`` are: the pair loop is cut into a fixed number
+    of chunks that is a property of the run (chosen from the bead count and kept in the
+    checkpoint), not of the machine, so a run resumed on more or fewer threads continues
+    bit for bit (:doc:`/h5md`, threads and machines).
 
 Examples
 --------
