@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-from scipy import optimize
 from _law_data import FRICTION_TRUE, PACKING_TRUE, law_dataset
+from scipy import optimize
 
 import granflow as gf
 import granflow.fields
