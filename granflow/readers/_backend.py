@@ -99,7 +99,7 @@ class FieldSource:
                  particle_density: float | None = None, frames=None, method: str = "full",
                  min_count: int = 4, units: dict | None = None,
                  particle_group: str | None = None, extent=None, wall_contacts: bool = True,
-                 cache_bytes: int = DEFAULT_CACHE_BYTES):
+                 cache_bytes: int = DEFAULT_CACHE_BYTES, source=None):
         self.path = os.fspath(path)
         self._kwargs = dict(
             path=self.path, bin_size=bin_size, bead_diameter=bead_diameter,
@@ -108,6 +108,8 @@ class FieldSource:
             method=method, min_count=min_count, units=units, particle_group=particle_group,
             extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
         )
+        if source is not None:  # an H5MDSource-like adapter (readers._universe_source)
+            self._kwargs["source"] = source
         if method not in ("full", "componentwise"):
             raise ValueError(
                 f"{self.path}: method={method!r}; expected 'full' (multivariate least "
@@ -116,7 +118,8 @@ class FieldSource:
         self.method = method
         self.min_count = int(min_count)
         self.wall_contacts = bool(wall_contacts)
-        self.source = H5MDSource(self.path, units=units, particle_group=particle_group)
+        self.source = source if source is not None else H5MDSource(
+            self.path, units=units, particle_group=particle_group)
         src = self.source
         self.notes: list[str] = []
         params = src.parameters

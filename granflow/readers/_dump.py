@@ -246,3 +246,43 @@ def require_columns(path: str, frame: DumpFrame, names, what: str, fix: str) -> 
             f"{' '.join(frame.columns)}. {fix}"
         )
     return [frame.columns.index(c) for c in names]
+
+
+def scan_boxes(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps (T,), box bounds (T, 3, 2), periodic (T, 3)) of every frame, headers only.
+
+    Skips each frame's block without parsing it, for readers (MDAnalysis's LAMMPSDUMP)
+    that drop the box's lower corner and the ``pp`` flags. A frame cut off by the end
+    of the file is not counted, as :class:`DumpReader` does not yield it.
+    """
+    path = os.fspath(path)
+    steps, boxes, flags = [], [], []
+    f, raw = open_dump(path)
+    try:
+        while True:
+            head = f.readline()
+            if not head:
+                break
+            if not head.strip():
+                continue
+            lines = [f.readline() for _ in range(8)]
+            if not lines[-1].endswith(b"\n") or not head.startswith(b"ITEM: TIMESTEP"):
+                break
+            try:
+                step, n = int(lines[0]), int(lines[2])
+                box = np.array([lines[4 + k].split()[:2] for k in range(3)], dtype=np.float64)
+            except ValueError:
+                raise DumpError(f"{path}: frame {len(steps)}: its header is not a LAMMPS dump "
+                                "header (step, count, box bounds)") from None
+            block = list(itertools.islice(f, n))
+            if len(block) < n or (n and not block[-1].endswith(b"\n")):
+                break
+            periodic = [b == b"pp" for b in lines[3].split()[3:6]]
+            steps.append(step)
+            boxes.append(box)
+            flags.append(periodic + [False] * (3 - len(periodic)))
+    finally:
+        f.close()
+        raw.close()
+    return (np.asarray(steps, np.int64), np.asarray(boxes).reshape(-1, 3, 2),
+            np.asarray(flags, bool).reshape(-1, 3))

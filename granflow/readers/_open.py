@@ -24,6 +24,7 @@ import xarray as xr
 from granflow.errors import SweepError
 
 from ._backend import DEFAULT_CACHE_BYTES, dataset_from_source, open_field_source
+from ._universe_source import is_universe
 
 __all__ = ["open", "open_sweep", "sweep_paths", "SWEEP_MANIFEST"]
 
@@ -35,7 +36,7 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
          particle_density: float | None = None, frames=None, chunks=None,
          method: str = "full", min_count: int = 4, units: dict | None = None,
          particle_group: str | None = None, extent=None, wall_contacts: bool = True,
-         cache_bytes: int = DEFAULT_CACHE_BYTES) -> xr.Dataset:
+         cache_bytes: int = DEFAULT_CACHE_BYTES, **universe_options) -> xr.Dataset:
     """Open an H5MD trajectory as per-snapshot continuum fields on the (x, z) bin grid.
 
     Returns at once: only metadata is read. Each variable is computed on demand for the
@@ -49,11 +50,14 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
 
     Parameters
     ----------
-    path : str, os.PathLike or a list of them
+    path : str, os.PathLike, a list of them, or an MDAnalysis Universe
         An H5MD trajectory: granflow's (docs/h5md.rst) or another writer's (MDAnalysis's
         H5MDWriter, ...), converted to SI from its ``unit`` attributes. A list or tuple of
         runs at different speeds of one drum opens as one Dataset with an ``rpm``
-        dimension (:func:`granflow.open_sweep`).
+        dimension (:func:`granflow.open_sweep`). A ``Universe`` of any format MDAnalysis
+        reads gives its fields too (``units=`` is then the LAMMPS style of its raw
+        numbers; contacts from LAMMPS dumps with ``contacts=``): see
+        :func:`granflow.readers._universe_source.universe_field_source`.
     bin_size : float
         Bin edge along x and z in bead diameters (default 2.5, the reference's); bins span
         the periodic length along y.
@@ -82,6 +86,9 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
         Include bead-wall contacts in the contact stress (default True).
     cache_bytes : int
         Memory for cached per-frame fields (default 256 MiB).
+    **universe_options
+        For a Universe only: ``dt``, ``drum_radius``, ``drum_axis``, ``period``,
+        ``contacts``, ``wall_dump``, ``contact_columns``, ``wall_columns``, ``preset``.
 
     Returns
     -------
@@ -121,6 +128,17 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
         particle_group=particle_group, extent=extent, wall_contacts=wall_contacts,
         cache_bytes=cache_bytes,
     )
+    if is_universe(path):  # an MDAnalysis Universe: an adapter stands in for the file
+        from ._universe_source import universe_field_source
+
+        fs = universe_field_source(path, **kwargs, **universe_options)
+        time_chunk, other = _time_chunk(chunks, fs.path) if chunks is not None else (None, {})
+        ds = dataset_from_source(fs, time_chunk=None if chunks is None
+                                 else (time_chunk or max(1, len(fs.frames))))
+        return ds.chunk(other) if other else ds
+    if universe_options:
+        raise TypeError(f"granflow.open({os.fspath(path)!r}): {sorted(universe_options)} apply "
+                        "to an MDAnalysis Universe only")
     if chunks is None:
         return xr.open_dataset(os.fspath(path), engine="granflow", **kwargs)
     # dask: one task per time chunk computes every variable of its frames (one binning),
