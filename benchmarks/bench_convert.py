@@ -11,7 +11,10 @@ The test dump is made of the committed fixture (tests/data/lammps, 174 beads, 3 
 * ``MDAnalysis`` ``LAMMPSDUMP``: its reader over the atoms dump (topology, frame index
   and every column, ``additional_columns=True``), the route of a ``Universe``;
 * ``granflow convert``: the whole conversion of atoms + contacts (parse, reorder, branch
-  vectors, force balance, H5MD write with gzip), in MB of dump text per second.
+  vectors, force balance, H5MD write with gzip), in MB of dump text per second;
+* the two routes from an atoms dump to its kinetic fields (density, velocity, kinetic
+  stress, L of every frame): ``granflow.open(universe)`` of an MDAnalysis ``LAMMPSDUMP``
+  Universe, against converting the atoms dump and opening the file.
 
 Usage: ``granflow bench convert [--frames 6] [--copies 40] [--repeat 3]``.
 """
@@ -128,12 +131,34 @@ def main(argv=None) -> int:
                                preset="lammps", drum_radius=0.018, gravity=9.81,
                                overwrite=True, progress=False)
 
+        def universe_fields():
+            import MDAnalysis as mda
+
+            import granflow
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                u = mda.Universe(str(atoms), topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
+                                 dt=5e-6, additional_columns=["radius"])
+                granflow.open(u, units="si", drum_radius=0.018).load()
+
+        def convert_fields():
+            import granflow
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                lammps.convert(atoms, tmp / "atoms.h5", dt=5e-6, drum_radius=0.018,
+                               gravity=9.81, overwrite=True, progress=False)
+                granflow.open(tmp / "atoms.h5").load()
+
         results = [
             ("granflow parse (atoms)", mb_atoms, _best(parse, args.repeat)),
             ("pandas.read_csv (atoms rows)", rows.stat().st_size / 1e6, _best(read_csv, args.repeat)),
             ("numpy.loadtxt (atoms rows)", rows.stat().st_size / 1e6, _best(loadtxt, args.repeat)),
             ("MDAnalysis LAMMPSDUMP (atoms)", mb_atoms, _best(mdanalysis, args.repeat)),
             ("granflow convert (atoms+contacts)", mb_all, _best(convert, args.repeat)),
+            ("fields: open(Universe) (atoms)", mb_atoms, _best(universe_fields, args.repeat)),
+            ("fields: convert + open (atoms)", mb_atoms, _best(convert_fields, args.repeat)),
         ]
     print(f"{args.frames} frames of {174 * args.copies} beads; atoms dump {mb_atoms:.2f} MB, with contacts "
           f"{mb_all:.2f} MB; best of {args.repeat}; python {sys.version.split()[0]}, "

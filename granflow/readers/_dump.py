@@ -248,15 +248,18 @@ def require_columns(path: str, frame: DumpFrame, names, what: str, fix: str) -> 
     return [frame.columns.index(c) for c in names]
 
 
-def scan_boxes(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(steps (T,), box bounds (T, 3, 2), periodic (T, 3)) of every frame, headers only.
+def scan_boxes(path):
+    """(steps (T,), box bounds (T, 3, 2), periodic (T, 3), columns, first row) of a dump.
 
-    Skips each frame's block without parsing it, for readers (MDAnalysis's LAMMPSDUMP)
-    that drop the box's lower corner and the ``pp`` flags. A frame cut off by the end
-    of the file is not counted, as :class:`DumpReader` does not yield it.
+    Reads the headers of every frame and skips each block without parsing it, for
+    readers (MDAnalysis's LAMMPSDUMP) that drop the box's lower corner and the ``pp``
+    flags; ``columns`` and ``first row`` (float64) are frame 0's, to check such a reader's
+    positions against. A frame cut off by the end of the file is not counted, as
+    :class:`DumpReader` does not yield it.
     """
     path = os.fspath(path)
     steps, boxes, flags = [], [], []
+    columns, row = (), np.empty(0)
     f, raw = open_dump(path)
     try:
         while True:
@@ -277,6 +280,9 @@ def scan_boxes(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             block = list(itertools.islice(f, n))
             if len(block) < n or (n and not block[-1].endswith(b"\n")):
                 break
+            if not steps and n:
+                columns = tuple(c.decode() for c in lines[7].split()[2:])
+                row = np.array(block[0].split(), dtype=np.float64)
             periodic = [b == b"pp" for b in lines[3].split()[3:6]]
             steps.append(step)
             boxes.append(box)
@@ -285,4 +291,4 @@ def scan_boxes(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         f.close()
         raw.close()
     return (np.asarray(steps, np.int64), np.asarray(boxes).reshape(-1, 3, 2),
-            np.asarray(flags, bool).reshape(-1, 3))
+            np.asarray(flags, bool).reshape(-1, 3), columns, row)

@@ -76,7 +76,7 @@ def is_universe(obj) -> bool:
         obj, (str, bytes, os.PathLike))
 
 
-def _reader_units(reader, units, label: str):
+def _reader_units(reader, units, label: str, contacts: bool):
     """(length, time, mass factors to SI, raw: whether the numbers are the run's own)."""
     from .lammps import UNITS
 
@@ -103,6 +103,13 @@ def _reader_units(reader, units, label: str):
             )
         length, mass, time = UNITS[style]
         return length, time, mass, True, style
+    if style is not None and not contacts:
+        fmt = getattr(reader, "format", type(reader).__name__)
+        raise UnitError(
+            f"{label}: units={units!r}, but MDAnalysis's {fmt} reader converts its numbers "
+            f"itself (its units are {declared}), and there is no contacts dump for units= to "
+            "apply to. Fix: drop units= (granflow converts from MDAnalysis's Angstrom and ps)"
+        )
     if declared == SI_UNITS or (declared.get("length") == "m" and declared.get("time") == "s"):
         return 1.0, 1.0, 1.0, False, style  # granflow's own reader: SI already
     if getattr(reader, "convert_units", True):
@@ -145,7 +152,7 @@ class UniverseSource:
         self.n_frame_reads = 0
         self.notes: list[str] = []
         self.length, self.time_u, self.mass_u, self.raw, self.style = _reader_units(
-            reader, units, label)
+            reader, units, label, contacts is not None or wall_dump is not None)
         if drum_axis not in _PERMUTATION:
             raise ValueError(f"{label}: drum_axis={drum_axis!r}; expected 'x', 'y' or 'z'")
         self.perm = list(_PERMUTATION[drum_axis])
@@ -155,15 +162,23 @@ class UniverseSource:
 
         # times: step * dt for readers that give no times of their own (LAMMPSDUMP)
         kw = getattr(reader, "_kwargs", {}) or {}
-        steps, times = [], []
-        for ts in reader:
-            steps.append(int(ts.data.get("step", ts.frame)))
-            times.append(float(ts.time))
-            if ts.has_velocities:
+        is_dump = getattr(reader, "format", None) == "LAMMPSDUMP" and isinstance(fname, (str, os.PathLike))
+        headers = scan_boxes(fname) if is_dump else None
+        if headers is not None:  # the steps from the headers: no second parse of the atoms
+            steps = headers[0][: self.n_frames]
+            times = steps * (reader.ts.dt if kw.get("dt") is not None else 1.0)
+            if reader[0].has_velocities:
                 self.elements["velocity"] = None
+        else:
+            steps, times = [], []
+            for ts in reader:
+                steps.append(int(ts.data.get("step", ts.frame)))
+                times.append(float(ts.time))
+                if ts.has_velocities:
+                    self.elements["velocity"] = None
         reader.rewind()
         self.step = np.asarray(steps, np.int64)
-        if self.raw and dt is None and "dt" not in kw:
+        if self.raw and dt is None and kw.get("dt") is None:
             raise MissingParameterError(
                 f"{label}: the Universe's reader has no time step (MDAnalysis took dt = 1), "
                 "and a dump holds steps, not times. Fix: MDAnalysis.Universe(..., dt=DT) or "
@@ -171,27 +186,31 @@ class UniverseSource:
             )
         if dt is not None:
             dt = _positive("dt", dt, label, "the run's time unit")
-            if "dt" in kw and not math.isclose(float(kw["dt"]), dt, rel_tol=1e-12):
+            if kw.get("dt") is not None and not math.isclose(float(kw["dt"]), dt, rel_tol=1e-12):
                 raise ValueError(f"{label}: dt={dt!r} disagrees with the Universe's dt = "
                                  f"{kw['dt']!r}; give it once")
             self.time = self.step * dt * self.time_u
             self.dt = dt * self.time_u
         else:
             self.time = np.asarray(times) * self.time_u
-            self.dt = float(kw["dt"]) * self.time_u if "dt" in kw else None
+            # a dump's dt is the integrator's; other readers' dt is the frame interval
+            self.dt = float(kw["dt"]) * self.time_u if self.raw else None
 
         # box: LAMMPSDUMP loses the lower corner and the pp flags; the headers keep them
         self._origin = None
+        self._dump_columns = None
         self.boundary = ("none", "none", "none")
         self._boxes = None
-        if getattr(reader, "format", None) == "LAMMPSDUMP" and isinstance(fname, (str, os.PathLike)):
-            h_steps, bounds, periodic = scan_boxes(fname)
-            if len(h_steps) < self.n_frames or not np.array_equal(h_steps[: self.n_frames], self.step):
-                raise DumpError(f"{label}: its headers give steps {h_steps[:5].tolist()}..., "
-                                f"MDAnalysis {self.step[:5].tolist()}...; the file changed "
-                                "since the Universe was made: make it again")
+        if headers is not None:
+            h_steps, bounds, periodic, columns, row = headers
+            if len(h_steps) < self.n_frames:
+                raise DumpError(f"{label}: its headers give {len(h_steps)} frames, MDAnalysis "
+                                f"{self.n_frames}; the file changed since the Universe was "
+                                "made: make it again")
+            self._dump_columns = columns
+            shift = self._corner_multiple(reader, bounds[0], columns, row, label)
             bounds = bounds[: self.n_frames, self.perm] * self.length
-            self._origin = bounds[:, :, 0]
+            self._origin = shift * bounds[:, :, 0]
             self._boxes = bounds[:, :, 1] - bounds[:, :, 0]
             per = periodic[0, self.perm]
             self.boundary = tuple("periodic" if p else "none" for p in per)
@@ -214,6 +233,10 @@ class UniverseSource:
         if period is not None:
             self.parameters["period"] = _positive("period", period, label, "m")
             self.boundary = (self.boundary[0], "periodic", self.boundary[2])
+        elif self.boundary[1] == "periodic":
+            self.parameters["period"] = float(self.box(0)[1])
+            self.notes.append(f"period: the dump's box is periodic along y ('pp'), "
+                              f"{self.parameters['period']:g} m.")
         if self.radius is not None:
             self.parameters["bead_diameter"] = float(np.median(2 * self.radius))
             if self.mass is not None:
@@ -256,6 +279,37 @@ class UniverseSource:
                 label)
         self.closed = False
 
+    def _corner_multiple(self, reader, box0, columns, row, label) -> int:
+        """How many box corners MDAnalysis subtracted from the dump's positions (1 or 2).
+
+        MDAnalysis 2.11 moves ``x y z`` by the lower corner ``lo``, but scaled ``xs ys zs``
+        by two corners (it scales to ``s L``, already relative to ``lo``, then subtracts
+        ``lo`` again). Frame 0's first row, parsed here, tells which this reader did.
+        """
+        conv = getattr(reader, "lammps_coordinate_convention", "unscaled")
+        names = {"unscaled": ("x", "y", "z"), "scaled": ("xs", "ys", "zs"),
+                 "unwrapped": ("xu", "yu", "zu"),
+                 "scaled_unwrapped": ("xsu", "ysu", "zsu")}.get(conv)
+        lo, hi = box0[:, 0], box0[:, 1]
+        if names is None or "id" not in columns or not row.size or not np.any(lo != 0):
+            return 1
+        x = row[[columns.index(c) for c in names]]
+        if conv.startswith("scaled"):
+            x = lo + x * (hi - lo)
+        atom = np.flatnonzero(np.asarray(self.universe.atoms.ids) == int(row[columns.index("id")]))
+        mda_x = np.asarray(reader[0].positions[atom[0]], np.float64)
+        reader.rewind()
+        tol = 1e-5 * np.max(hi - lo)  # float32 positions
+        for k in (1, 2):
+            if np.all(np.abs(mda_x + k * lo - x) <= tol):
+                return k
+        raise DumpError(
+            f"{label}: MDAnalysis's positions of atom {int(row[columns.index('id')])} in frame "
+            f"0 ({mda_x.tolist()}) are neither the dump's ({x.tolist()}) minus the box's lower "
+            "corner nor minus twice it, so granflow cannot place them. Fix: convert the dump "
+            "with granflow.readers.lammps.convert and open the file"
+        )
+
     # ------------------------------------------------------------------ constants
     def _radii(self, bead_diameter, label):
         u = self.universe
@@ -284,7 +338,11 @@ class UniverseSource:
 
     def _masses(self):
         attr = getattr(self.universe._topology, "masses", None)
-        if attr is None or getattr(attr, "is_guessed", False):
+        # MDAnalysis's LAMMPSDUMP parser sets masses of 1.0 without marking them guessed
+        # when the dump has no mass column: only the column makes them real
+        guessed = (getattr(attr, "is_guessed", False) if self._dump_columns is None
+                   else "mass" not in self._dump_columns)
+        if attr is None or guessed:
             self.notes.append("masses: the Universe's are guessed (or absent), not used.")
             return None
         m = np.asarray(self.universe.atoms.masses, np.float64) * self.mass_u
