@@ -86,10 +86,24 @@ def _command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _yade_command(args: argparse.Namespace) -> int:
+    from granflow.readers import yade
+
+    try:
+        out = yade.convert(args.frames, args.output, drum_radius=args.drum_radius,
+                           drum_axis=args.drum_axis, overwrite=args.overwrite,
+                           progress=None if not args.quiet else False)
+    except (ValueError, OSError) as exc:
+        print(f"granflow convert: {exc}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
 def add_parser(subparsers) -> None:
     """Register ``granflow convert lammps ATOMS [--contacts FILE] --dt DT ... -o run.h5``."""
     parser = subparsers.add_parser(
-        "convert", help="convert another engine's dumps (LAMMPS, LIGGGHTS) into a granflow H5MD file",
+        "convert", help="convert another engine's dumps (LAMMPS, LIGGGHTS, YADE) into a granflow H5MD file",
         description=__doc__.split("\n\n")[0],
     )
     engines = parser.add_subparsers(dest="engine", metavar="ENGINE", required=True)
@@ -121,3 +135,15 @@ def add_parser(subparsers) -> None:
         p.add_argument("--overwrite", action="store_true", help="replace the output file")
         p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
         p.set_defaults(func=_command)
+    p = engines.add_parser(
+        "yade", help="a folder of frames written inside YADE by granflow's exporter",
+        description="Convert the frames of granflow/readers/yade_export.py (run inside YADE) "
+                    "into a granflow H5MD file; `python -m granflow.readers.yade --exporter` "
+                    "prints the exporter's path.")
+    p.add_argument("frames", help="the exporter's folder (meta.json, frame_*.npz)")
+    p.add_argument("-o", "--output", required=True, help="H5MD file to write")
+    p.add_argument("--drum-radius", type=float, help="drum radius [m], axis through the origin")
+    p.add_argument("--drum-axis", default="y", choices=["x", "y", "z"], help="drum axis")
+    p.add_argument("--overwrite", action="store_true", help="replace the output file")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_yade_command)
