@@ -24,9 +24,10 @@ periodic cell) and, for walls, ``x_bead - contactPoint``. Walls listed as the ex
 
 **Force balance.** With the exporter between ``InteractionLoop`` and ``NewtonIntegrator``
 (its documented place), records and ``O.forces.f`` are one evaluation of one state, so
-each frame balances to round-off: on the test drum (300 beads, YADE 2023.02a) the largest
-per-bead residual is 0 N in all three frames (the median contact force is 4e-3 N); a
-sign error in the convention gives O(1). The residual is stored per frame as the
+each frame balances to round-off: on the test drum (300 beads, YADE 2023.02a, 127-170
+pairs and 34-47 wall contacts a frame) the largest per-bead residual is 1.7e-18 to
+3.5e-18 N, 4.5e-16 to 8.9e-16 of the median contact force (3.5e-3 to 4.8e-3 N), in each of
+the three frames; leaving out the shear force gives O(1). The residual is stored per frame as the
 observables ``force_balance_residual`` [N] and ``force_balance_relative``, summarised in
 ``/parameters`` ``import_notes``, with a
 :class:`~granflow.readers.lammps.ForceBalanceWarning` above ``balance_tolerance``.
