@@ -376,8 +376,9 @@ def lig_file(tmp_path_factory):
 def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
     """pair/gran/local's force is on id1, wall/gran/local's on the atom: the balance says so.
 
-    LIGGGHTS's set-up frame (frame 0) does not close (its dumped per-atom forces disagree
-    with the local computes there); the next frame closes to the O(dt) level of LAMMPS's.
+    LIGGGHTS's set-up frame (frame 0) does not close: its wall records break Coulomb there
+    (test_liggghts_setup_frame_wall_records_break_coulomb); the next frame closes to the
+    O(dt) level of LAMMPS's.
     """
     rel = _frame(lig_file, 0)["relative"]
     assert rel[1] < 0.5
@@ -461,3 +462,34 @@ def test_malformed_middle_frame_is_an_error(tmp_path):
     with pytest.raises(DumpError, match=r"bad\.dump: frame 1 \(line 184\): its block holds "
                        r"non-numeric text, expected 174 rows of 23 numbers"):
         lammps.convert(atoms, tmp_path / "o.h5", **SI)
+
+
+def test_liggghts_setup_frame_wall_records_break_coulomb(lig_file):
+    """Why LIGGGHTS's set-up frame does not balance: its wall/gran/local records.
+
+    On the set-up step most wall records carry a tangential force far beyond the Coulomb
+    limit mu |Fn| (mu = 0.5 in tests/data/lammps/liggghts/in.drum), which the integrated
+    per-atom forces do not contain: the residual sits on the beads touching the wall, and
+    equals those records' tangential parts. On the next frame every record obeys Coulomb.
+    """
+    mu = 0.5
+    ratios = []
+    for t in range(2):
+        fr = _frame(lig_file, t)
+        bw = fr["bead_wall"]
+        n_hat = bw["branch"] / np.linalg.norm(bw["branch"], axis=1)[:, None]
+        fn = np.einsum("ij,ij->i", bw["force"], n_hat)
+        ft = bw["force"] - fn[:, None] * n_hat
+        ratio = np.linalg.norm(ft, axis=1) / (mu * np.abs(fn))
+        ratios.append(ratio)
+        if t == 0:
+            residual = fr["force"] - _record_sum(fr)  # m g was subtracted on import
+            off = np.linalg.norm(residual, axis=1) > 0.1 * _median_force(fr)
+            assert set(np.flatnonzero(off)) <= set(bw["bead"].tolist())
+            # putting back only the over-limit tangential parts removes most of the residual
+            over = ratio > 1 + 1e-6
+            fixed = residual.copy()
+            np.add.at(fixed, bw["bead"][over], ft[over])
+            assert np.abs(fixed).max() < 0.25 * np.abs(residual).max()
+    assert np.mean(ratios[0] > 2) > 0.8 and ratios[0].max() > 100
+    assert ratios[1].max() < 1 + 1e-6
