@@ -131,7 +131,6 @@ class UniverseSource:
     particle_group = "universe"
     scene_json = None
     is_granflow = False
-    observables: dict = {}
 
     def __init__(self, universe, *, units: str | None = None, dt: float | None = None,
                  drum_radius: float | None = None, drum_axis: str = "y",
@@ -216,7 +215,6 @@ class UniverseSource:
             self.boundary = tuple("periodic" if p else "none" for p in per)
         elif universe.dimensions is not None:
             self._boxes = None  # read per frame from ts.dimensions
-        self.box_edges = "series" if (self._boxes is not None or universe.dimensions is not None) else None
 
         # per-bead constants
         self.species = None
@@ -419,7 +417,10 @@ class UniverseSource:
         return t
 
     def _ts(self, t: int):
-        return self.universe.trajectory[t]
+        # a LAMMPSDUMP seek parses the frame again: reuse the current one (read_frame,
+        # then read_contacts of the same frame)
+        reader = self.universe.trajectory
+        return reader.ts if reader.ts.frame == t else reader[t]
 
     def read_frame(self, frame: int, elements=("position", "velocity")) -> dict:
         """Positions [m] and velocities [m s-1] of one frame, float64, in atom order."""

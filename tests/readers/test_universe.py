@@ -189,3 +189,26 @@ def test_wall_columns_not_read_by_mdanalysis_are_named():
 def test_universe_options_on_a_file_are_refused(converted):
     with pytest.raises(TypeError, match=r"\['contacts'\] apply to an MDAnalysis Universe only"):
         granflow.open(converted.attrs["source"], contacts=SI_CONTACTS)
+
+
+def test_liggghts_universe_with_its_wall_dump(tmp_path):
+    """The LIGGGHTS preset: pairs and mesh-wall contacts from two dump locals."""
+    lig = os.path.join(DATA, "liggghts")
+    files = dict(contacts=os.path.join(lig, "pairs.liggghts.dump.gz"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ForceBalanceWarning)
+        out = lammps.convert(os.path.join(lig, "atoms.liggghts.dump.gz"), tmp_path / "l.h5",
+                             wall_contacts=os.path.join(lig, "walls.liggghts.dump.gz"),
+                             dt=5e-6, preset="liggghts", drum_radius=0.018, gravity=9.81,
+                             **files)
+    u = _universe(os.path.join(lig, "atoms.liggghts.dump.gz"), columns=("radius",), dt=5e-6)
+    ds = granflow.open(u, units="si", drum_radius=0.018, preset="liggghts",
+                       wall_dump=os.path.join(lig, "walls.liggghts.dump.gz"), **files)
+    ref = granflow.open(out)
+    assert ds.attrs["wall_contacts_in_stress"] == 1
+    # the boundary is f f f: no period, so both grids span the beads' y extent
+    _assert_fields_match(ref, ds, ("density", "packing_fraction", "velocity", "stress_kinetic",
+                                   "stress_contact"))
+    # edge bins of this bed hold a few beads nearly in a plane: their least-squares L
+    # amplifies the float32 rounding of the positions (5e-4 of the largest L at most)
+    _assert_fields_match(ref, ds, ("velocity_gradient",), tol=2e-3)
