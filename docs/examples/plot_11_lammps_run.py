@@ -75,7 +75,7 @@ assert rel[0] < 1e-9 and np.all(rel[1:] > 1e-3)
 # ------------------------------------------
 # ``gf.open`` also takes an MDAnalysis ``Universe``; MDAnalysis's LAMMPSDUMP reader does
 # not convert units, so granflow asks for the run's style (``units="si"``) and time step.
-import MDAnalysis as mda  # noqa: E402
+import MDAnalysis as mda
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # MDAnalysis's notes on guessed attributes

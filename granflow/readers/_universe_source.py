@@ -39,7 +39,8 @@ MDAnalysis's LAMMPSDUMP reader also moves the box's lower corner to the origin a
 no periodicity flags: for such a Universe the dump's headers are scanned once (without
 parsing the atoms) and the corner is added back, so a drum centred on the origin stays
 there, and ``pp`` along y gives the period. It stores positions and velocities as
-float32, so fields agree with those of a converted file to ~1e-7 relative, not 1e-16.
+float32, so fields agree with those of a converted file to ~1e-7 relative, not 1e-16
+(L of a bin whose few beads lie nearly in a plane: to ~1e-3, least squares amplify it).
 
 Speed: the atom side is read by MDAnalysis, which parses a ``LAMMPSDUMP`` line by line in
 Python; for large dumps converting first (:func:`granflow.readers.lammps.convert`) is much
@@ -57,13 +58,18 @@ from typing import Any
 
 import numpy as np
 
-from granflow.errors import MissingDataError, MissingParameterError, NonFiniteError, UnitError
+from granflow.errors import (
+    MissingDataError,
+    MissingParameterError,
+    NonFiniteError,
+    UnitError,
+)
 from granflow.h5md import SI_UNITS, Contacts
 from granflow.h5md.units import si_factor
 
 from ._dump import DumpError, scan_boxes
 
-__all__ = ["UniverseSource", "universe_field_source", "is_universe"]
+__all__ = ["UniverseSource", "is_universe", "universe_field_source"]
 
 #: readers whose numbers are the run's own (no unit conversion by MDAnalysis)
 _RAW_FORMATS = ("LAMMPSDUMP",)
@@ -137,7 +143,12 @@ class UniverseSource:
                  period: float | None = None, bead_diameter: float | None = None,
                  contacts=None, wall_dump=None, contact_columns: Mapping | None = None,
                  wall_columns: Mapping | None = None, preset: str | None = "lammps"):
-        from .lammps import _PERMUTATION, PRESETS, _check_contact_columns, _check_wall_columns
+        from .lammps import (
+            _PERMUTATION,
+            PRESETS,
+            _check_contact_columns,
+            _check_wall_columns,
+        )
 
         self.universe = universe
         reader = universe.trajectory

@@ -50,7 +50,7 @@ from granflow.errors import MissingDataError
 from ._dump import DumpError
 from .lammps import _PERMUTATION, ForceBalanceWarning
 
-__all__ = ["convert", "EXPORTER", "YadeError"]
+__all__ = ["EXPORTER", "YadeError", "convert"]
 
 #: the exporter to run inside YADE (a standalone file: numpy only)
 EXPORTER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "yade_export.py")
@@ -162,8 +162,8 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
         raise FileExistsError(f"{output}: file already exists; pass overwrite=True "
                               "(--overwrite) to replace it, or choose another output path")
     meta, paths = _frames(folder)
-    drum = set(int(i) for i in meta.get("drum", meta.get("walls", [])))
-    others = sorted(set(int(i) for i in meta.get("walls", [])) - drum)
+    drum = {int(i) for i in meta.get("drum", meta.get("walls", []))}
+    others = sorted({int(i) for i in meta.get("walls", [])} - drum)
     wall_index = {w: k for k, w in enumerate(others)}
     cell = meta.get("periodic_cell")
     box_len = None if cell is None else np.array([cell[k][k] for k in range(3)])[perm]
@@ -238,8 +238,8 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
                         f"({lost.size} missing, first {lost[:1].tolist()}; {new.size} new, "
                         f"first {new[:1].tolist()}); granflow keeps one set of beads: "
                         "convert the frames before bodies were added or erased separately")
-            vec = lambda name: fr[name][order][:, perm]  # noqa: E731
-            pos, vel, omega, fdump = vec("position"), vec("velocity"), vec("angular_velocity"), vec("force")
+            pos, vel, omega, fdump = (fr[name][order][:, perm] for name in (
+                "position", "velocity", "angular_velocity", "force"))
             # the interactions: ids -> bead indices (-1: not a sphere)
             bead_of = np.full(int(max(ids.max(), fr["id1"].max(initial=0), fr["id2"].max(initial=0))) + 1, -1)
             bead_of[ref_ids] = np.arange(n)

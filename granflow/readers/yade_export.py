@@ -71,7 +71,7 @@ class GranflowExporter:
         spheres = [b for b in O.bodies if b is not None and isinstance(b.shape, yade.Sphere)]
         ids = np.array([b.id for b in spheres], np.int64)
         sphere = set(ids.tolist())
-        vec = lambda v: (v[0], v[1], v[2])  # noqa: E731 -- Vector3 -> tuple
+        vec = lambda v: (v[0], v[1], v[2])
         data = {
             "step": np.int64(O.iter), "time": np.float64(O.time), "dt": np.float64(O.dt),
             "ids": ids,

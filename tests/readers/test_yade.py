@@ -203,7 +203,8 @@ def test_cli_convert_yade(tmp_path, yade_file):
 def test_exporter_path_is_the_standalone_file():
     import ast
 
-    tree = ast.parse(open(yade.EXPORTER).read())
+    with open(yade.EXPORTER) as f:
+        tree = ast.parse(f.read())
     assert any(isinstance(n, ast.ClassDef) and n.name == "GranflowExporter" for n in tree.body)
     # it must run in YADE's Python, which has numpy but neither granflow nor h5py
     imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)

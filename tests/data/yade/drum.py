@@ -7,16 +7,26 @@ import math
 import os
 import sys
 
-from yade import geom, pack, utils
-from yade.wrapper import (Bo1_Facet_Aabb, Bo1_Sphere_Aabb, ForceResetter, FrictMat,
-                          Ig2_Facet_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom,
-                          InsertionSortCollider, InteractionLoop,
-                          Ip2_FrictMat_FrictMat_FrictPhys, Law2_ScGeom_FrictPhys_CundallStrack,
-                          NewtonIntegrator, PyRunner, RotationEngine)
+from yade import O, geom, pack, utils
+from yade.wrapper import (
+    Bo1_Facet_Aabb,
+    Bo1_Sphere_Aabb,
+    ForceResetter,
+    FrictMat,
+    Ig2_Facet_Sphere_ScGeom,
+    Ig2_Sphere_Sphere_ScGeom,
+    InsertionSortCollider,
+    InteractionLoop,
+    Ip2_FrictMat_FrictMat_FrictPhys,
+    Law2_ScGeom_FrictPhys_CundallStrack,
+    NewtonIntegrator,
+    PyRunner,
+    RotationEngine,
+)
 
 here = os.path.dirname(os.path.abspath(sys.argv[0]))  # __file__ is /usr/bin/yade here
 sys.path.insert(0, os.path.join(here, "..", "..", "..", "granflow", "readers"))
-from yade_export import GranflowExporter  # noqa: E402
+from yade_export import GranflowExporter  # after the path: the exporter is a plain file
 
 out = sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, "frames")
 R, L, d, rpm = 0.03, 0.015, 0.003, 35.0
@@ -37,7 +47,7 @@ O.engines = [
                     [Ip2_FrictMat_FrictMat_FrictPhys()],
                     [Law2_ScGeom_FrictPhys_CundallStrack()]),
     # between InteractionLoop and NewtonIntegrator: one state for positions and forces
-    PyRunner(command="exporter.frame()", iterPeriod=200, dead=True, label="export"),
+    (runner := PyRunner(command="exporter.frame()", iterPeriod=200, dead=True)),
     RotationEngine(ids=drum, rotationAxis=(0, 1, 0), rotateAroundZero=True,
                    zeroPoint=(0, 0, 0), angularVelocity=rpm * 2 * math.pi / 60),
     NewtonIntegrator(gravity=(0, 0, -9.81), damping=0.2),
@@ -45,6 +55,6 @@ O.engines = [
 O.dt = 0.5 * utils.PWaveTimeStep()
 settle = int(0.25 / O.dt) // 200 * 200
 O.run(settle, True)
-export.dead = False
+runner.dead = False
 O.run(2 * 200 + 1, True)
 print(f"granflow-yade: {len(beads)} beads, dt {O.dt:.3g} s, {exporter.frames} frames -> {out}")
