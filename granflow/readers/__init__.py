@@ -48,6 +48,15 @@ Angstrom, ps): values are converted to SI from the ``unit`` attributes (``units=
 overrides them). Pass ``bead_diameter`` and ``particle_density`` when ``/parameters``
 lacks them; fields that need absent data (contacts, radii) are absent, with a note.
 
+Other engines and MDAnalysis Universes
+--------------------------------------
+:mod:`granflow.readers.lammps` (LAMMPS and LIGGGHTS dumps) and :mod:`granflow.readers.yade`
+(frames of a YADE run, written inside YADE by :mod:`granflow.readers.yade_export`) convert
+other engines' runs into the layout, contacts included. :func:`open` also takes an
+``MDAnalysis.Universe`` of any format MDAnalysis reads (``units=`` for readers that do not
+convert units, such as LAMMPSDUMP; LAMMPS contacts with ``contacts=``): see
+``docs/importers.rst``.
+
 Errors
 ------
 Bad files raise a :class:`TrajectoryError` (a :class:`ValueError`) subclass naming the
