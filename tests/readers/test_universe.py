@@ -212,3 +212,14 @@ def test_liggghts_universe_with_its_wall_dump(tmp_path):
     # edge bins of this bed hold a few beads nearly in a plane: their least-squares L
     # amplifies the float32 rounding of the positions (5e-4 of the largest L at most)
     _assert_fields_match(ref, ds, ("velocity_gradient",), tol=2e-3)
+
+
+def test_granflow_universe_is_si_already(converted):
+    """granflow's own MDAnalysis reader is in m and s: no conversion, no units= needed."""
+    from granflow.readers import universe
+
+    u = universe(converted.attrs["source"])
+    ds = granflow.open(u, drum_radius=0.018, period=0.012)
+    _assert_fields_match(converted, ds, KINETIC)
+    with pytest.raises(UnitError, match=r"units='si', but MDAnalysis's GRANFLOW reader"):
+        granflow.open(u, units="si", drum_radius=0.018, period=0.012)
