@@ -1,4 +1,4 @@
-"""``granflow convert lammps|liggghts ATOMS ...``: another engine's dumps into granflow's layout.
+"""``granflow convert lammps|liggghts|yade ...``: another engine's run into granflow's layout.
 
 Column mappings are given as ``key=column`` pairs separated by commas, a vector as a
 range ``c_pl[2:4]`` (= ``c_pl[2] c_pl[3] c_pl[4]``)::
