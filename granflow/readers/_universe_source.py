@@ -28,7 +28,10 @@ Granflow computes in SI. What a Universe's numbers mean depends on its reader:
   LAMMPS ``units`` style wrote it, so granflow refuses to guess: pass ``units="si"`` or
   ``"cgs"`` (the run's style; the numbers are then converted exactly, masses included),
   and ``dt=`` to the Universe (or to granflow.open), in the run's units;
-* granflow's own reader (:func:`granflow.readers.universe`) is in SI already.
+* granflow's own reader (:func:`granflow.readers.universe`) is in SI already;
+* a Universe in memory (``transfer_to_memory``) has lost its source's units and box
+  corner: it is refused unless ``units="mdanalysis"`` (Angstrom, ps) or a LAMMPS style
+  says what its numbers are.
 
 ``units=`` also names the style of the LAMMPS contacts dumps (always in run units). For a
 converting reader, ``units=`` applies to the contacts dumps only. Lengths given to
@@ -83,42 +86,61 @@ def is_universe(obj) -> bool:
 
 
 def _reader_units(reader, units, label: str, contacts: bool):
-    """(length, time, mass factors to SI, raw: whether the numbers are the run's own)."""
+    """(length, time, mass factors to SI, raw, LAMMPS style or None) of a Universe's reader.
+
+    ``raw``: the numbers are the run's own (the reader converts nothing), so the factors
+    are those of the style ``units`` names.
+    """
     from .lammps import UNITS
 
     declared = dict(getattr(reader, "units", {}) or {})
-    raw = declared.get("length") is None or getattr(reader, "format", None) in _RAW_FORMATS
+    fmt = getattr(reader, "format", type(reader).__name__)
+    if isinstance(fmt, (list, tuple)):
+        fmt = fmt[0]
+    raw = declared.get("length") is None or fmt in _RAW_FORMATS
     style = None
     if units is not None:
         style = str(units).lower()
-        if style not in UNITS:
+        if style not in (*UNITS, "mdanalysis"):
             raise UnitError(
                 f"{label}: units={units!r} is not supported; granflow knows the LAMMPS unit "
-                f"styles {', '.join(repr(u) for u in UNITS)} (exact factors to SI). Rerun "
-                "with 'units si' or 'units cgs', or convert the trajectory yourself"
+                f"styles {', '.join(repr(u) for u in UNITS)} (exact factors to SI), and "
+                "'mdanalysis' (Angstrom and ps). Rerun with 'units si' or 'units cgs', or "
+                "convert the trajectory yourself"
             )
-    if raw:
-        if style is None:
-            fmt = getattr(reader, "format", type(reader).__name__)
-            raise UnitError(
-                f"{label}: MDAnalysis's {fmt} reader does not convert units (its units are "
-                f"{declared or 'unset'}; lengthunit= and timeunit= are ignored), and the "
-                "file does not say which LAMMPS 'units' style wrote it, so granflow does not "
-                "guess. Fix: granflow.open(u, units='si') (or 'cgs'), the style of the run's "
-                "input script"
-            )
+    if style == "mdanalysis" and contacts:
+        raise UnitError(f"{label}: units='mdanalysis' says nothing about the LAMMPS contacts "
+                        "dumps; give their style, units='si' or 'cgs'")
+    if fmt == "MEMORY" and style is None:
+        raise UnitError(
+            f"{label}: a Universe in memory (transfer_to_memory, MemoryReader) keeps no "
+            "record of its source's units: a LAMMPSDUMP's numbers are the run's own, and "
+            "its box corner was moved to the origin. Fix: open the original Universe, or "
+            "state the units: granflow.open(u, units='mdanalysis') for Angstrom and ps "
+            "(or 'si', 'cgs' for a LAMMPS run's own numbers)"
+        )
+    if style in UNITS and (raw or fmt == "MEMORY"):
         length, mass, time = UNITS[style]
         return length, time, mass, True, style
-    if style is not None and not contacts:
-        fmt = getattr(reader, "format", type(reader).__name__)
+    if raw and style is None:
+        ignored = ("; lengthunit= and timeunit= are ignored by it" if fmt == "LAMMPSDUMP"
+                   else "")
+        raise UnitError(
+            f"{label}: MDAnalysis's {fmt} reader does not convert units (its units are "
+            f"{declared or 'unset'}{ignored}), and the file does not say which units wrote "
+            "it, so granflow does not guess. Fix: granflow.open(u, units='si') (or 'cgs'), "
+            "the LAMMPS units style of the run's input script"
+        )
+    if style in UNITS and not contacts:
         raise UnitError(
             f"{label}: units={units!r}, but MDAnalysis's {fmt} reader converts its numbers "
             f"itself (its units are {declared}), and there is no contacts dump for units= to "
             "apply to. Fix: drop units= (granflow converts from MDAnalysis's Angstrom and ps)"
         )
+    style = None if style == "mdanalysis" else style
     if declared == SI_UNITS or (declared.get("length") == "m" and declared.get("time") == "s"):
         return 1.0, 1.0, 1.0, False, style  # granflow's own reader: SI already
-    if getattr(reader, "convert_units", True):
+    if raw or getattr(reader, "convert_units", True):
         have = dict(_MDA_BASE)
     else:
         have = {"length": declared.get("length"), "time": declared.get("time") or "ps"}
@@ -542,10 +564,11 @@ def universe_field_source(universe, *, units=None, bead_diameter=None, particle_
     ----------
     universe : MDAnalysis.Universe
         Any trajectory MDAnalysis reads (positions; velocities for the kinetic fields).
-    units : {"si", "cgs"}, optional
+    units : {"si", "cgs", "mdanalysis"}, optional
         The LAMMPS ``units`` style of the numbers granflow reads raw: the contacts dumps,
         and the Universe itself when its reader does not convert units (LAMMPSDUMP;
-        required then). See the module docstring for the rule.
+        required then). ``"mdanalysis"`` states MDAnalysis's Angstrom and ps (for a
+        Universe in memory). See the module docstring for the rule.
     bead_diameter : float, optional
         Bead diameter [m], for Universes without radii (every bead then has it, so the
         packing fraction is exact for monodisperse beads).

@@ -223,3 +223,11 @@ def test_granflow_universe_is_si_already(converted):
     _assert_fields_match(converted, ds, KINETIC)
     with pytest.raises(UnitError, match=r"units='si', but MDAnalysis's GRANFLOW reader"):
         granflow.open(u, units="si", drum_radius=0.018, period=0.012)
+
+
+def test_a_universe_in_memory_must_state_its_units(converted):
+    u = _universe(dt=5e-6)
+    u.transfer_to_memory()
+    with pytest.raises(UnitError, match=r"a Universe in memory .* keeps no record of its "
+                       r"source's units.*units='mdanalysis'"):
+        granflow.open(u, drum_radius=0.018)
