@@ -81,7 +81,9 @@ class GranflowExporter:
             "velocity": np.array([vec(b.state.vel) for b in spheres], np.float64).reshape(-1, 3),
             "angular_velocity": np.array([vec(b.state.angVel) for b in spheres],
                                          np.float64).reshape(-1, 3),
-            "force": np.array([vec(O.forces.f(b.id)) for b in spheres], np.float64).reshape(-1, 3),
+            # sync: per-thread force buffers summed first (OpenMP builds; a no-op after)
+            "force": np.array([vec(O.forces.f(b.id, sync=True)) for b in spheres],
+                              np.float64).reshape(-1, 3),
         }
         rows = []
         for i in O.interactions:
