@@ -20,12 +20,12 @@ import pytest
 import granflow as gf
 from granflow.sweep import (
     SweepError,
-    _check_manifest,
     open_sweep,
     parse_rpm,
     plan,
     run_complete,
 )
+from granflow.sweep._manifest import check_manifest
 
 TINY = {"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35}
 
@@ -66,15 +66,15 @@ def test_manifest_refuses_another_sweep_in_the_same_folder(tmp_path):
     old = {"scene": TINY, "settle": 0.01, "duration": 0.01, "snapshot_every": 1000,
            "settle_snapshot_every": 1000, "dt": None, "rpm": [7, 14]}
     (tmp_path / "sweep.json").write_text(json.dumps(old))
-    _check_manifest(tmp_path / "sweep.json", dict(old))  # same parameters: resumes
+    check_manifest(tmp_path / "sweep.json", dict(old))  # same parameters: resumes
     with pytest.raises(SweepError, match=r"holds a sweep with other parameters \(duration: "
                                          r"0.01 there, 0.02 now\); resume it with the same"):
-        _check_manifest(tmp_path / "sweep.json", {**old, "duration": 0.02})
-    _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 14, 21]})  # extends: fine
-    _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7]})
+        check_manifest(tmp_path / "sweep.json", {**old, "duration": 0.02})
+    check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 14, 21]})  # extends: fine
+    check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7]})
     with pytest.raises(SweepError, match=r"holds a sweep of \[7, 14\] rpm; \[7, 10, 14\] rpm "
                                          r"would change the starting state"):
-        _check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 10, 14]})
+        check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 10, 14]})
 
 
 @pytest.fixture(scope="module")
@@ -264,7 +264,8 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
     """A run file with its initial frame but no complete checkpoint (killed between the
     two) holds nothing that starting again does not rewrite: the sweep starts it again and
     the result equals a run that was never interrupted."""
-    from granflow.sweep import RunSpec, _simulate
+    from granflow.sweep import RunSpec
+    from granflow.sweep._run import _simulate
 
     scene = gf.Scene.drum(rpm=20, seed=2, **TINY)
     spec = RunSpec(rpm=20, seed=2, index=0, settle_path="", run_path="", settle=0.0,
