@@ -1,37 +1,33 @@
-"""``granflow report``: the reference study's figure set for one run or a sweep, as HTML.
+"""The figures of a report: the :data:`FIGURES` table and one function per figure.
 
-:func:`report` opens a run (or the runs of a sweep), pools its snapshots into windows,
-derives the fields, runs the analyses of granflow's laws and features and writes one PNG per
-figure and an ``index.html`` that shows them with captions. The figures are those of the
-thesis (chapters 5–7): maps of |v|, |σk|, |σc|, |τ|, p, φ, |L|, |S_L|/|L|, I, div v,
-|D_vol|/|D_dev| and θ with the drum outline; the equilibrium and free surfaces over |v|;
-the slices of the flowing layer; μ(I) and φ(I) with their fitted laws; θ histograms; the
-thickness–flux power law and the ellipse of the dynamic angle of repose; and the head,
-shoulder and centre-of-mass series. A sweep (an ``rpm`` dimension) gets the 3 × 3 panel
-layout of the reference, one panel per speed on a shared colour scale.
+The figures are those of the thesis (chapters 5–7): maps of |v|, |σk|, |σc|, |τ|, p, φ,
+|L|, |S_L|/|L|, I, div v, |D_vol|/|D_dev| and θ with the drum outline; the equilibrium and
+free surfaces over |v|; the slices of the flowing layer; μ(I) and φ(I) with their fitted
+laws (one point per bin, the samples the fits use); θ histograms; the thickness–flux power
+law and the ellipse of the dynamic angle of repose; and the head, shoulder and
+centre-of-mass series. A sweep (an ``rpm`` dimension) gets the 3 × 3 panel layout of the
+reference, one panel per speed on a shared colour scale.
 
-A figure whose analysis fails on the data — a fit with too few bins, a bed too thin for a
-surface — becomes a captioned note in ``index.html`` that says why, never a crash.
+Each figure function takes the :class:`~granflow.report._context.Context` and returns a
+matplotlib Figure, or (Figure, text) where the text holds the fitted numbers shown under
+it. :func:`draw_figures` turns a failure into a :class:`Figure` note, never a crash.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import html
-import json
 import os
 import pathlib
-import sys
 import time as _time
 import traceback
-from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import xarray as xr
 
-__all__ = ["Figure", "Report", "report", "add_parser"]
+from ._context import AnalysisError, Context
+
+__all__ = ["FIGURES", "Figure", "draw_figures"]
 
 
 @dataclass
@@ -47,162 +43,8 @@ class Figure:
 
     @property
     def ok(self) -> bool:
+        """Whether the PNG was written."""
         return self.path is not None
-
-
-@dataclass
-class Report:
-    """What :func:`report` wrote: the ``index.html`` path and every figure entry."""
-
-    index: pathlib.Path
-    figures: list[Figure] = field(default_factory=list)
-
-    @property
-    def written(self) -> list[Figure]:
-        return [f for f in self.figures if f.ok]
-
-    @property
-    def notes(self) -> list[Figure]:
-        return [f for f in self.figures if not f.ok]
-
-
-class _AnalysisError(RuntimeError):
-    """An analysis a figure needs failed earlier; the message says why."""
-
-
-# ---------------------------------------------------------------------------------------
-# the data a report works on
-
-
-class _Context:
-    """The opened data, with each shared analysis computed once (or its failure kept)."""
-
-    def __init__(self, ds: xr.Dataset, observables: list[tuple[Any, xr.Dataset]], window: int):
-        self.raw = ds
-        self.observables = observables
-        self.window = window
-        self.sweep = "rpm" in ds.dims
-        self._cache: dict[str, Any] = {}
-
-    def cached(self, key: str, compute: Callable[[], Any]) -> Any:
-        if key not in self._cache:
-            try:
-                self._cache[key] = (True, compute())
-            except Exception as exc:  # noqa: BLE001 - kept, reported by each figure
-                self._cache[key] = (False, f"{type(exc).__name__}: {exc}")
-        ok, value = self._cache[key]
-        if not ok:
-            raise _AnalysisError(value)
-        return value
-
-    @property
-    def pooled(self) -> xr.Dataset:
-        """Windows of ``window`` snapshots pooled exactly (moments summed, fields re-derived)."""
-        return self.cached("pooled", self._pool)
-
-    def _pool(self) -> xr.Dataset:
-        ds = self.raw
-        has_moments = any(str(v).startswith("moment_") for v in ds.data_vars)
-        n = ds.sizes.get("time", 1)
-        if not has_moments or n < 2 or self.window <= 1:
-            return ds.load()
-        from granflow import fields
-
-        # pooled windows are small (windows x bins): load once, every figure reuses them
-        return fields.pool(ds, time=min(self.window, n)).load()
-
-    def runs(self) -> list[tuple[Any, xr.Dataset]]:
-        """(rpm or None, pooled Dataset of that run) for each run."""
-        p = self.pooled
-        if not self.sweep:
-            return [(p.attrs.get("drum_rpm"), p)]
-        return [(float(r), p.sel(rpm=r)) for r in p["rpm"].values]
-
-
-def _series(path) -> xr.Dataset:
-    """Head, shoulder and centre-of-mass series of a run (granflow.features.settling)."""
-    from granflow import features
-
-    series = features.settling(path)
-    try:
-        from granflow.h5md import read_parameters
-
-        series.attrs.setdefault("drum_rpm", float(read_parameters(path)["drum_rpm"]))
-    except Exception:  # noqa: BLE001 - the speed only labels the panel
-        pass
-    return series
-
-
-def _steady_frame(series: xr.Dataset) -> tuple[int, str]:
-    """First steady frame by features.steady_state, and a line saying how it was chosen."""
-    from granflow import features
-
-    try:
-        st = features.steady_state(series)
-    except Exception as exc:  # noqa: BLE001 - analyse every frame, and say why
-        return 0, f"all frames (no steady state detected: {exc})"
-    first = int(st["first_frame"])
-    return first, f"from frame {first} (t = {float(st['first_time']):.4g} s, steady_state)"
-
-
-def _paths(source) -> list[pathlib.Path] | None:
-    """The run files of a path, folder or sequence source (None for a Dataset)."""
-    if isinstance(source, xr.Dataset):
-        return None
-    if isinstance(source, (str, os.PathLike)):
-        p = pathlib.Path(source)
-        if p.is_dir():
-            from granflow.readers import sweep_paths
-
-            return sweep_paths(p)
-        if not p.is_file():
-            raise FileNotFoundError(
-                f"{p}: no such run file; expected an H5MD file written by granflow.simulate "
-                "(granflow simulate ... -o run.h5) or a sweep folder"
-            )
-        return [p]
-    return [pathlib.Path(q) for q in source]
-
-
-def _open(source, *, bin_size: float, first_frame, chunks=None):
-    """(Dataset, [(rpm, series)], how the frames were chosen) for any report source."""
-    paths = _paths(source)
-    if paths is None:
-        ds = source
-        first = 0 if first_frame in (None, "auto") else int(first_frame)
-        if first:
-            ds = ds.isel(time=slice(first, None))
-        return ds, [], ("all frames" if not first else f"from frame {first}")
-    obs = []
-    for p in paths:
-        try:
-            series = _series(p)
-            obs.append((series.attrs.get("drum_rpm"), series))
-        except Exception:  # noqa: BLE001 - the settling figure says it is missing
-            obs.append((None, None))
-    if first_frame == "auto":
-        chosen = [_steady_frame(o) for _, o in obs if o is not None]
-        first = max((c[0] for c in chosen), default=0)
-        how = "; ".join(c[1] for c in chosen) if len(chosen) == 1 else (
-            f"from frame {first} (latest steady frame over the runs)")
-    else:
-        first = int(first_frame or 0)
-        how = f"from frame {first}" if first else "all frames"
-    obs = [(r, o) for r, o in obs if o is not None]
-    frames = slice(first, None) if first else None
-    if len(paths) == 1:
-        import granflow
-
-        ds = granflow.open(paths[0], bin_size=bin_size, frames=frames, chunks=chunks)
-    else:
-        from granflow.sweep import open_sweep
-
-        ds = open_sweep(paths, bin_size=bin_size, first_frame=first or None, chunks=chunks)
-    return ds, obs, how
-
-
-# ---------------------------------------------------------------------------------------
-# figures
 
 
 def _plt():
@@ -241,7 +83,7 @@ _MAPS = [
 
 
 def _map_figure(quantity_name: str):
-    def draw(ctx: _Context):
+    def draw(ctx: Context):
         from granflow import plot
 
         ds = ctx.pooled
@@ -258,7 +100,7 @@ def _map_figure(quantity_name: str):
     return draw
 
 
-def _features(ctx: _Context, rpm, ds):
+def _features(ctx: Context, rpm, ds):
     """Free and equilibrium surfaces and the centre of circulation of one run (cached)."""
     from granflow import features
 
@@ -274,7 +116,7 @@ def _features(ctx: _Context, rpm, ds):
     return ctx.cached(f"features:{rpm}", compute)
 
 
-def _slices(ctx: _Context, rpm, ds):
+def _slices(ctx: Context, rpm, ds):
     from granflow import features
 
     def compute():
@@ -306,7 +148,7 @@ def _title(ax, rpm, extra: str = ""):
         ax.set_title(", ".join(parts), fontsize="medium")
 
 
-def _draw_surfaces(ctx: _Context):
+def _draw_surfaces(ctx: Context):
     from granflow import plot
 
     runs = ctx.runs()
@@ -319,7 +161,7 @@ def _draw_surfaces(ctx: _Context):
     return fig
 
 
-def _draw_slices(ctx: _Context):
+def _draw_slices(ctx: Context):
     from granflow import plot
 
     runs = ctx.runs()
@@ -331,8 +173,8 @@ def _draw_slices(ctx: _Context):
     return fig
 
 
-def _draw_law(ctx: _Context, family: str):
-    """μ(I) or φ(I) of every bin and window with every law that could be fitted."""
+def _draw_law(ctx: Context, family: str):
+    """μ(I) or φ(I), one point per bin as fitted, with every law that could be fitted."""
     from granflow import laws, plot
 
     plt = _plt()
@@ -356,12 +198,16 @@ def _draw_law(ctx: _Context, family: str):
         pars = ", ".join(
             f"{p} = {float(v):.4g} ± {float(e):.2g}"
             for p, v, e in zip(fit["param"].values, fit["value"].values, fit["stderr"].values))
-        lines.append(f"{law:<12s} {pars}   RMSE {float(fit['rmse']):.4g}, n = {int(fit['n'])}")
+        lines.append(f"{law:<12s} {pars}   RMSE {float(fit['rmse']):.4g}, "
+                     f"n = {int(fit['n'])} bins")
     lines += [f"{f.split(' (')[0]:<12s} not fitted: {f.split(' (', 1)[1][:-1]}" for f in failures]
+    # every law is fitted to the same selection, so one grouping line serves them all
+    groupings = sorted({str(fit.attrs.get("grouping", "")) for fit in fits.values()} - {""})
+    lines += [f"samples: {g}" for g in groupings]
     return fig, "\n".join(lines)
 
 
-def _draw_coaxiality_histogram(ctx: _Context):
+def _draw_coaxiality_histogram(ctx: Context):
     from granflow import plot
 
     plt = _plt()
@@ -384,7 +230,7 @@ def _draw_coaxiality_histogram(ctx: _Context):
     return fig
 
 
-def _draw_scaling(ctx: _Context):
+def _draw_scaling(ctx: Context):
     from granflow import features, plot
 
     plt = _plt()
@@ -428,7 +274,7 @@ def _scaling_lines(runs, fits) -> str:
     return "\n".join(lines)
 
 
-def _draw_ellipse(ctx: _Context):
+def _draw_ellipse(ctx: Context):
     from granflow import features, plot
 
     runs = ctx.runs()
@@ -446,7 +292,7 @@ def _draw_ellipse(ctx: _Context):
     return fig, "\n".join(lines)
 
 
-def _draw_series(ctx: _Context):
+def _draw_series(ctx: Context):
     from granflow import features, plot
 
     if not ctx.observables:
@@ -470,7 +316,7 @@ def _draw_series(ctx: _Context):
     return fig, "\n".join(lines)
 
 
-def _figure_specs() -> list[tuple[str, str, Callable[[_Context], Any]]]:
+def _figure_specs() -> list[tuple[str, str, Callable[[Context], Any]]]:
     specs = [(name, caption, _map_figure(q)) for name, q, caption in _MAPS]
     specs += [
         ("surfaces", "Equilibrium surface (white: minimum |v| along lines through the bed, "
@@ -479,11 +325,15 @@ def _figure_specs() -> list[tuple[str, str, Callable[[_Context], Any]]]:
         ("slices", "The 20 slices through the middle 80 % of the flowing layer (s = 10), "
          "normal to the free surface, over |v|.", _draw_slices),
         ("friction_law", "Effective friction μ = |τ|_J / p (Jop's norm) against the inertial "
-         "number for every bin and window, coloured by θ, with the fitted linear (da Cruz), "
-         "sigmoid (Jop) and log-linear laws.", lambda c: _draw_law(c, "friction")),
-        ("packing_law", "Packing fraction φ against the inertial number, with the fitted "
-         "linear, power (Hatano) and exponential (Pathmathas) laws.",
-         lambda c: _draw_law(c, "packing")),
+         "number, one point per bin (its mean over the pooled windows that pass the "
+         "selection): the samples the laws are fitted to. Coloured by θ, with the fitted "
+         "linear (da Cruz), sigmoid (Jop) and log-linear laws; below, each law's "
+         "parameters, n (bins fitted) and how the samples were grouped.",
+         lambda c: _draw_law(c, "friction")),
+        ("packing_law", "Packing fraction φ against the inertial number, one point per bin "
+         "(its mean over the pooled windows that pass the selection), as fitted, with the "
+         "fitted linear, power (Hatano) and exponential (Pathmathas) laws; below, n (bins "
+         "fitted) and the grouping.", lambda c: _draw_law(c, "packing")),
         ("coaxiality_histogram", "Histogram of the coaxiality θ on logarithmic bins "
          "(Fig. 6.8).", _draw_coaxiality_histogram),
         ("scaling", "Thickness–flux scaling √Q* = a (h/d)^m along the slices, with the 95 % "
@@ -501,216 +351,34 @@ FIGURES: tuple[str, ...] = tuple(name for name, _, _ in _figure_specs())
 """Names (PNG stems) of the figures a report writes, in order."""
 
 
-# ---------------------------------------------------------------------------------------
-# html
-
-_CSS = """
-body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 80em; color: #222; }
-h1 { font-size: 1.5em; } table { border-collapse: collapse; margin-bottom: 1em; }
-td, th { padding: 0.15em 0.8em; border-bottom: 1px solid #ddd; text-align: left; }
-.grid { display: flex; flex-wrap: wrap; gap: 1.2em; }
-figure { margin: 0; flex: 1 1 28em; max-width: 40em; }
-figure img { width: 100%; height: auto; border: 1px solid #eee; }
-figcaption { font-size: 0.9em; margin-top: 0.3em; }
-.note { background: #fff6e0; border: 1px solid #e8c872; padding: 0.8em; }
-.note code { white-space: pre-wrap; font-size: 0.85em; }
-pre.details { font-size: 0.8em; background: #f6f6f6; padding: 0.5em; white-space: pre-wrap; }
-"""
-
-
-def _html(title: str, info: dict[str, str], figures: list[Figure], out_dir: pathlib.Path) -> str:
-    rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
-                     for k, v in info.items())
-    items = []
-    for f in figures:
-        cap = html.escape(f.caption)
-        if f.ok:
-            src = html.escape(f.path.relative_to(out_dir).as_posix())
-            details = (f'<pre class="details">{html.escape(f.details)}</pre>'
-                       if f.details else "")
-            items.append(f'<figure id="{f.name}"><img src="{src}" alt="{html.escape(f.name)}">'
-                         f"<figcaption><b>{html.escape(f.name)}</b>. {cap}</figcaption>"
-                         f"{details}</figure>")
-        else:
-            items.append(f'<figure id="{f.name}" class="note"><figcaption><b>{html.escape(f.name)}'
-                         f"</b>. {cap}</figcaption><p>Not drawn for this data: "
-                         f"<code>{html.escape(f.note or '')}</code></p></figure>")
-    return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
-        f"<h1>{html.escape(title)}</h1>\n<table>{rows}</table>\n"
-        f"<div class=\"grid\">\n" + "\n".join(items) + "\n</div>\n</body></html>\n"
-    )
-
-
-def _info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
-    info = {}
-    a = ds.attrs
-    if "rpm" in ds.dims:
-        info["speeds"] = ", ".join(f"{float(r):g}" for r in ds["rpm"].values) + " rpm"
-    elif "drum_rpm" in a:
-        info["drum speed"] = f"{float(a['drum_rpm']):g} rpm"
-    if "drum_radius" in a:
-        info["drum diameter"] = f"{2 * float(a['drum_radius']) * 1e3:g} mm"
-    if "bead_diameter" in a:
-        info["bead diameter"] = f"{float(a['bead_diameter']) * 1e3:g} mm"
-    if "period" in a:
-        info["axial period"] = f"{float(a['period']) * 1e3:g} mm"
-    if "time" in ds.dims:
-        t = ds["time"].values
-        info["snapshots"] = f"{ds.sizes['time']} ({float(np.min(t)):.4g} s – {float(np.max(t)):.4g} s)"
-    info["frames analysed"] = frames_how
-    if any(str(v).startswith("moment_") for v in ds.data_vars):
-        info["pooling"] = f"windows of {window} snapshots (moments summed exactly)"
-    else:
-        info["pooling"] = "none: the Dataset has no moment_* variables, fields as given"
-    if "x" in ds.dims and len(ds["x"]) > 1:
-        info["bin size"] = f"{float(ds['x'][1] - ds['x'][0]) * 1e3:.3g} mm"
-    if a.get("notes"):
-        info["notes"] = str(a["notes"])
-    import granflow
-
-    info["granflow"] = granflow.__version__
-    return info
-
-
-# ---------------------------------------------------------------------------------------
-# public entry points
-
-
-def report(
-    source: str | os.PathLike | Sequence[str | os.PathLike] | xr.Dataset,
-    out_dir: str | os.PathLike | None = None,
-    *,
-    bin_size: float = 2.5,
-    window: int = 10,
-    first_frame: int | str | None = "auto",
-    observables: xr.Dataset | None = None,
-    title: str | None = None,
-    dpi: int = 100,
-    only: Sequence[str] | None = None,
-    progress: bool = False,
-) -> Report:
-    """Write the reference's figure set of a run or a sweep as PNGs and an ``index.html``.
+def draw_figures(ctx: Context, out_dir: pathlib.Path, *, only: Sequence[str] | None = None,
+                 dpi: int = 100, progress: bool = False) -> list[Figure]:
+    """Draw every figure of :data:`FIGURES` (or ``only`` those) into ``out_dir`` as PNGs.
 
     Parameters
     ----------
-    source : path, sequence of paths, folder or xarray.Dataset
-        A run file written by :func:`granflow.simulate`; several run files or a folder of
-        them (a sweep, opened with :func:`granflow.open_sweep`, figures in panels per
-        speed); or a Dataset of the contract (with an ``rpm`` dim for a sweep).
-    out_dir : path, optional
-        Folder for the PNGs and ``index.html``; default ``<run>_report`` beside the run file
-        (``report`` in the working directory for a Dataset).
-    bin_size : float
-        Bin edge in bead diameters (the reference: 2.5).
-    window : int
-        Snapshots pooled exactly into each window before fields are derived (the
-        reference: 10). The maps show the mean over windows; the scatter plots every bin
-        of every window.
-    first_frame : int, "auto" or None
-        First snapshot to analyse. ``"auto"`` (default): the first steady frame that
-        :func:`granflow.features.steady_state` proposes from the run's head, shoulder and
-        centre-of-mass series (all frames, with a line on the page saying why, when it
-        finds none); None or 0: every frame.
-    observables : xarray.Dataset, optional
-        Settling series for a Dataset ``source`` (see :func:`granflow.plot.read_observables`).
-    title : str, optional
-        Page title.
+    ctx : Context
+        The opened data.
+    out_dir : pathlib.Path
+        An existing folder; each figure is written to ``<name>.png``.
+    only : sequence of str, optional
+        Names of the figures to draw.
     dpi : int
         Resolution of the PNGs.
-    only : sequence of str, optional
-        Draw only these figures (names of :data:`FIGURES`).
     progress : bool
         Print one line per figure.
 
     Returns
     -------
-    Report
-        ``index`` (the path of ``index.html``) and one :class:`Figure` per figure: its PNG
-        path, or the note that replaced it. ``report.json`` beside the page holds the
-        same entries (and the fitted numbers) as data.
+    list of Figure
+        One entry per figure drawn or replaced by a note, in the order of :data:`FIGURES`.
 
-    Examples
-    --------
-    >>> rep = report("run.h5", "run_report")  # doctest: +SKIP
-    >>> rep.index                             # doctest: +SKIP
-    PosixPath('run_report/index.html')
+    Raises
+    ------
+    OSError
+        When a PNG cannot be written: the folder, not the data, is at fault.
     """
     plt = _plt()
-    if window < 1:
-        raise ValueError(f"window must be a positive number of snapshots, got {window}")
-    unknown = sorted(set(only or ()) - set(FIGURES))
-    if unknown:
-        raise ValueError(f"unknown figure name(s) {unknown}; expected some of {list(FIGURES)}")
-    if out_dir is None:
-        if isinstance(source, (str, os.PathLike)) and pathlib.Path(source).is_file():
-            p = pathlib.Path(source)
-            out_dir = p.with_name(p.stem + "_report")
-        elif isinstance(source, (str, os.PathLike)):
-            out_dir = pathlib.Path(source) / "report"
-        else:
-            out_dir = pathlib.Path("report")
-    out_dir = pathlib.Path(out_dir)
-    # the source is opened (and refused) before the folder exists: no empty folder left
-    ds, obs, frames_how = _open(source, bin_size=bin_size, first_frame=first_frame)
-    if observables is not None:
-        obs = [(observables.attrs.get("drum_rpm"), observables)]
-    if ds.sizes.get("time", 0) == 0:
-        from granflow.errors import MissingDataError
-
-        raise MissingDataError(
-            f"{source}: no frame to report on ({frames_how}); the run has written no "
-            "snapshot yet, or first_frame is past the last one. Fix: let the run write "
-            "frames, or pass first_frame=0"
-        )
-    created = _make_folder(out_dir)
-    try:
-        return _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi,
-                      progress)
-    except OSError as exc:  # a read-only or full folder: leave nothing half-written
-        _remove_written(out_dir, created)
-        raise _ReportWriteError(
-            f"{out_dir}: cannot write the report ({exc.strerror or exc}); nothing was left "
-            "there. Fix: choose another folder with -o, or free space"
-        ) from None
-
-
-class _ReportWriteError(OSError):
-    """The report folder refused a write (one line on the command line)."""
-
-
-def _make_folder(out_dir: pathlib.Path) -> bool:
-    """Create ``out_dir``; whether it was new (so a failed report removes it)."""
-    created = not out_dir.exists()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _ReportWriteError(
-            f"{out_dir}: cannot create the report folder ({exc.strerror or exc}). Fix: "
-            "choose another folder with -o"
-        ) from None
-    return created
-
-
-def _remove_written(out_dir: pathlib.Path, created: bool) -> None:
-    names = [f"{name}.png" for name in FIGURES] + ["index.html", "report.json"]
-    for name in names:
-        with contextlib.suppress(OSError):
-            (out_dir / name).unlink(missing_ok=True)
-    if created:
-        with contextlib.suppress(OSError):
-            out_dir.rmdir()
-
-
-def _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi, progress):
-    """Draw the figures into ``out_dir`` and write the page (the body of :func:`report`)."""
-    ctx = _Context(ds, obs, window)
-    if title is None:
-        title = "granflow report"
-        if isinstance(source, (str, os.PathLike)):
-            title += f": {pathlib.Path(source).name}"
-
     figures: list[Figure] = []
     for name, caption, draw in _figure_specs():
         if only and name not in only:
@@ -727,7 +395,7 @@ def _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi, 
             entry.path = path
         except OSError:  # the folder, not the analysis: the whole report fails
             raise
-        except _AnalysisError as exc:
+        except AnalysisError as exc:
             entry.note = str(exc)
         except Exception as exc:  # noqa: BLE001 - a failed figure is a note, not a crash
             entry.note = f"{type(exc).__name__}: {exc}"
@@ -741,61 +409,4 @@ def _write(out_dir, ds, obs, frames_how, source, window, title, only, plt, dpi, 
         if progress:
             state = "ok" if entry.ok else f"note: {entry.note}"
             print(f"  {name:<30s} {entry.seconds:6.2f} s  {state}", flush=True)
-
-    info = _info(ds, window, frames_how)
-    index = out_dir / "index.html"
-    index.write_text(_html(title, info, figures, out_dir), encoding="utf-8")
-    # the same page as data, for scripts comparing runs
-    summary = {"title": title, "info": info, "figures": [
-        {"name": f.name, "caption": f.caption, "png": f.path.name if f.ok else None,
-         "note": f.note, "details": f.details} for f in figures]}
-    (out_dir / "report.json").write_text(json.dumps(summary, indent=1, ensure_ascii=False),
-                                         encoding="utf-8")
-    return Report(index=index, figures=figures)
-
-
-def _command(args: argparse.Namespace) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    source = args.runs[0] if len(args.runs) == 1 else args.runs
-    first = args.first_frame
-    if first != "auto":
-        try:
-            first = int(first)
-        except ValueError:
-            print(f"granflow report: error: --first-frame {first!r}: expected 'auto' or a "
-                  "frame index (an integer)", file=sys.stderr)
-            return 2
-    try:
-        rep = report(source, args.output, bin_size=args.bin_size, window=args.window,
-                     first_frame=first, progress=not args.quiet)
-    except (FileNotFoundError, ValueError, KeyError, OSError) as exc:
-        text = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"granflow report: error: {text.strip().splitlines()[0] if text.strip() else type(exc).__name__}",
-              file=sys.stderr)
-        return 2
-    print(f"{len(rep.written)} figures, {len(rep.notes)} notes")
-    print(rep.index)
-    return 0
-
-
-def add_parser(subparsers) -> None:
-    """Register ``granflow report RUN.h5 [RUN.h5 ... | FOLDER] [-o DIR]``."""
-    parser = subparsers.add_parser(
-        "report",
-        help="write the reference's figure set of a run or sweep as PNG + index.html",
-        description=__doc__.split("\n\n")[0],
-    )
-    parser.add_argument("runs", nargs="+", help="run file(s) (.h5) or a sweep folder")
-    parser.add_argument("-o", "--output", default=None,
-                        help="output folder (default: <run>_report beside the run)")
-    parser.add_argument("--bin-size", type=float, default=2.5,
-                        help="bin edge in bead diameters (default 2.5)")
-    parser.add_argument("--window", type=int, default=10,
-                        help="snapshots pooled per window (default 10)")
-    parser.add_argument("--first-frame", default="auto",
-                        help="first snapshot to analyse: 'auto' (default, the steady state "
-                             "granflow.features.steady_state detects) or a frame index")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no per-figure lines")
-    parser.set_defaults(func=_command)
+    return figures
