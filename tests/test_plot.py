@@ -149,6 +149,57 @@ def test_divergence_map_is_symmetric_about_zero(ds):
     assert mesh.norm.vmin == pytest.approx(-mesh.norm.vmax)
 
 
+def test_alignment_map_is_the_cosine_of_tau_and_d_on_its_whole_range(ds):
+    ds = ds.assign(alignment=granflow.fields.alignment(ds.shear_stress, ds.strain_rate))
+    al = gp.quantity(ds, "alignment")
+    # an independent formula: the Frobenius inner product over the two norms
+    tau, D = ds.shear_stress.values, ds.strain_rate.values
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = (np.einsum("...ij,...ij", tau, D)
+                / (np.linalg.norm(tau, axis=(-2, -1)) * np.linalg.norm(D, axis=(-2, -1))))
+    np.testing.assert_allclose(al.values, want, equal_nan=True, rtol=1e-12, atol=1e-14)
+    assert al.attrs["units"] == "1" and "alignment" in al.attrs["long_name"]
+    finite = al.values[np.isfinite(al.values)]
+    assert finite.size and np.all(np.abs(finite) <= 1 + 1e-12)
+    # the colour scale is the definition's [-1, 1], not the data's range, in maps and panels
+    mesh = ds.granflow.map("alignment").collections[0]
+    assert (mesh.norm.vmin, mesh.norm.vmax) == (-1.0, 1.0)
+    sweep = sweep_dataset(rpms=(7, 35))
+    sweep = sweep.assign(alignment=granflow.fields.alignment(sweep.shear_stress, sweep.strain_rate))
+    fig = gp.panels(gp.quantity(sweep, "alignment"), "rpm")
+    assert (fig.axes[0].collections[0].norm.vmin, fig.axes[0].collections[0].norm.vmax) == (-1.0, 1.0)
+    assert gp.map(al, vmin=0.0).collections[0].norm.vmin == 0.0  # a given limit wins
+
+
+def _points(ax) -> int:
+    return sum(len(c.get_offsets()) for c in ax.collections if hasattr(c, "get_offsets"))
+
+
+@pytest.mark.parametrize("family", ["friction", "packing"])
+def test_law_scatter_draws_the_bins_that_were_fitted(ds, family):
+    """One point per bin (its mean over the windows), as fit_friction and fit_packing fit."""
+    assert ds.sizes["time"] > 1  # several windows: one bin per point, not one per window
+    fitter = granflow.laws.fit_friction if family == "friction" else granflow.laws.fit_packing
+    draw = gp.plot_friction if family == "friction" else gp.plot_packing
+    law = "jop" if family == "friction" else "linear"
+    fit = fitter(ds, law)
+    assert fit.attrs["grouping"].startswith("bin:")
+    ax = draw(ds, fits=fit)
+    assert _points(ax) == int(fit["n"]) == int(fit["n_samples"])
+    # the points are the bin means the fit saw: its own samples, in the same order
+    offsets = np.concatenate([c.get_offsets() for c in ax.collections if hasattr(c, "get_offsets")])
+    samples = granflow.laws.select_samples(ds, samples="bin")
+    y = samples["friction" if family == "friction" else "packing_fraction"].values
+    I = samples["inertial_number"].values
+    ok = np.isfinite(y) & (I > 0)
+    np.testing.assert_allclose(offsets[:, 0], I[ok], rtol=1e-12)
+    np.testing.assert_allclose(offsets[:, 1], y[ok], rtol=1e-12)
+    flat = draw(ds, fits=None, samples="flat")  # every window, on request
+    assert _points(flat) == int(fitter(ds, law, samples="flat")["n"]) > int(fit["n"])
+    with pytest.raises(ValueError, match=r"plot: samples must be 'bin' .* or 'flat'"):
+        draw(ds, fits=None, samples="cluster")
+
+
 def test_map_refuses_extra_dims_with_a_fix():
     sweep = sweep_dataset(rpms=(7, 35))
     with pytest.raises(ValueError, match=r"extra dims \['rpm'\]: select one entry"):

@@ -64,8 +64,15 @@ def _law_label(fit) -> str:
     return f"{lobj.title}, RMSE {float(fit['rmse']):.3g}"
 
 
-def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection, norm):
-    s = select_samples(ds, norm=norm, **selection)
+def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection, norm, samples):
+    if samples not in ("bin", "flat"):
+        raise ValueError(
+            f"plot: samples must be 'bin' (one point per bin, the mean over its windows, as "
+            f"the fits use by default) or 'flat' (every window); got {samples!r}."
+        )
+    # the points drawn are the samples fitted: one per bin by default, as fit_friction and
+    # fit_packing average each bin over its windows before fitting
+    s = select_samples(ds, norm=norm, samples=samples, **selection)
     if yname not in s:
         raise ValueError(f"plot: ds has no {yname!r} to plot; got variables {sorted(ds.data_vars)}.")
     I = s["inertial_number"].values
@@ -79,7 +86,7 @@ def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection
         ax.figure.colorbar(sc, ax=ax, label=f"{color_by} [{units}]" if units else color_by)
     else:
         ax.scatter(I[ok], y[ok], s=6, color="0.3", alpha=0.6, linewidths=0)
-    sel = {k: v for k, v in selection.items()}
+    sel = {**selection, "samples": samples}
     fdict = _fits_for(ds, fits, kind, {**sel, **({"norm": norm} if kind == "friction" else {})})
     if ok.any():
         lo, hi = I[ok].min(), I[ok].max()
@@ -102,9 +109,14 @@ def plot_friction(
     xscale: str = "log",
     color_by: str | None = "coaxiality",
     norm: str = "jop",
+    samples: str = "bin",
     **selection,
 ):
-    """μ against I for every selected bin, coloured by θ, with fitted laws (Figs 6.11-6.12).
+    """μ against I, one point per selected bin, coloured by θ, with fitted laws (Figs 6.11-6.12).
+
+    The points are the samples :func:`~granflow.laws.fit_friction` fits: each bin's mean
+    over the windows that pass the selection (``samples="bin"``), so their number is the
+    fit's ``n``.
 
     Parameters
     ----------
@@ -119,6 +131,10 @@ def plot_friction(
     color_by : str or None
         Sample variable for the colours (``"coaxiality"``, ``"packing_fraction"``).
     norm : {"jop", "frobenius"}
+    samples : {"bin", "flat"}
+        "bin" (default): one point per bin, its mean over the windows, and the laws of
+        ``fits="all"`` fitted to those; "flat": every window of every bin, and the laws
+        fitted to every window (see :func:`~granflow.laws.select_samples`).
     **selection
         ``I_range``, ``max_coaxiality``, ``inside_only``, ``min_count`` as in
         :func:`~granflow.laws.fit_friction`.
@@ -133,7 +149,8 @@ def plot_friction(
     >>> ax = gf.plot.plot_friction(sweep, fits=None, color_by="rpm")   # doctest: +SKIP
     """
     ylabel = "friction μ = |τ|_J / p" if norm == "jop" else "friction μ = |τ| / p"
-    return _scatter_vs_I(ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection, norm)
+    return _scatter_vs_I(ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection,
+                         norm, samples)
 
 
 def plot_packing(
@@ -143,14 +160,16 @@ def plot_packing(
     ax=None,
     xscale: str = "log",
     color_by: str | None = "coaxiality",
+    samples: str = "bin",
     **selection,
 ):
-    """φ against I for every selected bin, coloured by θ, with fitted laws (Figs 6.13-6.14).
+    """φ against I, one point per selected bin, coloured by θ, with fitted laws (Figs 6.13-6.14).
 
-    Parameters are those of :func:`plot_friction` (packing laws). Returns the Axes.
+    Parameters are those of :func:`plot_friction` (packing laws): the points are the
+    samples :func:`~granflow.laws.fit_packing` fits. Returns the Axes.
     """
     return _scatter_vs_I(ds, "packing_fraction", "packing fraction φ", "packing", fits, ax,
-                         xscale, color_by, selection, "jop")
+                         xscale, color_by, selection, "jop", samples)
 
 
 def plot_coaxiality_vs_inertial(

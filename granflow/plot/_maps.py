@@ -127,14 +127,19 @@ def _draw(ax, da: xr.DataArray, norm, cmap, drum_radius):
     return mesh
 
 
-def _style_for(da: xr.DataArray, log, cmap):
+def _style_for(da: xr.DataArray, log, cmap, vmin, vmax):
     q = QUANTITIES.get(str(da.name)) if da.name is not None else None
     if log is None:
         log = q.log if q else False
     if cmap is None:
         cmap = q.cmap if q else "viridis"
     diverging = q.diverging if q else False
-    return log, cmap, diverging
+    # a quantity bounded by its definition (the alignment cosine) keeps its whole range,
+    # so maps of different runs read the same colour the same way
+    if q is not None and q.limits is not None:
+        vmin = q.limits[0] if vmin is None else vmin
+        vmax = q.limits[1] if vmax is None else vmax
+    return log, cmap, diverging, vmin, vmax
 
 
 def map(  # noqa: A001 - the natural name, as in xarray's plot.map
@@ -169,7 +174,8 @@ def map(  # noqa: A001 - the natural name, as in xarray's plot.map
     cmap : str, optional
         Colour map name; a diverging one, symmetric about 0, for the divergence.
     vmin, vmax : float, optional
-        Colour limits, in the field's units. Default: the finite range of the data.
+        Colour limits, in the field's units. Default: the quantity's own range where its
+        definition bounds it (the alignment: −1 to 1), else the finite range of the data.
     drum_radius : float, optional
         Drum radius (m) for the outline; default ``da.attrs["drum_radius"]`` when present.
     inside_only : bool
@@ -196,7 +202,7 @@ def map(  # noqa: A001 - the natural name, as in xarray's plot.map
     attrs = dict(da.attrs)
     field = _prepare(da, time, inside_only)
     field.attrs = attrs
-    log, cmap, diverging = _style_for(da, log, cmap)
+    log, cmap, diverging, vmin, vmax = _style_for(da, log, cmap, vmin, vmax)
     lo, hi, ok = _limits([field.values], log, diverging, vmin, vmax)
     if ax is None:
         _, ax = plt.subplots(figsize=(5.2, 4.4), layout="constrained")
@@ -263,7 +269,7 @@ def panels(
         f = _prepare(da.isel({dim: k}).drop_vars(dim, errors="ignore"), time, inside_only)
         f.attrs = attrs
         fields.append(f)
-    log, cmap, diverging = _style_for(da, log, cmap)
+    log, cmap, diverging, vmin, vmax = _style_for(da, log, cmap, vmin, vmax)
     lo, hi, ok = _limits([f.values for f in fields], log, diverging, vmin, vmax)
     norm = _norm(log, lo, hi) if ok else None
     n = len(keys)

@@ -65,6 +65,8 @@ class Quantity:
     log: bool = False
     cmap: str = "viridis"
     diverging: bool = False
+    #: colour limits fixed by the definition (None: the finite range of the data)
+    limits: tuple[float, float] | None = None
 
     def __call__(self, ds: xr.Dataset) -> xr.DataArray:
         missing = [v for v in self.needs if v not in ds.variables]
@@ -119,6 +121,10 @@ QUANTITIES: dict[str, Quantity] = {
                  _variable("friction")),
         Quantity("coaxiality", "θ", "coaxiality of τ and D", "degree", ("coaxiality",),
                  _variable("coaxiality"), cmap="cividis"),
+        # τ:D / (|τ||D|): the sense that θ folds away (1: τ along D, −1: against it)
+        Quantity("alignment", "τ:D/(|τ||D|)", "alignment cosine of τ and D", "1",
+                 ("alignment",), _variable("alignment"), cmap="RdBu_r", diverging=True,
+                 limits=(-1.0, 1.0)),
         Quantity("bead_count", "N", "bead centres per bin", "1", ("bead_count",),
                  _variable("bead_count"), cmap="Greys"),
     ]

@@ -54,7 +54,7 @@ def _flag_type(default, annotation: str):
 
 def _command(args: argparse.Namespace) -> int:
     scene = {}
-    for name, default, ann in _scene_parameters():
+    for name, default, _ in _scene_parameters():
         value = getattr(args, name, None)
         if value is not None and value != default:
             scene[name] = value
@@ -69,7 +69,7 @@ def _command(args: argparse.Namespace) -> int:
         return 1
     print(f"{len(res.rpm)} speeds x {len(res.seeds)} seed(s) in {res.seconds:.1f} s "
           f"({len(res.reused)} run files reused)")
-    for seed, paths in res.runs.items():
+    for paths in res.runs.values():
         for p in paths:
             print(p)
     return 0

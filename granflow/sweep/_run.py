@@ -18,8 +18,8 @@ import logging
 import os
 import pathlib
 import time as _time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Iterable, Sequence
 
 import xarray as xr
 

@@ -34,8 +34,9 @@ def _points(ax):
 @pytest.mark.parametrize("xscale", ["log", "linear"])
 def test_friction_plot_draws_selected_bins_and_each_fitted_law(ds, xscale):
     ax = gp.plot_friction(ds, xscale=xscale, min_count=5)
-    n = int(gl.select_samples(ds, min_count=5)["friction"].notnull().sum())
-    assert _points(ax) == n
+    # one point per bin (its mean over the windows): the samples the fits use
+    n = int(gl.select_samples(ds, min_count=5, samples="bin")["friction"].notnull().sum())
+    assert _points(ax) == n == int(gl.fit_friction(ds, "linear", min_count=5)["n"])
     assert len(ax.get_lines()) == 3  # linear, jop, loglinear
     assert ax.get_xscale() == xscale and "μ" in ax.get_ylabel()
     # the drawn curve is the fitted law
@@ -50,8 +51,8 @@ def test_packing_plot_with_given_fits_on_given_axes(ds):
     fits = [gl.fit_packing(ds, "power"), gl.fit_packing(ds, "linear")]
     out = gp.plot_packing(ds, fits, ax=ax, max_coaxiality=10.0)
     assert out is ax and len(ax.get_lines()) == 2
-    # the plot draws every window; the fit's default n counts bins (windows averaged)
-    assert _points(ax) == int(gl.fit_packing(ds, "linear", max_coaxiality=10.0, samples="flat")["n"])
+    # the plot draws one point per bin, as the fit's default n counts bins (windows averaged)
+    assert _points(ax) == int(gl.fit_packing(ds, "linear", max_coaxiality=10.0)["n"])
 
 
 def test_coaxiality_vs_inertial(ds):
@@ -98,7 +99,7 @@ def test_friction_plot_coloured_by_run(ds):
     sweep = xr.concat([ds, law_dataset(2, nt=3, mu_noise=0.01)], dim="rpm").assign_coords(rpm=[7, 63])
     ax = gp.plot_friction(sweep, fits=None, color_by="rpm")
     sc = ax.collections[0]
-    s = gl.select_samples(sweep)
+    s = gl.select_samples(sweep, samples="bin")
     ok = s["friction"].notnull() & (s["inertial_number"] > 0)
     np.testing.assert_array_equal(np.asarray(sc.get_array()), s["rpm"].values[ok.values])
     assert len(ax.get_lines()) == 0
