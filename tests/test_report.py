@@ -198,6 +198,36 @@ def test_a_sweep_gets_the_panel_layout(tmp_path):
     assert "7, 14, 21, 28, 35, 42, 49, 56, 63 rpm" in html_text
 
 
+def _imported_modules(package: pathlib.Path) -> set[str]:
+    """Every module a package's files import, lazily inside functions included."""
+    import ast
+
+    names = set()
+    for path in package.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module)
+                names.update(f"{node.module}.{a.name}" for a in node.names)
+    return names
+
+
+def test_report_and_sweep_are_independent():
+    import granflow.report
+    import granflow.sweep
+
+    for pkg, other in ((granflow.report, "granflow.sweep"), (granflow.sweep, "granflow.report")):
+        root = pathlib.Path(pkg.__file__).parent
+        bad = sorted(m for m in _imported_modules(root) if m == other or m.startswith(other + "."))
+        assert not bad, f"{pkg.__name__} imports {bad}"
+    # the public names, from the package (gf.report is the package, its function report)
+    import granflow as gf
+
+    assert gf.report is granflow.report and gf.report.report is report
+    assert set(granflow.report.__all__) == {"FIGURES", "Figure", "Report", "report", "add_parser"}
+
+
 def test_report_input_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"no-such\.h5: no such run file"):
         report(tmp_path / "no-such.h5", tmp_path)

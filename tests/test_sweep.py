@@ -62,6 +62,38 @@ def test_plan_chains_and_folders(tmp_path):
         plan([7], tmp_path, duration=0)
 
 
+def test_public_names_and_a_light_import():
+    import subprocess
+    import sys
+
+    import granflow.sweep as gs
+
+    for name in gs.__all__:
+        assert getattr(gs, name) is not None, name
+    assert gs.MANIFEST == "sweep.json" and gs.REFERENCE_RPM[0] == 7
+    assert gs.open_sweep is gf.open_sweep
+    # the sweep's own parser imports neither the readers (MDAnalysis) nor the report
+    code = ("import argparse, sys, granflow.sweep; "
+            "granflow.sweep.add_parser(argparse.ArgumentParser().add_subparsers()); "
+            "bad = [m for m in ('MDAnalysis', 'granflow.readers', 'granflow.report') "
+            "if m in sys.modules]; assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_manifest_is_written_and_checked(tmp_path):
+    from granflow.sweep._manifest import write_manifest
+
+    chains = plan([7, 14], tmp_path, scene=TINY, settle=0.01, duration=0.01)
+    path = write_manifest(tmp_path, chains)
+    data = json.loads(path.read_text())
+    assert path.name == gf.sweep.MANIFEST
+    assert data["format"] == "granflow.sweep" and data["rpm"] == [7, 14] and data["seeds"] == [0]
+    write_manifest(tmp_path, plan([7, 14, 21], tmp_path, scene=TINY, settle=0.01, duration=0.01))
+    with pytest.raises(SweepError, match=r"other parameters \(settle: 0.01 there, 0.02 now\)"):
+        write_manifest(tmp_path, plan([7, 14], tmp_path, scene=TINY, settle=0.02, duration=0.01))
+    assert json.loads(path.read_text())["rpm"] == [7, 14, 21]  # a refusal writes nothing
+
+
 def test_manifest_refuses_another_sweep_in_the_same_folder(tmp_path):
     old = {"scene": TINY, "settle": 0.01, "duration": 0.01, "snapshot_every": 1000,
            "settle_snapshot_every": 1000, "dt": None, "rpm": [7, 14]}
