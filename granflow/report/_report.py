@@ -68,6 +68,17 @@ def report(
         path, or the note that replaced it. ``report.json`` beside the page holds the
         same entries (and the fitted numbers) as data.
 
+    Raises
+    ------
+    FileNotFoundError
+        When the run file or sweep folder does not exist.
+    ValueError
+        For a non-positive ``window`` or an unknown name in ``only``.
+    granflow.errors.MissingDataError
+        When no frame is left to analyse (an empty run, or ``first_frame`` past its end).
+    OSError
+        When the folder refuses a write; what was written is removed again.
+
     Examples
     --------
     >>> rep = report("run.h5", "run_report")  # doctest: +SKIP
