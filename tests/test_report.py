@@ -24,9 +24,9 @@ import matplotlib.image as mpimg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import xarray as xr  # noqa: E402
+from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
 
 from granflow.report import FIGURES, report  # noqa: E402
-from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
