@@ -360,7 +360,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _is_live(path: pathlib.Path) -> bool:
-    from granflow.h5md._files import is_live
+    from granflow.h5md import is_live
 
     return is_live(path)
 

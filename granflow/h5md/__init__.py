@@ -10,6 +10,7 @@ The layout (paths, record schemas, units, versions) is defined once in
 * the one raw reader, :class:`H5MDSource` (:mod:`~granflow.h5md.source`): frames in SI,
   the ragged contact lists (:class:`Contacts`), plus :func:`read_observables`,
   :func:`read_parameters` and :func:`n_frames` for what needs no particles;
+* :func:`is_live`: whether a run is writing the file now (HDF5's write lock);
 * the unit parser of H5MD ``unit`` attributes, :func:`si_factor`
   (:mod:`~granflow.h5md.units`).
 
@@ -25,6 +26,7 @@ Examples
 """
 
 from . import layout
+from ._files import is_live
 from .checkpoint import has_checkpoint, read_checkpoint
 from .source import (
     SI_UNITS,
@@ -56,4 +58,5 @@ __all__ = [
     "n_frames",
     "is_h5md",
     "si_factor",
+    "is_live",
 ]
