@@ -57,6 +57,7 @@ print(gf.laws.format_literature_comparison(gf.laws.compare_with_literature(fit))
 # %%
 # The scatter and the fits
 # ------------------------
+# The points are the fitted samples, one per bin: ``fit["n"]`` of them.
 fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5), layout="constrained")
 gf.plot.plot_friction(pooled, ax=a, I_range=I_RANGE)
 gf.plot.plot_packing(pooled, ax=b, I_range=I_RANGE)
