@@ -70,8 +70,9 @@ def scene(source: str | os.PathLike | xr.Dataset, *, rpm: float | None = None) -
     elif hasattr(source, "attrs"):  # a Dataset (xarray is not imported just to check)
         path = _run_path(source, rpm)
     else:
-        raise TypeError(f"scene() takes a run file's path or a granflow Dataset; got "
-                        f"{type(source).__name__}")
+        raise TypeError(
+            f"scene() takes a run file's path or a granflow Dataset; got {type(source).__name__}"
+        )
     text = read_scene(path)
     if text is None:
         raise MissingDataError(
@@ -114,5 +115,6 @@ def _run_path(ds: xr.Dataset, rpm: float | None) -> str:
     for r, p in found.items():
         if np.isclose(r, rpm):
             return str(p)
-    raise ValueError(f"no run at {rpm:g} rpm in the Dataset's runs; their speeds are "
-                     f"{sorted(found)} rpm")
+    raise ValueError(
+        f"no run at {rpm:g} rpm in the Dataset's runs; their speeds are {sorted(found)} rpm"
+    )

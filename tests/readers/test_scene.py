@@ -61,8 +61,15 @@ def test_attrs_are_small_and_the_scene_round_trips(runs):
     ds = granflow.open(path)
     _check_small(ds.attrs, scene.n_beads)
     # the scene parameters stay (docs/dataset.rst)
-    for key in ("bead_diameter", "particle_density", "period", "drum_radius", "drum_rpm",
-                "gravity", "dt"):
+    for key in (
+        "bead_diameter",
+        "particle_density",
+        "period",
+        "drum_radius",
+        "drum_rpm",
+        "gravity",
+        "dt",
+    ):
         assert key in ds.attrs, key
     assert ds.attrs["drum_rpm"] == 35 and ds.attrs["n_beads"] == scene.n_beads
     # the full scene is one call away, from the path or from the Dataset
@@ -79,14 +86,20 @@ def test_attrs_are_small_and_the_scene_round_trips(runs):
 def test_scene_of_a_sweep_dataset(runs):
     ds = granflow.open_sweep([runs[35][1], runs[20][1]])
     _check_small(ds.attrs, runs[20][0].n_beads)
-    with pytest.raises(ValueError, match=r"stacks 2 runs \(rpm \[20.0, 35.0\]\); say which "
-                                         r"with rpm=, e.g. scene\(ds, rpm=20\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"stacks 2 runs \(rpm \[20.0, 35.0\]\); say which "
+        r"with rpm=, e.g. scene\(ds, rpm=20\)",
+    ):
         gr.scene(ds)
     for rpm, (scene, _) in runs.items():
         assert gr.scene(ds, rpm=rpm).to_json() == scene.to_json()
         assert gr.scene(ds.sel(rpm=rpm)).to_json() == scene.to_json()
-    with pytest.raises(ValueError, match=r"no run at 50 rpm in the Dataset's runs; their "
-                                         r"speeds are \[20.0, 35.0\] rpm"):
+    with pytest.raises(
+        ValueError,
+        match=r"no run at 50 rpm in the Dataset's runs; their "
+        r"speeds are \[20.0, 35.0\] rpm",
+    ):
         gr.scene(ds, rpm=50)
 
 
@@ -105,15 +118,21 @@ def test_scene_refuses_what_is_not_a_granflow_scene(tmp_path):
     with h5py.File(path, "r+") as f:
         del f["parameters/scene"]
         f["parameters"].create_dataset(
-            "scene", data=json.dumps({"importer": "granflow.readers.lammps"}))
-    with pytest.raises(SceneError, match=r"imported by granflow.readers.lammps, not simulated "
-                                         r"by granflow; /parameters/scene holds the import"):
+            "scene", data=json.dumps({"importer": "granflow.readers.lammps"})
+        )
+    with pytest.raises(
+        SceneError,
+        match=r"imported by granflow.readers.lammps, not simulated "
+        r"by granflow; /parameters/scene holds the import",
+    ):
         gr.scene(path)
     with h5py.File(path, "r+") as f:
         del f["parameters/scene"]
     assert granflow.h5md.read_scene(path) is None
-    with pytest.raises(MissingDataError, match="no /parameters/scene; only runs simulated by "
-                                               "granflow store their scene"):
+    with pytest.raises(
+        MissingDataError,
+        match="no /parameters/scene; only runs simulated by granflow store their scene",
+    ):
         gr.scene(path)
     with pytest.raises(ValueError, match=r"names no run file .*; pass the run file's path"):
         gr.scene(xr.Dataset())
@@ -127,6 +146,8 @@ def test_per_bead_parameters_stay_out_of_the_attrs(tmp_path):
     path = _synthetic(tmp_path / "beads.h5", parameters=drum_parameters(radii=radii))
     ds = granflow.open(path)
     assert "radii" not in ds.attrs and "drum_radius" in ds.attrs
-    assert ("/parameters radii (40 values): arrays of over 16 values, not copied to the "
-            "attributes; read them with granflow.h5md.read_parameters(path)") in ds.attrs["notes"]
+    assert (
+        "/parameters radii (40 values): arrays of over 16 values, not copied to the "
+        "attributes; read them with granflow.h5md.read_parameters(path)"
+    ) in ds.attrs["notes"]
     np.testing.assert_array_equal(granflow.h5md.read_parameters(path)["radii"], radii)
