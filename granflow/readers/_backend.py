@@ -240,7 +240,11 @@ class FieldSource:
             return
         t = int(self.frames[-1])
         try:
-            x = self.source.read("position", t)
+            # H5MDSource.read reads one element without counting a frame read; a Universe's
+            # adapter (readers._universe_source) has only read_frame
+            read = getattr(self.source, "read", None)
+            x = (read("position", t) if read is not None
+                 else self.source.read_frame(t, elements=("position",))["position"])
         except TrajectoryError:  # the frame itself says what is wrong when it is asked
             return
         g = self.grid

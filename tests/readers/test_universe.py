@@ -65,7 +65,7 @@ def test_kinetic_fields_match_the_converted_file(converted):
     np.testing.assert_allclose(ds.time.values, converted.time.values, rtol=1e-15)
     # the drum stays centred: MDAnalysis moved the box corner to the origin, granflow back
     assert ds.attrs["period"] == pytest.approx(0.012) and ds.attrs["drum_radius"] == 0.018
-    assert (ds["count"].sum(("x", "z")) == 174).all()
+    assert (ds["bead_count"].sum(("x", "z")) == 174).all()
     # no contacts dump: the contact fields are absent, not zero
     assert "stress_contact" not in ds
 

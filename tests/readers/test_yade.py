@@ -107,7 +107,7 @@ def test_open_gives_the_beads_and_the_scene(yade_file):
     assert ds.sizes["time"] == 3
     np.testing.assert_array_equal(np.diff(ds.step.values), [200, 200])
     np.testing.assert_allclose(np.diff(ds.time.values), 200 * ds.attrs["dt"], rtol=1e-9)
-    assert (ds["count"].sum(("x", "z")) == 300).all()
+    assert (ds["bead_count"].sum(("x", "z")) == 300).all()
     with h5py.File(yade_file) as f:
         mass = f["particles/beads/mass"][:].sum()
     np.testing.assert_allclose((ds.density * ds.bin_volume).sum(("x", "z")), mass, rtol=1e-12)
