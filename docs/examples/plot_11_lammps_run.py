@@ -42,7 +42,7 @@ with warnings.catch_warnings():
     lammps.convert(data / "atoms.si.dump", out, contacts=data / "contacts.si.dump.gz",
                    dt=5e-6, preset="lammps", drum_radius=0.018, gravity=9.81)
 ds = gf.open(out, bin_size=2.0)
-print(ds.sizes["time"], "frames at steps", ds.step.values, "; ", int(ds["count"].isel(time=0).sum()), "beads")
+print(ds.sizes["time"], "frames at steps", ds.step.values, "; ", int(ds["bead_count"].isel(time=0).sum()), "beads")
 
 # %%
 # Maps
