@@ -235,7 +235,7 @@ def test_panels_needs_the_dim():
 
 
 def test_read_observables_and_series(tmp_path):
-    h5py = pytest.importorskip("h5py")
+    import h5py
     path = tmp_path / "obs.h5"
     t = np.linspace(0.0, 1.0, 11)
     head = 0.02 - 0.01 * np.exp(-t / 0.2)

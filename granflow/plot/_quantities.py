@@ -1,8 +1,8 @@
 """Scalar map quantities of the reference's figure set, computed from a contract Dataset.
 
 Each quantity is a scalar field on (..., x, z) derived from the variables of the Dataset
-returned by :func:`granflow.open` (DESIGN.md): tensor norms are Frobenius norms
-``|A| = sqrt(A_ij A_ij)`` (SCIENCE.md § conventions). This module needs only xarray, so
+returned by :func:`granflow.open` (:doc:`/dataset`): tensor norms are Frobenius norms
+``|A| = sqrt(A_ij A_ij)`` (:doc:`/science`, Conventions). This module needs only xarray, so
 the ``ds.granflow`` accessor registers without importing matplotlib.
 """
 
