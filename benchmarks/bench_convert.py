@@ -81,7 +81,9 @@ def _best(fn, repeat: int) -> float:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="granflow bench convert", description=__doc__.split("\n\n")[0])
     p.add_argument("--frames", type=int, default=6)
-    p.add_argument("--copies", type=int, default=40, help="fixture drums per frame (174 beads each)")
+    p.add_argument(
+        "--copies", type=int, default=40, help="fixture drums per frame (174 beads each)"
+    )
     p.add_argument("--repeat", type=int, default=3)
     args = p.parse_args(argv)
 
@@ -94,8 +96,14 @@ def main(argv=None) -> int:
         tmp = pathlib.Path(tmp)
         atoms, contacts = tmp / "atoms.dump", tmp / "contacts.dump"
         atoms.write_text(_tiled(_frames(DATA / "atoms.si.dump"), args.frames, args.copies, ("id",)))
-        contacts.write_text(_tiled(_frames(DATA / "contacts.si.dump.gz"), args.frames, args.copies,
-                                   ("c_pid[1]", "c_pid[2]")))
+        contacts.write_text(
+            _tiled(
+                _frames(DATA / "contacts.si.dump.gz"),
+                args.frames,
+                args.copies,
+                ("c_pid[1]", "c_pid[2]"),
+            )
+        )
         # the numbers alone, for readers that cannot skip the frame headers
         rows = tmp / "rows.txt"
         with open(atoms) as f, open(rows, "w") as g:
@@ -119,17 +127,30 @@ def main(argv=None) -> int:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                u = mda.Universe(str(atoms), topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
-                                 lammps_coordinate_convention="unscaled", additional_columns=True)
+                u = mda.Universe(
+                    str(atoms),
+                    topology_format="LAMMPSDUMP",
+                    format="LAMMPSDUMP",
+                    lammps_coordinate_convention="unscaled",
+                    additional_columns=True,
+                )
                 for _ in u.trajectory:
                     pass
 
         def convert():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                lammps.convert(atoms, tmp / "run.h5", contacts=contacts, dt=5e-6,
-                               preset="lammps", drum_radius=0.018, gravity=9.81,
-                               overwrite=True, progress=False)
+                lammps.convert(
+                    atoms,
+                    tmp / "run.h5",
+                    contacts=contacts,
+                    dt=5e-6,
+                    preset="lammps",
+                    drum_radius=0.018,
+                    gravity=9.81,
+                    overwrite=True,
+                    progress=False,
+                )
 
         def universe_fields():
             import MDAnalysis as mda
@@ -138,8 +159,13 @@ def main(argv=None) -> int:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                u = mda.Universe(str(atoms), topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
-                                 dt=5e-6, additional_columns=["radius"])
+                u = mda.Universe(
+                    str(atoms),
+                    topology_format="LAMMPSDUMP",
+                    format="LAMMPSDUMP",
+                    dt=5e-6,
+                    additional_columns=["radius"],
+                )
                 granflow.open(u, units="si", drum_radius=0.018).load()
 
         def convert_fields():
@@ -147,27 +173,42 @@ def main(argv=None) -> int:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                lammps.convert(atoms, tmp / "atoms.h5", dt=5e-6, drum_radius=0.018,
-                               gravity=9.81, overwrite=True, progress=False)
+                lammps.convert(
+                    atoms,
+                    tmp / "atoms.h5",
+                    dt=5e-6,
+                    drum_radius=0.018,
+                    gravity=9.81,
+                    overwrite=True,
+                    progress=False,
+                )
                 granflow.open(tmp / "atoms.h5").load()
 
         results = [
             ("granflow parse (atoms)", mb_atoms, _best(parse, args.repeat)),
-            ("pandas.read_csv (atoms rows)", rows.stat().st_size / 1e6, _best(read_csv, args.repeat)),
+            (
+                "pandas.read_csv (atoms rows)",
+                rows.stat().st_size / 1e6,
+                _best(read_csv, args.repeat),
+            ),
             ("numpy.loadtxt (atoms rows)", rows.stat().st_size / 1e6, _best(loadtxt, args.repeat)),
             ("MDAnalysis LAMMPSDUMP (atoms)", mb_atoms, _best(mdanalysis, args.repeat)),
             ("granflow convert (atoms+contacts)", mb_all, _best(convert, args.repeat)),
             ("fields: open(Universe) (atoms)", mb_atoms, _best(universe_fields, args.repeat)),
             ("fields: convert + open (atoms)", mb_atoms, _best(convert_fields, args.repeat)),
         ]
-    print(f"{args.frames} frames of {174 * args.copies} beads; atoms dump {mb_atoms:.2f} MB, with contacts "
-          f"{mb_all:.2f} MB; best of {args.repeat}; python {sys.version.split()[0]}, "
-          f"{os.cpu_count()} cores")
+    print(
+        f"{args.frames} frames of {174 * args.copies} beads; atoms dump {mb_atoms:.2f} MB, with contacts "
+        f"{mb_all:.2f} MB; best of {args.repeat}; python {sys.version.split()[0]}, "
+        f"{os.cpu_count()} cores"
+    )
     print(f"{'reader':36s} {'MB':>7s} {'s':>8s} {'MB/s':>8s}")
     for name, mb, s in results:
         print(f"{name:36s} {mb:7.2f} {s:8.3f} {mb / s:8.1f}")
     fastest = max(r[1] / r[2] for r in results[1:3])
-    print(f"granflow parse / fastest of pandas and numpy: {results[0][1] / results[0][2] / fastest:.2f}")
+    print(
+        f"granflow parse / fastest of pandas and numpy: {results[0][1] / results[0][2] / fastest:.2f}"
+    )
     return 0
 
 

@@ -45,8 +45,9 @@ SETTLE_TIME = 0.6  # s simulated from the initial grid to a flowing bed (settle 
 def _scene():
     import granflow as gf
 
-    return gf.Scene.drum(rpm=35, drum_diameter=0.15, drum_length=0.024, bead_diameter=0.003,
-                         fill=0.4, seed=0)
+    return gf.Scene.drum(
+        rpm=35, drum_diameter=0.15, drum_length=0.024, bead_diameter=0.003, fill=0.4, seed=0
+    )
 
 
 def flowing_scene(verbose: bool = True):
@@ -57,11 +58,14 @@ def flowing_scene(verbose: bool = True):
     if STATE.is_file():
         data = np.load(STATE)
         if data["x"].shape[0] == scene.n_beads:
-            return scene.replace(positions=data["x"], velocities=data["v"],
-                                 angular_velocities=data["w"])
+            return scene.replace(
+                positions=data["x"], velocities=data["v"], angular_velocities=data["w"]
+            )
     if verbose:
-        print(f"making the flowing state ({SETTLE_TIME} s simulated, cached in {STATE}) ...",
-              flush=True)
+        print(
+            f"making the flowing state ({SETTLE_TIME} s simulated, cached in {STATE}) ...",
+            flush=True,
+        )
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -93,7 +97,6 @@ def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     Returns (wall-clock rate, rate per CPU-second of this process).
     """
     import granflow as gf
-
     from granflow.dem._simulate import _permuted, cell_order
 
     scene = _ENGINE_CACHE.get("sorted")
@@ -127,8 +130,15 @@ def measure_output(threads: int, n_steps: int, snapshot_every: int = 1000) -> fl
     _ENGINE_CACHE["scene"] = flowing
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        gf.simulate(flowing, pathlib.Path(tmp) / "run.h5", duration=n_steps * DT, dt=DT,
-                    snapshot_every=snapshot_every, progress=False, threads=int(threads))
+        gf.simulate(
+            flowing,
+            pathlib.Path(tmp) / "run.h5",
+            duration=n_steps * DT,
+            dt=DT,
+            snapshot_every=snapshot_every,
+            progress=False,
+            threads=int(threads),
+        )
         wall = time.perf_counter() - t0
     return flowing.n_beads * n_steps / wall
 
@@ -144,7 +154,10 @@ def _lammps(choice: str):
     if exe is None:
         if choice == "yes":
             raise SystemExit("--lammps yes: no lmp on PATH (apt-get install -y lammps)")
-        return None, "LAMMPS not installed (apt-get install -y lammps): ratios from docs/benchmarks/peers.rst"
+        return (
+            None,
+            "LAMMPS not installed (apt-get install -y lammps): ratios from docs/benchmarks/peers.rst",
+        )
     path = pathlib.Path(__file__).resolve().parent / "bench_peers.py"
     spec = importlib.util.spec_from_file_location("granflow_bench_peers", path)
     peers = importlib.util.module_from_spec(spec)
@@ -160,7 +173,6 @@ def _profile(n_steps: int) -> dict:
     call in a run).
     """
     import granflow as gf
-
     from granflow.dem._simulate import _permuted, cell_order
 
     scene = _ENGINE_CACHE.get("sorted")
@@ -204,16 +216,27 @@ def accuracy_table(ratios=(10, 20, 50, 100)) -> list[tuple]:
     from dem_helpers import GLASS0, STEEL0, drum_collision, pair_collision, wall_collision
 
     rows = []
-    cases = [("bead-bead", pair_collision, GLASS0), ("bead-wall", wall_collision, STEEL0),
-             ("bead-drum", drum_collision, STEEL0)]
+    cases = [
+        ("bead-bead", pair_collision, GLASS0),
+        ("bead-wall", wall_collision, STEEL0),
+        ("bead-drum", drum_collision, STEEL0),
+    ]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gf.dem.TimeStepWarning)
         for name, fn, mat in cases:
             for law, nt in (("linear", False), ("no-tension", True)):
                 for r in ratios:
                     e, tc = fn(no_tension=nt, dt=mat.contact_duration / r)
-                    rows.append((name, law, r, e, e / mat.restitution_normal - 1,
-                                 tc / mat.contact_duration - 1))
+                    rows.append(
+                        (
+                            name,
+                            law,
+                            r,
+                            e,
+                            e / mat.restitution_normal - 1,
+                            tc / mat.contact_duration - 1,
+                        )
+                    )
     return rows
 
 
@@ -232,20 +255,32 @@ def memory_full_scene() -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="granflow bench dem", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="granflow bench dem",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--steps", type=int, default=2000, help="timed steps per measurement")
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="alternating rounds")
     parser.add_argument("--no-accuracy", action="store_true")
     parser.add_argument("--no-profile", action="store_true")
-    parser.add_argument("--lammps", choices=("auto", "yes", "no"), default="auto",
-                        help="time LAMMPS in every round too (auto: where lmp is installed)")
+    parser.add_argument(
+        "--lammps",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="time LAMMPS in every round too (auto: where lmp is installed)",
+    )
     parser.add_argument("--lammps-steps", type=int, default=5000, help="timed LAMMPS steps")
-    parser.add_argument("--output-every", type=int, default=1000,
-                        help="also time simulate() writing a frame every N steps (0: skip)")
-    parser.add_argument("--output-steps", type=int, default=10_000,
-                        help="steps of each run with output")
+    parser.add_argument(
+        "--output-every",
+        type=int,
+        default=1000,
+        help="also time simulate() writing a frame every N steps (0: skip)",
+    )
+    parser.add_argument(
+        "--output-steps", type=int, default=10_000, help="steps of each run with output"
+    )
     parser.add_argument("--memory", action="store_true", help="also the full reference scene")
     args = parser.parse_args(argv)
 
@@ -258,9 +293,11 @@ def main(argv=None) -> int:
     scene = _ENGINE_CACHE["scene"] = flowing_scene()
     from granflow.dem._simulate import chunk_count
 
-    print(f"scaled drum: {scene.n_beads} beads ({chunk_count(scene.n_beads)} work chunks: "
-          f"the same bits at any thread count), dt = {DT} s, load average {load:.1f} "
-          f"on {os.cpu_count()} cores")
+    print(
+        f"scaled drum: {scene.n_beads} beads ({chunk_count(scene.n_beads)} work chunks: "
+        f"the same bits at any thread count), dt = {DT} s, load average {load:.1f} "
+        f"on {os.cpu_count()} cores"
+    )
     lammps, why_not = _lammps(args.lammps)
     measure(1, 50)  # compile
     rates: dict[int, list[float]] = {t: [] for t in args.threads}
@@ -277,17 +314,23 @@ def main(argv=None) -> int:
             if lmp_rates:
                 vs_lammps[t].append(wall / lmp_rates[-1])
     base = np.median(rates[args.threads[0]])
-    print("\nthreads | particle-steps/s wall (median) | range | vs first | per CPU-second"
-          " | x LAMMPS (same round, median)")
+    print(
+        "\nthreads | particle-steps/s wall (median) | range | vs first | per CPU-second"
+        " | x LAMMPS (same round, median)"
+    )
     for t in args.threads:
         r = np.array(rates[t])
         ratio = f"{np.median(vs_lammps[t]):.2f}x" if vs_lammps[t] else "-"
-        print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
-              f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g} | {ratio}")
+        print(
+            f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
+            f"{np.median(r) / base:.2f}x | {np.median(cpu_rates[t]):.3g} | {ratio}"
+        )
     if lmp_rates:
-        print(f"(LAMMPS {lammps.version}, one rank, its own spinning bed of the same recipe: "
-              f"{np.median(lmp_rates):.3g} particle-steps/s, {min(lmp_rates):.3g} - "
-              f"{max(lmp_rates):.3g}; all engines side by side: granflow bench peers)")
+        print(
+            f"(LAMMPS {lammps.version}, one rank, its own spinning bed of the same recipe: "
+            f"{np.median(lmp_rates):.3g} particle-steps/s, {min(lmp_rates):.3g} - "
+            f"{max(lmp_rates):.3g}; all engines side by side: granflow bench peers)"
+        )
     else:
         print(f"({why_not})")
 
@@ -296,22 +339,30 @@ def main(argv=None) -> int:
         for _ in range(args.repeats):
             for t in args.threads:
                 out[t].append(measure_output(t, args.output_steps, args.output_every))
-        print(f"\nwith output (granflow.simulate end to end, {args.output_steps} steps, a frame "
-              f"with contacts and a checkpoint every {args.output_every} steps)")
+        print(
+            f"\nwith output (granflow.simulate end to end, {args.output_steps} steps, a frame "
+            f"with contacts and a checkpoint every {args.output_every} steps)"
+        )
         for t in args.threads:
             r = np.array(out[t])
-            print(f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
-                  f"{np.median(r) / np.median(rates[t]):.2f}x of no output")
+            print(
+                f"{t:7d} | {np.median(r):.3g} | {r.min():.3g} - {r.max():.3g} | "
+                f"{np.median(r) / np.median(rates[t]):.2f}x of no output"
+            )
 
     if not args.no_profile:
         p = _profile(200)
         step = p["pairs"] + p["finish"]
-        print(f"\nprofile (1 thread): {p['contacts']} bead contacts, {p['wall']} drum contacts, "
-              f"{p['list']} list entries")
+        print(
+            f"\nprofile (1 thread): {p['contacts']} bead contacts, {p['wall']} drum contacts, "
+            f"{p['list']} list entries"
+        )
         for k in ("pairs", "finish"):
             print(f"  {k:7s} {p[k] * 1e6:8.1f} us/step  ({p[k] / step:.0%})")
-        print(f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; "
-              f"pairs per list entry {p['pairs'] / p['list'] * 1e9:.1f} ns")
+        print(
+            f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; "
+            f"pairs per list entry {p['pairs'] / p['list'] * 1e9:.1f} ns"
+        )
 
     if not args.no_accuracy:
         print("\ncontact | law | tc/dt | e | e error | tc error")

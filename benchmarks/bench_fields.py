@@ -66,8 +66,14 @@ def synthetic_bed(rng, n=N_BEADS, fill=0.4):
     pts = []
     got = 0
     while got < n:
-        p = np.c_[rng.uniform(-R_DRUM, R_DRUM, 2 * n), rng.uniform(0, PERIOD, 2 * n), rng.uniform(-R_DRUM, R_DRUM, 2 * n)]
-        ok = (p[:, 0] ** 2 + p[:, 2] ** 2 < (R_DRUM - D / 2) ** 2) & (p[:, 2] * cb - p[:, 0] * sb < h - D / 2)
+        p = np.c_[
+            rng.uniform(-R_DRUM, R_DRUM, 2 * n),
+            rng.uniform(0, PERIOD, 2 * n),
+            rng.uniform(-R_DRUM, R_DRUM, 2 * n),
+        ]
+        ok = (p[:, 0] ** 2 + p[:, 2] ** 2 < (R_DRUM - D / 2) ** 2) & (
+            p[:, 2] * cb - p[:, 0] * sb < h - D / 2
+        )
         pts.append(p[ok])
         got += ok.sum()
     return np.concatenate(pts)[:n], h
@@ -102,18 +108,49 @@ def write_file(path, n_frames, rng):
     pairs, force, branch = contacts(pos)
     mass = np.full(n, RHO * math.pi * D**3 / 6)
     w = TrajectoryWriter(
-        path, radius=np.full(n, D / 2), mass=mass, species=np.zeros(n, np.int32), scene_json="{}",
-        parameters={"dt": 1.23e-6, "bead_diameter": D, "particle_density": RHO, "period": PERIOD,
-                    "drum_radius": R_DRUM, "drum_rpm": 35.0, "gravity": [0.0, 0.0, -9.81]},
-        period=PERIOD, box_edges=[2 * R_DRUM, PERIOD, 2 * R_DRUM], angular_velocity=False, overwrite=True,
+        path,
+        radius=np.full(n, D / 2),
+        mass=mass,
+        species=np.zeros(n, np.int32),
+        scene_json="{}",
+        parameters={
+            "dt": 1.23e-6,
+            "bead_diameter": D,
+            "particle_density": RHO,
+            "period": PERIOD,
+            "drum_radius": R_DRUM,
+            "drum_rpm": 35.0,
+            "gravity": [0.0, 0.0, -9.81],
+        },
+        period=PERIOD,
+        box_edges=[2 * R_DRUM, PERIOD, 2 * R_DRUM],
+        angular_velocity=False,
+        overwrite=True,
     )
     for t in range(n_frames):
         vel = rotation_velocity(rng, pos)
-        w.append(t * 10_000, t * 0.0123, position=pos, velocity=vel, force=np.zeros((n, 3)),
-                 pairs=pairs, pair_force=force, pair_branch=branch, wall_bead=np.zeros(0, np.int32),
-                 wall_id=np.zeros(0, np.int32), wall_force=np.zeros((0, 3)), wall_branch=np.zeros((0, 3)),
-                 observables=dict(kinetic_energy=0.0, contact_count=len(pairs), wall_contact_count=0,
-                                  head=float(pos[:, 2].max()), shoulder=np.nan, centre_of_mass=pos.mean(0)))
+        w.append(
+            t * 10_000,
+            t * 0.0123,
+            position=pos,
+            velocity=vel,
+            force=np.zeros((n, 3)),
+            pairs=pairs,
+            pair_force=force,
+            pair_branch=branch,
+            wall_bead=np.zeros(0, np.int32),
+            wall_id=np.zeros(0, np.int32),
+            wall_force=np.zeros((0, 3)),
+            wall_branch=np.zeros((0, 3)),
+            observables=dict(
+                kinetic_energy=0.0,
+                contact_count=len(pairs),
+                wall_contact_count=0,
+                head=float(pos[:, 2].max()),
+                shoulder=np.nan,
+                centre_of_mass=pos.mean(0),
+            ),
+        )
     w.close()
     return len(pairs)
 
@@ -124,9 +161,9 @@ def read_frame(f, t, consts):
     vel = f["particles/beads/velocity/value"][t]
     g = f["contacts/bead_bead"]
     o, c = int(g["offset"][t]), int(g["count"][t])
-    pairs = g["pairs"][o:o + c]
-    force = g["force"][o:o + c]
-    branch = g["branch"][o:o + c]
+    pairs = g["pairs"][o : o + c]
+    force = g["force"][o : o + c]
+    branch = g["branch"][o : o + c]
     if not consts:
         consts["radius"] = f["particles/beads/radius"][()]
         consts["mass"] = f["particles/beads/mass"][()]
@@ -154,8 +191,11 @@ def bench_io(path, n_frames, grid, repeat=3):
     from granflow.fields._moments import frame_moments_start
 
     def stack(moms):
-        return derive(moments_to_dataset(moms, grid, np.arange(len(moms)) * 1.0, np.arange(len(moms))),
-                      bead_diameter=D, particle_density=RHO)
+        return derive(
+            moments_to_dataset(moms, grid, np.arange(len(moms)) * 1.0, np.arange(len(moms))),
+            bead_diameter=D,
+            particle_density=RHO,
+        )
 
     with h5py.File(path, "r") as f:
         consts: dict = {}
@@ -174,7 +214,11 @@ def bench_io(path, n_frames, grid, repeat=3):
             for t in range(n_frames):
                 p, v, pr, fo, br = read_frame(f, t, consts)
                 t1 = time.perf_counter()
-                moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
+                moms.append(
+                    frame_moments(
+                        grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD
+                    )
+                )
                 tk += time.perf_counter() - t1
             t1 = time.perf_counter()
             split["ds"] = stack(moms)
@@ -191,7 +235,11 @@ def bench_io(path, n_frames, grid, repeat=3):
                     p, v, pr, fo, br = nxt.result()
                     if t + 1 < n_frames:
                         nxt = ex.submit(read_frame, f, t + 1, consts)
-                    moms.append(frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD))
+                    moms.append(
+                        frame_moments(
+                            grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD
+                        )
+                    )
             stack(moms)
 
         def overlap():  # the caller reads frame t+1 while the pool threads bin frame t
@@ -200,7 +248,9 @@ def bench_io(path, n_frames, grid, repeat=3):
                 p, v, pr, fo, br = read_frame(f, t, consts)
                 if pend is not None:
                     moms.append(pend.result())
-                pend = frame_moments_start(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD)
+                pend = frame_moments_start(
+                    grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD
+                )
             moms.append(pend.result())
             split["ds_overlap"] = stack(moms)
 
@@ -223,7 +273,7 @@ def bench_io(path, n_frames, grid, repeat=3):
                 t0 = time.perf_counter()
                 try:
                     fn()
-                except Exception as err:  # the reader may not exist in this build
+                except Exception as err:  # noqa: BLE001 - the reader may not exist in this build
                     errors[k] = err
                     continue
                 best[k] = min(best[k], (time.perf_counter() - t0) / n_frames)
@@ -232,7 +282,11 @@ def bench_io(path, n_frames, grid, repeat=3):
     rows = [
         ("raw h5py read (pos, vel, contacts)", r, 1.0),
         ("  moments (numba), per frame", split["kern"] / n_frames, split["kern"] / n_frames / r),
-        (f"  derive, amortized over {n_frames} frames", split["derive"] / n_frames, split["derive"] / n_frames / r),
+        (
+            f"  derive, amortized over {n_frames} frames",
+            split["derive"] / n_frames,
+            split["derive"] / n_frames / r,
+        ),
         ("  derive of a single frame", t_one, t_one / r),
         ("read + moments + derive (all fields)", best["fields"], best["fields"] / r),
         ("  the same, a reader thread reads t+1", best["piped"], best["piped"] / r),
@@ -240,12 +294,21 @@ def bench_io(path, n_frames, grid, repeat=3):
     ]
     if "e2e" in errors:
         err = errors["e2e"]
-        rows.append((f"granflow.open end to end: unavailable ({type(err).__name__}: {str(err)[:60]})",
-                     float("nan"), float("nan")))
+        rows.append(
+            (
+                f"granflow.open end to end: unavailable ({type(err).__name__}: {str(err)[:60]})",
+                float("nan"),
+                float("nan"),
+            )
+        )
     else:
         rows.append(("granflow.open(path).load() end to end", best["e2e"], best["e2e"] / r))
-        same = np.allclose(e2e_state["ds"]["pressure"].values, split["ds"]["pressure"].values,
-                           rtol=1e-10, equal_nan=True)
+        same = np.allclose(
+            e2e_state["ds"]["pressure"].values,
+            split["ds"]["pressure"].values,
+            rtol=1e-10,
+            equal_nan=True,
+        )
         rows.append((f"  (pressure equals the direct path: {same})", float("nan"), float("nan")))
     return rows, split["ds"]
 
@@ -262,8 +325,12 @@ def bench_memory(path, grid, frames_list):
             tracemalloc.start()
             acc = None
             for t in range(n):
-                p, v, pr, fo, br = read_frame(f, t % f["particles/beads/position/value"].shape[0], consts)
-                m = frame_moments(grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD)
+                p, v, pr, fo, br = read_frame(
+                    f, t % f["particles/beads/position/value"].shape[0], consts
+                )
+                m = frame_moments(
+                    grid, p, v, consts["radius"], consts["mass"], pr, fo, br, period=PERIOD
+                )
                 acc = m if acc is None else {k: acc[k] + m[k] for k in acc}
                 del p, v, pr, fo, br, m
             _, peak = tracemalloc.get_traced_memory()
@@ -289,11 +356,11 @@ def bench_memory_open(path, frames_list):
             tracemalloc.start()
             ds = granflow.open(path, chunks={"time": 1}).isel(time=slice(0, n))
             with dask.config.set(scheduler="synchronous"):
-                pool(ds, time=n)["pressure"].values
+                _ = pool(ds, time=n)["pressure"].values  # computes the pooled window
             _, peak = tracemalloc.get_traced_memory()
             tracemalloc.stop()
             out.append((n, peak / 2**20))
-        except Exception:
+        except Exception:  # noqa: BLE001 - a size that fails is a NaN row of the table
             tracemalloc.stop()
             out.append((n, float("nan")))
     return out
@@ -309,8 +376,12 @@ def _l_error(ds, mask):
     div = ds.divergence.values / OMEGA
     if not sel.any():
         return float("nan"), float("nan"), 0
-    return (float(np.sqrt(np.mean(err[sel] ** 2))), float(np.median(err[sel])),
-            float(np.sqrt(np.mean(div[sel] ** 2))), int(sel.sum()))
+    return (
+        float(np.sqrt(np.mean(err[sel] ** 2))),
+        float(np.median(err[sel])),
+        float(np.sqrt(np.mean(div[sel] ** 2))),
+        int(sel.sum()),
+    )
 
 
 def _classes(grid, h, bin_size):
@@ -334,14 +405,22 @@ def bench_bins(rng, sizes, pos, zs, pairs, force, branch):
     for b in sizes:
         grid = Grid.for_drum(R_DRUM, PERIOD, b * D)
         frame_moments(grid, pos[:10], vel[:10], rad[:10], mass[:10])  # compiled already; warm
-        tm, m = _time(lambda: frame_moments(grid, pos, vel, rad, mass, pairs, force, branch, period=PERIOD), 2)
-        td, ds = _time(lambda: derive(moments_to_dataset([m], grid, [0.0], [0]), bead_diameter=D,
-                                      particle_density=RHO), 2)
+        tm, m = _time(
+            lambda: frame_moments(grid, pos, vel, rad, mass, pairs, force, branch, period=PERIOD), 2
+        )
+        td, ds = _time(
+            lambda: derive(
+                moments_to_dataset([m], grid, [0.0], [0]), bead_diameter=D, particle_density=RHO
+            ),
+            2,
+        )
         full, _ = _classes(grid, zs, b)
         e, _, _, nb = _l_error(ds, full)
         phi = ds.packing_fraction.values[0][full]
         cnt = ds["bead_count"].values[0][full]
-        rows.append((b, grid.nx * grid.nz, tm, td, float(cnt.mean()), e, float(phi.std() / phi.mean()), nb))
+        rows.append(
+            (b, grid.nx * grid.nz, tm, td, float(cnt.mean()), e, float(phi.std() / phi.mean()), nb)
+        )
     return rows
 
 
@@ -353,7 +432,9 @@ def window_stack(rng, grid, n_frames, n=N_BEADS, noise=NOISE):
     rad, mass = np.full(n, D / 2), np.full(n, RHO * math.pi * D**3 / 6)
     for _ in range(n_frames):  # fresh positions and noise: independent snapshots
         pos, zs = synthetic_bed(rng, n)
-        moms.append(frame_moments(grid, pos, rotation_velocity(rng, pos, noise), rad, mass, period=PERIOD))
+        moms.append(
+            frame_moments(grid, pos, rotation_velocity(rng, pos, noise), rad, mass, period=PERIOD)
+        )
     return moments_to_dataset(moms, grid, np.arange(n_frames) * 1.0, np.arange(n_frames)), zs
 
 
@@ -391,8 +472,12 @@ def bench_methods(ds, clean, grid, zs):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granflow bench fields", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--frames", type=int, default=10, help="frames of the synthetic file (default 10)")
-    ap.add_argument("--window-frames", type=int, default=50, help="in-memory snapshots for the window trade")
+    ap.add_argument(
+        "--frames", type=int, default=10, help="frames of the synthetic file (default 10)"
+    )
+    ap.add_argument(
+        "--window-frames", type=int, default=50, help="in-memory snapshots for the window trade"
+    )
     ap.add_argument("--quick", action="store_true", help="a small, fast run (CI smoke test)")
     ap.add_argument("--keep", default=None, help="write the synthetic file here and keep it")
     args = ap.parse_args(argv)
@@ -403,37 +488,55 @@ def main(argv=None) -> int:
     from granflow.fields import Grid
 
     rng = np.random.default_rng(2026)
-    print(f"granflow bench fields: {N_BEADS} beads, numba threads {numba.config.NUMBA_NUM_THREADS}, "
-          f"cpus {os.cpu_count()}", flush=True)
+    print(
+        f"granflow bench fields: {N_BEADS} beads, numba threads {numba.config.NUMBA_NUM_THREADS}, "
+        f"cpus {os.cpu_count()}",
+        flush=True,
+    )
     tmp = tempfile.TemporaryDirectory()
     path = args.keep or os.path.join(tmp.name, "bench_fields.h5")
     t0 = time.perf_counter()
     m = write_file(path, args.frames, rng)
-    print(f"wrote {path}: {args.frames} frames, {m} contacts a frame, "
-          f"{os.path.getsize(path) / 2**20:.0f} MB in {time.perf_counter() - t0:.1f} s", flush=True)
+    print(
+        f"wrote {path}: {args.frames} frames, {m} contacts a frame, "
+        f"{os.path.getsize(path) / 2**20:.0f} MB in {time.perf_counter() - t0:.1f} s",
+        flush=True,
+    )
     grid = Grid.for_drum(R_DRUM, PERIOD, 2.5 * D)
 
     rows, _ = bench_io(path, args.frames, grid)
-    print(f"\n1. cost per frame, grid {grid.nx} x {grid.nz} (2.5 d bins), best of 3 passes in rotation")
+    print(
+        f"\n1. cost per frame, grid {grid.nx} x {grid.nz} (2.5 d bins), best of 3 passes in rotation"
+    )
     print(f"{'path':<52} {'s/frame':>9} {'x raw':>7}")
     for name, s, r in rows:
         print(f"{name:<52} {s:9.4f} {r:7.2f}" if np.isfinite(s) else name)
 
     few, every = 2, max(args.frames * 3, 6)
     mem, frame_mb, grid_mb = bench_memory(path, grid, [few, every])
-    print(f"\n2. peak traced memory streaming into a running pooled sum "
-          f"(one frame's raw data {frame_mb:.1f} MB, one frame's moments {grid_mb:.1f} MB)")
+    print(
+        f"\n2. peak traced memory streaming into a running pooled sum "
+        f"(one frame's raw data {frame_mb:.1f} MB, one frame's moments {grid_mb:.1f} MB)"
+    )
     for n, mb in mem:
         print(f"   {n:4d} frames: peak {mb:7.1f} MB")
     for n, mb in bench_memory_open(path, [max(2, args.frames // 2), args.frames]):
-        print(f"   granflow.open(path, chunks={{'time': 1}}) -> pool(time=n).pressure, n = {n:3d}: "
-              f"peak {mb:7.1f} MB" if np.isfinite(mb) else f"   granflow.open: unavailable")
+        print(
+            f"   granflow.open(path, chunks={{'time': 1}}) -> pool(time=n).pressure, n = {n:3d}: "
+            f"peak {mb:7.1f} MB"
+            if np.isfinite(mb)
+            else "   granflow.open: unavailable"
+        )
 
     pos, zs = synthetic_bed(rng)
     pairs, force, branch = contacts(pos)
     print("\n3. bin size (one frame, 65 863 beads): cost and noise")
-    print(f"{'bin/d':>6} {'bins':>6} {'moments s':>10} {'derive s':>9} {'N/bin':>7} {'rms|dL|/w':>10} {'std phi/phi':>12}")
-    for b, nb, tm, td, cnt, e, sphi, _ in bench_bins(rng, [1.5, 2.5, 3.5, 5.0], pos, zs, pairs, force, branch):
+    print(
+        f"{'bin/d':>6} {'bins':>6} {'moments s':>10} {'derive s':>9} {'N/bin':>7} {'rms|dL|/w':>10} {'std phi/phi':>12}"
+    )
+    for b, nb, tm, td, cnt, e, sphi, _ in bench_bins(
+        rng, [1.5, 2.5, 3.5, 5.0], pos, zs, pairs, force, branch
+    ):
         print(f"{b:6.1f} {nb:6d} {tm:10.4f} {td:9.4f} {cnt:7.1f} {e:10.3f} {sphi:12.4f}")
 
     ds, zs = window_stack(rng, grid, args.window_frames)
@@ -444,12 +547,20 @@ def main(argv=None) -> int:
 
     clean, _ = window_stack(rng, grid, max(2, args.window_frames // 10), noise=0.0)
     print("\n5. regression method (per-frame fields, 2.5 d bins; rms |L - L_true|_F / ω)")
-    print(f"{'method':<14} {'s/frame':>8} {'noisy full':>11} {'noisy surf (median)':>20} "
-          f"{'bias full':>10} {'bias surf':>10} {'rms div/w surf':>15}")
-    for method, tpf, ef, es, esm, bf, bs, divs, nf, ns in bench_methods(ds, clean, grid, zs):
-        print(f"{method:<14} {tpf:8.4f} {ef:11.3f} {es:11.3f} ({esm:6.3f}) {bf:10.2e} {bs:10.2e} {divs:15.2e}")
-    print(f"   ({nf} full-bin and {ns} surface-bin samples with noise {NOISE} m/s; bias: noise-free "
-          f"snapshots; ω = {OMEGA:.3f} rad/s)")
+    print(
+        f"{'method':<14} {'s/frame':>8} {'noisy full':>11} {'noisy surf (median)':>20} "
+        f"{'bias full':>10} {'bias surf':>10} {'rms div/w surf':>15}"
+    )
+    rows = bench_methods(ds, clean, grid, zs)
+    for method, tpf, ef, es, esm, bf, bs, divs, _, _ in rows:
+        print(
+            f"{method:<14} {tpf:8.4f} {ef:11.3f} {es:11.3f} ({esm:6.3f}) {bf:10.2e} {bs:10.2e} {divs:15.2e}"
+        )
+    nf, ns = rows[-1][-2:]  # the same sample counts for every method
+    print(
+        f"   ({nf} full-bin and {ns} surface-bin samples with noise {NOISE} m/s; bias: noise-free "
+        f"snapshots; ω = {OMEGA:.3f} rad/s)"
+    )
     tmp.cleanup()
     return 0
 

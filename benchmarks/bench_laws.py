@@ -28,8 +28,11 @@ def _timeit(fn, repeat):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="granflow bench laws", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="granflow bench laws",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--radius", type=float, default=0.225, help="drum radius (m)")
     parser.add_argument("--time", type=int, default=10, help="time entries pooled")
     parser.add_argument("--repeat", type=int, default=5)
@@ -37,7 +40,7 @@ def main(argv=None) -> int:
 
     here = pathlib.Path(__file__).resolve().parent.parent / "tests" / "features"
     sys.path.insert(0, str(here))
-    from _drum_fields import drum  # noqa: E402
+    from _drum_fields import drum  # the test suite's synthetic drum, on the path above
 
     import granflow.features as feat
 
@@ -66,8 +69,7 @@ def main(argv=None) -> int:
         ("dynamic_repose (ellipse fit)", lambda: feat.dynamic_repose(es)),
     ]
     nx, nz = ds.sizes["x"], ds.sizes["z"]
-    print(f"grid {nx} x {nz} bins, {ds.sizes['time']} time entries pooled, "
-          f"best of {args.repeat}")
+    print(f"grid {nx} x {nz} bins, {ds.sizes['time']} time entries pooled, best of {args.repeat}")
     print(f"{'step':40s} {'seconds':>10s} {'ratio':>8s}")
     for name, fn in steps:
         t, _ = _timeit(fn, args.repeat)
@@ -76,10 +78,12 @@ def main(argv=None) -> int:
     t_tab, _ = _timeit(lambda: feat.scaling_table(ds), max(1, args.repeat // 2))
     print(f"{'scaling_table (16 scenarios)':40s} {t_tab:10.4f} {t_tab / t_all:8.2f}")
     print()
-    print(f"results: m = {float(fit.value.sel(param='m')):.3f} "
-          f"[{float(fit.ci_low.sel(param='m')):.3f}, {float(fit.ci_high.sel(param='m')):.3f}], "
-          f"repose = {float(rep.repose):.2f} deg (built {tr.beta * 180 / 3.141592653589793:.1f}), "
-          f"Q_u = {float(rf.rising_flux):.2f} (built {tr.rising_flux:.2f})")
+    print(
+        f"results: m = {float(fit.value.sel(param='m')):.3f} "
+        f"[{float(fit.ci_low.sel(param='m')):.3f}, {float(fit.ci_high.sel(param='m')):.3f}], "
+        f"repose = {float(rep.repose):.2f} deg (built {tr.beta * 180 / 3.141592653589793:.1f}), "
+        f"Q_u = {float(rf.rising_flux):.2f} (built {tr.rising_flux:.2f})"
+    )
     return 0
 
 

@@ -64,8 +64,14 @@ V_IN = 1.0  # relative normal approach speed [m s-1]
 DRUM_R = 0.075  # drum radius of the scaled scene [m]
 GAP0 = 2e-6  # initial surface gap [m]
 
-LAMMPS_FILES = ("in.drum.bench", "in.drum.common", "in.drum.setup", "in.drum.spin",
-                "in.collision", "params.py")
+LAMMPS_FILES = (
+    "in.drum.bench",
+    "in.drum.common",
+    "in.drum.setup",
+    "in.drum.spin",
+    "in.collision",
+    "params.py",
+)
 YADE_FILES = ("collision.py", "drum_bench.py", "drum_common.py", "drum_settle.py", "drum_spin.py")
 
 
@@ -76,11 +82,14 @@ def _log(msg: str) -> None:
 
 def _run(cmd, cwd, env=None, timeout=3600) -> subprocess.CompletedProcess:
     full_env = dict(os.environ, **(env or {}))
-    proc = subprocess.run(cmd, cwd=cwd, env=full_env, capture_output=True, text=True,
-                          timeout=timeout)
+    proc = subprocess.run(
+        cmd, cwd=cwd, env=full_env, capture_output=True, text=True, timeout=timeout
+    )
     if proc.returncode != 0:
         tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-15:])
-        raise RuntimeError(f"{' '.join(map(str, cmd))} failed in {cwd} (exit {proc.returncode}):\n{tail}")
+        raise RuntimeError(
+            f"{' '.join(map(str, cmd))} failed in {cwd} (exit {proc.returncode}):\n{tail}"
+        )
     return proc
 
 
@@ -108,7 +117,10 @@ def _machine_busy() -> float:
 def _own_cpu() -> float:
     import resource
 
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
@@ -152,7 +164,7 @@ def read_lammps_data(path: pathlib.Path):
         if start is None:
             raise ValueError(f"{path}: no '{name}' section (not a LAMMPS sphere data file)")
         rows = []
-        for line in lines[start + 1:]:
+        for line in lines[start + 1 :]:
             if not line.strip():
                 if rows:
                     break
@@ -176,8 +188,12 @@ class Lammps:
         self.version = self._version()
         stamp = self.work / "prepared.json"
         want = {"nsettle": nsettle, "nspin": nspin, "dtspin": 5e-6}
-        if fresh or not (self.work / "data.drum.spun").is_file() or not stamp.is_file() \
-                or json.loads(stamp.read_text()) != want:
+        if (
+            fresh
+            or not (self.work / "data.drum.spun").is_file()
+            or not stamp.is_file()
+            or json.loads(stamp.read_text()) != want
+        ):
             self._prepare()
             stamp.write_text(json.dumps(want))
 
@@ -188,27 +204,88 @@ class Lammps:
 
     def _prepare(self) -> None:
         t0 = time.perf_counter()
-        _log(f"  LAMMPS: preparing the settled, spinning drum in {self.work} "
-             f"({self.nsettle} settle + {self.nspin} spin steps at 5e-6 s) ...")
+        _log(
+            f"  LAMMPS: preparing the settled, spinning drum in {self.work} "
+            f"({self.nsettle} settle + {self.nspin} spin steps at 5e-6 s) ..."
+        )
         _run([sys.executable, "params.py"], self.work)
-        _run([self.exe, "-nocite", "-in", "in.drum.setup", "-var", "nsettle", str(self.nsettle),
-              "-log", "log.setup"], self.work)
-        _run([self.exe, "-nocite", "-in", "in.drum.spin", "-var", "nspin", str(self.nspin),
-              "-var", "dtspin", "5e-6", "-var", "datain", "data.drum.settled",
-              "-var", "dataout", "data.drum.spun", "-log", "log.spin"], self.work)
+        _run(
+            [
+                self.exe,
+                "-nocite",
+                "-in",
+                "in.drum.setup",
+                "-var",
+                "nsettle",
+                str(self.nsettle),
+                "-log",
+                "log.setup",
+            ],
+            self.work,
+        )
+        _run(
+            [
+                self.exe,
+                "-nocite",
+                "-in",
+                "in.drum.spin",
+                "-var",
+                "nspin",
+                str(self.nspin),
+                "-var",
+                "dtspin",
+                "5e-6",
+                "-var",
+                "datain",
+                "data.drum.settled",
+                "-var",
+                "dataout",
+                "data.drum.spun",
+                "-log",
+                "log.spin",
+            ],
+            self.work,
+        )
         _log(f"  LAMMPS: prepared in {time.perf_counter() - t0:.0f} s")
 
     def speed(self, steps: int) -> dict:
-        proc = _run([self.exe, "-nocite", "-in", "in.drum.bench", "-var", "datain", "data.drum.spun",
-                     "-var", "nwarm", "500", "-var", "nbench", str(steps), "-log", "log.bench"],
-                    self.work)
-        loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms",
-                           proc.stdout)
+        proc = _run(
+            [
+                self.exe,
+                "-nocite",
+                "-in",
+                "in.drum.bench",
+                "-var",
+                "datain",
+                "data.drum.spun",
+                "-var",
+                "nwarm",
+                "500",
+                "-var",
+                "nbench",
+                str(steps),
+                "-log",
+                "log.bench",
+            ],
+            self.work,
+        )
+        loops = re.findall(
+            r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms",
+            proc.stdout,
+        )
         if len(loops) < 2:
-            raise RuntimeError(f"LAMMPS bench printed no second 'Loop time' line:\n{proc.stdout[-800:]}")
+            raise RuntimeError(
+                f"LAMMPS bench printed no second 'Loop time' line:\n{proc.stdout[-800:]}"
+            )
         loop, _, nsteps, natoms = loops[-1]
-        return dict(engine=self.name, threads=1, n_beads=int(natoms), steps=int(nsteps),
-                    wall_s=float(loop), rate=int(natoms) * int(nsteps) / float(loop))
+        return dict(
+            engine=self.name,
+            threads=1,
+            n_beads=int(natoms),
+            steps=int(nsteps),
+            wall_s=float(loop),
+            rate=int(natoms) * int(nsteps) / float(loop),
+        )
 
     def collision(self, kind: str, dt: float, phase: float) -> dict:
         gap = GAP0 + phase * V_IN * dt
@@ -217,11 +294,34 @@ class Lammps:
             tmp = pathlib.Path(tmp)
             for f in ("in.collision", "in.params.lmp"):
                 shutil.copyfile(self.work / f, tmp / f)
-            _run([self.exe, "-nocite", "-in", "in.collision", "-var", "kind",
-                  "pair" if kind == "bead-bead" else "wall", "-var", "dt", repr(dt),
-                  "-var", "gap", repr(gap), "-var", "nsteps", str(nsteps), "-log", "none"], tmp)
-            rows = [list(map(float, line.split())) for line in (tmp / "coll.txt").read_text().splitlines()
-                    if line and not line.startswith("#")]
+            _run(
+                [
+                    self.exe,
+                    "-nocite",
+                    "-in",
+                    "in.collision",
+                    "-var",
+                    "kind",
+                    "pair" if kind == "bead-bead" else "wall",
+                    "-var",
+                    "dt",
+                    repr(dt),
+                    "-var",
+                    "gap",
+                    repr(gap),
+                    "-var",
+                    "nsteps",
+                    str(nsteps),
+                    "-log",
+                    "none",
+                ],
+                tmp,
+            )
+            rows = [
+                list(map(float, line.split()))
+                for line in (tmp / "coll.txt").read_text().splitlines()
+                if line and not line.startswith("#")
+            ]
         t = [r[0] for r in rows]
         if kind == "bead-bead":
             overlap = [2 * RADIUS - (r[2] - r[1]) for r in rows]
@@ -242,15 +342,27 @@ class Yade:
         self.version = self._version()
         stamp = self.work / "prepared.json"
         want = {"tsettle": tsettle, "tspin": tspin, "dt": 1e-5}
-        if fresh or not (self.work / "drum_settled.bin.gz").is_file() or not stamp.is_file() \
-                or json.loads(stamp.read_text()) != want:
+        if (
+            fresh
+            or not (self.work / "drum_settled.bin.gz").is_file()
+            or not stamp.is_file()
+            or json.loads(stamp.read_text()) != want
+        ):
             t0 = time.perf_counter()
-            _log(f"  YADE: preparing the settled, spinning drum in {self.work} "
-                 f"({tsettle} s settle + {tspin} s spin at dt 1e-5 s) ...")
-            _run([self.exe, "-n", "-j1", "-x", "drum_settle.py"], self.work,
-                 env={"GF_TSETTLE": str(tsettle), "GF_TSPIN": "0", "GF_OUT": str(self.work)})
-            _run([self.exe, "-n", "-j1", "-x", "drum_spin.py"], self.work,
-                 env={"GF_TSPIN": str(tspin)})
+            _log(
+                f"  YADE: preparing the settled, spinning drum in {self.work} "
+                f"({tsettle} s settle + {tspin} s spin at dt 1e-5 s) ..."
+            )
+            _run(
+                [self.exe, "-n", "-j1", "-x", "drum_settle.py"],
+                self.work,
+                env={"GF_TSETTLE": str(tsettle), "GF_TSPIN": "0", "GF_OUT": str(self.work)},
+            )
+            _run(
+                [self.exe, "-n", "-j1", "-x", "drum_spin.py"],
+                self.work,
+                env={"GF_TSPIN": str(tspin)},
+            )
             stamp.write_text(json.dumps(want))
             _log(f"  YADE: prepared in {time.perf_counter() - t0:.0f} s")
 
@@ -260,20 +372,32 @@ class Yade:
         return m.group(1) if m else "?"
 
     def speed(self, steps: int, threads: int) -> dict:
-        proc = _run([self.exe, "-n", f"-j{threads}", "-x", "drum_bench.py"], self.work,
-                    env={"GF_DT": repr(DT_BENCH), "GF_STEPS": str(steps), "GF_WARM": "200"})
+        proc = _run(
+            [self.exe, "-n", f"-j{threads}", "-x", "drum_bench.py"],
+            self.work,
+            env={"GF_DT": repr(DT_BENCH), "GF_STEPS": str(steps), "GF_WARM": "200"},
+        )
         line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
         if not line:
             raise RuntimeError(f"YADE bench printed no RESULT line:\n{proc.stdout[-800:]}")
-        r = json.loads(line[-1][len("RESULT "):])
-        return dict(engine=self.name, threads=threads, n_beads=r["N"], steps=r["steps"],
-                    wall_s=r["wall_s"], rate=r["pstep_per_s"])
+        r = json.loads(line[-1][len("RESULT ") :])
+        return dict(
+            engine=self.name,
+            threads=threads,
+            n_beads=r["N"],
+            steps=r["steps"],
+            wall_s=r["wall_s"],
+            rate=r["pstep_per_s"],
+        )
 
     def collisions(self, dts, phases: int) -> dict:
         """{(kind, dt): [dict(e, tc), ...]} from collision.py."""
         divs = ",".join(repr(TC / dt) for dt in dts)
-        _run([self.exe, "-n", "-j1", "-x", "collision.py"], self.work,
-             env={"GF_DIVS": divs, "GF_NPHASE": str(phases), "GF_OUT": str(self.work)})
+        _run(
+            [self.exe, "-n", "-j1", "-x", "collision.py"],
+            self.work,
+            env={"GF_DIVS": divs, "GF_NPHASE": str(phases), "GF_OUT": str(self.work)},
+        )
         data = json.loads((self.work / "collision_results.json").read_text())
         out: dict = {}
         for r in data["results"]:
@@ -318,16 +442,23 @@ class Granflow:
             scene = cache.get("sorted") or cache.get("scene")
             n = scene.n_beads if scene is not None else math.nan
             wall = n * steps / rate
-        return dict(engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall,
-                    rate=float(rate))
+        return dict(
+            engine=self.name, threads=threads, n_beads=n, steps=steps, wall_s=wall, rate=float(rate)
+        )
 
     def speed_output(self, steps: int, threads: int, every: int) -> dict:
         """``granflow.simulate`` end to end, writing a frame and a checkpoint every ``every`` steps."""
         rate = self._module.measure_output(threads, steps, every)
         scene = getattr(self._module, "_ENGINE_CACHE", {}).get("scene")
         n = scene.n_beads if scene is not None else math.nan
-        return dict(engine="granflow+h5md", threads=threads, n_beads=n, steps=steps,
-                    wall_s=n * steps / rate, rate=float(rate))
+        return dict(
+            engine="granflow+h5md",
+            threads=threads,
+            n_beads=n,
+            steps=steps,
+            wall_s=n * steps / rate,
+            rate=float(rate),
+        )
 
     def speed_same_bed(self, data_file: pathlib.Path, steps: int, threads: int) -> dict:
         """granflow stepping LAMMPS's own spinning bed (same 7308 beads, positions, velocities)."""
@@ -349,8 +480,14 @@ class Granflow:
         t0 = time.perf_counter()
         e.step(int(steps))
         wall = time.perf_counter() - t0
-        return dict(engine="granflow*", threads=threads, n_beads=e.n, steps=steps, wall_s=wall,
-                    rate=e.n * steps / wall)
+        return dict(
+            engine="granflow*",
+            threads=threads,
+            n_beads=e.n,
+            steps=steps,
+            wall_s=wall,
+            rate=e.n * steps / wall,
+        )
 
     def collision(self, kind: str, dt: float | None, phase: float, no_tension: bool) -> dict:
         import h5py
@@ -358,32 +495,70 @@ class Granflow:
 
         import granflow as gf
 
-        glass = gf.Material(density=DENSITY, friction=MU_BB, restitution_normal=EN_BB,
-                            restitution_tangential=ET, contact_duration=TC)
-        steel = gf.Material(density=7800, friction=MU_BW, restitution_normal=EN_BW,
-                            restitution_tangential=ET, contact_duration=TC)
-        step = dt if dt is not None else gf.dem.default_dt(
-            gf.Scene([[0, 0, 0]], RADIUS, material=glass, gravity=(0, 0, 0)))
+        glass = gf.Material(
+            density=DENSITY,
+            friction=MU_BB,
+            restitution_normal=EN_BB,
+            restitution_tangential=ET,
+            contact_duration=TC,
+        )
+        steel = gf.Material(
+            density=7800,
+            friction=MU_BW,
+            restitution_normal=EN_BW,
+            restitution_tangential=ET,
+            contact_duration=TC,
+        )
+        step = (
+            dt
+            if dt is not None
+            else gf.dem.default_dt(gf.Scene([[0, 0, 0]], RADIUS, material=glass, gravity=(0, 0, 0)))
+        )
         gap = GAP0 + phase * V_IN * step
         if kind == "bead-bead":
-            scene = gf.Scene([[0, 0, 0], [2 * RADIUS + gap, 0, 0]], RADIUS,
-                             velocities=[[V_IN / 2, 0, 0], [-V_IN / 2, 0, 0]], material=glass,
-                             gravity=(0, 0, 0), no_tension=no_tension)
+            scene = gf.Scene(
+                [[0, 0, 0], [2 * RADIUS + gap, 0, 0]],
+                RADIUS,
+                velocities=[[V_IN / 2, 0, 0], [-V_IN / 2, 0, 0]],
+                material=glass,
+                gravity=(0, 0, 0),
+                no_tension=no_tension,
+            )
         elif kind == "bead-wall":
             wall = gf.Wall(point=(0, 0, 0), normal=(1, 0, 0), material=steel)
-            scene = gf.Scene([[RADIUS + gap, 0, 0]], RADIUS, velocities=[[-V_IN, 0, 0]],
-                             material=glass, gravity=(0, 0, 0), walls=(wall,),
-                             no_tension=no_tension)
+            scene = gf.Scene(
+                [[RADIUS + gap, 0, 0]],
+                RADIUS,
+                velocities=[[-V_IN, 0, 0]],
+                material=glass,
+                gravity=(0, 0, 0),
+                walls=(wall,),
+                no_tension=no_tension,
+            )
         else:  # bead-drum: radially onto the (still) drum of the scaled scene, D = 0.15 m
             drum = gf.Drum(diameter=2 * DRUM_R, rpm=0.0, material=steel)
-            scene = gf.Scene([[DRUM_R - RADIUS - gap, 0.012, 0]], RADIUS,
-                             velocities=[[V_IN, 0, 0]], material=glass, gravity=(0, 0, 0),
-                             period=0.024, drum=drum, no_tension=no_tension)
+            scene = gf.Scene(
+                [[DRUM_R - RADIUS - gap, 0.012, 0]],
+                RADIUS,
+                velocities=[[V_IN, 0, 0]],
+                material=glass,
+                gravity=(0, 0, 0),
+                period=0.024,
+                drum=drum,
+                no_tension=no_tension,
+            )
         with tempfile.TemporaryDirectory() as tmp:
             path = pathlib.Path(tmp) / "collision.h5"
             # one thread: two beads do not pay for numba's parallel launch
-            gf.simulate(scene, path, duration=gap / V_IN + 2.2 * TC, dt=dt, snapshot_every=1,
-                        progress=False, threads=1)
+            gf.simulate(
+                scene,
+                path,
+                duration=gap / V_IN + 2.2 * TC,
+                dt=dt,
+                snapshot_every=1,
+                progress=False,
+                threads=1,
+            )
             with h5py.File(path) as f:
                 t = f["particles/beads/position/time"][()]
                 x = f["particles/beads/position/value"][:, :, 0]
@@ -397,37 +572,59 @@ class Granflow:
         else:
             overlap = x[:, 0] + RADIUS - DRUM_R
             v_in, v_out = -v[0, 0], -v[-1, 0]
-        return dict(e=float(-v_out / v_in), tc=_crossings(list(t), list(np.asarray(overlap))),
-                    dt=step)
+        return dict(
+            e=float(-v_out / v_in), tc=_crossings(list(t), list(np.asarray(overlap))), dt=step
+        )
 
 
 # ---------------------------------------------------------------------------- main
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="granflow bench peers", description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=2, help="alternating timing rounds (default 2)")
-    p.add_argument("--lammps-steps", type=int, default=5000, help="timed LAMMPS steps (default 5000)")
+    p.add_argument(
+        "--lammps-steps", type=int, default=5000, help="timed LAMMPS steps (default 5000)"
+    )
     p.add_argument("--yade-steps", type=int, default=1000, help="timed YADE steps (default 1000)")
-    p.add_argument("--granflow-steps", type=int, default=2000, help="timed granflow steps (default 2000)")
-    p.add_argument("--threads", default="1,2", help="thread counts for YADE and granflow (default 1,2)")
+    p.add_argument(
+        "--granflow-steps", type=int, default=2000, help="timed granflow steps (default 2000)"
+    )
+    p.add_argument(
+        "--threads", default="1,2", help="thread counts for YADE and granflow (default 1,2)"
+    )
     p.add_argument("--peers", default="lammps,yade", help="peers to run (default lammps,yade)")
     p.add_argument("--phases", type=int, default=4, help="contact phases per collision (default 4)")
-    p.add_argument("--output-every", type=int, default=1000,
-                   help="also time granflow.simulate() writing a frame with contacts and a "
-                        "checkpoint every N steps (granflow+h5md; 0: skip; default 1000, 10x "
-                        "the default frame rate)")
-    p.add_argument("--output-steps", type=int, default=10_000,
-                   help="steps of each granflow+h5md run (default 10000)")
+    p.add_argument(
+        "--output-every",
+        type=int,
+        default=1000,
+        help="also time granflow.simulate() writing a frame with contacts and a "
+        "checkpoint every N steps (granflow+h5md; 0: skip; default 1000, 10x "
+        "the default frame rate)",
+    )
+    p.add_argument(
+        "--output-steps",
+        type=int,
+        default=10_000,
+        help="steps of each granflow+h5md run (default 10000)",
+    )
     p.add_argument("--no-speed", action="store_true", help="skip the timings")
     p.add_argument("--no-accuracy", action="store_true", help="skip the two-body collisions")
-    p.add_argument("--no-same-bed", action="store_true",
-                   help="do not also time granflow on LAMMPS's own spinning bed (granflow*)")
+    p.add_argument(
+        "--no-same-bed",
+        action="store_true",
+        help="do not also time granflow on LAMMPS's own spinning bed (granflow*)",
+    )
     p.add_argument("--fresh", action="store_true", help="rebuild the peers' cached drum states")
     p.add_argument("--lammps-settle", type=int, default=40000, help="LAMMPS settle steps (5e-6 s)")
     p.add_argument("--lammps-spin", type=int, default=40000, help="LAMMPS spin-up steps (5e-6 s)")
     p.add_argument("--yade-settle", type=float, default=0.15, help="YADE settle time [s]")
     p.add_argument("--yade-spin", type=float, default=0.1, help="YADE spin-up time [s]")
-    p.add_argument("--json", type=pathlib.Path, default=RESULTS / "peers.json",
-                   help="where to write the figures (default benchmarks/results/peers/peers.json)")
+    p.add_argument(
+        "--json",
+        type=pathlib.Path,
+        default=RESULTS / "peers.json",
+        help="where to write the figures (default benchmarks/results/peers/peers.json)",
+    )
     return p
 
 
@@ -453,9 +650,11 @@ def main(argv=None) -> int:
     gfw = Granflow()
     for n in notes:
         _log(f"note: {n}")
-    report: dict = {"machine": {"cpus": os.cpu_count(), "load_before": os.getloadavg()},
-                    "versions": {k: e.version for k, e in engines.items()} | {"granflow": gfw.version},
-                    "notes": notes}
+    report: dict = {
+        "machine": {"cpus": os.cpu_count(), "load_before": os.getloadavg()},
+        "versions": {k: e.version for k, e in engines.items()} | {"granflow": gfw.version},
+        "notes": notes,
+    }
 
     if not args.no_speed:
         report["speed"] = _speed(args, engines, gfw, threads, notes)
@@ -477,50 +676,88 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
         _log(f"round {rnd + 1}/{args.rounds}")
         if "lammps" in engines:
             runs.append(dict(_timed(engines["lammps"].speed, args.lammps_steps), round=rnd))
-            _log(f"  LAMMPS 1 rank        {runs[-1]['rate']:.3e} particle-steps/s  "
-                 f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
+            _log(
+                f"  LAMMPS 1 rank        {runs[-1]['rate']:.3e} particle-steps/s  "
+                f"(other processes: {runs[-1]['others_cores']:.1f} cores)"
+            )
         for th in threads:
             if "yade" in engines:
                 runs.append(dict(_timed(engines["yade"].speed, args.yade_steps, th), round=rnd))
-                _log(f"  YADE -j{th}             {runs[-1]['rate']:.3e} particle-steps/s  "
-                     f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
+                _log(
+                    f"  YADE -j{th}             {runs[-1]['rate']:.3e} particle-steps/s  "
+                    f"(other processes: {runs[-1]['others_cores']:.1f} cores)"
+                )
             if gfw.can_time:
                 runs.append(dict(_timed(gfw.speed, args.granflow_steps, th), round=rnd))
-                _log(f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s  "
-                     f"(other processes: {runs[-1]['others_cores']:.1f} cores)")
+                _log(
+                    f"  granflow {th} thread(s)  {runs[-1]['rate']:.3e} particle-steps/s  "
+                    f"(other processes: {runs[-1]['others_cores']:.1f} cores)"
+                )
             if gfw.can_time and args.output_every and hasattr(gfw._module, "measure_output"):
-                runs.append(dict(_timed(gfw.speed_output, args.output_steps, th, args.output_every),
-                                 round=rnd))
-                _log(f"  granflow+h5md {th} thr. {runs[-1]['rate']:.3e} particle-steps/s  "
-                     f"(other processes: {runs[-1]['others_cores']:.1f} cores; simulate() "
-                     f"writing a frame every {args.output_every} steps)")
+                runs.append(
+                    dict(
+                        _timed(gfw.speed_output, args.output_steps, th, args.output_every),
+                        round=rnd,
+                    )
+                )
+                _log(
+                    f"  granflow+h5md {th} thr. {runs[-1]['rate']:.3e} particle-steps/s  "
+                    f"(other processes: {runs[-1]['others_cores']:.1f} cores; simulate() "
+                    f"writing a frame every {args.output_every} steps)"
+                )
             if "lammps" in engines and not args.no_same_bed:
                 data = engines["lammps"].work / "data.drum.spun"
-                runs.append(dict(_timed(gfw.speed_same_bed, data, args.granflow_steps, th), round=rnd))
-                _log(f"  granflow* {th} thread(s) {runs[-1]['rate']:.3e} particle-steps/s  "
-                     f"(other processes: {runs[-1]['others_cores']:.1f} cores; LAMMPS's bed)")
-    keys = sorted({(r["engine"], r["threads"]) for r in runs},
-                  key=lambda k: (not k[0].startswith("granflow"), k))
+                runs.append(
+                    dict(_timed(gfw.speed_same_bed, data, args.granflow_steps, th), round=rnd)
+                )
+                _log(
+                    f"  granflow* {th} thread(s) {runs[-1]['rate']:.3e} particle-steps/s  "
+                    f"(other processes: {runs[-1]['others_cores']:.1f} cores; LAMMPS's bed)"
+                )
+    keys = sorted(
+        {(r["engine"], r["threads"]) for r in runs},
+        key=lambda k: (not k[0].startswith("granflow"), k),
+    )
     table = []
     lmp_by_round = {r["round"]: r["rate"] for r in runs if r["engine"] == "LAMMPS"}
     for eng, th in keys:
         rs = [r for r in runs if (r["engine"], r["threads"]) == (eng, th)]
         rates = [r["rate"] for r in rs]
-        ratio = _median([r["rate"] / lmp_by_round[r["round"]] for r in rs if r["round"] in lmp_by_round])
-        table.append(dict(engine=eng, threads=th, n_beads=rs[0]["n_beads"], median=_median(rates),
-                          low=min(rates), high=max(rates), vs_lammps=ratio, runs=len(rs),
-                          others_cores=_median([r["others_cores"] for r in rs])))
-    _log("\nspeed on the scaled drum (dt = 1.23e-6 s), particle-steps/s; ratio to LAMMPS's 1 rank "
-         "of the same round (median over rounds)")
-    _log(f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
-         "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow+h5md: "
-         "simulate() end to end with output)")
-    _log(f"{'engine':<13} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
-         f"{'others':>7}")
+        ratio = _median(
+            [r["rate"] / lmp_by_round[r["round"]] for r in rs if r["round"] in lmp_by_round]
+        )
+        table.append(
+            dict(
+                engine=eng,
+                threads=th,
+                n_beads=rs[0]["n_beads"],
+                median=_median(rates),
+                low=min(rates),
+                high=max(rates),
+                vs_lammps=ratio,
+                runs=len(rs),
+                others_cores=_median([r["others_cores"] for r in rs]),
+            )
+        )
+    _log(
+        "\nspeed on the scaled drum (dt = 1.23e-6 s), particle-steps/s; ratio to LAMMPS's 1 rank "
+        "of the same round (median over rounds)"
+    )
+    _log(
+        f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
+        "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow+h5md: "
+        "simulate() end to end with output)"
+    )
+    _log(
+        f"{'engine':<13} {'threads':>7} {'beads':>6} {'median':>10} {'range':>21} {'x LAMMPS':>9} "
+        f"{'others':>7}"
+    )
     for row in table:
-        _log(f"{row['engine']:<13} {row['threads']:>7} {row['n_beads']:>6} {row['median']:>10.3e} "
-             f"{row['low']:>10.3e}-{row['high']:<10.3e} {row['vs_lammps']:>9.2f} "
-             f"{row['others_cores']:>7.1f}")
+        _log(
+            f"{row['engine']:<13} {row['threads']:>7} {row['n_beads']:>6} {row['median']:>10.3e} "
+            f"{row['low']:>10.3e}-{row['high']:<10.3e} {row['vs_lammps']:>9.2f} "
+            f"{row['others_cores']:>7.1f}"
+        )
     return {"runs": runs, "table": table}
 
 
@@ -536,7 +773,9 @@ def _accuracy(args, engines, gfw) -> dict:
         _log("two-body collisions: LAMMPS ...")
         for kind in ("bead-bead", "bead-wall"):
             for dt in dts:
-                cases[("LAMMPS", kind, dt)] = [engines["lammps"].collision(kind, dt, ph) for ph in phases]
+                cases[("LAMMPS", kind, dt)] = [
+                    engines["lammps"].collision(kind, dt, ph) for ph in phases
+                ]
     _log("two-body collisions: granflow ...")
     for label, no_tension in (("granflow", False), ("granflow no-tension", True)):
         for kind in ("bead-bead", "bead-wall", "bead-drum"):
@@ -548,17 +787,34 @@ def _accuracy(args, engines, gfw) -> dict:
         en = EN_BB if kind == "bead-bead" else EN_BW  # bead-wall and bead-drum: the drum's
         e, tc = _median([r["e"] for r in rs]), _median([r["tc"] for r in rs])
         tcs = [r["tc"] for r in rs if r["tc"] is not None]
-        rows.append(dict(engine=eng, kind=kind, dt=dt, tc_over_dt=TC / dt, en=en, e=e,
-                         e_err=(e - en) / en, tc=tc, tc_err=(tc - TC) / TC,
-                         tc_err_range=[(min(tcs) - TC) / TC, (max(tcs) - TC) / TC] if tcs else None,
-                         phases=len(rs)))
-    _log(f"\nrealised restitution e and contact duration vs requested (tc = {TC:g} s); median over "
-         f"{args.phases} contact phases")
-    _log(f"{'engine':<31} {'contact':<10} {'tc/dt':>6} {'en':>5} {'e':>7} {'e err':>7} "
-         f"{'duration':>10} {'tc err':>7}")
+        rows.append(
+            dict(
+                engine=eng,
+                kind=kind,
+                dt=dt,
+                tc_over_dt=TC / dt,
+                en=en,
+                e=e,
+                e_err=(e - en) / en,
+                tc=tc,
+                tc_err=(tc - TC) / TC,
+                tc_err_range=[(min(tcs) - TC) / TC, (max(tcs) - TC) / TC] if tcs else None,
+                phases=len(rs),
+            )
+        )
+    _log(
+        f"\nrealised restitution e and contact duration vs requested (tc = {TC:g} s); median over "
+        f"{args.phases} contact phases"
+    )
+    _log(
+        f"{'engine':<31} {'contact':<10} {'tc/dt':>6} {'en':>5} {'e':>7} {'e err':>7} "
+        f"{'duration':>10} {'tc err':>7}"
+    )
     for r in rows:
-        _log(f"{r['engine']:<31} {r['kind']:<10} {r['tc_over_dt']:>6.1f} {r['en']:>5.2f} {r['e']:>7.4f} "
-             f"{100 * r['e_err']:>+6.1f}% {r['tc']:>10.4e} {100 * r['tc_err']:>+6.1f}%")
+        _log(
+            f"{r['engine']:<31} {r['kind']:<10} {r['tc_over_dt']:>6.1f} {r['en']:>5.2f} {r['e']:>7.4f} "
+            f"{100 * r['e_err']:>+6.1f}% {r['tc']:>10.4e} {100 * r['tc_err']:>+6.1f}%"
+        )
     return {"rows": rows}
 
 

@@ -33,11 +33,24 @@ def _write(path, n, m, frames, seed=0):
     R, P, D = 0.225, 0.024, 0.003
     rng = np.random.default_rng(seed)
     with TrajectoryWriter(
-        path, radius=np.full(n, D / 2), mass=np.full(n, 2500 * np.pi / 6 * D**3),
-        species=np.zeros(n, np.int32), scene_json="{}",
-        parameters=dict(bead_diameter=D, particle_density=2500.0, period=P, drum_radius=R,
-                        drum_rpm=35.0, gravity=[0.0, 0.0, -9.81], dt=1e-6),
-        period=P, box_edges=[2 * R, P, 2 * R], angular_velocity=False, overwrite=True,
+        path,
+        radius=np.full(n, D / 2),
+        mass=np.full(n, 2500 * np.pi / 6 * D**3),
+        species=np.zeros(n, np.int32),
+        scene_json="{}",
+        parameters=dict(
+            bead_diameter=D,
+            particle_density=2500.0,
+            period=P,
+            drum_radius=R,
+            drum_rpm=35.0,
+            gravity=[0.0, 0.0, -9.81],
+            dt=1e-6,
+        ),
+        period=P,
+        box_edges=[2 * R, P, 2 * R],
+        angular_velocity=False,
+        overwrite=True,
     ) as w:
         for k in range(frames):
             r = R * 0.95 * np.sqrt(rng.uniform(0, 1, n))
@@ -51,14 +64,28 @@ def _write(path, n, m, frames, seed=0):
             br = x[a] - x[b]
             br[:, 1] -= P * np.round(br[:, 1] / P)
             br *= D / np.linalg.norm(br, axis=1)[:, None]
-            w.append(1000 * k, 1e-3 * k, position=x, velocity=rng.normal(size=(n, 3)) * 0.1,
-                     force=np.zeros((n, 3)), pairs=np.c_[a, b].astype(np.int32),
-                     pair_force=0.1 * br, pair_branch=br, wall_bead=np.arange(100),
-                     wall_id=np.full(100, -1), wall_force=np.ones((100, 3)),
-                     wall_branch=np.full((100, 3), 1e-3),
-                     observables=dict(kinetic_energy=0.0, contact_count=len(a),
-                                      wall_contact_count=100,
-                                      head=0.0, shoulder=0.0, centre_of_mass=x.mean(0)))
+            w.append(
+                1000 * k,
+                1e-3 * k,
+                position=x,
+                velocity=rng.normal(size=(n, 3)) * 0.1,
+                force=np.zeros((n, 3)),
+                pairs=np.c_[a, b].astype(np.int32),
+                pair_force=0.1 * br,
+                pair_branch=br,
+                wall_bead=np.arange(100),
+                wall_id=np.full(100, -1),
+                wall_force=np.ones((100, 3)),
+                wall_branch=np.full((100, 3), 1e-3),
+                observables=dict(
+                    kinetic_energy=0.0,
+                    contact_count=len(a),
+                    wall_contact_count=100,
+                    head=0.0,
+                    shoulder=0.0,
+                    centre_of_mass=x.mean(0),
+                ),
+            )
 
 
 def main(argv=None) -> int:
@@ -139,8 +166,10 @@ def main(argv=None) -> int:
     tracemalloc.stop()
 
     base = times[rows[0][0]]
-    print(f"{args.beads} beads, {args.contacts} contacts a frame, {T} frames "
-          f"({os.path.getsize(path) / 1e6:.0f} MB)")
+    print(
+        f"{args.beads} beads, {args.contacts} contacts a frame, {T} frames "
+        f"({os.path.getsize(path) / 1e6:.0f} MB)"
+    )
     print(f"{'what':44s} {'ms/frame':>9s} {'x raw':>7s}")
     for name, t in times.items():
         print(f"{name:44s} {t * 1e3:9.1f} {t / base:7.2f}")

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("GRANFLOW_DATA", str(HERE / "_build" / "cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import granflow  # noqa: E402
+import granflow  # noqa: E402 - the checkout, put first on sys.path above, is documented
 
 project = "granflow"
 author = "granflow developers"
@@ -41,9 +41,15 @@ extensions = [
 ]
 
 templates_path = ["_templates"]
-exclude_patterns = ["_build", "**/README.rst", "auto_examples/*.ipynb",
-                    "auto_examples/*.py", "auto_examples/*.zip", "auto_examples/*.md5",
-                    "auto_examples/*.codeobj.json"]
+exclude_patterns = [
+    "_build",
+    "**/README.rst",
+    "auto_examples/*.ipynb",
+    "auto_examples/*.py",
+    "auto_examples/*.zip",
+    "auto_examples/*.md5",
+    "auto_examples/*.codeobj.json",
+]
 source_suffix = {".rst": "restructuredtext"}
 root_doc = "index"
 
@@ -134,8 +140,13 @@ def _write_api_pages() -> None:
         if members is None:
             lines += [f"``{modname}`` is not part of this build.", ""]
         else:
-            lines += [f".. automodule:: {modname}", "   :no-members:", "",
-                      f".. currentmodule:: {modname}", ""]
+            lines += [
+                f".. automodule:: {modname}",
+                "   :no-members:",
+                "",
+                f".. currentmodule:: {modname}",
+                "",
+            ]
             if members:
                 lines += [".. list-table::", "   :widths: 30 70", ""]
                 for name, obj in members:
@@ -151,8 +162,12 @@ def _write_api_pages() -> None:
                     if _home(obj, modname) != modname:
                         continue
                     if isinstance(obj, type):
-                        lines += [f".. autoclass:: {name}", "   :members:",
-                                  "   :show-inheritance:", ""]
+                        lines += [
+                            f".. autoclass:: {name}",
+                            "   :members:",
+                            "   :show-inheritance:",
+                            "",
+                        ]
                     elif inspect.isroutine(obj):
                         lines += [f".. autofunction:: {name}", ""]
                     else:  # a callable object that is neither: its class documents it
@@ -201,14 +216,20 @@ def _example_report(app, exception):
     from granflow.report import report
 
     # the gallery's drum has a ~4-bead flowing layer: bins of 1.5 d resolve its slices
-    rep = report(drum_run(), pathlib.Path(app.outdir) / "report-example",
-                 bin_size=1.5, title="granflow report of the gallery's drum run")
+    rep = report(
+        drum_run(),
+        pathlib.Path(app.outdir) / "report-example",
+        bin_size=1.5,
+        title="granflow report of the gallery's drum run",
+    )
     if rep.notes:
         from sphinx.util import logging
 
         logging.getLogger(__name__).warning(
-            "example report: %d figure(s) not drawn: %s", len(rep.notes),
-            "; ".join(f"{f.name}: {f.note}" for f in rep.notes))
+            "example report: %d figure(s) not drawn: %s",
+            len(rep.notes),
+            "; ".join(f"{f.name}: {f.note}" for f in rep.notes),
+        )
 
 
 def _check_offline(app, exception):
@@ -238,7 +259,11 @@ def _check_offline(app, exception):
         first = next(iter(found))
         logging.getLogger(__name__).warning(
             "%d page(s) load scripts or styles from another host, so they do not render "
-            "offline; e.g. %s loads %s", len(found), first, ", ".join(found[first]))
+            "offline; e.g. %s loads %s",
+            len(found),
+            first,
+            ", ".join(found[first]),
+        )
 
 
 def setup(app):
@@ -281,6 +306,5 @@ sphinx_gallery_conf = {
     "plot_gallery": "True",
 }
 
-warnings.filterwarnings("ignore", category=UserWarning,
-                        message="Matplotlib is currently using agg")
+warnings.filterwarnings("ignore", category=UserWarning, message="Matplotlib is currently using agg")
 nitpicky = False

@@ -22,8 +22,17 @@ import importlib
 __version__ = "0.1.0"
 
 _SUBPACKAGES = (
-    "errors", "h5md", "dem", "readers", "fields", "laws", "features", "plot", "sweep",
-    "report", "data",
+    "errors",
+    "h5md",
+    "dem",
+    "readers",
+    "fields",
+    "laws",
+    "features",
+    "plot",
+    "sweep",
+    "report",
+    "data",
 )
 
 # name -> module that defines it

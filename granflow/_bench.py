@@ -45,9 +45,11 @@ def benchmarks_dir(path: str | os.PathLike | None = None) -> pathlib.Path:
     if path is not None:
         folder = pathlib.Path(path)
         if not folder.is_dir():
-            raise BenchmarksNotFound(f"granflow bench: {origin} {os.fspath(path)!r} is not a "
-                                     "folder; point it at the benchmarks/ folder of a granflow "
-                                     "source checkout")
+            raise BenchmarksNotFound(
+                f"granflow bench: {origin} {os.fspath(path)!r} is not a "
+                "folder; point it at the benchmarks/ folder of a granflow "
+                "source checkout"
+            )
         return folder
     folder = _CHECKOUT / "benchmarks"
     if not folder.is_dir():
@@ -70,8 +72,9 @@ def run(name: str, argv: list[str], folder: pathlib.Path | None = None) -> int:
     folder = benchmarks_dir() if folder is None else folder
     path = folder / f"bench_{name}.py"
     if not path.is_file():
-        raise SystemExit(f"no benchmark {name!r} in {folder}; available: "
-                         f"{', '.join(available(folder))}")
+        raise SystemExit(
+            f"no benchmark {name!r} in {folder}; available: {', '.join(available(folder))}"
+        )
     spec = importlib.util.spec_from_file_location(f"granflow_bench_{name}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -95,12 +98,17 @@ def _command(args: argparse.Namespace) -> int:
 def add_parser(subparsers) -> None:
     """Register ``granflow bench [--benchmarks-dir DIR] NAME [ARGS...]``."""
     parser = subparsers.add_parser(
-        "bench", help="measure speed and speed-vs-accuracy trades (a source checkout's "
-                      "benchmarks/)",
-        description=__doc__.split("\n\n")[0])
-    parser.add_argument("--benchmarks-dir", default=None, metavar="DIR",
-                        help=f"the benchmarks/ folder (default ${ENV}, else the one beside "
-                             "the package in a source checkout)")
+        "bench",
+        help="measure speed and speed-vs-accuracy trades (a source checkout's benchmarks/)",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument(
+        "--benchmarks-dir",
+        default=None,
+        metavar="DIR",
+        help=f"the benchmarks/ folder (default ${ENV}, else the one beside "
+        "the package in a source checkout)",
+    )
     parser.add_argument("name", help="benchmark name (dem, fields, peers, ...) or 'all'")
     parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     parser.set_defaults(func=_command)

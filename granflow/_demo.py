@@ -23,10 +23,18 @@ __all__ = ["DEMO", "demo", "add_parser"]
 #: default dt of 2 us), frames every 8 ms, the report from 0.4 s (5 windows of 10 frames)
 DEMO = {"scene": {}, "duration": 0.8, "snapshot_every": 4000, "settle": 0.4}
 
-def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
-         settle: float | None = None, threads: int | None = None, progress: bool = True,
-         scene: dict | None = None, snapshot_every: int | None = None,
-         overwrite: bool = False):
+
+def demo(
+    out_dir: str | os.PathLike = "demo",
+    *,
+    duration: float | None = None,
+    settle: float | None = None,
+    threads: int | None = None,
+    progress: bool = True,
+    scene: dict | None = None,
+    snapshot_every: int | None = None,
+    overwrite: bool = False,
+):
     """Simulate the default drum, write its report, return (run path, index.html path).
 
     Parameters
@@ -56,20 +64,29 @@ def demo(out_dir: str | os.PathLike = "demo", *, duration: float | None = None,
     duration = DEMO["duration"] if duration is None else float(duration)
     settle = DEMO["settle"] if settle is None else float(settle)
     if not 0 <= settle < duration:
-        raise ValueError(f"settle ({settle} s) must be in [0, duration = {duration} s): the "
-                         "report needs frames after the settling transient")
+        raise ValueError(
+            f"settle ({settle} s) must be in [0, duration = {duration} s): the "
+            "report needs frames after the settling transient"
+        )
     t0 = _time.perf_counter()
     if overwrite and (out / "run.h5").exists():
         (out / "run.h5").unlink()
-    run = simulate_cached(dict(DEMO["scene"] if scene is None else scene), out / "run.h5",
-                          duration, snapshot_every or DEMO["snapshot_every"], threads=threads,
-                          progress=progress)
+    run = simulate_cached(
+        dict(DEMO["scene"] if scene is None else scene),
+        out / "run.h5",
+        duration,
+        snapshot_every or DEMO["snapshot_every"],
+        threads=threads,
+        progress=progress,
+    )
     t1 = _time.perf_counter()
     rep = report(run, out / "report", first_frame=steady_frame(run, settle), progress=progress)
     t2 = _time.perf_counter()
     if progress:
-        print(f"simulation {t1 - t0:.1f} s, report {t2 - t1:.1f} s "
-              f"({len(rep.written)} figures, {len(rep.notes)} notes)")
+        print(
+            f"simulation {t1 - t0:.1f} s, report {t2 - t1:.1f} s "
+            f"({len(rep.written)} figures, {len(rep.notes)} notes)"
+        )
     return run, rep.index
 
 
@@ -77,8 +94,14 @@ def _command(args: argparse.Namespace) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    run, index = demo(args.output, duration=args.duration, settle=args.settle,
-                      threads=args.threads, progress=not args.quiet, overwrite=args.overwrite)
+    run, index = demo(
+        args.output,
+        duration=args.duration,
+        settle=args.settle,
+        threads=args.threads,
+        progress=not args.quiet,
+        overwrite=args.overwrite,
+    )
     print(run.resolve())
     print(index.resolve())
     return 0
@@ -87,15 +110,28 @@ def _command(args: argparse.Namespace) -> int:
 def add_parser(subparsers) -> None:
     """Register ``granflow demo [-o DIR] [--duration S] [--settle S] [--threads N]``."""
     parser = subparsers.add_parser(
-        "demo", help="simulate the default drum, write run.h5 and its report",
-        description=__doc__.split("\n\n")[0])
+        "demo",
+        help="simulate the default drum, write run.h5 and its report",
+        description=__doc__.split("\n\n")[0],
+    )
     parser.add_argument("-o", "--output", default="demo", help="output folder (default demo/)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help=f"simulated seconds (default {DEMO['duration']})")
-    parser.add_argument("--settle", type=float, default=None,
-                        help=f"settling seconds left out of the report (default {DEMO['settle']})")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help=f"simulated seconds (default {DEMO['duration']})",
+    )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=None,
+        help=f"settling seconds left out of the report (default {DEMO['settle']})",
+    )
     parser.add_argument("--threads", type=int, default=None, help="numba threads (default all)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="simulate anew (default: reuse DIR/run.h5, resume it if partial)")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="simulate anew (default: reuse DIR/run.h5, resume it if partial)",
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     parser.set_defaults(func=_command)

@@ -194,7 +194,12 @@ def sweep_dataset(rpms=(7, 35, 63), **kwargs) -> xr.Dataset:
     runs = []
     for k, rpm in enumerate(rpms):
         runs.append(drum_dataset(rpm=rpm, flow_speed=0.1 + 0.01 * rpm, seed=k, **kwargs))
-    ds = xr.concat(runs, dim=xr.DataArray(list(rpms), dims="rpm", name="rpm"),
-                   coords="different", compat="equals", combine_attrs="drop_conflicts")
+    ds = xr.concat(
+        runs,
+        dim=xr.DataArray(list(rpms), dims="rpm", name="rpm"),
+        coords="different",
+        compat="equals",
+        combine_attrs="drop_conflicts",
+    )
     ds["rpm"].attrs.update(units="rpm", long_name="drum speed")
     return ds

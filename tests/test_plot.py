@@ -44,8 +44,10 @@ def ds():
 
 def _tensor_ds(D: np.ndarray) -> xr.Dataset:
     c = ["x", "y", "z"]
-    return xr.Dataset({"strain_rate": (("x", "z", "i", "j"), D, {"units": "s-1"})},
-                      coords={"x": [0.0], "z": [0.0], "i": c, "j": c})
+    return xr.Dataset(
+        {"strain_rate": (("x", "z", "i", "j"), D, {"units": "s-1"})},
+        coords={"x": [0.0], "z": [0.0], "i": c, "j": c},
+    )
 
 
 def test_compressibility_of_known_volumetric_and_deviatoric_parts():
@@ -77,9 +79,18 @@ def test_compressibility_agrees_with_the_tensor_module(ds):
 
 def test_every_figure_is_drawn_by_plot():
     # the law and feature figures are plot's own; laws names their new home
-    for name in ("plot_friction", "plot_packing", "plot_coaxiality_vs_inertial",
-                 "coaxiality_histograms", "plot_coaxiality_histograms", "plot_colinearity",
-                 "plot_feature", "plot_features", "plot_scaling", "plot_settling"):
+    for name in (
+        "plot_friction",
+        "plot_packing",
+        "plot_coaxiality_vs_inertial",
+        "coaxiality_histograms",
+        "plot_coaxiality_histograms",
+        "plot_colinearity",
+        "plot_feature",
+        "plot_features",
+        "plot_scaling",
+        "plot_settling",
+    ):
         assert name in gp.__all__ and getattr(gp, name).__module__.startswith("granflow.plot.")
         assert not hasattr(granflow.features, name)
         with pytest.raises(AttributeError, match=f"moved to granflow.plot.{name}$"):
@@ -87,9 +98,11 @@ def test_every_figure_is_drawn_by_plot():
 
 
 def test_laws_and_features_import_no_plotting():
-    code = ("import sys, granflow.laws, granflow.features; "
-            "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'granflow.plot'))]; "
-            "assert not bad, bad")
+    code = (
+        "import sys, granflow.laws, granflow.features; "
+        "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'granflow.plot'))]; "
+        "assert not bad, bad"
+    )
     root = str(pathlib.Path(granflow.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
@@ -97,27 +110,33 @@ def test_laws_and_features_import_no_plotting():
 
 def test_norm_quantities_match_numpy(ds):
     speed = gp.quantity(ds, "speed")
-    np.testing.assert_allclose(speed.values, np.linalg.norm(ds.velocity.values, axis=-1),
-                               equal_nan=True, rtol=1e-14)
+    np.testing.assert_allclose(
+        speed.values, np.linalg.norm(ds.velocity.values, axis=-1), equal_nan=True, rtol=1e-14
+    )
     assert speed.attrs["units"] == "m s-1" and speed.attrs["long_name"] == "speed"
-    for name, var in [("stress_kinetic_norm", "stress_kinetic"),
-                      ("stress_contact_norm", "stress_contact"),
-                      ("shear_stress_norm", "shear_stress"),
-                      ("velocity_gradient_norm", "velocity_gradient")]:
+    for name, var in [
+        ("stress_kinetic_norm", "stress_kinetic"),
+        ("stress_contact_norm", "stress_contact"),
+        ("shear_stress_norm", "shear_stress"),
+        ("velocity_gradient_norm", "velocity_gradient"),
+    ]:
         want = np.linalg.norm(ds[var].values, axis=(-2, -1))
-        np.testing.assert_allclose(gp.quantity(ds, name).values, want, equal_nan=True,
-                                   rtol=1e-14)
+        np.testing.assert_allclose(gp.quantity(ds, name).values, want, equal_nan=True, rtol=1e-14)
     rel = gp.quantity(ds, "velocity_gradient_relative_error").values
-    want = (np.linalg.norm(ds.velocity_gradient_stderr.values, axis=(-2, -1))
-            / np.linalg.norm(ds.velocity_gradient.values, axis=(-2, -1)))
+    want = np.linalg.norm(ds.velocity_gradient_stderr.values, axis=(-2, -1)) / np.linalg.norm(
+        ds.velocity_gradient.values, axis=(-2, -1)
+    )
     np.testing.assert_allclose(rel, want, equal_nan=True, rtol=1e-14)
 
 
 def test_quantity_errors_name_what_is_missing(ds):
     with pytest.raises(KeyError, match=r"unknown map quantity 'spead': expected one of"):
         gp.quantity(ds, "spead")
-    with pytest.raises(KeyError, match=r"quantity 'coaxiality' .* needs the Dataset "
-                                       r"variable\(s\) 'coaxiality', which this Dataset lacks"):
+    with pytest.raises(
+        KeyError,
+        match=r"quantity 'coaxiality' .* needs the Dataset "
+        r"variable\(s\) 'coaxiality', which this Dataset lacks",
+    ):
         gp.quantity(ds.drop_vars("coaxiality"), "coaxiality")
 
 
@@ -155,8 +174,9 @@ def test_alignment_map_is_the_cosine_of_tau_and_d_on_its_whole_range(ds):
     # an independent formula: the Frobenius inner product over the two norms
     tau, D = ds.shear_stress.values, ds.strain_rate.values
     with np.errstate(invalid="ignore", divide="ignore"):
-        want = (np.einsum("...ij,...ij", tau, D)
-                / (np.linalg.norm(tau, axis=(-2, -1)) * np.linalg.norm(D, axis=(-2, -1))))
+        want = np.einsum("...ij,...ij", tau, D) / (
+            np.linalg.norm(tau, axis=(-2, -1)) * np.linalg.norm(D, axis=(-2, -1))
+        )
     np.testing.assert_allclose(al.values, want, equal_nan=True, rtol=1e-12, atol=1e-14)
     assert al.attrs["units"] == "1" and "alignment" in al.attrs["long_name"]
     finite = al.values[np.isfinite(al.values)]
@@ -167,7 +187,10 @@ def test_alignment_map_is_the_cosine_of_tau_and_d_on_its_whole_range(ds):
     sweep = sweep_dataset(rpms=(7, 35))
     sweep = sweep.assign(alignment=granflow.fields.alignment(sweep.shear_stress, sweep.strain_rate))
     fig = gp.panels(gp.quantity(sweep, "alignment"), "rpm")
-    assert (fig.axes[0].collections[0].norm.vmin, fig.axes[0].collections[0].norm.vmax) == (-1.0, 1.0)
+    assert (fig.axes[0].collections[0].norm.vmin, fig.axes[0].collections[0].norm.vmax) == (
+        -1.0,
+        1.0,
+    )
     assert gp.map(al, vmin=0.0).collections[0].norm.vmin == 0.0  # a given limit wins
 
 
@@ -236,13 +259,17 @@ def test_panels_needs_the_dim():
 
 def test_read_observables_and_series(tmp_path):
     import h5py
+
     path = tmp_path / "obs.h5"
     t = np.linspace(0.0, 1.0, 11)
     head = 0.02 - 0.01 * np.exp(-t / 0.2)
     com = np.column_stack([0 * t, 0.012 + 0 * t, -0.03 + 0.005 * t])
     with h5py.File(path, "w") as f:
-        for name, value, unit in [("head", head, "m"), ("shoulder", head - 0.005, "m"),
-                                  ("centre_of_mass", com, "m")]:
+        for name, value, unit in [
+            ("head", head, "m"),
+            ("shoulder", head - 0.005, "m"),
+            ("centre_of_mass", com, "m"),
+        ]:
             g = f.create_group(f"observables/{name}")
             g["step"] = np.arange(11) * 100
             g["time"] = t

@@ -16,17 +16,13 @@ import re
 import shutil
 import subprocess
 
-import matplotlib
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+import xarray as xr
+from _synthetic_fields import drum_dataset, sweep_dataset
 
-matplotlib.use("Agg")
-
-import matplotlib.image as mpimg  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import xarray as xr  # noqa: E402
-from _synthetic_fields import drum_dataset, sweep_dataset  # noqa: E402
-
-from granflow.report import FIGURES, report  # noqa: E402
+from granflow.report import FIGURES, report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -37,9 +33,11 @@ def _observables() -> xr.Dataset:
     relax = np.exp(-t / 0.1)
     com = np.column_stack([0.0 * t, 0.006 + 0.0 * t, -0.03 + 0.01 * relax])
     return xr.Dataset(
-        {"head": ("time", 0.02 + 0.02 * relax, {"units": "m"}),
-         "shoulder": ("time", 0.015 + 0.02 * relax, {"units": "m"}),
-         "centre_of_mass": (("time", "i"), com, {"units": "m"})},
+        {
+            "head": ("time", 0.02 + 0.02 * relax, {"units": "m"}),
+            "shoulder": ("time", 0.015 + 0.02 * relax, {"units": "m"}),
+            "centre_of_mass": (("time", "i"), com, {"units": "m"}),
+        },
         coords={"time": ("time", t, {"units": "s"}), "i": ["x", "y", "z"]},
         attrs={"drum_rpm": 35.0},
     )
@@ -102,11 +100,21 @@ def browser_check(index: pathlib.Path, tmp_path: pathlib.Path) -> dict:
     """Load ``index`` in headless Chromium; return the body attributes its script set."""
     page = index.with_name("_browser_check.html")  # same folder: same relative image paths
     page.write_text(index.read_text(encoding="utf-8").replace("</body>", _CHECK), "utf-8")
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--no-first-run", f"--user-data-dir={tmp_path / 'chromium-profile'}",
-           "--allow-file-access-from-files", "--virtual-time-budget=10000", "--dump-dom",
-           page.as_uri()]
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        f"--user-data-dir={tmp_path / 'chromium-profile'}",
+        "--allow-file-access-from-files",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        page.as_uri(),
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     body = parse(out.stdout).body
     assert body, f"chromium printed no page (rc {out.returncode}): {out.stderr[-2000:]}"
@@ -178,7 +186,8 @@ def test_a_failing_analysis_becomes_a_captioned_note(tmp_path):
     assert [f.name for f in rep.written] == ["map_pressure"]
     (note,) = rep.notes
     assert note.name == "friction_law" and note.note.startswith(
-        "ValueError: no friction law could be fitted: linear (")
+        "ValueError: no friction law could be fitted: linear ("
+    )
     assert "too few bi" in note.note  # the laws' own reason is kept
     page = parse(rep.index.read_text(encoding="utf-8"))
     assert page.images == ["map_pressure.png"] and page.notes == ["friction_law"]

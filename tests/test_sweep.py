@@ -33,8 +33,11 @@ TINY = {"drum_diameter": 0.048, "drum_length": 0.009, "fill": 0.35}
 def _frames(path):
     with h5py.File(path, "r") as f:
         n = f["particles/beads/position/step"].shape[0]
-        return (f["particles/beads/position/value"][:n], f["particles/beads/velocity/value"][:n],
-                float(f["parameters"].attrs["drum_rpm"]))
+        return (
+            f["particles/beads/position/value"][:n],
+            f["particles/beads/velocity/value"][:n],
+            float(f["parameters"].attrs["drum_rpm"]),
+        )
 
 
 def test_parse_rpm_ranges_include_the_stop():
@@ -73,10 +76,12 @@ def test_public_names_and_a_light_import():
     assert gs.MANIFEST == "sweep.json" and gs.REFERENCE_RPM[0] == 7
     assert gs.open_sweep is gf.open_sweep
     # the sweep's own parser imports neither the readers (MDAnalysis) nor the report
-    code = ("import argparse, sys, granflow.sweep; "
-            "granflow.sweep.add_parser(argparse.ArgumentParser().add_subparsers()); "
-            "bad = [m for m in ('MDAnalysis', 'granflow.readers', 'granflow.report') "
-            "if m in sys.modules]; assert not bad, bad")
+    code = (
+        "import argparse, sys, granflow.sweep; "
+        "granflow.sweep.add_parser(argparse.ArgumentParser().add_subparsers()); "
+        "bad = [m for m in ('MDAnalysis', 'granflow.readers', 'granflow.report') "
+        "if m in sys.modules]; assert not bad, bad"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -95,17 +100,30 @@ def test_manifest_is_written_and_checked(tmp_path):
 
 
 def test_manifest_refuses_another_sweep_in_the_same_folder(tmp_path):
-    old = {"scene": TINY, "settle": 0.01, "duration": 0.01, "snapshot_every": 1000,
-           "settle_snapshot_every": 1000, "dt": None, "rpm": [7, 14]}
+    old = {
+        "scene": TINY,
+        "settle": 0.01,
+        "duration": 0.01,
+        "snapshot_every": 1000,
+        "settle_snapshot_every": 1000,
+        "dt": None,
+        "rpm": [7, 14],
+    }
     (tmp_path / "sweep.json").write_text(json.dumps(old))
     check_manifest(tmp_path / "sweep.json", dict(old))  # same parameters: resumes
-    with pytest.raises(SweepError, match=r"holds a sweep with other parameters \(duration: "
-                                         r"0.01 there, 0.02 now\); resume it with the same"):
+    with pytest.raises(
+        SweepError,
+        match=r"holds a sweep with other parameters \(duration: "
+        r"0.01 there, 0.02 now\); resume it with the same",
+    ):
         check_manifest(tmp_path / "sweep.json", {**old, "duration": 0.02})
     check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 14, 21]})  # extends: fine
     check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7]})
-    with pytest.raises(SweepError, match=r"holds a sweep of \[7, 14\] rpm; \[7, 10, 14\] rpm "
-                                         r"would change the starting state"):
+    with pytest.raises(
+        SweepError,
+        match=r"holds a sweep of \[7, 14\] rpm; \[7, 10, 14\] rpm "
+        r"would change the starting state",
+    ):
         check_manifest(tmp_path / "sweep.json", {**old, "rpm": [7, 10, 14]})
 
 
@@ -115,10 +133,31 @@ def swept(tmp_path_factory):
     from granflow.cli import main
 
     out = tmp_path_factory.mktemp("sweep")
-    argv = ["sweep", "--rpm", "20:60:20", "-o", str(out), "--settle", "0.004",
-            "--duration", "0.004", "--snapshot-every", "500", "--workers", "2",
-            "--threads", "1", "--drum-diameter", "0.048", "--drum-length", "0.009",
-            "--fill", "0.35", "--seeds", "2"]
+    argv = [
+        "sweep",
+        "--rpm",
+        "20:60:20",
+        "-o",
+        str(out),
+        "--settle",
+        "0.004",
+        "--duration",
+        "0.004",
+        "--snapshot-every",
+        "500",
+        "--workers",
+        "2",
+        "--threads",
+        "1",
+        "--drum-diameter",
+        "0.048",
+        "--drum-length",
+        "0.009",
+        "--fill",
+        "0.35",
+        "--seeds",
+        "2",
+    ]
     assert main(argv) == 0
     return out
 
@@ -155,7 +194,9 @@ def test_open_sweep_stacks_the_speeds(swept):
     assert float(ds["time"][0]) == 0.0 and ds["run_time"].dims == ("time",)
     for rpm in (20, 40, 60):
         one = gf.open(swept / f"rpm{rpm:03d}.h5", bin_size=2.5)
-        np.testing.assert_array_equal(ds["bead_count"].sel(rpm=rpm).values, one["bead_count"].values)
+        np.testing.assert_array_equal(
+            ds["bead_count"].sel(rpm=rpm).values, one["bead_count"].values
+        )
     with pytest.raises(SweepError, match=r"runs share the speed\(s\) \[20.0\] rpm"):
         open_sweep([swept / "rpm020.h5", swept / "rpm020.h5"])
 
@@ -183,16 +224,44 @@ def test_a_killed_sweep_resumes_and_loses_nothing(swept):
     before = {p: _frames(p) for p in (keep, killed, deleted)}
     mtime = keep.stat().st_mtime_ns
     # a kill in the middle: the run file holds only its first part
-    gf.simulate(gf.Scene.from_run(swept / "settle" / "rpm040.h5"), killed, duration=0.002,
-                snapshot_every=500, progress=False, overwrite=True)
+    gf.simulate(
+        gf.Scene.from_run(swept / "settle" / "rpm040.h5"),
+        killed,
+        duration=0.002,
+        snapshot_every=500,
+        progress=False,
+        overwrite=True,
+    )
     assert not run_complete(killed, 0.004)
     deleted.unlink()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        argv = ["sweep", "--rpm", "20:60:20", "-o", str(swept), "--settle", "0.004",
-                "--duration", "0.004", "--snapshot-every", "500", "--threads", "1",
-                "--drum-diameter", "0.048", "--drum-length", "0.009", "--fill", "0.35",
-                "--seeds", "2", "--scheduler", cluster.scheduler_address]
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        argv = [
+            "sweep",
+            "--rpm",
+            "20:60:20",
+            "-o",
+            str(swept),
+            "--settle",
+            "0.004",
+            "--duration",
+            "0.004",
+            "--snapshot-every",
+            "500",
+            "--threads",
+            "1",
+            "--drum-diameter",
+            "0.048",
+            "--drum-length",
+            "0.009",
+            "--fill",
+            "0.35",
+            "--seeds",
+            "2",
+            "--scheduler",
+            cluster.scheduler_address,
+        ]
         assert main(argv) == 0
     assert keep.stat().st_mtime_ns == mtime  # finished: reused untouched
     for p in (killed, deleted):
@@ -214,8 +283,10 @@ def test_report_of_a_sweep_folder(swept, tmp_path):
     from granflow.report import FIGURES
 
     out = tmp_path / "report"
-    assert main(["report", str(swept), "-o", str(out), "-q", "--first-frame", "0",
-                 "--window", "3"]) == 0
+    assert (
+        main(["report", str(swept), "-o", str(out), "-q", "--first-frame", "0", "--window", "3"])
+        == 0
+    )
     text = (out / "index.html").read_text(encoding="utf-8")
     assert "20, 40, 60 rpm" in text
     for name in FIGURES:
@@ -241,14 +312,34 @@ def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp
     from granflow.cli import main
 
     def argv(out):
-        return ["sweep", "--rpm", "20:60:20", "-o", str(out), "--settle", "0.01",
-                "--duration", "0.04", "--snapshot-every", "500", "--workers", "2",
-                "--threads", "1", "--drum-diameter", "0.048", "--drum-length", "0.009",
-                "--fill", "0.35"]
+        return [
+            "sweep",
+            "--rpm",
+            "20:60:20",
+            "-o",
+            str(out),
+            "--settle",
+            "0.01",
+            "--duration",
+            "0.04",
+            "--snapshot-every",
+            "500",
+            "--workers",
+            "2",
+            "--threads",
+            "1",
+            "--drum-diameter",
+            "0.048",
+            "--drum-length",
+            "0.009",
+            "--fill",
+            "0.35",
+        ]
 
     killed = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "granflow.cli", *argv(killed)],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granflow.cli", *argv(killed)], stdout=subprocess.PIPE, text=True
+    )
     try:
         for line in proc.stdout:
             if "settled 40 rpm" in line:
@@ -271,8 +362,13 @@ def test_a_sweep_killed_by_sigkill_continues_and_equals_an_uninterrupted_one(tmp
 
 def test_open_sweep_pads_a_shorter_run_with_nan(swept, tmp_path):
     short = tmp_path / "rpm050.h5"
-    gf.simulate(gf.Scene.from_run(swept / "settle" / "rpm040.h5", rpm=50), short,
-                duration=0.002, snapshot_every=500, progress=False)
+    gf.simulate(
+        gf.Scene.from_run(swept / "settle" / "rpm040.h5", rpm=50),
+        short,
+        duration=0.002,
+        snapshot_every=500,
+        progress=False,
+    )
     ds = open_sweep([swept / "rpm020.h5", short])
     n_long = gf.open(swept / "rpm020.h5").sizes["time"]
     n_short = gf.open(short).sizes["time"]
@@ -284,11 +380,19 @@ def test_open_sweep_pads_a_shorter_run_with_nan(swept, tmp_path):
 
 def test_open_sweep_refuses_runs_of_different_drums(swept, tmp_path):
     other = tmp_path / "rpm030.h5"
-    gf.simulate(gf.Scene.drum(rpm=30, drum_diameter=0.06, drum_length=0.009, fill=0.3),
-                other, duration=0.001, snapshot_every=500, progress=False)
-    with pytest.raises(SweepError, match=r"rpm030\.h5: its bin grid along x differs from .*"
-                                         r"rpm020\.h5's \(\d+ vs \d+ bins\); a sweep needs runs "
-                                         r"of the same drum"):
+    gf.simulate(
+        gf.Scene.drum(rpm=30, drum_diameter=0.06, drum_length=0.009, fill=0.3),
+        other,
+        duration=0.001,
+        snapshot_every=500,
+        progress=False,
+    )
+    with pytest.raises(
+        SweepError,
+        match=r"rpm030\.h5: its bin grid along x differs from .*"
+        r"rpm020\.h5's \(\d+ vs \d+ bins\); a sweep needs runs "
+        r"of the same drum",
+    ):
         open_sweep([swept / "rpm020.h5", other])
 
 
@@ -300,9 +404,19 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
     from granflow.sweep._run import _simulate
 
     scene = gf.Scene.drum(rpm=20, seed=2, **TINY)
-    spec = RunSpec(rpm=20, seed=2, index=0, settle_path="", run_path="", settle=0.0,
-                   duration=0.002, snapshot_every=500, settle_snapshot_every=500, dt=None,
-                   threads=1)
+    spec = RunSpec(
+        rpm=20,
+        seed=2,
+        index=0,
+        settle_path="",
+        run_path="",
+        settle=0.0,
+        duration=0.002,
+        snapshot_every=500,
+        settle_snapshot_every=500,
+        dt=None,
+        threads=1,
+    )
     fresh, killed = tmp_path / "fresh.h5", tmp_path / "killed.h5"
     _simulate(scene, fresh, 0.002, spec, 500)
     gf.simulate(scene, killed, duration=0.002, snapshot_every=500, progress=False, threads=1)

@@ -29,8 +29,7 @@ print(scene)
 # ``snapshot_every`` steps between frames; the default time step is tc / 50. The file is
 # valid at every instant: a killed run continues with ``resume=True``.
 out = tempfile.mkdtemp()
-result = gf.simulate(scene, f"{out}/run.h5", duration=0.01, snapshot_every=1000,
-                     progress=False)
+result = gf.simulate(scene, f"{out}/run.h5", duration=0.01, snapshot_every=1000, progress=False)
 print(result)
 
 # %%

@@ -30,9 +30,17 @@ ax.set_title("|v|")
 # %%
 # The figure set
 # --------------
-names = ["stress_kinetic_norm", "stress_contact_norm", "shear_stress_norm", "pressure",
-         "packing_fraction", "velocity_gradient_norm", "velocity_gradient_relative_error",
-         "inertial_number", "friction"]
+names = [
+    "stress_kinetic_norm",
+    "stress_contact_norm",
+    "shear_stress_norm",
+    "pressure",
+    "packing_fraction",
+    "velocity_gradient_norm",
+    "velocity_gradient_relative_error",
+    "inertial_number",
+    "friction",
+]
 fig, axes = plt.subplots(3, 3, figsize=(12, 11), layout="constrained")
 for ax, name in zip(axes.flat, names):
     pooled.granflow.map(name, ax=ax)

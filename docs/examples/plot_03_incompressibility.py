@@ -35,5 +35,7 @@ ax.set_xscale("log")
 ax.set_xlabel("|D_vol| / |D_dev|")
 ax.set_ylabel("bins x windows")
 plt.show()
-print(f"{np.mean(r < 0.1):.0%} of the bins have |D_vol| < 0.1 |D_dev|; "
-      f"median ratio {np.median(r):.3f}")
+print(
+    f"{np.mean(r < 0.1):.0%} of the bins have |D_vol| < 0.1 |D_dev|; "
+    f"median ratio {np.median(r):.3f}"
+)

@@ -32,8 +32,10 @@ b.set_xlabel("θ (degree)")
 b.set_ylabel("fraction of bins")
 plt.show()
 theta = pooled.coaxiality.where(pooled.inside).values
-print(f"median θ = {np.nanmedian(theta):.1f}°, {np.mean(theta[np.isfinite(theta)] < 10):.0%} "
-      "of the bins below 10°")
+print(
+    f"median θ = {np.nanmedian(theta):.1f}°, {np.mean(theta[np.isfinite(theta)] < 10):.0%} "
+    "of the bins below 10°"
+)
 
 # %%
 # The tensor measures

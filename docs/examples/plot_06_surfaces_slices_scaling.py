@@ -35,8 +35,10 @@ plt.show()
 # ---------------
 fit = gf.features.fit_scaling(sl)
 m = fit["value"].sel(param="m")
-print(f"m = {float(m):.2f}, 95 % interval [{float(fit.ci_low.sel(param='m')):.2f}, "
-      f"{float(fit.ci_high.sel(param='m')):.2f}]; <v_t> ~ h^{2 * float(m) - 1:.2f}")
+print(
+    f"m = {float(m):.2f}, 95 % interval [{float(fit.ci_low.sel(param='m')):.2f}, "
+    f"{float(fit.ci_high.sel(param='m')):.2f}]; <v_t> ~ h^{2 * float(m) - 1:.2f}"
+)
 ax = gf.plot.plot_scaling(sl, fit)
 ax.set_xscale("log")
 ax.set_yscale("log")

@@ -19,8 +19,10 @@ from granflow.data import SWEEP, sweep_runs
 
 print(SWEEP)  # the arguments of granflow.sweep.sweep
 result = sweep_runs()
-print(f"{len(result.rpm)} speeds in {result.seconds:.1f} s, "
-      f"{len(result.reused)} run files reused from a previous build")
+print(
+    f"{len(result.rpm)} speeds in {result.seconds:.1f} s, "
+    f"{len(result.reused)} run files reused from a previous build"
+)
 
 runs = gf.open_sweep(result.out_dir)
 runs

@@ -39,10 +39,24 @@ out = pathlib.Path(tempfile.mkdtemp()) / "lammps_drum.h5"
 with warnings.catch_warnings():
     # later frames do not balance to round-off (below); the converter says so
     warnings.simplefilter("ignore", lammps.ForceBalanceWarning)
-    lammps.convert(data / "atoms.si.dump", out, contacts=data / "contacts.si.dump.gz",
-                   dt=5e-6, preset="lammps", drum_radius=0.018, gravity=9.81)
+    lammps.convert(
+        data / "atoms.si.dump",
+        out,
+        contacts=data / "contacts.si.dump.gz",
+        dt=5e-6,
+        preset="lammps",
+        drum_radius=0.018,
+        gravity=9.81,
+    )
 ds = gf.open(out, bin_size=2.0)
-print(ds.sizes["time"], "frames at steps", ds.step.values, "; ", int(ds["bead_count"].isel(time=0).sum()), "beads")
+print(
+    ds.sizes["time"],
+    "frames at steps",
+    ds.step.values,
+    "; ",
+    int(ds["bead_count"].isel(time=0).sum()),
+    "beads",
+)
 
 # %%
 # Maps
@@ -79,8 +93,13 @@ import MDAnalysis as mda
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # MDAnalysis's notes on guessed attributes
-    u = mda.Universe(str(data / "atoms.si.dump"), format="LAMMPSDUMP",
-                     topology_format="LAMMPSDUMP", dt=5e-6, additional_columns=["radius"])
+    u = mda.Universe(
+        str(data / "atoms.si.dump"),
+        format="LAMMPSDUMP",
+        topology_format="LAMMPSDUMP",
+        dt=5e-6,
+        additional_columns=["radius"],
+    )
 du = gf.open(u, units="si", drum_radius=0.018, bin_size=2.0)
 diff = float(np.nanmax(np.abs(du.velocity - ds.velocity)) / np.nanmax(np.abs(ds.velocity)))
 print(f"velocity of the Universe vs the converted file: {diff:.1g} (float32 positions)")

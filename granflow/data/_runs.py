@@ -20,9 +20,12 @@ if TYPE_CHECKING:  # the sweep module pulls in dask.distributed: only when a swe
 #: flows steadily from then on (the gallery's first example shows
 #: :func:`granflow.features.steady_state` on it).
 RUNS: dict[str, dict] = {
-    "drum": {"scene": {"rpm": 35, "drum_diameter": 0.075, "drum_length": 0.012, "fill": 0.4,
-                       "seed": 0},
-             "duration": 1.2, "snapshot_every": 5000, "settle": 0.6},
+    "drum": {
+        "scene": {"rpm": 35, "drum_diameter": 0.075, "drum_length": 0.012, "fill": 0.4, "seed": 0},
+        "duration": 1.2,
+        "snapshot_every": 5000,
+        "settle": 0.6,
+    },
 }
 
 #: Recipe of :func:`sweep_runs`: the keyword arguments of :func:`granflow.sweep.sweep`.
@@ -77,9 +80,15 @@ def _key(recipe: dict) -> str:
     return hashlib.sha1(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:10]
 
 
-def simulate_cached(scene: dict, path: str | os.PathLike, duration: float,
-                    snapshot_every: int, *, threads: int | None = None,
-                    progress: bool = False) -> pathlib.Path:
+def simulate_cached(
+    scene: dict,
+    path: str | os.PathLike,
+    duration: float,
+    snapshot_every: int,
+    *,
+    threads: int | None = None,
+    progress: bool = False,
+) -> pathlib.Path:
     """Simulate a drum into ``path`` unless it is there: reuse a finished run, resume a partial one.
 
     Parameters
@@ -117,14 +126,21 @@ def simulate_cached(scene: dict, path: str | os.PathLike, duration: float,
         return path
     if path.exists():
         try:
-            gf.simulate(None, path, duration=duration, resume=True, progress=progress,
-                        threads=threads)
+            gf.simulate(
+                None, path, duration=duration, resume=True, progress=progress, threads=threads
+            )
             return path
         except Exception:  # noqa: BLE001 - killed before its first checkpoint: start again
             pass
-    gf.simulate(gf.Scene.drum(**scene), path, duration=duration,
-                snapshot_every=snapshot_every, progress=progress, threads=threads,
-                overwrite=True)
+    gf.simulate(
+        gf.Scene.drum(**scene),
+        path,
+        duration=duration,
+        snapshot_every=snapshot_every,
+        progress=progress,
+        threads=threads,
+        overwrite=True,
+    )
     return path
 
 
@@ -158,8 +174,9 @@ def run(name: str = "drum", *, progress: bool = False) -> pathlib.Path:
         raise KeyError(f"unknown example run {name!r}; expected one of {sorted(RUNS)}")
     recipe = RUNS[name]
     path = cache_dir() / f"{name}-{_key(recipe)}.h5"
-    return simulate_cached(recipe["scene"], path, recipe["duration"], recipe["snapshot_every"],
-                           progress=progress)
+    return simulate_cached(
+        recipe["scene"], path, recipe["duration"], recipe["snapshot_every"], progress=progress
+    )
 
 
 def drum_run(*, progress: bool = False) -> pathlib.Path:
@@ -224,8 +241,10 @@ def steady_frame(path: str | os.PathLike, settle: float | None = None) -> int:
     if settle is None:
         name, _, key = pathlib.Path(path).stem.rpartition("-")
         if name not in RUNS or key != _key(RUNS[name]):
-            raise ValueError(f"steady_frame: {os.fspath(path)!r} is not an example run of "
-                             f"granflow.data.run(); pass settle= (s)")
+            raise ValueError(
+                f"steady_frame: {os.fspath(path)!r} is not an example run of "
+                f"granflow.data.run(); pass settle= (s)"
+            )
         settle = RUNS[name]["settle"]
     with H5MDSource(path) as src:
         t = np.asarray(src.time)
@@ -268,5 +287,4 @@ def sweep_runs(*, workers: int = 2, progress: bool = False) -> SweepResult:
     recipe = dict(SWEEP)
     # the sweep folder resumes only the same sweep, so its name holds the recipe
     folder = cache_dir() / f"sweep-{_key(recipe)}"
-    return sweep(recipe.pop("rpm"), folder, workers=workers, threads=1, progress=progress,
-                 **recipe)
+    return sweep(recipe.pop("rpm"), folder, workers=workers, threads=1, progress=progress, **recipe)

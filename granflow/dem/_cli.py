@@ -37,7 +37,12 @@ _DRUM_FLAGS = (
 #: flags that change the drum's speed; they also apply to a scene file and to --from-run
 _SPEED_FLAGS = (
     ("--rpm", "rpm", "float", "drum speed [rev min-1] (default 35)"),
-    ("--rpm-final", "rpm_final", "float", "ramp the speed linearly to this rpm (needs --ramp-steps)"),
+    (
+        "--rpm-final",
+        "rpm_final",
+        "float",
+        "ramp the speed linearly to this rpm (needs --ramp-steps)",
+    ),
     ("--ramp-steps", "ramp_steps", "int", "length of the speed ramp [integrator steps]"),
 )
 
@@ -85,47 +90,110 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_argument_group("what to run (one of)")
-    src.add_argument("scene", nargs="?", metavar="SCENE",
-                     help="scene file (.toml or .json) written by Scene.to_file, or with a "
-                     "[drum_scene] table of Scene.drum arguments")
-    src.add_argument("--from-run", metavar="RUN.h5", type=pathlib.Path,
-                     help="start from a frame of an earlier run (Scene.from_run)")
-    src.add_argument("--frame", type=_number("int"), default=-1, metavar="K",
-                     help="frame of --from-run to start from (default -1: the last)")
-    src.add_argument("--resume", metavar="RUN.h5", type=pathlib.Path,
-                     help="continue a finished or killed run in place, from its checkpoint")
-    src.add_argument("--previous-checkpoint", action="store_true",
-                     help="with --resume: drop a damaged newest checkpoint and continue from "
-                     "the previous one (the error of a damaged checkpoint says when)")
+    src.add_argument(
+        "scene",
+        nargs="?",
+        metavar="SCENE",
+        help="scene file (.toml or .json) written by Scene.to_file, or with a "
+        "[drum_scene] table of Scene.drum arguments",
+    )
+    src.add_argument(
+        "--from-run",
+        metavar="RUN.h5",
+        type=pathlib.Path,
+        help="start from a frame of an earlier run (Scene.from_run)",
+    )
+    src.add_argument(
+        "--frame",
+        type=_number("int"),
+        default=-1,
+        metavar="K",
+        help="frame of --from-run to start from (default -1: the last)",
+    )
+    src.add_argument(
+        "--resume",
+        metavar="RUN.h5",
+        type=pathlib.Path,
+        help="continue a finished or killed run in place, from its checkpoint",
+    )
+    src.add_argument(
+        "--previous-checkpoint",
+        action="store_true",
+        help="with --resume: drop a damaged newest checkpoint and continue from "
+        "the previous one (the error of a damaged checkpoint says when)",
+    )
 
     drum = p.add_argument_group("drum scene (Scene.drum; defaults: the scaled reference drum)")
     for flag, dest, kind, text in _DRUM_FLAGS + _SPEED_FLAGS:
         metavar = {"length": "M", "fraction": "F", "int": "N", "nonneg": "V"}.get(kind, "RPM")
-        drum.add_argument(flag, dest=dest, type=_number(kind), default=None, help=text,
-                          metavar=metavar)
-    drum.add_argument("--no-tension", action="store_true", default=None,
-                      help="normal force never pulls (damping recalibrated to keep en)")
+        drum.add_argument(
+            flag, dest=dest, type=_number(kind), default=None, help=text, metavar=metavar
+        )
+    drum.add_argument(
+        "--no-tension",
+        action="store_true",
+        default=None,
+        help="normal force never pulls (damping recalibrated to keep en)",
+    )
 
     run_ = p.add_argument_group("run")
-    run_.add_argument("-o", "--output", type=pathlib.Path, metavar="OUT.h5",
-                      help="trajectory file to write (H5MD)")
-    run_.add_argument("--duration", metavar="S", type=_number("positive"), default=None,
-                      help="simulated time of the whole run [s] (default 1.0; with --resume: "
-                      "the total to reach, default: the duration the run was started with)")
-    run_.add_argument("--dt", metavar="S", type=_number("positive"), default=None,
-                      help="time step [s] (default: from the contact duration tc)")
-    run_.add_argument("--snapshot-every", metavar="STEPS", type=_number("posint"), default=None,
-                      help="integrator steps between snapshots (default 10000)")
-    run_.add_argument("--threads", metavar="N", type=_number("posint"), default=None,
-                      help="numba threads (default: all cores)")
-    run_.add_argument("--skin", metavar="M", type=_number("length"), default=None,
-                      help="Verlet skin of the neighbour lists [m] (default 0.1 bead diameter)")
-    run_.add_argument("--compression", choices=("gzip", "lzf", "none"), default=None,
-                      help="filter of the per-frame datasets (default gzip, level 1)")
+    run_.add_argument(
+        "-o",
+        "--output",
+        type=pathlib.Path,
+        metavar="OUT.h5",
+        help="trajectory file to write (H5MD)",
+    )
+    run_.add_argument(
+        "--duration",
+        metavar="S",
+        type=_number("positive"),
+        default=None,
+        help="simulated time of the whole run [s] (default 1.0; with --resume: "
+        "the total to reach, default: the duration the run was started with)",
+    )
+    run_.add_argument(
+        "--dt",
+        metavar="S",
+        type=_number("positive"),
+        default=None,
+        help="time step [s] (default: from the contact duration tc)",
+    )
+    run_.add_argument(
+        "--snapshot-every",
+        metavar="STEPS",
+        type=_number("posint"),
+        default=None,
+        help="integrator steps between snapshots (default 10000)",
+    )
+    run_.add_argument(
+        "--threads",
+        metavar="N",
+        type=_number("posint"),
+        default=None,
+        help="numba threads (default: all cores)",
+    )
+    run_.add_argument(
+        "--skin",
+        metavar="M",
+        type=_number("length"),
+        default=None,
+        help="Verlet skin of the neighbour lists [m] (default 0.1 bead diameter)",
+    )
+    run_.add_argument(
+        "--compression",
+        choices=("gzip", "lzf", "none"),
+        default=None,
+        help="filter of the per-frame datasets (default gzip, level 1)",
+    )
     run_.add_argument("--overwrite", action="store_true", help="replace an existing OUT.h5")
     run_.add_argument("--no-progress", action="store_true", help="no progress bar")
-    run_.add_argument("--write-scene", type=pathlib.Path, metavar="SCENE.toml",
-                      help="write the scene (.toml or .json) and stop, without simulating")
+    run_.add_argument(
+        "--write-scene",
+        type=pathlib.Path,
+        metavar="SCENE.toml",
+        help="write the scene (.toml or .json) and stop, without simulating",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -145,9 +213,14 @@ def _command_line(args: argparse.Namespace) -> str:
     for flag, dest, _, _ in _DRUM_FLAGS + _SPEED_FLAGS:
         if getattr(args, dest) is not None:
             words += [flag, repr(getattr(args, dest))]
-    for flag, dest in (("--duration", "duration"), ("--dt", "dt"),
-                       ("--snapshot-every", "snapshot_every"), ("--threads", "threads"),
-                       ("--skin", "skin"), ("--compression", "compression")):
+    for flag, dest in (
+        ("--duration", "duration"),
+        ("--dt", "dt"),
+        ("--snapshot-every", "snapshot_every"),
+        ("--threads", "threads"),
+        ("--skin", "skin"),
+        ("--compression", "compression"),
+    ):
         if getattr(args, dest) is not None:
             words += [flag, str(getattr(args, dest))]
     if args.no_tension:
@@ -199,25 +272,40 @@ def build_scene(args):
 
 
 def _check_sources(args) -> None:
-    sources = [name for name, given in (
-        (f"scene file {args.scene}", args.scene is not None),
-        ("--from-run", args.from_run is not None),
-        ("--resume", args.resume is not None),
-    ) if given]
+    sources = [
+        name
+        for name, given in (
+            (f"scene file {args.scene}", args.scene is not None),
+            ("--from-run", args.from_run is not None),
+            ("--resume", args.resume is not None),
+        )
+        if given
+    ]
     if len(sources) > 1:
-        raise UserError(f"give one of a scene file, --from-run or --resume; got {' and '.join(sources)}")
+        raise UserError(
+            f"give one of a scene file, --from-run or --resume; got {' and '.join(sources)}"
+        )
     if args.previous_checkpoint and args.resume is None:
-        raise UserError("--previous-checkpoint chooses the checkpoint of --resume; give "
-                        "--resume RUN.h5 too")
+        raise UserError(
+            "--previous-checkpoint chooses the checkpoint of --resume; give --resume RUN.h5 too"
+        )
     if args.frame != -1 and args.from_run is None:
         raise UserError("--frame selects a frame of --from-run; give --from-run RUN.h5 too")
     if args.resume is not None:
         flags = _flag_names(args, _DRUM_FLAGS + _SPEED_FLAGS)
-        flags += [f for f, v in (("--dt", args.dt), ("--no-tension", args.no_tension),
-                                 ("--snapshot-every", args.snapshot_every),
-                                 ("--skin", args.skin), ("--compression", args.compression),
-                                 ("--overwrite", args.overwrite or None),
-                                 ("--write-scene", args.write_scene)) if v is not None]
+        flags += [
+            f
+            for f, v in (
+                ("--dt", args.dt),
+                ("--no-tension", args.no_tension),
+                ("--snapshot-every", args.snapshot_every),
+                ("--skin", args.skin),
+                ("--compression", args.compression),
+                ("--overwrite", args.overwrite or None),
+                ("--write-scene", args.write_scene),
+            )
+            if v is not None
+        ]
         if flags:
             raise UserError(
                 f"--resume continues {args.resume} with the scene and settings it was started "
@@ -232,9 +320,11 @@ def _check_sources(args) -> None:
         if not args.resume.is_file():
             raise UserError(f"{args.resume}: no such run to resume")
         if _is_live(args.resume):
-            raise UserError(f"{args.resume}: is being written by a running simulation; wait "
-                            "for it to finish (or stop it with Ctrl-C), then --resume "
-                            f"{args.resume}")
+            raise UserError(
+                f"{args.resume}: is being written by a running simulation; wait "
+                "for it to finish (or stop it with Ctrl-C), then --resume "
+                f"{args.resume}"
+            )
         return
     if args.write_scene is None and args.output is None:
         raise UserError("give the output file: -o OUT.h5")
@@ -247,15 +337,21 @@ def _check_sources(args) -> None:
         if out.is_dir():
             raise UserError(f"{out}: is a directory; give a file name, e.g. -o {out / 'run.h5'}")
         if out.exists() and not args.overwrite:
-            raise UserError(f"{out}: already exists; add --overwrite to replace it, or "
-                            f"--resume {out} to continue it")
+            raise UserError(
+                f"{out}: already exists; add --overwrite to replace it, or "
+                f"--resume {out} to continue it"
+            )
         if out.exists() and not out.is_file():
-            raise UserError(f"{out}: is not a regular file (a device, a pipe or a socket); "
-                            "give a file name for the trajectory, e.g. -o run.h5")
+            raise UserError(
+                f"{out}: is not a regular file (a device, a pipe or a socket); "
+                "give a file name for the trajectory, e.g. -o run.h5"
+            )
         if out.exists() and _is_live(out):
-            raise UserError(f"{out}: is being written by a running simulation; --overwrite "
-                            "would destroy it. Wait for it to finish (or stop it and "
-                            f"--resume {out} later), or choose another -o")
+            raise UserError(
+                f"{out}: is being written by a running simulation; --overwrite "
+                "would destroy it. Wait for it to finish (or stop it and "
+                f"--resume {out} later), or choose another -o"
+            )
         if not out.parent.exists():
             raise UserError(f"{out.parent}: folder does not exist (for -o {out})")
         for other in (args.from_run, pathlib.Path(args.scene) if args.scene else None):
@@ -315,8 +411,9 @@ def _run(args: argparse.Namespace) -> int:
                 from granflow.h5md.checkpoint import discard_newest
 
                 step = discard_newest(target)
-                print(f"{target}: newest checkpoint dropped; continuing from step {step}",
-                      flush=True)
+                print(
+                    f"{target}: newest checkpoint dropped; continuing from step {step}", flush=True
+                )
             print(f"resuming {target} up to t = {kw['duration']:g} s", flush=True)
             with run_annotations(duration=kw["duration"]):
                 result = simulate(None, target, resume=True, **kw)
@@ -336,18 +433,26 @@ def _run(args: argparse.Namespace) -> int:
             duration = kw.get("duration", _default(simulate, "duration"))
             print(f"simulating {scene!r} for {duration} s into {target}", flush=True)
             command = _command_line(args)
-            with run_annotations(duration=duration if duration != "?" else None,
-                                 command=command):
+            with run_annotations(duration=duration if duration != "?" else None, command=command):
                 result = simulate(scene, target, **kw)
     except KeyboardInterrupt:
         where = args.resume or args.output
-        print(f"\ninterrupted; the snapshots written so far are in {where}; continue with: "
-              f"granflow simulate --resume {where}", file=sys.stderr)
+        print(
+            f"\ninterrupted; the snapshots written so far are in {where}; continue with: "
+            f"granflow simulate --resume {where}",
+            file=sys.stderr,
+        )
         return 130
     except UserError as exc:
         return _fail(exc)
-    except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
-            PermissionError, FloatingPointError) as exc:
+    except (
+        ValueError,
+        FileNotFoundError,
+        FileExistsError,
+        IsADirectoryError,
+        PermissionError,
+        FloatingPointError,
+    ) as exc:
         # SceneError, TrajectoryFormatError, DiskFullError, LiveRunError, a refused dt ...
         # are ValueErrors with messages written for users; FloatingPointError is an
         # integration that blew up, whose message says to lower dt
@@ -414,8 +519,10 @@ def _report(path: pathlib.Path, result) -> None:
         frames = None
     if getattr(result, "steps_run", None) == 0:
         t = getattr(result, "steps", 0) * getattr(result, "dt", float("nan"))
-        print(f"nothing to run: {path} is already at t = {t:g} s (step {result.steps}); give a "
-              "longer --duration (the total simulated time) to continue it")
+        print(
+            f"nothing to run: {path} is already at t = {t:g} s (step {result.steps}); give a "
+            "longer --duration (the total simulated time) to continue it"
+        )
         return
     size = path.stat().st_size / 1e6 if path.is_file() else float("nan")
     extra = f"{frames} snapshots, " if frames is not None else ""

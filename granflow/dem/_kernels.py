@@ -130,8 +130,16 @@ def drift(beads, params):
     ``beads`` (:class:`~granflow.dem._state.Beads`) is updated in place; ``params``
     (:class:`~granflow.dem._state.Params`) gives dt and gravity.
     """
-    x, v, w, vp, wp, f, tq, x_ref = (beads.x, beads.v, beads.w, beads.vp, beads.wp, beads.f,
-                                     beads.tq, beads.x_ref)
+    x, v, w, vp, wp, f, tq, x_ref = (
+        beads.x,
+        beads.v,
+        beads.w,
+        beads.vp,
+        beads.wp,
+        beads.f,
+        beads.tq,
+        beads.x_ref,
+    )
     inv_m = beads.inv_m
     inv_i = beads.inv_i
     g = params.g
@@ -280,8 +288,9 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
             mj = mass[j]
             meff = mi * mj / (mi + mj)
             vn = (v[j, 0] - v[i, 0]) * nx + (v[j, 1] - v[i, 1]) * ny + (v[j, 2] - v[i, 2]) * nz
-            vnp = ((vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny
-                   + (vp[j, 2] - vp[i, 2]) * nz)
+            vnp = (
+                (vp[j, 0] - vp[i, 0]) * nx + (vp[j, 1] - vp[i, 1]) * ny + (vp[j, 2] - vp[i, 2]) * nz
+            )
             delta = rs - d
             if delta > 0.0:
                 wd = _onset_weight(was, delta, vn, dt)
@@ -343,8 +352,14 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
     chunks, spill_off = chunking.bounds, chunking.spill_off
     spill_f, spill_t = chunking.spill_f, chunking.spill_t
     selk, gx, gy, gz, gd = scratch.selk, scratch.gx, scratch.gy, scratch.gz, scratch.gd
-    ofx, ofy, ofz, ocx, ocy, ocz = (scratch.ofx, scratch.ofy, scratch.ofz, scratch.ocx,
-                                    scratch.ocy, scratch.ocz)
+    ofx, ofy, ofz, ocx, ocy, ocz = (
+        scratch.ofx,
+        scratch.ofy,
+        scratch.ofz,
+        scratch.ocx,
+        scratch.ocy,
+        scratch.ocz,
+    )
     ohx, ohy, ohz, otc = scratch.ohx, scratch.ohy, scratch.ohz, scratch.otc
     kf = coef[0]
     gf = coef[1]
@@ -497,8 +512,36 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
 
 
 @njit(cache=True)
-def _wall_contact(delta, nx, ny, nz, lever, vwx, vwy, vwz, vx, vy, vz, wx, wy, wz,
-                  pvx, pvy, pvz, pwx, pwy, pwz, m, hist, ih, coef, rot, no_tension, dt, was):
+def _wall_contact(
+    delta,
+    nx,
+    ny,
+    nz,
+    lever,
+    vwx,
+    vwy,
+    vwz,
+    vx,
+    vy,
+    vz,
+    wx,
+    wy,
+    wz,
+    pvx,
+    pvy,
+    pvz,
+    pwx,
+    pwy,
+    pwz,
+    m,
+    hist,
+    ih,
+    coef,
+    rot,
+    no_tension,
+    dt,
+    was,
+):
     """Force on a bead by a wall (body j: infinite mass, surface velocity vw).
 
     Returns (fx, fy, fz, tx, ty, tz): force on the bead and torque about its centre.
@@ -640,8 +683,16 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
     the beads and one parallel region fewer per step), and the largest squared
     displacement since ``x_ref`` is returned as :func:`drift` returns it (else 0).
     """
-    x, v, w, vp, wp, f, tq, x_ref = (beads.x, beads.v, beads.w, beads.vp, beads.wp, beads.f,
-                                     beads.tq, beads.x_ref)
+    x, v, w, vp, wp, f, tq, x_ref = (
+        beads.x,
+        beads.v,
+        beads.w,
+        beads.vp,
+        beads.wp,
+        beads.f,
+        beads.tq,
+        beads.x_ref,
+    )
     rad, mass, inv_m, inv_i = beads.rad, beads.mass, beads.inv_m, beads.inv_i
     g, dt, no_tension, fric_pairs = params.g, params.dt, params.no_tension, params.fric_pairs
     chunks, spill_off = chunking.bounds, chunking.spill_off
@@ -680,8 +731,9 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
         zi = x[i, 2]
         inner = drum_radius - ri
         # (far from the drum and not flagged: nothing to do, its spring and flag are zero)
-        near_drum = drum_radius > 0.0 and (xi * xi + zi * zi > (1.0 - 1e-9) * inner * inner
-                                           or inner <= 0.0 or drum_touch[i] != 0)
+        near_drum = drum_radius > 0.0 and (
+            xi * xi + zi * zi > (1.0 - 1e-9) * inner * inner or inner <= 0.0 or drum_touch[i] != 0
+        )
         if not near_drum and nwall == 0:
             continue
         wx = 0.0
@@ -708,10 +760,35 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
                 cx = drum_radius * nx
                 cz = drum_radius * nz
                 fw = _wall_contact(
-                    delta, nx, 0.0, nz, ri, omega * cz, 0.0, -omega * cx,
-                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
-                    vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
-                    drum_hist, i, drum_coef, rot, no_tension, dt, was)
+                    delta,
+                    nx,
+                    0.0,
+                    nz,
+                    ri,
+                    omega * cz,
+                    0.0,
+                    -omega * cx,
+                    v[i, 0],
+                    v[i, 1],
+                    v[i, 2],
+                    wx,
+                    wy,
+                    wz,
+                    vp[i, 0],
+                    vp[i, 1],
+                    vp[i, 2],
+                    pwx,
+                    pwy,
+                    pwz,
+                    mass[i],
+                    drum_hist,
+                    i,
+                    drum_coef,
+                    rot,
+                    no_tension,
+                    dt,
+                    was,
+                )
                 _add_wall_force(i, i, delta, fw, drum_hist, drum_touch, drum_force, f, tq, rot)
             else:
                 _end_wall_contact(i, drum_hist, drum_touch, rot)
@@ -728,10 +805,35 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
             was = wall_touch[slot]
             if (delta > 0.0 or was == 1) and dist > 0.0:
                 fw = _wall_contact(
-                    delta, -qx, -qy, -qz, ri, 0.0, 0.0, 0.0,
-                    v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
-                    vp[i, 0], vp[i, 1], vp[i, 2], pwx, pwy, pwz, mass[i],
-                    wall_hist, slot, wall_coef[wk], rot, no_tension, dt, was)
+                    delta,
+                    -qx,
+                    -qy,
+                    -qz,
+                    ri,
+                    0.0,
+                    0.0,
+                    0.0,
+                    v[i, 0],
+                    v[i, 1],
+                    v[i, 2],
+                    wx,
+                    wy,
+                    wz,
+                    vp[i, 0],
+                    vp[i, 1],
+                    vp[i, 2],
+                    pwx,
+                    pwy,
+                    pwz,
+                    mass[i],
+                    wall_hist,
+                    slot,
+                    wall_coef[wk],
+                    rot,
+                    no_tension,
+                    dt,
+                    was,
+                )
                 _add_wall_force(i, slot, delta, fw, wall_hist, wall_touch, wall_force, f, tq, rot)
             else:
                 _end_wall_contact(slot, wall_hist, wall_touch, rot)
@@ -778,8 +880,9 @@ def _omega_at(step, rpm, rpm_final, ramp_steps):
 
 
 @njit(cache=True)
-def advance(n_steps, step0, half_skin2, d2, beads, params, nlist, pstate, chunking, scratch,
-            drum, walls):
+def advance(
+    n_steps, step0, half_skin2, d2, beads, params, nlist, pstate, chunking, scratch, drum, walls
+):
     """Up to ``n_steps`` steps (pairs, then kick + next drift), from step ``step0``.
 
     The step loop of ``Engine.step`` in compiled code (no interpreter work per step: it

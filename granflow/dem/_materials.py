@@ -65,8 +65,13 @@ class Material:
     contact_duration: float
 
     def __post_init__(self):
-        for name in ("density", "friction", "restitution_normal",
-                     "restitution_tangential", "contact_duration"):
+        for name in (
+            "density",
+            "friction",
+            "restitution_normal",
+            "restitution_tangential",
+            "contact_duration",
+        ):
             value = getattr(self, name)
             try:
                 value = float(value)
@@ -96,7 +101,7 @@ class Material:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Material":
+    def from_dict(cls, data: dict) -> Material:
         """Build a material from :meth:`to_dict`'s form; unknown keys are an error."""
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - fields
@@ -108,11 +113,21 @@ class Material:
 
 
 #: The reference study's glass beads (docs/science.rst, Table 3.1; density 2500 kg/m3 assumed).
-GLASS = Material(density=2500.0, friction=0.5, restitution_normal=0.56,
-                 restitution_tangential=0.46, contact_duration=1e-4)
+GLASS = Material(
+    density=2500.0,
+    friction=0.5,
+    restitution_normal=0.56,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
 #: The reference study's drum wall (Table 3.1); density is not used for walls.
-STEEL = Material(density=7800.0, friction=0.95, restitution_normal=0.46,
-                 restitution_tangential=0.46, contact_duration=1e-4)
+STEEL = Material(
+    density=7800.0,
+    friction=0.95,
+    restitution_normal=0.46,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
 
 
 def _linear(e: float, tc: float) -> tuple[float, float]:
@@ -143,6 +158,7 @@ def two_body_no_tension(zeta: float) -> tuple[float, float]:
     if zeta == 0.0:
         return 1.0, math.pi
     wd = math.sqrt(1.0 - zeta * zeta)  # in units of w0
+
     # xi(t) = e^{-zeta t} sin(wd t) / wd ; xi'(t) = e^{-zeta t} (cos(wd t) - zeta/wd sin(wd t))
     def force(t):
         s, c = math.sin(wd * t), math.cos(wd * t)

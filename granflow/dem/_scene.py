@@ -14,7 +14,8 @@ import json
 import math
 import pathlib
 import tomllib
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -96,14 +97,18 @@ class Drum:
         return self.rpm_at(step) * 2.0 * math.pi / 60.0
 
     def to_dict(self) -> dict:
-        d = {"diameter": self.diameter, "rpm": self.rpm, "material": self.material.to_dict(),
-             "ramp_steps": self.ramp_steps}
+        d = {
+            "diameter": self.diameter,
+            "rpm": self.rpm,
+            "material": self.material.to_dict(),
+            "ramp_steps": self.ramp_steps,
+        }
         if self.rpm_final is not None:
             d["rpm_final"] = self.rpm_final
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Drum":
+    def from_dict(cls, d: dict) -> Drum:
         d = dict(d)
         if "material" in d:
             d["material"] = Material.from_dict(d["material"])
@@ -134,7 +139,9 @@ class Wall:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise SceneError(f"Wall.point must be 3 finite numbers; got {self.point!r}")
         if nrm.shape != (3,) or not np.all(np.isfinite(nrm)) or np.linalg.norm(nrm) == 0:
-            raise SceneError(f"Wall.normal must be 3 finite numbers, not all zero; got {self.normal!r}")
+            raise SceneError(
+                f"Wall.normal must be 3 finite numbers, not all zero; got {self.normal!r}"
+            )
         nrm = nrm / np.linalg.norm(nrm)
         object.__setattr__(self, "point", tuple(float(a) for a in p))
         object.__setattr__(self, "normal", tuple(float(a) for a in nrm))
@@ -142,11 +149,14 @@ class Wall:
             raise TypeError(f"Wall.material must be a Material; got {type(self.material).__name__}")
 
     def to_dict(self) -> dict:
-        return {"point": list(self.point), "normal": list(self.normal),
-                "material": self.material.to_dict()}
+        return {
+            "point": list(self.point),
+            "normal": list(self.normal),
+            "material": self.material.to_dict(),
+        }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Wall":
+    def from_dict(cls, d: dict) -> Wall:
         d = dict(d)
         if "material" in d:
             d["material"] = Material.from_dict(d["material"])
@@ -175,7 +185,9 @@ def _array(name, value, n, default=0.0) -> np.ndarray:
         return np.full((n, 3), default, dtype=np.float64)
     arr = np.array(value, dtype=np.float64)
     if arr.shape != (n, 3):
-        raise SceneError(f"Scene {name} must have shape ({n}, 3) (one row per bead); got {arr.shape}")
+        raise SceneError(
+            f"Scene {name} must have shape ({n}, 3) (one row per bead); got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise SceneError(f"Scene {name} contains NaN or infinite values")
     return arr
@@ -221,10 +233,21 @@ class Scene:
     2
     """
 
-    def __init__(self, positions, radii, velocities=None, angular_velocities=None, *,
-                 material: Material = GLASS, gravity: Sequence[float] = (0.0, 0.0, -9.81),
-                 period: float | None = None, walls: Sequence[Wall] = (), drum: Drum | None = None,
-                 no_tension: bool = False, recipe: dict | None = None):
+    def __init__(
+        self,
+        positions,
+        radii,
+        velocities=None,
+        angular_velocities=None,
+        *,
+        material: Material = GLASS,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        period: float | None = None,
+        walls: Sequence[Wall] = (),
+        drum: Drum | None = None,
+        no_tension: bool = False,
+        recipe: dict | None = None,
+    ):
         pos = np.array(positions, dtype=np.float64)
         if pos.ndim != 2 or pos.shape[1] != 3:
             raise SceneError(f"Scene positions must have shape (N, 3); got {pos.shape}")
@@ -273,7 +296,13 @@ class Scene:
         self.drum = drum
         self.no_tension = bool(no_tension)
         self.recipe = dict(recipe) if recipe else None
-        for arr in (self.positions, self.radii, self.velocities, self.angular_velocities, self.gravity):
+        for arr in (
+            self.positions,
+            self.radii,
+            self.velocities,
+            self.angular_velocities,
+            self.gravity,
+        ):
             arr.setflags(write=False)
         self._check_fit()
 
@@ -350,12 +379,23 @@ class Scene:
 
     # ------------------------------------------------------------------ factories
     @classmethod
-    def drum(cls, rpm: float = 35.0, drum_diameter: float = 0.15, drum_length: float = 0.024,
-             bead_diameter: float = 0.003, fill: float = 0.4, seed: int = 0, *,
-             material: Material = GLASS, drum_material: Material = STEEL,
-             gravity: Sequence[float] = (0.0, 0.0, -9.81), speed: float = 0.1,
-             rpm_final: float | None = None, ramp_steps: int = 0,
-             no_tension: bool = False) -> "Scene":
+    def drum(
+        cls,
+        rpm: float = 35.0,
+        drum_diameter: float = 0.15,
+        drum_length: float = 0.024,
+        bead_diameter: float = 0.003,
+        fill: float = 0.4,
+        seed: int = 0,
+        *,
+        material: Material = GLASS,
+        drum_material: Material = STEEL,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        speed: float = 0.1,
+        rpm_final: float | None = None,
+        ramp_steps: int = 0,
+        no_tension: bool = False,
+    ) -> Scene:
         """The rotating-drum scene of the reference study, scaled by default.
 
         Beads start on a cubic grid filling the drum from the bottom, with random velocities
@@ -410,7 +450,9 @@ class Scene:
             )
         rb = 0.5 * bd
         R = 0.5 * d
-        n_target = int(round(fill * math.pi * R * R * length * RANDOM_PACKING / (math.pi / 6 * bd**3)))
+        n_target = int(
+            round(fill * math.pi * R * R * length * RANDOM_PACKING / (math.pi / 6 * bd**3))
+        )
         n_target = max(n_target, 1)
         # cubic grid, spacing a >= 1.1 d in x and z; y spacing divides the period
         a = 1.1 * bd
@@ -441,12 +483,31 @@ class Scene:
         pos = np.column_stack([px, py, pz])
         rng = np.random.default_rng(seed)
         vel = rng.normal(0.0, speed, size=pos.shape)
-        drum = Drum(diameter=d, rpm=rpm, material=drum_material, rpm_final=rpm_final,
-                    ramp_steps=ramp_steps)
-        recipe = {"kind": "drum", "rpm": rpm, "drum_diameter": d, "drum_length": length,
-                  "bead_diameter": bd, "fill": fill, "seed": int(seed), "speed": float(speed)}
-        return cls(pos, rb, vel, None, material=material, gravity=gravity, period=length,
-                   drum=drum, no_tension=no_tension, recipe=recipe)
+        drum = Drum(
+            diameter=d, rpm=rpm, material=drum_material, rpm_final=rpm_final, ramp_steps=ramp_steps
+        )
+        recipe = {
+            "kind": "drum",
+            "rpm": rpm,
+            "drum_diameter": d,
+            "drum_length": length,
+            "bead_diameter": bd,
+            "fill": fill,
+            "seed": int(seed),
+            "speed": float(speed),
+        }
+        return cls(
+            pos,
+            rb,
+            vel,
+            None,
+            material=material,
+            gravity=gravity,
+            period=length,
+            drum=drum,
+            no_tension=no_tension,
+            recipe=recipe,
+        )
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict[str, Any]:
@@ -472,7 +533,7 @@ class Scene:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any], *, source: str = "scene") -> "Scene":
+    def from_dict(cls, d: dict[str, Any], *, source: str = "scene") -> Scene:
         """Rebuild a scene from :meth:`to_dict`'s form.
 
         A dict without beads but with a ``recipe`` table of ``kind = "drum"`` (or a
@@ -498,11 +559,24 @@ class Scene:
             )
         d.pop("format", None)
         d.pop("version", None)
-        known = {"positions", "radii", "velocities", "angular_velocities", "material", "gravity",
-                 "walls", "no_tension", "period", "drum", "recipe"}
+        known = {
+            "positions",
+            "radii",
+            "velocities",
+            "angular_velocities",
+            "material",
+            "gravity",
+            "walls",
+            "no_tension",
+            "period",
+            "drum",
+            "recipe",
+        }
         unknown = set(d) - known
         if unknown:
-            raise SceneError(f"{source}: unknown scene key(s) {sorted(unknown)}; expected {sorted(known)}")
+            raise SceneError(
+                f"{source}: unknown scene key(s) {sorted(unknown)}; expected {sorted(known)}"
+            )
         if "material" in d:
             d["material"] = Material.from_dict(d["material"])
         if "drum" in d and d["drum"] is not None:
@@ -515,7 +589,7 @@ class Scene:
         return cls(positions, radii, velocities, angular, **d)
 
     @classmethod
-    def _drum_from_kwargs(cls, kwargs: dict, source: str) -> "Scene":
+    def _drum_from_kwargs(cls, kwargs: dict, source: str) -> Scene:
         for key in ("material", "drum_material"):
             if key in kwargs:
                 kwargs[key] = Material.from_dict(kwargs[key])
@@ -529,7 +603,7 @@ class Scene:
         return json.dumps(self.to_dict())
 
     @classmethod
-    def from_json(cls, text: str) -> "Scene":
+    def from_json(cls, text: str) -> Scene:
         """Rebuild a scene from :meth:`to_json`'s text."""
         try:
             data = json.loads(text)
@@ -555,7 +629,7 @@ class Scene:
         return path
 
     @classmethod
-    def from_file(cls, path) -> "Scene":
+    def from_file(cls, path) -> Scene:
         """Read a scene from a .toml or .json file (:meth:`to_file`, or a [drum_scene] table)."""
         path = pathlib.Path(path)
         if not path.is_file():
@@ -576,7 +650,7 @@ class Scene:
         return cls.from_dict(data, source=str(path))
 
     @classmethod
-    def from_run(cls, path, *, frame: int = -1, **changes) -> "Scene":
+    def from_run(cls, path, *, frame: int = -1, **changes) -> Scene:
         """The state of one frame of an earlier run, as a new scene.
 
         Positions, velocities, angular velocities and radii come from the frame; everything
@@ -619,15 +693,29 @@ class Scene:
             rad = src.radius
         base = json.loads(text)
         base.pop("recipe", None)
-        base.update(positions=pos.tolist(), radii=rad.tolist(), velocities=vel.tolist(),
-                    angular_velocities=None if ang is None else ang.tolist())
+        base.update(
+            positions=pos.tolist(),
+            radii=rad.tolist(),
+            velocities=vel.tolist(),
+            angular_velocities=None if ang is None else ang.tolist(),
+        )
         scene = cls.from_dict(base, source=f"{path} /parameters/scene")
         return scene.replace(**changes) if changes else scene
 
-    def replace(self, **changes) -> "Scene":
+    def replace(self, **changes) -> Scene:
         """A copy with Scene or Drum settings changed (see :meth:`from_run`)."""
-        scene_keys = {"positions", "radii", "velocities", "angular_velocities", "material",
-                      "gravity", "period", "walls", "drum", "no_tension"}
+        scene_keys = {
+            "positions",
+            "radii",
+            "velocities",
+            "angular_velocities",
+            "material",
+            "gravity",
+            "period",
+            "walls",
+            "drum",
+            "no_tension",
+        }
         drum_keys = {"rpm", "rpm_final", "ramp_steps", "diameter", "drum_material"}
         unknown = set(changes) - scene_keys - drum_keys
         if unknown:
@@ -635,10 +723,18 @@ class Scene:
                 f"unknown change(s) {sorted(unknown)}; expected Scene settings {sorted(scene_keys)} "
                 f"or Drum settings {sorted(drum_keys)}"
             )
-        kw = dict(positions=self.positions, radii=self.radii, velocities=self.velocities,
-                  angular_velocities=self.angular_velocities, material=self.material,
-                  gravity=self.gravity, period=self.period, walls=self.walls, drum=self.drum,
-                  no_tension=self.no_tension)
+        kw = dict(
+            positions=self.positions,
+            radii=self.radii,
+            velocities=self.velocities,
+            angular_velocities=self.angular_velocities,
+            material=self.material,
+            gravity=self.gravity,
+            period=self.period,
+            walls=self.walls,
+            drum=self.drum,
+            no_tension=self.no_tension,
+        )
         kw.update({k: v for k, v in changes.items() if k in scene_keys})
         dchg = {k: v for k, v in changes.items() if k in drum_keys}
         if dchg:

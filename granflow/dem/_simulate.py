@@ -33,12 +33,28 @@ from . import _kernels as K
 from . import _neighbours as NB
 from . import _threads
 from ._materials import contact_factors
-from ._scene import Scene, SceneError
-from ._state import (Beads, Chunks, DrumState, NeighbourList, PairScratch, PairState, Params,
-                     Walls, field)
+from ._scene import Scene
+from ._state import (
+    Beads,
+    Chunks,
+    DrumState,
+    NeighbourList,
+    PairScratch,
+    PairState,
+    Params,
+    Walls,
+    field,
+)
 
-__all__ = ["Engine", "simulate", "SimulationResult", "default_dt", "stability_limit",
-           "TimeStepError", "TimeStepWarning"]
+__all__ = [
+    "Engine",
+    "simulate",
+    "SimulationResult",
+    "default_dt",
+    "stability_limit",
+    "TimeStepError",
+    "TimeStepWarning",
+]
 
 
 #: Default time step as a fraction of the shortest contact duration.
@@ -85,10 +101,15 @@ AUTO_SERIAL_BELOW = 2000
 def _coefficients(scene: Scene):
     nt = scene.no_tension
     bb = contact_factors(scene.material, None, no_tension=nt)
-    drum = (contact_factors(scene.material, scene.drum.material, no_tension=nt)
-            if scene.drum is not None else np.zeros(5))
-    walls = np.array([contact_factors(scene.material, w.material, no_tension=nt)
-                      for w in scene.walls], dtype=np.float64).reshape(len(scene.walls), 5)
+    drum = (
+        contact_factors(scene.material, scene.drum.material, no_tension=nt)
+        if scene.drum is not None
+        else np.zeros(5)
+    )
+    walls = np.array(
+        [contact_factors(scene.material, w.material, no_tension=nt) for w in scene.walls],
+        dtype=np.float64,
+    ).reshape(len(scene.walls), 5)
     return bb, drum, walls
 
 
@@ -147,19 +168,37 @@ def check_dt(scene: Scene, dt: float) -> float:
             f"dt = {dt:.6g} s is {dt / limit:.2f} x the one-contact stability limit "
             f"{limit:.6g} s; a dense packing blows up from about 0.6 x (measured on a drum: "
             f"kinetic energy x100 and more). Use dt <= {DENSE_STABLE_FRACTION * limit:.6g} s",
-            TimeStepWarning, stacklevel=3)
+            TimeStepWarning,
+            stacklevel=3,
+        )
     tc = default_dt(scene) / DT_FRACTION
     if tc / dt < WARN_TC_OVER_DT:
         warnings.warn(
             f"dt = {dt:.6g} s resolves the contact duration tc = {tc:.6g} s with only "
             f"{tc / dt:.1f} steps: restitution and contact duration errors of several percent; "
             f"use dt <= tc/{WARN_TC_OVER_DT:.0f} = {tc / WARN_TC_OVER_DT:.6g} s",
-            TimeStepWarning, stacklevel=3)
+            TimeStepWarning,
+            stacklevel=3,
+        )
     return dt
 
 
-_STATE_ARRAYS = ("x", "v", "w", "f", "tq", "x_ref", "start", "nbr", "hist", "touch",
-                 "drum_hist", "drum_touch", "wall_hist", "wall_touch")
+_STATE_ARRAYS = (
+    "x",
+    "v",
+    "w",
+    "f",
+    "tq",
+    "x_ref",
+    "start",
+    "nbr",
+    "hist",
+    "touch",
+    "drum_hist",
+    "drum_touch",
+    "wall_hist",
+    "wall_touch",
+)
 
 
 class Engine:
@@ -243,8 +282,15 @@ class Engine:
     wall_touch = field("walls", "touch")
     wall_force = field("walls", "force")
 
-    def __init__(self, scene: Scene, dt: float | None = None, *, skin: float | None = None,
-                 state: dict | None = None, threads: int | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        dt: float | None = None,
+        *,
+        skin: float | None = None,
+        state: dict | None = None,
+        threads: int | None = None,
+    ):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
         self.scene = scene
@@ -262,10 +308,14 @@ class Engine:
         self.rot = scene.has_friction
         self.bead_friction = scene.material.friction > 0
         coef_bb, coef_drum, coef_walls = _coefficients(scene)
-        self.params = Params(dt=float(dt), g=np.ascontiguousarray(scene.gravity, dtype=np.float64),
-                             period=float(scene.period) if scene.period else 0.0,
-                             coef=coef_bb, no_tension=bool(scene.no_tension),
-                             fric_pairs=bool(self.bead_friction and self.rot))
+        self.params = Params(
+            dt=float(dt),
+            g=np.ascontiguousarray(scene.gravity, dtype=np.float64),
+            period=float(scene.period) if scene.period else 0.0,
+            coef=coef_bb,
+            no_tension=bool(scene.no_tension),
+            fric_pairs=bool(self.bead_friction and self.rot),
+        )
         drum = scene.drum
         ramp = drum is not None and drum.rpm_final is not None
         nd = n if drum is not None else 0
@@ -273,34 +323,53 @@ class Engine:
             radius=float(drum.radius) if drum is not None else 0.0,
             rpm=float(drum.rpm) if drum is not None else 0.0,
             rpm_final=float(drum.rpm_final) if ramp else math.nan,
-            ramp_steps=int(drum.ramp_steps) if ramp else 1, coef=coef_drum,
-            hist=np.zeros((nd if self.rot else 0, 3)), touch=np.zeros(nd, np.uint8),
-            force=np.zeros((nd, 3)))
+            ramp_steps=int(drum.ramp_steps) if ramp else 1,
+            coef=coef_drum,
+            hist=np.zeros((nd if self.rot else 0, 3)),
+            touch=np.zeros(nd, np.uint8),
+            force=np.zeros((nd, 3)),
+        )
         nw = len(scene.walls)
         self.walls = Walls(
             p=np.array([w.point for w in scene.walls], dtype=np.float64).reshape(nw, 3),
             n=np.array([w.normal for w in scene.walls], dtype=np.float64).reshape(nw, 3),
-            coef=coef_walls, hist=np.zeros((n * nw if self.rot else 0, 3)),
-            touch=np.zeros(n * nw, np.uint8), force=np.zeros((n * nw, 3)))
+            coef=coef_walls,
+            hist=np.zeros((n * nw if self.rot else 0, 3)),
+            touch=np.zeros(n * nw, np.uint8),
+            force=np.zeros((n * nw, 3)),
+        )
         self.n_rebuilds = 0
         self.n_chunks = chunk_count(n)
         if state is not None:
-            self.beads = Beads(*(np.zeros((0, 3)),) * 8, rad=rad, mass=mass, inv_m=1.0 / mass,
-                               inv_i=1.0 / (0.4 * mass * rad**2))
+            self.beads = Beads(
+                *(np.zeros((0, 3)),) * 8,
+                rad=rad,
+                mass=mass,
+                inv_m=1.0 / mass,
+                inv_i=1.0 / (0.4 * mass * rad**2),
+            )
             self._load(state)
             return
         self.step_index = 0
         x = np.array(scene.positions, dtype=np.float64)
         v = np.array(scene.velocities, dtype=np.float64)
-        w = (np.array(scene.angular_velocities, dtype=np.float64) if self.rot
-             else np.zeros((0, 3)))
-        self.beads = Beads(x=x, v=v, w=w, vp=v.copy(), wp=w.copy(), f=np.zeros((n, 3)),
-                           tq=np.zeros((n, 3)) if self.rot else np.zeros((0, 3)),
-                           x_ref=x.copy(), rad=rad, mass=mass, inv_m=1.0 / mass,
-                           inv_i=1.0 / (0.4 * mass * rad**2))
+        w = np.array(scene.angular_velocities, dtype=np.float64) if self.rot else np.zeros((0, 3))
+        self.beads = Beads(
+            x=x,
+            v=v,
+            w=w,
+            vp=v.copy(),
+            wp=w.copy(),
+            f=np.zeros((n, 3)),
+            tq=np.zeros((n, 3)) if self.rot else np.zeros((0, 3)),
+            x_ref=x.copy(),
+            rad=rad,
+            mass=mass,
+            inv_m=1.0 / mass,
+            inv_i=1.0 / (0.4 * mass * rad**2),
+        )
         self.nbr = np.zeros(0, np.int64)
-        self._alloc_pair_buffers(np.zeros(n + 1, np.int64), np.zeros((0, 3)),
-                                 np.zeros(0, np.uint8))
+        self._alloc_pair_buffers(np.zeros(n + 1, np.int64), np.zeros((0, 3)), np.zeros(0, np.uint8))
         self._rebuild()
         self._mark_initial_contacts()
         self._pairs()
@@ -320,7 +389,7 @@ class Engine:
             self.drum_touch[:] = r + self.rad > self.drum_radius
         for wk in range(len(self.scene.walls)):
             dist = (self.x - self.wall_p[wk]) @ self.wall_n[wk]
-            self.wall_touch[wk::len(self.scene.walls)] = (dist < self.rad) & (dist > 0)
+            self.wall_touch[wk :: len(self.scene.walls)] = (dist < self.rad) & (dist > 0)
 
     # ------------------------------------------------------------------ state
     @property
@@ -331,15 +400,22 @@ class Engine:
     def state(self) -> dict:
         """The complete integrator state (a checkpoint): resuming from it is bit-exact."""
         st = {name: np.array(getattr(self, name)) for name in _STATE_ARRAYS}
-        st.update(step=int(self.step_index), time=float(self.time), dt=float(self.dt),
-                  skin=float(self.skin), n_rebuilds=int(self.n_rebuilds),
-                  n_chunks=int(self.n_chunks))
+        st.update(
+            step=int(self.step_index),
+            time=float(self.time),
+            dt=float(self.dt),
+            skin=float(self.skin),
+            n_rebuilds=int(self.n_rebuilds),
+            n_chunks=int(self.n_chunks),
+        )
         return st
 
     def _load(self, state: dict):
         missing = [k for k in (*_STATE_ARRAYS, "step") if k not in state]
         if missing:
-            raise ValueError(f"checkpoint lacks {missing}; it was not written by granflow.dem.Engine")
+            raise ValueError(
+                f"checkpoint lacks {missing}; it was not written by granflow.dem.Engine"
+            )
         arrays = {name: np.ascontiguousarray(state[name]) for name in _STATE_ARRAYS}
         for name in ("x", "v", "w", "f", "tq", "x_ref", "hist", "drum_hist", "wall_hist"):
             arrays[name] = np.ascontiguousarray(arrays[name], dtype=np.float64)
@@ -348,11 +424,18 @@ class Engine:
         if arrays["x"].shape != (self.n, 3):
             raise ValueError(f"checkpoint has {arrays['x'].shape[0]} beads; the scene has {self.n}")
         self.beads = self.beads._replace(
-            x=arrays["x"], v=arrays["v"], w=arrays["w"], f=arrays["f"], tq=arrays["tq"],
+            x=arrays["x"],
+            v=arrays["v"],
+            w=arrays["w"],
+            f=arrays["f"],
+            tq=arrays["tq"],
             x_ref=arrays["x_ref"],
-            vp=np.empty_like(arrays["v"]), wp=np.empty_like(arrays["w"]))  # (set by the next drift)
-        self.drum_state = self.drum_state._replace(hist=arrays["drum_hist"],
-                                                   touch=arrays["drum_touch"])
+            vp=np.empty_like(arrays["v"]),
+            wp=np.empty_like(arrays["w"]),
+        )  # (set by the next drift)
+        self.drum_state = self.drum_state._replace(
+            hist=arrays["drum_hist"], touch=arrays["drum_touch"]
+        )
         self.walls = self.walls._replace(hist=arrays["wall_hist"], touch=arrays["wall_touch"])
         self.step_index = int(state["step"])
         self.skin = float(state.get("skin", self.skin))
@@ -377,19 +460,26 @@ class Engine:
         self.pstate = PairState(hist=hist, fpair=np.zeros((m, 3)), touch=touch)
         # the kernels index with unsigned integers (no negative-index wraparound code)
         if max(n, m) >= 2**32:
-            raise ValueError(f"{n} beads / {m} neighbour pairs: the pair kernels index "
-                             "with 32-bit unsigned integers (at most 4 294 967 295)")
+            raise ValueError(
+                f"{n} beads / {m} neighbour pairs: the pair kernels index "
+                "with 32-bit unsigned integers (at most 4 294 967 295)"
+            )
         self.nlist = NeighbourList(
-            start=start, owner=np.repeat(np.arange(n, dtype=np.uint32), np.diff(start)),
-            nbr=self.nbr.astype(np.uint32))
+            start=start,
+            owner=np.repeat(np.arange(n, dtype=np.uint32), np.diff(start)),
+            nbr=self.nbr.astype(np.uint32),
+        )
         # scratch of the pair kernels: selected entries, their geometry (rows 0-3) and, when
         # frictional, the per-contact results (rows 4-12; see pairs_frictional); the rows are
         # distinct 1-D arrays to the kernels
         rows = np.empty((13 if fric else 4, m))
         empty = np.empty(0)
         self.pair_scratch = PairScratch(
-            np.empty(m, np.uint32), *rows, *((empty,) * (13 - rows.shape[0])),
-            otc=np.empty(m if fric else 0, np.uint8))
+            np.empty(m, np.uint32),
+            *rows,
+            *((empty,) * (13 - rows.shape[0])),
+            otc=np.empty(m if fric else 0, np.uint8),
+        )
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their
         # number is the run's, independent of the thread count and the machine)
         nchunk = max(1, min(self.n_chunks, n))
@@ -400,13 +490,16 @@ class Engine:
         # each chunk's spill: the second beads of its entries beyond its own beads
         spill = np.zeros(nchunk + 1, np.int64)
         for c in range(nchunk):
-            row = self.nbr[start[chunks[c]]:start[chunks[c + 1]]]
+            row = self.nbr[start[chunks[c]] : start[chunks[c + 1]]]
             top = int(row.max()) if row.size else -1
             spill[c + 1] = max(0, top - int(chunks[c + 1]) + 1)
         spill_off = np.cumsum(spill)
-        self.chunking = Chunks(bounds=chunks, spill_off=spill_off,
-                               spill_f=np.zeros((int(spill_off[-1]), 3)),
-                               spill_t=np.zeros((int(spill_off[-1]) if fric else 0, 3)))
+        self.chunking = Chunks(
+            bounds=chunks,
+            spill_off=spill_off,
+            spill_f=np.zeros((int(spill_off[-1]), 3)),
+            spill_t=np.zeros((int(spill_off[-1]) if fric else 0, 3)),
+        )
 
     # ------------------------------------------------------------------ kernels
     def _rebuild(self):
@@ -420,8 +513,16 @@ class Engine:
         if fric:
             NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
         else:  # no springs, but the contact flags (dashpot onset/separation) carry over too
-            NB.carry_history(self.start, self.nbr, np.zeros((self.nbr.shape[0], 0)), self.touch,
-                             start, nbr, np.zeros((m, 0)), touch)
+            NB.carry_history(
+                self.start,
+                self.nbr,
+                np.zeros((self.nbr.shape[0], 0)),
+                self.touch,
+                start,
+                nbr,
+                np.zeros((m, 0)),
+                touch,
+            )
         self.nbr = nbr
         self._alloc_pair_buffers(start, hist, touch)
         self.x_ref = self.x.copy()
@@ -430,16 +531,31 @@ class Engine:
     def _pairs(self, store: bool = True):
         """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
         kernel = K.pairs_frictional if self.fric_pairs else K.pairs_frictionless
-        kernel(self.beads, self.params, self.nlist, self.pstate, self.chunking,
-               self.pair_scratch, store)
+        kernel(
+            self.beads,
+            self.params,
+            self.nlist,
+            self.pstate,
+            self.chunking,
+            self.pair_scratch,
+            store,
+        )
 
     def _omega(self, step: int) -> float:
         return self.scene.drum.omega_at(step) if self.scene.drum is not None else 0.0
 
     def _finish(self, kick: bool, drift_next: bool = False) -> float:
         """Forces, kick; with ``drift_next`` also the next step's drift (returns its d2)."""
-        return K.finish(self.beads, self.params, self.chunking, self.drum_state, self.walls,
-                        self._omega(self.step_index), kick, drift_next)
+        return K.finish(
+            self.beads,
+            self.params,
+            self.chunking,
+            self.drum_state,
+            self.walls,
+            self._omega(self.step_index),
+            kick,
+            drift_next,
+        )
 
     def step(self, n_steps: int = 1) -> None:
         """Advance ``n_steps`` velocity-Verlet steps."""
@@ -482,9 +598,20 @@ class Engine:
                 d2 = 0.0
             # the steps until the next rebuild, in compiled code; per-contact forces are
             # stored in the last step of the call (where contacts() can read them)
-            taken, d2 = K.advance(n_steps - done, self.step_index, half_skin2, d2, self.beads,
-                                  self.params, self.nlist, self.pstate, self.chunking,
-                                  self.pair_scratch, self.drum_state, self.walls)
+            taken, d2 = K.advance(
+                n_steps - done,
+                self.step_index,
+                half_skin2,
+                d2,
+                self.beads,
+                self.params,
+                self.nlist,
+                self.pstate,
+                self.chunking,
+                self.pair_scratch,
+                self.drum_state,
+                self.walls,
+            )
             self.step_index += taken
             done += taken
 
@@ -538,9 +665,18 @@ class Engine:
             forces.append(self.wall_force[slots])
             branches.append(dist[:, None] * self.wall_n[k])
         if not beads:
-            return (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
-        return (np.concatenate(beads).astype(np.int64), np.concatenate(ids).astype(np.int64),
-                np.concatenate(forces), np.concatenate(branches))
+            return (
+                np.zeros(0, np.int64),
+                np.zeros(0, np.int64),
+                np.zeros((0, 3)),
+                np.zeros((0, 3)),
+            )
+        return (
+            np.concatenate(beads).astype(np.int64),
+            np.concatenate(ids).astype(np.int64),
+            np.concatenate(forces),
+            np.concatenate(branches),
+        )
 
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy [J]."""
@@ -577,10 +713,16 @@ class Engine:
         else:
             shoulder = math.nan
         com = (self.mass[:, None] * xw).sum(0) / self.mass.sum()
-        return dict(kinetic_energy=self.kinetic_energy(), contact_count=int(np.count_nonzero(self.touch)),
-                    wall_contact_count=int(np.count_nonzero(self.drum_touch)
-                                           + np.count_nonzero(self.wall_touch)),
-                    head=float(z.max()), shoulder=shoulder, centre_of_mass=com)
+        return dict(
+            kinetic_energy=self.kinetic_energy(),
+            contact_count=int(np.count_nonzero(self.touch)),
+            wall_contact_count=int(
+                np.count_nonzero(self.drum_touch) + np.count_nonzero(self.wall_touch)
+            ),
+            head=float(z.max()),
+            shoulder=shoulder,
+            centre_of_mass=com,
+        )
 
 
 # ---------------------------------------------------------------------- simulate
@@ -620,9 +762,11 @@ class SimulationResult:
     n_rebuilds: int
 
     def __str__(self) -> str:
-        return (f"{self.path}: {self.n_frames} frames, {self.n_beads} beads, {self.steps} steps "
-                f"of {self.dt:.4g} s ({self.steps_run} this call, {self.wall_time:.1f} s, "
-                f"{self.particle_steps_per_second:.3g} particle-steps/s)")
+        return (
+            f"{self.path}: {self.n_frames} frames, {self.n_beads} beads, {self.steps} steps "
+            f"of {self.dt:.4g} s ({self.steps_run} this call, {self.wall_time:.1f} s, "
+            f"{self.particle_steps_per_second:.3g} particle-steps/s)"
+        )
 
 
 def _parameters(scene: Scene, dt: float, snapshot_every: int, skin: float) -> dict:
@@ -642,11 +786,14 @@ def _parameters(scene: Scene, dt: float, snapshot_every: int, skin: float) -> di
         "no_tension": bool(scene.no_tension),
     }
     if scene.drum is not None:
-        p.update(drum_radius=scene.drum.radius, drum_rpm=scene.drum.rpm,
-                 drum_friction=scene.drum.material.friction,
-                 drum_restitution_normal=scene.drum.material.restitution_normal,
-                 drum_restitution_tangential=scene.drum.material.restitution_tangential,
-                 drum_contact_duration=scene.drum.material.contact_duration)
+        p.update(
+            drum_radius=scene.drum.radius,
+            drum_rpm=scene.drum.rpm,
+            drum_friction=scene.drum.material.friction,
+            drum_restitution_normal=scene.drum.material.restitution_normal,
+            drum_restitution_tangential=scene.drum.material.restitution_tangential,
+            drum_contact_duration=scene.drum.material.contact_duration,
+        )
         if scene.drum.rpm_final is not None:
             p.update(drum_rpm_final=scene.drum.rpm_final, drum_ramp_steps=scene.drum.ramp_steps)
     return p
@@ -661,15 +808,19 @@ def cell_order(scene: Scene, skin: float | None = None) -> np.ndarray:
     """
     rmax = float(scene.radii.max())
     cutoff = 2.0 * rmax + (0.2 * rmax if skin is None else float(skin))
-    _, _, _, _, beads = NB.build_cells(np.ascontiguousarray(scene.positions), cutoff,
-                                        float(scene.period or 0.0))
+    _, _, _, _, beads = NB.build_cells(
+        np.ascontiguousarray(scene.positions), cutoff, float(scene.period or 0.0)
+    )
     return np.asarray(beads, dtype=np.int64)
 
 
 def _permuted(scene: Scene, order: np.ndarray) -> Scene:
-    return scene.replace(positions=scene.positions[order], radii=scene.radii[order],
-                         velocities=scene.velocities[order],
-                         angular_velocities=scene.angular_velocities[order])
+    return scene.replace(
+        positions=scene.positions[order],
+        radii=scene.radii[order],
+        velocities=scene.velocities[order],
+        angular_velocities=scene.angular_velocities[order],
+    )
 
 
 def _unsort(a: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -692,13 +843,22 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
     wb = order[wb]
     rank = np.lexsort((wid, wb))
     wb, wid, wf, wbr = wb[rank], wid[rank], wf[rank], wbr[rank]
-    writer.append(engine.step_index, engine.time,
-                  position=_unsort(engine.wrapped_positions(), order),
-                  velocity=_unsort(engine.v, order), force=_unsort(engine.f, order),
-                  angular_velocity=_unsort(engine.w, order) if engine.rot else None,
-                  pairs=pairs, pair_force=pf, pair_branch=pb, wall_bead=wb,
-                  wall_id=wid, wall_force=wf, wall_branch=wbr,
-                  observables=engine.observables())
+    writer.append(
+        engine.step_index,
+        engine.time,
+        position=_unsort(engine.wrapped_positions(), order),
+        velocity=_unsort(engine.v, order),
+        force=_unsort(engine.f, order),
+        angular_velocity=_unsort(engine.w, order) if engine.rot else None,
+        pairs=pairs,
+        pair_force=pf,
+        pair_branch=pb,
+        wall_bead=wb,
+        wall_id=wid,
+        wall_force=wf,
+        wall_branch=wbr,
+        observables=engine.observables(),
+    )
     state = engine.state()
     state["order"] = order
     writer.write_checkpoint(state)
@@ -727,13 +887,27 @@ def _check_escaped(writer, engine: Engine) -> None:
             f"{engine.step_index} (t = {engine.time:.6g} s): the integration is unstable "
             f"(dt = {engine.dt:.4g} s, stability limit {stability_limit(engine.scene):.4g} "
             "s) or the scene drives beads through the wall. Fix: lower dt, or the speeds "
-            "and gravity of the scene", EscapedBeadsWarning, stacklevel=3)
+            "and gravity of the scene",
+            EscapedBeadsWarning,
+            stacklevel=3,
+        )
 
 
-def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None = None,
-             snapshot_every: int = 10_000, *, resume: bool = False, progress: bool = True,
-             threads: int | None = None, skin: float | None = None, overwrite: bool = False,
-             compression=None, sort_beads: bool = True) -> SimulationResult:
+def simulate(
+    scene: Scene | None,
+    path,
+    duration: float = 1.0,
+    dt: float | None = None,
+    snapshot_every: int = 10_000,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    threads: int | None = None,
+    skin: float | None = None,
+    overwrite: bool = False,
+    compression=None,
+    sort_beads: bool = True,
+) -> SimulationResult:
     """Run a scene and write its H5MD trajectory (layout: ``docs/h5md.rst``).
 
     Frames are written at step 0, every ``snapshot_every`` steps, and at the last step;
@@ -792,7 +966,9 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     try:
         snapshot_every = int(snapshot_every)
     except (TypeError, ValueError):
-        raise ValueError(f"snapshot_every must be a whole number of steps; got {snapshot_every!r}") from None
+        raise ValueError(
+            f"snapshot_every must be a whole number of steps; got {snapshot_every!r}"
+        ) from None
     if snapshot_every < 1:
         raise ValueError(f"snapshot_every must be >= 1 step; got {snapshot_every}")
     try:
@@ -813,8 +989,9 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
             scene = Scene.from_json(writer.scene_json)
             state = writer.checkpoint
             order = np.asarray(state.get("order", np.arange(scene.n_beads)), dtype=np.int64)
-            engine = Engine(_permuted(scene, order), float(state["dt"]), state=state,
-                            threads=threads)
+            engine = Engine(
+                _permuted(scene, order), float(state["dt"]), state=state, threads=threads
+            )
             params = getattr(writer, "parameters", None) or {}
             snapshot_every = int(params.get("snapshot_every", snapshot_every))
             return _run(engine, writer, duration, snapshot_every, progress, t0, order)
@@ -832,11 +1009,18 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
     # the duration is recorded so that a bare `granflow simulate --resume` knows the total
     with run_annotations(duration=duration):
         writer = TrajectoryWriter(
-            path, radius=scene.radii, mass=scene.masses, species=np.zeros(engine.n, np.int32),
-            scene_json=scene.to_json(), parameters=_parameters(scene, engine.dt,
-                                                               snapshot_every, engine.skin),
-            period=scene.period, box_edges=box, angular_velocity=engine.rot,
-            overwrite=overwrite, **kwargs)
+            path,
+            radius=scene.radii,
+            mass=scene.masses,
+            species=np.zeros(engine.n, np.int32),
+            scene_json=scene.to_json(),
+            parameters=_parameters(scene, engine.dt, snapshot_every, engine.skin),
+            period=scene.period,
+            box_edges=box,
+            angular_velocity=engine.rot,
+            overwrite=overwrite,
+            **kwargs,
+        )
     try:
         _append(writer, engine, order)
         return _run(engine, writer, duration, snapshot_every, progress, t0, order)
@@ -844,8 +1028,15 @@ def simulate(scene: Scene | None, path, duration: float = 1.0, dt: float | None 
         writer.close()
 
 
-def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress: bool,
-         t0: float, order: np.ndarray) -> SimulationResult:
+def _run(
+    engine: Engine,
+    writer,
+    duration: float,
+    snapshot_every: int,
+    progress: bool,
+    t0: float,
+    order: np.ndarray,
+) -> SimulationResult:
     total = int(round(duration / engine.dt))
     first = engine.step_index
     todo = max(total - first, 0)
@@ -857,14 +1048,23 @@ def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress:
             f"{writer.path}: the run plans {todo:.3g} steps (duration {duration:g} s / dt "
             f"{engine.dt:.3g} s) for {engine.n} beads: about {hours:.3g} h at "
             f"{_ASSUMED_RATE:.0e} particle-steps/s. If that is not meant, check the "
-            "contact duration (dt follows it) or the duration", LongRunWarning, stacklevel=3)
+            "contact duration (dt follows it) or the duration",
+            LongRunWarning,
+            stacklevel=3,
+        )
     bar = None
     if progress and todo:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=todo * engine.dt, unit="s", unit_scale=False, desc="simulate",
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4f}/{total:.4f} s "
-                              "[{elapsed}<{remaining}{postfix}]", initial=0.0)
+        bar = tqdm(
+            total=todo * engine.dt,
+            unit="s",
+            unit_scale=False,
+            desc="simulate",
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4f}/{total:.4f} s "
+            "[{elapsed}<{remaining}{postfix}]",
+            initial=0.0,
+        )
     t_step = _time.perf_counter()
     chunk = 200
     try:
@@ -902,8 +1102,14 @@ def _run(engine: Engine, writer, duration: float, snapshot_every: int, progress:
             bar.close()
     wall = _time.perf_counter() - t0
     steps_run = engine.step_index - first
-    return SimulationResult(path=writer.path, n_frames=int(writer.n_frames), n_beads=engine.n,
-                            dt=engine.dt, steps=engine.step_index, steps_run=steps_run,
-                            wall_time=wall,
-                            particle_steps_per_second=engine.n * steps_run / wall if wall > 0 else math.nan,
-                            n_rebuilds=engine.n_rebuilds)
+    return SimulationResult(
+        path=writer.path,
+        n_frames=int(writer.n_frames),
+        n_beads=engine.n,
+        dt=engine.dt,
+        steps=engine.step_index,
+        steps_run=steps_run,
+        wall_time=wall,
+        particle_steps_per_second=engine.n * steps_run / wall if wall > 0 else math.nan,
+        n_rebuilds=engine.n_rebuilds,
+    )

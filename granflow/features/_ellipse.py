@@ -29,8 +29,10 @@ def _halir_flusser(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     D2 = np.stack([x, z, np.ones_like(x)], axis=1)
     S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
     if np.linalg.cond(S3) > 1e13:
-        raise FeatureError("fit_ellipse: the points are collinear (the linear scatter matrix "
-                           "is singular); an ellipse needs points spread in two directions")
+        raise FeatureError(
+            "fit_ellipse: the points are collinear (the linear scatter matrix "
+            "is singular); an ellipse needs points spread in two directions"
+        )
     T = -np.linalg.solve(S3, S2.T)
     M = S1 + S2 @ T
     # premultiply by the inverse of the constraint matrix C1 = [[0,0,2],[0,-1,0],[2,0,0]]
@@ -40,9 +42,11 @@ def _halir_flusser(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     cond = 4.0 * V[0] * V[2] - V[1] ** 2
     ok = np.flatnonzero(cond > 0)
     if ok.size == 0:
-        raise FeatureError("fit_ellipse: no elliptic solution (the best conic through the "
-                           "points is a hyperbola or parabola: the points are not elliptical "
-                           "or too nearly collinear)")
+        raise FeatureError(
+            "fit_ellipse: no elliptic solution (the best conic through the "
+            "points is a hyperbola or parabola: the points are not elliptical "
+            "or too nearly collinear)"
+        )
     a1 = V[:, ok[np.argmin(np.abs(np.real(w[ok])))]]
     return np.concatenate([a1, T @ a1])
 
@@ -133,8 +137,9 @@ def fit_ellipse(x, z, *, collinear_tol: float = 1e-6) -> xr.Dataset:
     ok = np.isfinite(x) & np.isfinite(z)
     x, z = x[ok], z[ok]
     if x.size < 5:
-        raise FeatureError(f"fit_ellipse: need at least 5 finite points to fit an ellipse, "
-                           f"received {x.size}")
+        raise FeatureError(
+            f"fit_ellipse: need at least 5 finite points to fit an ellipse, received {x.size}"
+        )
     mx, mz = x.mean(), z.mean()
     xc, zc = x - mx, z - mz
     sv = np.linalg.svd(np.stack([xc, zc], axis=1), compute_uv=False)
@@ -161,19 +166,33 @@ def fit_ellipse(x, z, *, collinear_tol: float = 1e-6) -> xr.Dataset:
     cx, cz, a_, b_ = mx + s * ux, mz + s * uz, s * a_, s * b_
     # RMS geometric distance, by dense sampling of the ellipse
     dmin = _distance_to_ellipse(x, z, cx, cz, a_, b_, ang)
-    out = xr.Dataset({
-        "center_x": ((), cx, {"units": "m", "long_name": "ellipse centre x"}),
-        "center_z": ((), cz, {"units": "m", "long_name": "ellipse centre z"}),
-        "semi_major": ((), a_, {"units": "m", "long_name": "semi-major axis"}),
-        "semi_minor": ((), b_, {"units": "m", "long_name": "semi-minor axis"}),
-        "angle": ((), ang, {"units": "degree",
-                            "long_name": "angle of the semi-major axis from the horizontal"}),
-        "rms_distance": ((), float(np.sqrt(np.mean(dmin**2))),
-                         {"units": "m", "long_name": "RMS distance of the points"}),
-        "n": ((), int(x.size), {"units": "1", "long_name": "points fitted"}),
-    })
-    out.attrs.update(feature="ellipse", method="Halir & Flusser (1998) direct least squares",
-                     coefficients=coef.tolist())
+    out = xr.Dataset(
+        {
+            "center_x": ((), cx, {"units": "m", "long_name": "ellipse centre x"}),
+            "center_z": ((), cz, {"units": "m", "long_name": "ellipse centre z"}),
+            "semi_major": ((), a_, {"units": "m", "long_name": "semi-major axis"}),
+            "semi_minor": ((), b_, {"units": "m", "long_name": "semi-minor axis"}),
+            "angle": (
+                (),
+                ang,
+                {
+                    "units": "degree",
+                    "long_name": "angle of the semi-major axis from the horizontal",
+                },
+            ),
+            "rms_distance": (
+                (),
+                float(np.sqrt(np.mean(dmin**2))),
+                {"units": "m", "long_name": "RMS distance of the points"},
+            ),
+            "n": ((), int(x.size), {"units": "1", "long_name": "points fitted"}),
+        }
+    )
+    out.attrs.update(
+        feature="ellipse",
+        method="Halir & Flusser (1998) direct least squares",
+        coefficients=coef.tolist(),
+    )
     return out
 
 
@@ -196,7 +215,10 @@ def dynamic_repose(equilibrium: xr.Dataset, **kwargs) -> xr.Dataset:
         the sign of ``angle``).
     """
     e = fit_ellipse(equilibrium["x"], equilibrium["z"], **kwargs)
-    e["repose"] = ((), abs(float(e["angle"])),
-                   {"units": "degree", "long_name": "dynamic angle of repose"})
+    e["repose"] = (
+        (),
+        abs(float(e["angle"])),
+        {"units": "degree", "long_name": "dynamic angle of repose"},
+    )
     e.attrs["feature"] = "dynamic_repose"
     return e

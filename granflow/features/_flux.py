@@ -93,7 +93,7 @@ def rising_flux(
     -------
     xarray.Dataset
         Scalars ``rising_flux`` (Q_u, 1), ``rising_thickness`` (h_u, m),
-        ``rising_velocity`` (<v_t> uphill, m s-1), ``falling_flux`` (Q_d), 
+        ``rising_velocity`` (<v_t> uphill, m s-1), ``falling_flux`` (Q_d),
         ``falling_thickness``, ``falling_velocity``, ``coverage_rising``,
         ``coverage_falling`` (fraction of the line with data), and the line's direction
         ``normal_x``, ``normal_z`` (pointing down, into the rising layer).
@@ -104,19 +104,29 @@ def rising_flux(
         When the centre of circulation is undefined (NaN) or outside the drum.
     """
     field = steady_field(ds, who="rising_flux", min_count=min_count, inside_only=inside_only)
-    free, equilibrium = both_surfaces(ds, free, equilibrium, normal_to=normal_to,
-                                      who="rising_flux", min_count=min_count,
-                                      inside_only=inside_only)
+    free, equilibrium = both_surfaces(
+        ds,
+        free,
+        equilibrium,
+        normal_to=normal_to,
+        who="rising_flux",
+        min_count=min_count,
+        inside_only=inside_only,
+    )
     if centre is None:
-        centre = centre_of_circulation(ds, equilibrium=equilibrium, min_count=min_count,
-                                       inside_only=inside_only)
+        centre = centre_of_circulation(
+            ds, equilibrium=equilibrium, min_count=min_count, inside_only=inside_only
+        )
     c = np.array([float(centre["x"]), float(centre["z"])])
     if not np.all(np.isfinite(c)):
-        raise FeatureError("rising_flux: the centre of circulation is undefined (NaN): no "
-                           "stationary point was found in the bed")
+        raise FeatureError(
+            "rising_flux: the centre of circulation is undefined (NaN): no "
+            "stationary point was found in the bed"
+        )
     if np.hypot(*(c - field.centre)) >= field.drum_radius:
-        raise FeatureError(f"rising_flux: the centre of circulation {c.tolist()} m lies "
-                           "outside the drum")
+        raise FeatureError(
+            f"rising_flux: the centre of circulation {c.tolist()} m lies outside the drum"
+        )
     surf = free if normal_to == "free" else equilibrium
     line = Polyline(np.stack([surf["x"].values, surf["z"].values], axis=1))
     if line.points.shape[0] < 2:
@@ -146,19 +156,21 @@ def rising_flux(
     def sc(value, units, long_name):
         return ((), float(value), {"units": units, "long_name": long_name})
 
-    out = xr.Dataset({
-        "rising_flux": sc(v_u * h_u / scale, "1", "scaled rising flux Q_u"),
-        "rising_thickness": sc(h_u, "m", "rising layer thickness h_u"),
-        "rising_velocity": sc(v_u, "m s-1", "mean uphill velocity in the rising layer"),
-        "falling_flux": sc(v_d * h_d / scale, "1", "scaled falling flux Q_d on the same line"),
-        "falling_thickness": sc(h_d, "m", "flowing layer thickness on the same line"),
-        "falling_velocity": sc(v_d, "m s-1", "mean downhill velocity in the flowing layer"),
-        "coverage_rising": sc(cov_u, "1", "fraction of the rising segment with data"),
-        "coverage_falling": sc(cov_d, "1", "fraction of the falling segment with data"),
-        "normal_x": sc(down[0], "1", "line direction (down), x"),
-        "normal_z": sc(down[1], "1", "line direction (down), z"),
-        "centre_x": sc(c[0], "m", "centre of circulation x"),
-        "centre_z": sc(c[1], "m", "centre of circulation z"),
-    })
+    out = xr.Dataset(
+        {
+            "rising_flux": sc(v_u * h_u / scale, "1", "scaled rising flux Q_u"),
+            "rising_thickness": sc(h_u, "m", "rising layer thickness h_u"),
+            "rising_velocity": sc(v_u, "m s-1", "mean uphill velocity in the rising layer"),
+            "falling_flux": sc(v_d * h_d / scale, "1", "scaled falling flux Q_d on the same line"),
+            "falling_thickness": sc(h_d, "m", "flowing layer thickness on the same line"),
+            "falling_velocity": sc(v_d, "m s-1", "mean downhill velocity in the flowing layer"),
+            "coverage_rising": sc(cov_u, "1", "fraction of the rising segment with data"),
+            "coverage_falling": sc(cov_d, "1", "fraction of the falling segment with data"),
+            "normal_x": sc(down[0], "1", "line direction (down), x"),
+            "normal_z": sc(down[1], "1", "line direction (down), z"),
+            "centre_x": sc(c[0], "m", "centre of circulation x"),
+            "centre_z": sc(c[1], "m", "centre of circulation z"),
+        }
+    )
     out.attrs.update(feature="rising_flux", normal_to=normal_to)
     return out

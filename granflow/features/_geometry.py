@@ -190,8 +190,14 @@ def steady_field(
     else:
         X, Z = np.meshgrid(x, z, indexing="ij")
         hx, hz = 0.5 * np.median(np.diff(x)), 0.5 * np.median(np.diff(z))
-        far = np.max([np.hypot(X - centre[0] + sx * hx, Z - centre[1] + sz * hz)
-                      for sx in (-1, 1) for sz in (-1, 1)], axis=0)
+        far = np.max(
+            [
+                np.hypot(X - centre[0] + sx * hx, Z - centre[1] + sz * hz)
+                for sx in (-1, 1)
+                for sz in (-1, 1)
+            ],
+            axis=0,
+        )
         inside = far <= R
     if min_count is None:
         # 5 % of a full bin: the 95th percentile of the mean counts of the inside bins
@@ -229,13 +235,24 @@ def steady_field(
         phi = np.where(np.isfinite(phi), phi, 0.0)
         packing = phi.mean(axis=0) if "time" in ds["packing_fraction"].dims else phi
 
-    return Field(x=x, z=z, velocity=vel, count=cnt_mean, packing=packing, inside=inside,
-                 occupied=occupied, drum_radius=R, centre=np.asarray(centre, dtype=float),
-                 bead_diameter=d, gravity=g)
+    return Field(
+        x=x,
+        z=z,
+        velocity=vel,
+        count=cnt_mean,
+        packing=packing,
+        inside=inside,
+        occupied=occupied,
+        drum_radius=R,
+        centre=np.asarray(centre, dtype=float),
+        bead_diameter=d,
+        gravity=g,
+    )
 
 
-def bilinear(x: np.ndarray, z: np.ndarray, values: np.ndarray, px, pz,
-             min_weight: float = 0.5) -> np.ndarray:
+def bilinear(
+    x: np.ndarray, z: np.ndarray, values: np.ndarray, px, pz, min_weight: float = 0.5
+) -> np.ndarray:
     """Interpolate ``values`` (nx, nz[, k]) at points (px, pz) (see the module docstring).
 
     Points outside the rectangle of bin centres are NaN.
@@ -249,16 +266,26 @@ def bilinear(x: np.ndarray, z: np.ndarray, values: np.ndarray, px, pz,
     out = np.full((px.size, k), np.nan)
     if x.size < 2 or z.size < 2:
         return out.reshape(shape + ((k,) if values.ndim == 3 else ()))
-    ok = np.isfinite(px) & np.isfinite(pz) & (px >= x[0]) & (px <= x[-1]) \
-        & (pz >= z[0]) & (pz <= z[-1])
+    ok = (
+        np.isfinite(px)
+        & np.isfinite(pz)
+        & (px >= x[0])
+        & (px <= x[-1])
+        & (pz >= z[0])
+        & (pz <= z[-1])
+    )
     i = np.clip(np.searchsorted(x, px[ok]) - 1, 0, x.size - 2)
     j = np.clip(np.searchsorted(z, pz[ok]) - 1, 0, z.size - 2)
     t = (px[ok] - x[i]) / (x[i + 1] - x[i])
     s = (pz[ok] - z[j]) / (z[j + 1] - z[j])
     acc = np.zeros((i.size, k))
     wsum = np.zeros(i.size)
-    for di, dj, w in ((0, 0, (1 - t) * (1 - s)), (1, 0, t * (1 - s)),
-                      (0, 1, (1 - t) * s), (1, 1, t * s)):
+    for di, dj, w in (
+        (0, 0, (1 - t) * (1 - s)),
+        (1, 0, t * (1 - s)),
+        (0, 1, (1 - t) * s),
+        (1, 1, t * s),
+    ):
         c = vals[i + di, j + dj]  # (m, k)
         fin = np.all(np.isfinite(c), axis=-1)
         wf = np.where(fin, w, 0.0)
@@ -312,8 +339,13 @@ class Polyline:
     def at(self, sigma) -> np.ndarray:
         """Points at arc lengths ``sigma`` (m), clipped to the ends."""
         sigma = np.clip(np.asarray(sigma, dtype=float), 0.0, self.length)
-        return np.stack([np.interp(sigma, self.arc, self.points[:, 0]),
-                         np.interp(sigma, self.arc, self.points[:, 1])], axis=-1)
+        return np.stack(
+            [
+                np.interp(sigma, self.arc, self.points[:, 0]),
+                np.interp(sigma, self.arc, self.points[:, 1]),
+            ],
+            axis=-1,
+        )
 
     def tangent(self, sigma, half_width: float) -> np.ndarray:
         """Unit tangents (along increasing arc) by a central difference over ±half_width."""
@@ -356,8 +388,9 @@ def ray_polyline(origin: np.ndarray, direction: np.ndarray, line: Polyline):
     return r_out, s_out
 
 
-def circle_exit(origin: np.ndarray, direction: np.ndarray, centre: np.ndarray,
-                radius: float) -> np.ndarray:
+def circle_exit(
+    origin: np.ndarray, direction: np.ndarray, centre: np.ndarray, radius: float
+) -> np.ndarray:
     """Largest r with |origin + r direction - centre| = radius (NaN if the line misses)."""
     w = origin - centre
     b = np.sum(w * direction, axis=-1)

@@ -78,8 +78,10 @@ def fit_power_law(x, y, *, confidence: float = 0.95, where: str = "fit_power_law
     lx, ly = np.log(x[ok]), np.log(y[ok])
     sxx = float(np.sum((lx - lx.mean()) ** 2))
     if sxx <= 1e-24 * max(1.0, float(np.sum(lx**2))):
-        raise FeatureError(f"{where}: no spread in the thickness (all {n} points have the same "
-                           "h/d): the exponent is undefined")
+        raise FeatureError(
+            f"{where}: no spread in the thickness (all {n} points have the same "
+            "h/d): the exponent is undefined"
+        )
     m = float(np.sum((lx - lx.mean()) * (ly - ly.mean())) / sxx)
     la = float(ly.mean() - m * lx.mean())
     res = ly - (la + m * lx)
@@ -100,16 +102,31 @@ def fit_power_law(x, y, *, confidence: float = 0.95, where: str = "fit_power_law
         {
             "value": ("param", value, {"units": "1", "long_name": "fitted parameter value"}),
             "stderr": ("param", stderr, {"units": "1", "long_name": "standard error"}),
-            "ci_low": ("param", lo, {"units": "1", "long_name": f"lower bound of the {pct} interval"}),
-            "ci_high": ("param", hi, {"units": "1", "long_name": f"upper bound of the {pct} interval"}),
+            "ci_low": (
+                "param",
+                lo,
+                {"units": "1", "long_name": f"lower bound of the {pct} interval"},
+            ),
+            "ci_high": (
+                "param",
+                hi,
+                {"units": "1", "long_name": f"upper bound of the {pct} interval"},
+            ),
             "rmse": ((), rmse, {"units": "1", "long_name": "root-mean-square residual of y"}),
-            "rmse_log": ((), float(np.sqrt(np.mean(res**2))),
-                         {"units": "1", "long_name": "root-mean-square residual of ln y"}),
+            "rmse_log": (
+                (),
+                float(np.sqrt(np.mean(res**2))),
+                {"units": "1", "long_name": "root-mean-square residual of ln y"},
+            ),
             "n": ((), n, {"units": "1", "long_name": "points fitted"}),
         },
         coords={"param": ["a", "m"]},
-        attrs={"law": "power", "formula": "y = a x^m (least squares of ln y on ln x)",
-               "confidence": confidence, "dof": dof},
+        attrs={
+            "law": "power",
+            "formula": "y = a x^m (least squares of ln y on ln x)",
+            "confidence": confidence,
+            "dof": dof,
+        },
     )
     return out
 
@@ -118,10 +135,13 @@ def _pooled(sl) -> xr.Dataset:
     if isinstance(sl, xr.Dataset):
         return sl
     if isinstance(sl, Sequence) and len(sl) and all(isinstance(s, xr.Dataset) for s in sl):
-        return xr.concat([s.reset_coords(drop=True) for s in sl], dim="slice",
-                         combine_attrs="drop_conflicts")
-    raise FeatureError(f"fit_scaling: expected a slices Dataset (granflow.features.slices) or a "
-                       f"list of them, received {type(sl).__name__}")
+        return xr.concat(
+            [s.reset_coords(drop=True) for s in sl], dim="slice", combine_attrs="drop_conflicts"
+        )
+    raise FeatureError(
+        f"fit_scaling: expected a slices Dataset (granflow.features.slices) or a "
+        f"list of them, received {type(sl).__name__}"
+    )
 
 
 def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -> xr.Dataset:
@@ -155,17 +175,21 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
     >>> float(fit.value.sel(param="m"))                           # doctest: +SKIP
     """
     if velocity not in _VELOCITY:
-        raise FeatureError(f"fit_scaling: velocity must be 'tangential' or 'total', "
-                           f"received {velocity!r}")
+        raise FeatureError(
+            f"fit_scaling: velocity must be 'tangential' or 'total', received {velocity!r}"
+        )
     ds = _pooled(sl)
     for v in ("thickness", _VELOCITY[velocity]):
         if v not in ds:
-            raise FeatureError(f"fit_scaling: the slices lack {v!r}; pass the output of "
-                               "granflow.features.slices")
+            raise FeatureError(
+                f"fit_scaling: the slices lack {v!r}; pass the output of granflow.features.slices"
+            )
     d = ds.attrs.get("bead_diameter")
     if d is None:
-        raise FeatureError("fit_scaling: the slices have no 'bead_diameter' attribute to scale "
-                           "h by; pass the output of granflow.features.slices")
+        raise FeatureError(
+            "fit_scaling: the slices have no 'bead_diameter' attribute to scale "
+            "h by; pass the output of granflow.features.slices"
+        )
     if "resolved" in ds and int(ds["resolved"].sum()) < 3:
         hmin = ds.attrs.get("min_thickness", np.nan)
         raise FeatureError(
@@ -179,8 +203,10 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
     with np.errstate(invalid="ignore"):
         sq = np.sqrt(np.where(q > 0, q, np.nan))
     out = fit_power_law(hd, sq, confidence=confidence, where="fit_scaling")
-    out.attrs.update(formula=f"sqrt(Q{'*' if velocity == 'tangential' else '*_tot'}) = a (h/d)^m",
-                     velocity=velocity)
+    out.attrs.update(
+        formula=f"sqrt(Q{'*' if velocity == 'tangential' else '*_tot'}) = a (h/d)^m",
+        velocity=velocity,
+    )
     for key in ("s", "normal_to", "drum_rpm"):
         if key in ds.attrs:
             out.attrs[key] = ds.attrs[key]
@@ -190,13 +216,17 @@ def fit_scaling(sl, *, velocity: str = "tangential", confidence: float = 0.95) -
 def _runs(runs) -> list[tuple[float, xr.Dataset]]:
     if isinstance(runs, xr.Dataset):
         if "rpm" in runs.dims:
-            return [(float(r), runs.sel(rpm=r).assign_attrs(drum_rpm=float(r)))
-                    for r in runs["rpm"].values]
+            return [
+                (float(r), runs.sel(rpm=r).assign_attrs(drum_rpm=float(r)))
+                for r in runs["rpm"].values
+            ]
         return [(float(runs.attrs.get("drum_rpm", np.nan)), runs)]
     if isinstance(runs, Sequence) and len(runs) and all(isinstance(r, xr.Dataset) for r in runs):
         return [(float(r.attrs.get("drum_rpm", np.nan)), r) for r in runs]
-    raise FeatureError(f"scaling_table: expected a Dataset (optionally with an 'rpm' dim) or "
-                       f"a list of Datasets, received {type(runs).__name__}")
+    raise FeatureError(
+        f"scaling_table: expected a Dataset (optionally with an 'rpm' dim) or "
+        f"a list of Datasets, received {type(runs).__name__}"
+    )
 
 
 def scaling_table(
@@ -250,8 +280,10 @@ def scaling_table(
     cnt = np.zeros(shape, dtype=int)
     for a, nt in enumerate(normal_to):
         for c, sv in enumerate(s):
-            sls = [slices(ds, s=sv, n=n, normal_to=nt, free=fs, equilibrium=es)
-                   for _, ds, fs, es in surfaces]
+            sls = [
+                slices(ds, s=sv, n=n, normal_to=nt, free=fs, equilibrium=es)
+                for _, ds, fs, es in surfaces
+            ]
             for b, vel in enumerate(velocity):
                 groups = [(idx, [sl]) for idx, sl in enumerate(sls)] if per_run else [(None, sls)]
                 for idx, group in groups:
@@ -274,15 +306,35 @@ def scaling_table(
     out = xr.Dataset(
         {
             "value": (dims + ("param",), arr["value"], {"units": "1", "long_name": "fitted value"}),
-            "stderr": (dims + ("param",), arr["stderr"], {"units": "1", "long_name": "standard error"}),
-            "ci_low": (dims + ("param",), arr["ci_low"], {"units": "1", "long_name": f"lower {pct} bound"}),
-            "ci_high": (dims + ("param",), arr["ci_high"], {"units": "1", "long_name": f"upper {pct} bound"}),
-            "rmse": (dims, rmse, {"units": "1", "long_name": "root-mean-square residual of sqrt(Q*)"}),
+            "stderr": (
+                dims + ("param",),
+                arr["stderr"],
+                {"units": "1", "long_name": "standard error"},
+            ),
+            "ci_low": (
+                dims + ("param",),
+                arr["ci_low"],
+                {"units": "1", "long_name": f"lower {pct} bound"},
+            ),
+            "ci_high": (
+                dims + ("param",),
+                arr["ci_high"],
+                {"units": "1", "long_name": f"upper {pct} bound"},
+            ),
+            "rmse": (
+                dims,
+                rmse,
+                {"units": "1", "long_name": "root-mean-square residual of sqrt(Q*)"},
+            ),
             "n": (dims, cnt, {"units": "1", "long_name": "slices fitted"}),
         },
         coords=coords,
-        attrs={"formula": "sqrt(Q*) = a (h/d)^m", "confidence": confidence, "slices": n,
-               "per_run": bool(per_run)},
+        attrs={
+            "formula": "sqrt(Q*) = a (h/d)^m",
+            "confidence": confidence,
+            "slices": n,
+            "per_run": bool(per_run),
+        },
     )
     return out
 
@@ -306,14 +358,16 @@ def format_scaling_table(table: xr.Dataset) -> str:
         for vel in table["velocity"].values:
             for sv in table["s"].values:
                 rows = table.sel(normal_to=nt, velocity=vel, s=sv)
-                for r in (rows["rpm"].values if per_run else [None]):
+                for r in rows["rpm"].values if per_run else [None]:
                     row = rows.sel(rpm=r) if per_run else rows
                     m = float(row["value"].sel(param="m"))
                     hw = 0.5 * float(row["ci_high"].sel(param="m") - row["ci_low"].sel(param="m"))
                     a = float(row["value"].sel(param="a"))
                     text = f"{nt:12s} {vel:10s} {int(sv):3d} " + (f"{r:6g} " if per_run else "")
-                    text += f"{m:7.2f} ± {hw:4.2f} {a:9.3g} {float(row['rmse']):8.3f} " \
-                            f"{int(row['n']):4d}"
+                    text += (
+                        f"{m:7.2f} ± {hw:4.2f} {a:9.3g} {float(row['rmse']):8.3f} "
+                        f"{int(row['n']):4d}"
+                    )
                     lines.append(text)
     lines.append(f"m with the half-width of its {pct} interval; sqrt(Q*) = a (h/d)^m")
     return "\n".join(lines)

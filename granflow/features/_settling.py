@@ -41,14 +41,22 @@ def _series_dataset(time, step, head, shoulder, com, source, attrs) -> xr.Datase
     ds = xr.Dataset(
         {
             "head": ("time", head, {"units": "m", "long_name": "head H_h (max z of the beads)"}),
-            "shoulder": ("time", shoulder, {"units": "m", "long_name":
-                                            "departure shoulder H_d (max z of beads on the drum)"}),
-            "centre_of_mass": (("time", "i"), com, {"units": "m",
-                                                   "long_name": "centre of mass H_c"}),
+            "shoulder": (
+                "time",
+                shoulder,
+                {"units": "m", "long_name": "departure shoulder H_d (max z of beads on the drum)"},
+            ),
+            "centre_of_mass": (
+                ("time", "i"),
+                com,
+                {"units": "m", "long_name": "centre of mass H_c"},
+            ),
         },
-        coords={"time": ("time", np.asarray(time, float), {"units": "s", "long_name": "time"}),
-                "step": ("time", np.asarray(step, np.int64), {"units": "1", "long_name": "step"}),
-                "i": ["x", "y", "z"]},
+        coords={
+            "time": ("time", np.asarray(time, float), {"units": "s", "long_name": "time"}),
+            "step": ("time", np.asarray(step, np.int64), {"units": "1", "long_name": "step"}),
+            "i": ["x", "y", "z"],
+        },
     )
     ds.attrs.update(feature="settling", source=source, **attrs)
     return ds
@@ -106,12 +114,14 @@ def settling_from_positions(
     com = np.einsum("n,tnk->tk", m, pos) / m.sum()
     time = np.arange(T, dtype=float) if time is None else np.asarray(time, float)
     step = np.arange(T) if step is None else np.asarray(step)
-    return _series_dataset(time, step, head, shoulder, com, "frames",
-                           {"drum_radius": float(drum_radius)})
+    return _series_dataset(
+        time, step, head, shoulder, com, "frames", {"drum_radius": float(drum_radius)}
+    )
 
 
-def settling(path: str | os.PathLike, *, source: str = "auto",
-             contact_tolerance: float = 0.0) -> xr.Dataset:
+def settling(
+    path: str | os.PathLike, *, source: str = "auto", contact_tolerance: float = 0.0
+) -> xr.Dataset:
     """Head, departure shoulder and centre-of-mass series of a granflow H5MD run.
 
     Parameters
@@ -142,8 +152,9 @@ def settling(path: str | os.PathLike, *, source: str = "auto",
 
     path = os.fspath(path)
     if source not in ("auto", "observables", "frames"):
-        raise FeatureError(f"settling: source must be 'auto', 'observables' or 'frames', "
-                           f"received {source!r}")
+        raise FeatureError(
+            f"settling: source must be 'auto', 'observables' or 'frames', received {source!r}"
+        )
     if not os.path.exists(path):
         raise FileNotFoundError(f"settling: {path}: no such file")
     params = read_parameters(path)
@@ -154,39 +165,54 @@ def settling(path: str | os.PathLike, *, source: str = "auto",
         obs = None
     have_obs = obs is not None and all(k in obs.values for k in _NAMES)
     if source == "observables" and not have_obs:
-        raise FeatureError(f"settling: {path}: /observables lacks one of {list(_NAMES)} "
-                           "(docs/h5md.rst); use source='frames'")
+        raise FeatureError(
+            f"settling: {path}: /observables lacks one of {list(_NAMES)} "
+            "(docs/h5md.rst); use source='frames'"
+        )
     if source in ("auto", "observables") and have_obs:
         n = len(obs.values["head"])
         time = obs.time if obs.time is not None else np.arange(n, dtype=float)
         step = obs.step if obs.step is not None else np.arange(n)
         com = np.asarray(obs.values["centre_of_mass"], float).reshape(n, -1)
         attrs = {"drum_radius": R} if R is not None else {}
-        return _series_dataset(time, step, np.asarray(obs.values["head"], float),
-                               np.asarray(obs.values["shoulder"], float), com,
-                               "observables", attrs)
+        return _series_dataset(
+            time,
+            step,
+            np.asarray(obs.values["head"], float),
+            np.asarray(obs.values["shoulder"], float),
+            com,
+            "observables",
+            attrs,
+        )
     try:
         src = H5MDSource(path)
     except MissingDataError:
-        raise FeatureError(f"settling: {path}: no /particles/beads/position; not a granflow "
-                           "H5MD file (docs/h5md.rst)") from None
+        raise FeatureError(
+            f"settling: {path}: no /particles/beads/position; not a granflow "
+            "H5MD file (docs/h5md.rst)"
+        ) from None
     except TrajectoryError as exc:
         raise FeatureError(f"settling: {exc}") from None
     with src:
         if R is None:
-            raise FeatureError(f"settling: {path}: /parameters has no drum_radius; the departure "
-                               "shoulder needs a drum")
+            raise FeatureError(
+                f"settling: {path}: /parameters has no drum_radius; the departure "
+                "shoulder needs a drum"
+            )
         if src.radius is None:
-            raise FeatureError(f"settling: {path}: /particles/beads/radius is missing; the "
-                               "shoulder needs the radii")
+            raise FeatureError(
+                f"settling: {path}: /particles/beads/radius is missing; the "
+                "shoulder needs the radii"
+            )
         n = src.n_frames
         rad, mass = src.radius, src.mass
         time, step = src.time, src.step
         head, shoulder, com = np.empty(n), np.empty(n), np.empty((n, 3))
         for t in range(n):
             pos = src.read("position", t)
-            one = settling_from_positions(pos[None], rad, R, mass=mass,
-                                          contact_tolerance=contact_tolerance)
+            one = settling_from_positions(
+                pos[None], rad, R, mass=mass, contact_tolerance=contact_tolerance
+            )
             head[t] = float(one["head"][0])
             com[t] = one["centre_of_mass"].values[0]
             if src.has_wall_contacts:
@@ -230,8 +256,14 @@ def _first_steady(y: np.ndarray, window: int, z: float, tail: float, name: str) 
     return first_window * window
 
 
-def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
-                 tail: float = 0.5, names=("head", "shoulder", "centre_of_mass")) -> xr.Dataset:
+def steady_state(
+    series: xr.Dataset,
+    *,
+    window: int = 10,
+    z: float = 3.0,
+    tail: float = 0.5,
+    names=("head", "shoulder", "centre_of_mass"),
+) -> xr.Dataset:
     """Propose the first frame of the steady state (see the module docstring).
 
     Parameters
@@ -271,14 +303,19 @@ def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
         raise FeatureError(f"steady_state: tail must lie in (0, 1], received {tail}")
     names = [nm for nm in names if nm in series]
     if not names:
-        raise FeatureError("steady_state: none of the series head, shoulder, centre_of_mass "
-                           "is in the Dataset; pass names=[...]")
+        raise FeatureError(
+            "steady_state: none of the series head, shoulder, centre_of_mass "
+            "is in the Dataset; pass names=[...]"
+        )
     items = []
     for nm in names:
         y = series[nm]
         if "i" in y.dims:  # a vector series: its x and z components (y is the drum axis)
-            items += [(f"{nm}_{c}", np.asarray(y.sel(i=c).values, float))
-                      for c in ("x", "z") if c in y["i"].values]
+            items += [
+                (f"{nm}_{c}", np.asarray(y.sel(i=c).values, float))
+                for c in ("x", "z")
+                if c in y["i"].values
+            ]
         else:
             items.append((nm, np.asarray(y.values, float)))
     firsts, used, skipped = [], [], []
@@ -299,15 +336,26 @@ def steady_state(series: xr.Dataset, *, window: int = 10, z: float = 3.0,
     out = xr.Dataset(
         {
             "first_frame": ((), first, {"units": "1", "long_name": "first steady frame"}),
-            "first_time": ((), float(tcoord[first]) if first < len(tcoord) else np.nan,
-                           {"units": "s", "long_name": "time of the first steady frame"}),
-            "series_first_frame": ("series", np.asarray(firsts, int),
-                                   {"units": "1", "long_name": "first steady frame per series"}),
+            "first_time": (
+                (),
+                float(tcoord[first]) if first < len(tcoord) else np.nan,
+                {"units": "s", "long_name": "time of the first steady frame"},
+            ),
+            "series_first_frame": (
+                "series",
+                np.asarray(firsts, int),
+                {"units": "1", "long_name": "first steady frame per series"},
+            ),
         },
         coords={"series": names},
     )
-    out.attrs.update(feature="steady_state", window=int(window), z=float(z), tail=float(tail),
-                     criterion="every later window mean within z sd (of the tail's window "
-                               "means) of the tail level; no significant drift in the tail",
-                     skipped=", ".join(skipped))
+    out.attrs.update(
+        feature="steady_state",
+        window=int(window),
+        z=float(z),
+        tail=float(tail),
+        criterion="every later window mean within z sd (of the tail's window "
+        "means) of the tail level; no significant drift in the tail",
+        skipped=", ".join(skipped),
+    )
     return out

@@ -49,8 +49,10 @@ ALLOWED_S = (10, 20, 30, 40)
 
 def _polyline(surface: xr.Dataset, name: str) -> Polyline:
     if not isinstance(surface, xr.Dataset) or "x" not in surface or "z" not in surface:
-        raise FeatureError(f"slices: {name} must be a surface Dataset with 'x' and 'z' "
-                           f"(granflow.features.{name}_surface), received {type(surface).__name__}")
+        raise FeatureError(
+            f"slices: {name} must be a surface Dataset with 'x' and 'z' "
+            f"(granflow.features.{name}_surface), received {type(surface).__name__}"
+        )
     line = Polyline(np.stack([surface["x"].values, surface["z"].values], axis=1))
     if line.points.shape[0] < 2:
         raise FeatureError(f"slices: the {name} surface has fewer than 2 finite points")
@@ -117,14 +119,21 @@ def slices(
     >>> sl.flux.plot.line(x="thickness")                  # doctest: +SKIP
     """
     if s not in ALLOWED_S:
-        raise FeatureError(f"slices: s must be one of {ALLOWED_S} (% left out at each end), "
-                           f"received {s!r}")
+        raise FeatureError(
+            f"slices: s must be one of {ALLOWED_S} (% left out at each end), received {s!r}"
+        )
     if int(n) < 1:
         raise FeatureError(f"slices: n must be a positive number of slices, received {n}")
     field = steady_field(ds, who="slices", min_count=min_count, inside_only=inside_only)
-    free, equilibrium = both_surfaces(ds, free, equilibrium, normal_to=normal_to,
-                                      who="slices", min_count=min_count,
-                                      inside_only=inside_only)
+    free, equilibrium = both_surfaces(
+        ds,
+        free,
+        equilibrium,
+        normal_to=normal_to,
+        who="slices",
+        min_count=min_count,
+        inside_only=inside_only,
+    )
     fl, el = _polyline(free, "free"), _polyline(equilibrium, "equilibrium")
     chosen, other = (fl, el) if normal_to == "free" else (el, fl)
     d, g = field.bead_diameter, field.gravity
@@ -181,19 +190,33 @@ def slices(
             "velocity_tangential": v(vt, "m s-1", "mean tangential velocity <v_t>"),
             "speed": v(spd, "m s-1", "mean speed <|v|>"),
             "flux": v(vt * r / scale, "1", "scaled flux Q* = <v_t> h / (d sqrt(g d))"),
-            "flux_total": v(spd * r / scale, "1",
-                            "scaled total flux Q*_tot = <|v|> h / (d sqrt(g d))"),
+            "flux_total": v(
+                spd * r / scale, "1", "scaled total flux Q*_tot = <|v|> h / (d sqrt(g d))"
+            ),
             "repose_free": v(_repose(t_free), "degree", "local repose angle of the free surface"),
-            "repose_equilibrium": v(_repose(t_eq), "degree",
-                                    "local repose angle of the equilibrium surface"),
+            "repose_equilibrium": v(
+                _repose(t_eq), "degree", "local repose angle of the equilibrium surface"
+            ),
             "resolved": v(resolved, "1", "slice thicker than min_thickness with velocity data"),
         },
-        coords={"slice": ("slice", np.arange(n)),
-                "arc_fraction": ("slice", frac, {"units": "1",
-                                                 "long_name": "arc-length fraction from the head"})},
+        coords={
+            "slice": ("slice", np.arange(n)),
+            "arc_fraction": (
+                "slice",
+                frac,
+                {"units": "1", "long_name": "arc-length fraction from the head"},
+            ),
+        },
     )
-    out.attrs.update(feature="slices", s=int(s), n=n, normal_to=normal_to,
-                     bead_diameter=d, gravity=g, min_thickness=hmin)
+    out.attrs.update(
+        feature="slices",
+        s=int(s),
+        n=n,
+        normal_to=normal_to,
+        bead_diameter=d,
+        gravity=g,
+        min_thickness=hmin,
+    )
     if "drum_rpm" in ds.attrs:
         out.attrs["drum_rpm"] = float(ds.attrs["drum_rpm"])
     return out

@@ -68,9 +68,9 @@ __all__ = [
 ]
 
 
-
-def _points_dataset(points: np.ndarray, feature: str, attrs: dict,
-                    extra: dict | None = None) -> xr.Dataset:
+def _points_dataset(
+    points: np.ndarray, feature: str, attrs: dict, extra: dict | None = None
+) -> xr.Dataset:
     n = points.shape[0]
     data = {
         "x": ("point", points[:, 0], {"units": "m", "long_name": f"{feature.replace('_', ' ')} x"}),
@@ -119,7 +119,7 @@ def _occupied_surface(field: Field) -> np.ndarray:
     pts = np.stack([field.x[ii], field.z[kk]], axis=1)
     try:
         tri = Delaunay(pts)
-    except Exception as exc:  # qhull: all points collinear
+    except Exception as exc:  # noqa: BLE001 - qhull raises its own error class for collinear points
         raise FeatureError(
             f"free_surface: the {ii.size} occupied bins are collinear; no bed to bound "
             f"({exc.__class__.__name__})"
@@ -172,8 +172,10 @@ def _bulk_packing(field: Field) -> float:
     vals = field.packing[_main_bed(field)]
     vals = vals[np.isfinite(vals) & (vals > 0)]
     if vals.size == 0:
-        raise FeatureError("free_surface(method='packing'): the packing fraction is 0 in every "
-                           "occupied bin; use method='occupied'")
+        raise FeatureError(
+            "free_surface(method='packing'): the packing fraction is 0 in every "
+            "occupied bin; use method='occupied'"
+        )
     return float(np.quantile(vals, 0.95))
 
 
@@ -250,14 +252,19 @@ def free_surface(
     >>> float(fs.z.max())                             # the head height, m  # doctest: +SKIP
     """
     if method not in ("occupied", "packing"):
-        raise FeatureError(f"free_surface: method must be 'occupied' or 'packing', "
-                           f"received {method!r}")
+        raise FeatureError(
+            f"free_surface: method must be 'occupied' or 'packing', received {method!r}"
+        )
     if smooth is None:
         smooth = 5 if method == "occupied" else 3
-    field = steady_field(ds, who="free_surface", min_count=min_count, inside_only=inside_only,
-                         need_velocity=False)
-    attrs = {"method": method, "smooth": int(smooth),
-             "min_count": "5% of a full bin" if min_count is None else float(min_count)}
+    field = steady_field(
+        ds, who="free_surface", min_count=min_count, inside_only=inside_only, need_velocity=False
+    )
+    attrs = {
+        "method": method,
+        "smooth": int(smooth),
+        "min_count": "5% of a full bin" if min_count is None else float(min_count),
+    }
     if method == "occupied":
         pts = _occupied_surface(field)
     else:
@@ -287,13 +294,16 @@ def head_and_toe(free: xr.Dataset) -> xr.Dataset:
     z = np.asarray(free["z"].values, dtype=float)
     ok = np.isfinite(x) & np.isfinite(z)
     if ok.sum() < 2:
-        raise FeatureError(f"head_and_toe: the surface has {int(ok.sum())} finite point(s); "
-                           "need at least 2")
+        raise FeatureError(
+            f"head_and_toe: the surface has {int(ok.sum())} finite point(s); need at least 2"
+        )
     x, z = x[ok], z[ok]
     h, t = int(np.argmax(z)), int(np.argmin(z))
     ds = xr.Dataset(
-        {"x": ("point", [x[h], x[t]], {"units": "m", "long_name": "x"}),
-         "z": ("point", [z[h], z[t]], {"units": "m", "long_name": "z"})},
+        {
+            "x": ("point", [x[h], x[t]], {"units": "m", "long_name": "x"}),
+            "z": ("point", [z[h], z[t]], {"units": "m", "long_name": "z"}),
+        },
         coords={"point": ["head", "toe"]},
     )
     ds.attrs["feature"] = "head_and_toe"
@@ -334,8 +344,12 @@ def _line_minima(field: Field, anchor: np.ndarray, targets: np.ndarray):
         k = int(np.argmin(sp))
         # a minimum on the first or last segment with data is the edge of the data, not
         # an interior minimum of |v|: the surface is not resolved on this line
-        edge = (k == 0 or not segok[k - 1]) and tau[k] == 0.0 or \
-            (k == len(sp) - 1 or not segok[k + 1]) and tau[k] == 1.0
+        edge = (
+            (k == 0 or not segok[k - 1])
+            and tau[k] == 0.0
+            or (k == len(sp) - 1 or not segok[k + 1])
+            and tau[k] == 1.0
+        )
         if np.isfinite(sp[k]) and not edge:
             best_s = sp[k]
             best_r = r[k] + tau[k] * (r[k + 1] - r[k])
@@ -396,12 +410,15 @@ def equilibrium_surface(
     """
     if int(n) < 3:
         raise FeatureError(f"equilibrium_surface: n must be at least 3 lines, received {n}")
-    field = steady_field(ds, who="equilibrium_surface", min_count=min_count,
-                         inside_only=inside_only)
+    field = steady_field(
+        ds, who="equilibrium_surface", min_count=min_count, inside_only=inside_only
+    )
     sp = field.speed
     if not np.any(np.isfinite(sp)):
-        raise FeatureError("equilibrium_surface: no occupied bin has a velocity; the bed is "
-                           "empty (or min_count too high)")
+        raise FeatureError(
+            "equilibrium_surface: no occupied bin has a velocity; the bed is "
+            "empty (or min_count too high)"
+        )
     vmax = float(np.nanmax(sp))
     if vmax <= static_speed:
         raise FeatureError(
@@ -434,22 +451,39 @@ def equilibrium_surface(
     pts = moving_average(raw[good], smooth)
     sm = np.full_like(raw, np.nan)
     sm[good] = pts
-    out = _points_dataset(pts, "equilibrium_surface",
-                          {"n": int(n), "smooth": int(smooth), "anchor_x": float(anchor[0]),
-                           "anchor_z": float(anchor[1]), "beyond": float(beyond)},
-                          extra={"speed": ("point", smin[good],
-                                           {"units": "m s-1",
-                                            "long_name": "minimum speed on the line"}),
-                                 "x_raw": ("point", raw[good, 0],
-                                           {"units": "m", "long_name": "unsmoothed x"}),
-                                 "z_raw": ("point", raw[good, 1],
-                                           {"units": "m", "long_name": "unsmoothed z"})})
+    out = _points_dataset(
+        pts,
+        "equilibrium_surface",
+        {
+            "n": int(n),
+            "smooth": int(smooth),
+            "anchor_x": float(anchor[0]),
+            "anchor_z": float(anchor[1]),
+            "beyond": float(beyond),
+        },
+        extra={
+            "speed": (
+                "point",
+                smin[good],
+                {"units": "m s-1", "long_name": "minimum speed on the line"},
+            ),
+            "x_raw": ("point", raw[good, 0], {"units": "m", "long_name": "unsmoothed x"}),
+            "z_raw": ("point", raw[good, 1], {"units": "m", "long_name": "unsmoothed z"}),
+        },
+    )
     return out
 
 
-def both_surfaces(ds: xr.Dataset, free: xr.Dataset | None, equilibrium: xr.Dataset | None,
-                  *, normal_to: str, who: str, min_count: float | None,
-                  inside_only: bool) -> tuple[xr.Dataset, xr.Dataset]:
+def both_surfaces(
+    ds: xr.Dataset,
+    free: xr.Dataset | None,
+    equilibrium: xr.Dataset | None,
+    *,
+    normal_to: str,
+    who: str,
+    min_count: float | None,
+    inside_only: bool,
+) -> tuple[xr.Dataset, xr.Dataset]:
     """The free and equilibrium surfaces of ``ds``, computing those not given.
 
     ``normal_to`` (the surface a caller measures across) is checked here, once for the
@@ -457,13 +491,15 @@ def both_surfaces(ds: xr.Dataset, free: xr.Dataset | None, equilibrium: xr.Datas
     :func:`~granflow.features.rising_flux`); ``who`` names the caller in the message.
     """
     if normal_to not in ("free", "equilibrium"):
-        raise FeatureError(f"{who}: normal_to must be 'free' or 'equilibrium', "
-                           f"received {normal_to!r}")
+        raise FeatureError(
+            f"{who}: normal_to must be 'free' or 'equilibrium', received {normal_to!r}"
+        )
     if free is None:
         free = free_surface(ds, min_count=min_count, inside_only=inside_only)
     if equilibrium is None:
-        equilibrium = equilibrium_surface(ds, free=free, min_count=min_count,
-                                          inside_only=inside_only)
+        equilibrium = equilibrium_surface(
+            ds, free=free, min_count=min_count, inside_only=inside_only
+        )
     return free, equilibrium
 
 
@@ -474,24 +510,43 @@ def _newton_cells(x, z, vx, vz):
     cxs = np.stack([vx[:-1, :-1], vx[1:, :-1], vx[:-1, 1:], vx[1:, 1:]])
     czs = np.stack([vz[:-1, :-1], vz[1:, :-1], vz[:-1, 1:], vz[1:, 1:]])
     with np.errstate(invalid="ignore"):
-        cand = (np.all(np.isfinite(cxs), axis=0) & np.all(np.isfinite(czs), axis=0)
-                & (cxs.min(axis=0) <= 0) & (cxs.max(axis=0) >= 0)
-                & (czs.min(axis=0) <= 0) & (czs.max(axis=0) >= 0))
+        cand = (
+            np.all(np.isfinite(cxs), axis=0)
+            & np.all(np.isfinite(czs), axis=0)
+            & (cxs.min(axis=0) <= 0)
+            & (cxs.max(axis=0) >= 0)
+            & (czs.min(axis=0) <= 0)
+            & (czs.max(axis=0) >= 0)
+        )
     for i, k in zip(*np.nonzero(cand)):
-        cx = vx[i:i + 2, k:k + 2]
-        cz = vz[i:i + 2, k:k + 2]
+        cx = vx[i : i + 2, k : k + 2]
+        cz = vz[i : i + 2, k : k + 2]
         t, s = 0.5, 0.5
         for _ in range(30):
-            f = np.array([
-                (1 - t) * (1 - s) * cx[0, 0] + t * (1 - s) * cx[1, 0]
-                + (1 - t) * s * cx[0, 1] + t * s * cx[1, 1],
-                (1 - t) * (1 - s) * cz[0, 0] + t * (1 - s) * cz[1, 0]
-                + (1 - t) * s * cz[0, 1] + t * s * cz[1, 1]])
-            J = np.array([
-                [(1 - s) * (cx[1, 0] - cx[0, 0]) + s * (cx[1, 1] - cx[0, 1]),
-                 (1 - t) * (cx[0, 1] - cx[0, 0]) + t * (cx[1, 1] - cx[1, 0])],
-                [(1 - s) * (cz[1, 0] - cz[0, 0]) + s * (cz[1, 1] - cz[0, 1]),
-                 (1 - t) * (cz[0, 1] - cz[0, 0]) + t * (cz[1, 1] - cz[1, 0])]])
+            f = np.array(
+                [
+                    (1 - t) * (1 - s) * cx[0, 0]
+                    + t * (1 - s) * cx[1, 0]
+                    + (1 - t) * s * cx[0, 1]
+                    + t * s * cx[1, 1],
+                    (1 - t) * (1 - s) * cz[0, 0]
+                    + t * (1 - s) * cz[1, 0]
+                    + (1 - t) * s * cz[0, 1]
+                    + t * s * cz[1, 1],
+                ]
+            )
+            J = np.array(
+                [
+                    [
+                        (1 - s) * (cx[1, 0] - cx[0, 0]) + s * (cx[1, 1] - cx[0, 1]),
+                        (1 - t) * (cx[0, 1] - cx[0, 0]) + t * (cx[1, 1] - cx[1, 0]),
+                    ],
+                    [
+                        (1 - s) * (cz[1, 0] - cz[0, 0]) + s * (cz[1, 1] - cz[0, 1]),
+                        (1 - t) * (cz[0, 1] - cz[0, 0]) + t * (cz[1, 1] - cz[1, 0]),
+                    ],
+                ]
+            )
             det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
             if abs(det) < 1e-300:
                 break
@@ -543,8 +598,9 @@ def centre_of_circulation(
         true zero); attrs ``feature="centre_of_circulation"``, ``method`` ("zero" or
         "minimum speed on the equilibrium surface"), ``n_roots``.
     """
-    field = steady_field(ds, who="centre_of_circulation", min_count=min_count,
-                         inside_only=inside_only)
+    field = steady_field(
+        ds, who="centre_of_circulation", min_count=min_count, inside_only=inside_only
+    )
     if equilibrium is None:
         equilibrium = equilibrium_surface(ds, min_count=min_count, inside_only=inside_only)
     eq = np.stack([equilibrium["x"].values, equilibrium["z"].values], axis=1)
@@ -561,18 +617,24 @@ def centre_of_circulation(
         line = Polyline(eq)
         sig = np.linspace(0, line.length, 400)
         pts = line.at(sig)
-        spd = np.sqrt(np.sum(bilinear(field.x, field.z, field.velocity, pts[:, 0],
-                                      pts[:, 1]) ** 2, axis=1))
+        spd = np.sqrt(
+            np.sum(bilinear(field.x, field.z, field.velocity, pts[:, 0], pts[:, 1]) ** 2, axis=1)
+        )
         if not np.any(np.isfinite(spd)):
             p, speed = np.array([np.nan, np.nan]), np.nan
         else:
             k = int(np.nanargmin(spd))
             p, speed = pts[k], float(spd[k])
-    out = xr.Dataset({
-        "x": ((), float(p[0]), {"units": "m", "long_name": "centre of circulation x"}),
-        "z": ((), float(p[1]), {"units": "m", "long_name": "centre of circulation z"}),
-        "speed": ((), float(speed), {"units": "m s-1",
-                                     "long_name": "interpolated speed at the centre"}),
-    })
+    out = xr.Dataset(
+        {
+            "x": ((), float(p[0]), {"units": "m", "long_name": "centre of circulation x"}),
+            "z": ((), float(p[1]), {"units": "m", "long_name": "centre of circulation z"}),
+            "speed": (
+                (),
+                float(speed),
+                {"units": "m s-1", "long_name": "interpolated speed at the centre"},
+            ),
+        }
+    )
     out.attrs.update(feature="centre_of_circulation", method=method, n_roots=int(len(roots)))
     return out

@@ -94,8 +94,8 @@ FIELD_ATTRS: dict[str, tuple[str, str]] = {
 FIELD_NAMES = tuple(FIELD_ATTRS)
 
 _COMPONENTS = ["x", "y", "z"]
-_DET_TOL = 1e-10   # relative det(Sxx) below which positions are taken as coplanar
-_VAR_TOL = 1e-12   # centred second moment below this fraction of the raw one: no spread
+_DET_TOL = 1e-10  # relative det(Sxx) below which positions are taken as coplanar
+_VAR_TOL = 1e-12  # centred second moment below this fraction of the raw one: no spread
 
 
 def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int = 4):
@@ -110,29 +110,66 @@ def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int 
         raise ValueError(f"derive: method must be 'full' or 'componentwise'; received {method!r}.")
     n = np.asarray(n, dtype=np.float64)
     lead = n.shape
-    flat = lambda a, tail: np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape((-1,) + tail))
+
+    def flat(a, tail):
+        return np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape((-1,) + tail))
+
     lg = np.empty(lead + (3, 3))
     se = np.empty(lead + (3, 3))
     _kernels.regression_bins(
-        flat(n, ()), flat(s1, (3,)), flat(s2, (3, 3)), flat(u1, (3,)), flat(cvx, (3, 3)),
-        flat(qvv, (3, 3)), method == "full", float(max(int(min_count), 1)), _VAR_TOL, _DET_TOL,
-        lg.reshape(-1, 3, 3), se.reshape(-1, 3, 3),
+        flat(n, ()),
+        flat(s1, (3,)),
+        flat(s2, (3, 3)),
+        flat(u1, (3,)),
+        flat(cvx, (3, 3)),
+        flat(qvv, (3, 3)),
+        method == "full",
+        float(max(int(min_count), 1)),
+        _VAR_TOL,
+        _DET_TOL,
+        lg.reshape(-1, 3, 3),
+        se.reshape(-1, 3, 3),
     )
     return lg, se
 
 
 #: core (tensor) dims of each moment and field
 MOMENT_CORE = {
-    "count": (), "snapshots": (), "mass": (), "volume": (),
-    "momentum": ("i",), "position": ("i",), "velocity": ("i",),
-    "momentum_flux": ("i", "j"), "position_position": ("i", "j"), "velocity_position": ("i", "j"),
-    "velocity_velocity": ("i", "j"), "virial": ("i", "j"),
+    "count": (),
+    "snapshots": (),
+    "mass": (),
+    "volume": (),
+    "momentum": ("i",),
+    "position": ("i",),
+    "velocity": ("i",),
+    "momentum_flux": ("i", "j"),
+    "position_position": ("i", "j"),
+    "velocity_position": ("i", "j"),
+    "velocity_velocity": ("i", "j"),
+    "virial": ("i", "j"),
 }
-_INPUT_ORDER = ("mass", "volume", "momentum", "momentum_flux", "virial", "position",
-                "position_position", "velocity", "velocity_position", "velocity_velocity")
+_INPUT_ORDER = (
+    "mass",
+    "volume",
+    "momentum",
+    "momentum_flux",
+    "virial",
+    "position",
+    "position_position",
+    "velocity",
+    "velocity_position",
+    "velocity_velocity",
+)
 _VEC = {"velocity"}
-_TEN = {"stress_kinetic", "stress_contact", "stress", "shear_stress", "velocity_gradient",
-        "velocity_gradient_stderr", "strain_rate"}
+_TEN = {
+    "stress_kinetic",
+    "stress_contact",
+    "stress",
+    "shear_stress",
+    "velocity_gradient",
+    "velocity_gradient_stderr",
+    "strain_rate",
+}
 _FIELD_CORE = {n: (("i",) if n in _VEC else ("i", "j") if n in _TEN else ()) for n in FIELD_ATTRS}
 
 
@@ -151,8 +188,11 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
             pm = np.where(mass > 0, mass, np.nan)
             res["velocity"] = mo["momentum"] / pm[..., None]
             p_ = mo["momentum"]
-            mean_flux = np.where((mass > 0)[..., None, None],
-                                 p_[..., :, None] * p_[..., None, :] / pm[..., None, None], 0.0)
+            mean_flux = np.where(
+                (mass > 0)[..., None, None],
+                p_[..., :, None] * p_[..., None, :] / pm[..., None, None],
+                0.0,
+            )
             res["stress_kinetic"] = -(mo["momentum_flux"] - mean_flux) / vol[..., None, None]
         if "stress_contact" in outputs:
             res["stress_contact"] = -mo["virial"] / vol[..., None, None]
@@ -165,16 +205,29 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
             res["stress"], res["pressure"], res["shear_stress"] = s, p, tau
             res["friction"] = np.sqrt((tau**2).sum((-1, -2)) / 2.0) / pp
         if "velocity_gradient" in outputs:
-            lg, se = regression(mo["count"], mo["position"], mo["position_position"], mo["velocity"],
-                                mo["velocity_position"], mo["velocity_velocity"],
-                                method=method, min_count=min_count)
+            lg, se = regression(
+                mo["count"],
+                mo["position"],
+                mo["position_position"],
+                mo["velocity"],
+                mo["velocity_position"],
+                mo["velocity_velocity"],
+                method=method,
+                min_count=min_count,
+            )
             dd = 0.5 * (lg + np.swapaxes(lg, -1, -2))
-            res["velocity_gradient"], res["velocity_gradient_stderr"], res["strain_rate"] = lg, se, dd
+            res["velocity_gradient"], res["velocity_gradient_stderr"], res["strain_rate"] = (
+                lg,
+                se,
+                dd,
+            )
             res["divergence"] = dd[..., 0, 0] + dd[..., 1, 1] + dd[..., 2, 2]
             res["shear_rate"] = np.sqrt(2.0 * (dd**2).sum((-1, -2)))
         if "inertial_number" in outputs:
             p = res["pressure"]
-            res["inertial_number"] = res["shear_rate"] * d * np.sqrt(rho_p / np.where(p > 0, p, np.nan))
+            res["inertial_number"] = (
+                res["shear_rate"] * d * np.sqrt(rho_p / np.where(p > 0, p, np.nan))
+            )
     return tuple(res[o] for o in outputs)
 
 
@@ -250,11 +303,13 @@ def derive(
     2.0
     """
     if not isinstance(ds, xr.Dataset):
-        raise TypeError(f"derive: expected an xarray.Dataset of moment_* variables; received {type(ds).__name__}.")
+        raise TypeError(
+            f"derive: expected an xarray.Dataset of moment_* variables; received {type(ds).__name__}."
+        )
     if method not in ("full", "componentwise"):
         raise ValueError(f"derive: method must be 'full' or 'componentwise'; received {method!r}.")
     min_count = int(min_count)
-    have = {v[len("moment_"):] for v in ds.data_vars if v.startswith("moment_")}
+    have = {v[len("moment_") :] for v in ds.data_vars if v.startswith("moment_")}
     for need in ("count", "snapshots"):
         if need not in have:
             raise ValueError(
@@ -263,7 +318,9 @@ def derive(
                 "granflow.fields.moments_to_dataset."
             )
     if "bin_volume" not in ds.coords:
-        raise ValueError("derive: the Dataset lacks the bin_volume coordinate (m3) on (x, z); build it with granflow.fields.moments_to_dataset.")
+        raise ValueError(
+            "derive: the Dataset lacks the bin_volume coordinate (m3) on (x, z); build it with granflow.fields.moments_to_dataset."
+        )
     d = _attr_number(ds, bead_diameter, "bead_diameter")
     rho_p = _attr_number(ds, particle_density, "particle_density")
 
@@ -276,7 +333,9 @@ def derive(
     if "mass" in have:
         outputs.append("density")
     else:
-        _add_note(attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses.")
+        _add_note(
+            attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses."
+        )
     if "volume" in have:
         outputs.append("packing_fraction")
     else:
@@ -293,7 +352,10 @@ def derive(
             stress = True
             outputs += ["stress", "pressure", "shear_stress", "friction"]
         else:
-            _add_note(attrs, "stress and the fields from it: absent, the kinetic stress needs masses and velocities.")
+            _add_note(
+                attrs,
+                "stress and the fields from it: absent, the kinetic stress needs masses and velocities.",
+            )
     else:
         _add_note(
             attrs,
@@ -303,10 +365,19 @@ def derive(
         )
     regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
     if regress:
-        outputs += ["velocity_gradient", "velocity_gradient_stderr", "strain_rate", "divergence", "shear_rate"]
+        outputs += [
+            "velocity_gradient",
+            "velocity_gradient_stderr",
+            "strain_rate",
+            "divergence",
+            "shear_rate",
+        ]
     else:
-        _add_note(attrs, "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
-                         "coaxiality, alignment: absent, the file gives no velocities.")
+        _add_note(
+            attrs,
+            "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
+            "coaxiality, alignment: absent, the file gives no velocities.",
+        )
     inertial = stress and regress and d is not None and rho_p is not None
     if inertial:
         outputs.append("inertial_number")
@@ -316,8 +387,14 @@ def derive(
     names = ["count"] + [h for h in _INPUT_ORDER if h in have]
     inputs = [ds[f"moment_{h}"] for h in names] + [ds["bin_volume"] * ds["moment_snapshots"]]
     core_in = [list(MOMENT_CORE[h]) for h in names] + [[]]
-    kw = {"names": names, "outputs": outputs, "method": method, "min_count": min_count,
-          "d": d, "rho_p": rho_p}
+    kw = {
+        "names": names,
+        "outputs": outputs,
+        "method": method,
+        "min_count": min_count,
+        "d": d,
+        "rho_p": rho_p,
+    }
     results: tuple = ()
     if outputs:
         results = xr.apply_ufunc(
@@ -341,7 +418,9 @@ def derive(
             from ._tensors import alignment, coaxiality
         except ImportError:
             coaxiality = None
-            _add_note(attrs, "coaxiality, alignment: absent, granflow.fields._tensors is not available.")
+            _add_note(
+                attrs, "coaxiality, alignment: absent, granflow.fields._tensors is not available."
+            )
         if coaxiality is not None:
             f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
             f["alignment"] = alignment(f["shear_stress"], f["strain_rate"])
@@ -353,7 +432,9 @@ def derive(
         arr.attrs = {"units": units, "long_name": long_name}
         new[name] = arr
     out = out.assign(new)  # one merge, not one per variable
-    order = [n for n in FIELD_ATTRS if n in out.data_vars] + [n for n in out.data_vars if n not in FIELD_ATTRS]
+    order = [n for n in FIELD_ATTRS if n in out.data_vars] + [
+        n for n in out.data_vars if n not in FIELD_ATTRS
+    ]
     out = out[order]
     attrs["fields_method"] = method
     attrs["fields_min_count"] = min_count

@@ -98,7 +98,7 @@ class Grid:
         period: float,
         bin_size: float | tuple[float, float],
         centre: tuple[float, float] = (0.0, 0.0),
-    ) -> "Grid":
+    ) -> Grid:
         """Square bins of ``bin_size`` (m) covering a drum of ``drum_radius`` (m).
 
         The grid is symmetric about the drum centre; the number of bins per axis is
@@ -136,17 +136,21 @@ class Grid:
         z_range: tuple[float, float],
         length_y: float,
         bin_size: float,
-    ) -> "Grid":
+    ) -> Grid:
         """Square bins of ``bin_size`` (m) starting at the low corner and covering the
         ranges ``x_range`` and ``z_range`` (m) (e.g. the extent of the beads); no drum."""
         b = float(bin_size)
         if not (math.isfinite(b) and b > 0):
-            raise ValueError(f"Grid.for_extent: bin_size must be a positive length (m); received {bin_size!r}.")
+            raise ValueError(
+                f"Grid.for_extent: bin_size must be a positive length (m); received {bin_size!r}."
+            )
         edges = []
         for name, (lo, hi) in (("x_range", x_range), ("z_range", z_range)):
             lo, hi = float(lo), float(hi)
             if not (math.isfinite(lo) and math.isfinite(hi) and hi >= lo):
-                raise ValueError(f"Grid.for_extent: {name} must be finite (low, high) with high >= low; received {(lo, hi)!r}.")
+                raise ValueError(
+                    f"Grid.for_extent: {name} must be finite (low, high) with high >= low; received {(lo, hi)!r}."
+                )
             n = max(1, math.ceil((hi - lo) / b * (1 + 1e-12)))
             if lo + n * b <= hi:  # a point at the high end must fall inside the last bin
                 n += 1
@@ -154,7 +158,7 @@ class Grid:
         return cls(edges[0], edges[1], length_y)
 
     @classmethod
-    def from_dataset(cls, ds: Any) -> "Grid":
+    def from_dataset(cls, ds: Any) -> Grid:
         """The grid a Dataset of :func:`moments_to_dataset` was binned on (from its attrs)."""
         try:
             a = ds.attrs

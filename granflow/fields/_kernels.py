@@ -170,8 +170,24 @@ def _clamp(i, n):
 
 @njit(cache=True, nogil=True)
 def particle_moments(
-    xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass,
-    count, msum, mom, mflux, s1, s2, u1, cvx, qvv,
+    xe,
+    ze,
+    y_centre,
+    period,
+    pos,
+    vel,
+    mass,
+    has_vel,
+    has_mass,
+    count,
+    msum,
+    mom,
+    mflux,
+    s1,
+    s2,
+    u1,
+    cvx,
+    qvv,
 ):
     """Accumulate the per-bin particle sums of one frame (see ``MOMENT_DIMS``).
 
@@ -238,8 +254,14 @@ def volume_moments(xe, ze, pos, radius, out):
         i1 = _clamp(i1, nx)
         j0 = _clamp(j0, nz)
         j1 = _clamp(j1, nz)
-        if i0 == i1 and j0 == j1 and cx - r >= xe[i0] and cx + r <= xe[i0 + 1] \
-                and cz - r >= ze[j0] and cz + r <= ze[j0 + 1]:
+        if (
+            i0 == i1
+            and j0 == j1
+            and cx - r >= xe[i0]
+            and cx + r <= xe[i0 + 1]
+            and cz - r >= ze[j0]
+            and cz + r <= ze[j0 + 1]
+        ):
             out[i0, j0] += FOUR_THIRDS_PI * r * r * r
             continue
         for i in range(i0, i1 + 1):
@@ -305,7 +327,12 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
         qz = pz + dz
         ip = locate(xe, px, hx)
         jp = locate(ze, pz, hz)
-        if 0 <= ip < nx and 0 <= jp < nz and xe[ip] <= qx < xe[ip + 1] and ze[jp] <= qz < ze[jp + 1]:
+        if (
+            0 <= ip < nx
+            and 0 <= jp < nz
+            and xe[ip] <= qx < xe[ip + 1]
+            and ze[jp] <= qz < ze[jp + 1]
+        ):
             # both ends in one bin (the common case): the whole segment is inside, w = 1
             # (a bin is convex); the half-open rule applies to the ends as for any point
             for a in range(3):

@@ -20,8 +20,9 @@ when the grid covers the particles).
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -75,8 +76,9 @@ def _finite_sum(arr: np.ndarray) -> bool:
         return bool(np.isfinite(np.add.reduce(arr, axis=None)))
 
 
-def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None,
-              finite: bool = True) -> np.ndarray:
+def _as_array(
+    name: str, value: Any, shape_tail: tuple[int, ...], n: int | None, finite: bool = True
+) -> np.ndarray:
     arr = np.asarray(value)
     ok = arr.ndim == 1 + len(shape_tail) and arr.shape[1:] == shape_tail
     if ok and n is not None:
@@ -105,7 +107,9 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], n: int | None,
 def _positive(name: str, arr: np.ndarray) -> np.ndarray:
     if arr.size and not (arr > 0).all():
         k = int(np.argmax(~(arr > 0)))
-        raise ValueError(f"frame_moments: {name} must be positive; received {float(arr[k])!r} at index {k}.")
+        raise ValueError(
+            f"frame_moments: {name} must be positive; received {float(arr[k])!r} at index {k}."
+        )
     return arr
 
 
@@ -168,8 +172,18 @@ def frame_moments(
     (1, 1)
     """
     tasks, work, out = _prepare(
-        grid, position, velocity, radius, mass, pairs, pair_force, pair_branch, period,
-        wall_bead=wall_bead, wall_force=wall_force, wall_branch=wall_branch,
+        grid,
+        position,
+        velocity,
+        radius,
+        mass,
+        pairs,
+        pair_force,
+        pair_branch,
+        period,
+        wall_bead=wall_bead,
+        wall_force=wall_force,
+        wall_branch=wall_branch,
     )
     _run(tasks, work)
     return out
@@ -236,7 +250,9 @@ def _prepare(
     over 16 MB on the reference size. Shapes, dtypes, masses and radii are still checked.
     """
     if not isinstance(grid, Grid):
-        raise TypeError(f"frame_moments: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
+        raise TypeError(
+            f"frame_moments: grid must be a granflow.fields.Grid; received {type(grid).__name__}."
+        )
     pos = _as_array("position", position, (3,), None, finite=not checked)
     n = pos.shape[0]
     pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -244,18 +260,24 @@ def _prepare(
     has_vel = velocity is not None
     has_mass = mass is not None
     vel = (
-        np.ascontiguousarray(_as_array("velocity", velocity, (3,), n, finite=not checked), dtype=np.float64)
-        if has_vel else np.zeros((0, 3))
+        np.ascontiguousarray(
+            _as_array("velocity", velocity, (3,), n, finite=not checked), dtype=np.float64
+        )
+        if has_vel
+        else np.zeros((0, 3))
     )
     m = (
         _positive("mass", np.ascontiguousarray(_as_array("mass", mass, (), n), dtype=np.float64))
-        if has_mass else np.zeros(0)
+        if has_mass
+        else np.zeros(0)
     )
     per = 0.0
     if period is not None:
         per = float(period)
         if not (np.isfinite(per) and per > 0):
-            raise ValueError(f"frame_moments: period must be a positive length (m) or None; received {period!r}.")
+            raise ValueError(
+                f"frame_moments: period must be a positive length (m) or None; received {period!r}."
+            )
         if abs(per - grid.length_y) > 1e-9 * grid.length_y:
             raise ValueError(
                 f"frame_moments: period {per!r} m differs from the length the grid's bins span, "
@@ -275,11 +297,31 @@ def _prepare(
     u1 = np.zeros((nx, nz, 3)) if has_vel else np.zeros((0, 0, 3))
     cvx = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
     qvv = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
-    tasks = [(
-        _kernels.particle_moments,
-        (grid.x_edges, grid.z_edges, grid.y_centre, per, pos, vel, m, has_vel, has_mass,
-         out["count"], msum, mom, mflux, out["position"], out["position_position"], u1, cvx, qvv),
-    )]
+    tasks = [
+        (
+            _kernels.particle_moments,
+            (
+                grid.x_edges,
+                grid.z_edges,
+                grid.y_centre,
+                per,
+                pos,
+                vel,
+                m,
+                has_vel,
+                has_mass,
+                out["count"],
+                msum,
+                mom,
+                mflux,
+                out["position"],
+                out["position_position"],
+                u1,
+                cvx,
+                qvv,
+            ),
+        )
+    ]
     work = n
     if has_mass:
         out["mass"] = msum
@@ -292,7 +334,9 @@ def _prepare(
         out["velocity_velocity"] = qvv
 
     if radius is not None:
-        rad = _positive("radius", np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64))
+        rad = _positive(
+            "radius", np.ascontiguousarray(_as_array("radius", radius, (), n), dtype=np.float64)
+        )
         vol = np.zeros((nx, nz))
         tasks.append((_kernels.volume_moments, (grid.x_edges, grid.z_edges, pos, rad, vol)))
         work += n
@@ -305,15 +349,21 @@ def _prepare(
             pr = _as_array("pairs", pairs, (2,), None)
             mc = pr.shape[0]
             if not np.issubdtype(pr.dtype, np.integer):
-                raise TypeError(f"frame_moments: pairs must be integer particle indices; received dtype {pr.dtype}.")
+                raise TypeError(
+                    f"frame_moments: pairs must be integer particle indices; received dtype {pr.dtype}."
+                )
             if pair_force is None:
-                raise ValueError("frame_moments: pairs were given without pair_force; pass the (M, 3) force on alpha by beta (N).")
+                raise ValueError(
+                    "frame_moments: pairs were given without pair_force; pass the (M, 3) force on alpha by beta (N)."
+                )
             if mc and not checked and (pr.min() < 0 or pr.max() >= n):
                 raise ValueError(
                     f"frame_moments: pairs index particles {pr.min()}..{pr.max()} but there are "
                     f"{n} particles; indices must be in [0, {n})."
                 )
-            f = np.ascontiguousarray(_as_array("pair_force", pair_force, (3,), mc, finite=not checked), dtype=np.float64)
+            f = np.ascontiguousarray(
+                _as_array("pair_force", pair_force, (3,), mc, finite=not checked), dtype=np.float64
+            )
             if pair_branch is None:
                 br = pos[pr[:, 0]] - pos[pr[:, 1]]
                 if per > 0:
@@ -327,16 +377,35 @@ def _prepare(
         if wall_bead is not None:
             wb = np.asarray(wall_bead)
             if wb.ndim != 1 or not np.issubdtype(wb.dtype, np.integer):
-                raise ValueError(f"frame_moments: wall_bead must be a 1-D integer array of bead indices; received shape {wb.shape}, dtype {wb.dtype}.")
+                raise ValueError(
+                    f"frame_moments: wall_bead must be a 1-D integer array of bead indices; received shape {wb.shape}, dtype {wb.dtype}."
+                )
             mw = wb.size
             if mw and not checked and (wb.min() < 0 or wb.max() >= n):
-                raise ValueError(f"frame_moments: wall_bead indexes beads {wb.min()}..{wb.max()} but there are {n}.")
+                raise ValueError(
+                    f"frame_moments: wall_bead indexes beads {wb.min()}..{wb.max()} but there are {n}."
+                )
             if wall_force is None or wall_branch is None:
-                raise ValueError("frame_moments: wall_bead needs wall_force (N) and wall_branch (m), each (M, 3).")
-            wf = np.ascontiguousarray(_as_array("wall_force", wall_force, (3,), mw, finite=not checked), dtype=np.float64)
-            wbr = np.ascontiguousarray(_as_array("wall_branch", wall_branch, (3,), mw, finite=not checked), dtype=np.float64)
+                raise ValueError(
+                    "frame_moments: wall_bead needs wall_force (N) and wall_branch (m), each (M, 3)."
+                )
+            wf = np.ascontiguousarray(
+                _as_array("wall_force", wall_force, (3,), mw, finite=not checked), dtype=np.float64
+            )
+            wbr = np.ascontiguousarray(
+                _as_array("wall_branch", wall_branch, (3,), mw, finite=not checked),
+                dtype=np.float64,
+            )
             virial_calls.append(
-                (grid.x_edges, grid.z_edges, pos, np.ascontiguousarray(wb, dtype=np.int64), wf, wbr, virial)
+                (
+                    grid.x_edges,
+                    grid.z_edges,
+                    pos,
+                    np.ascontiguousarray(wb, dtype=np.int64),
+                    wf,
+                    wbr,
+                    virial,
+                )
             )
             work += mw
         tasks.append((_virial_all, (virial_calls,)))
@@ -381,7 +450,9 @@ def _run(tasks, work: int) -> None:
         fut.result()
 
 
-def _stack(moments: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+def _stack(
+    moments: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
+) -> dict[str, np.ndarray]:
     if isinstance(moments, Mapping):
         return {k: np.asarray(v) for k, v in moments.items()}
     frames = list(moments)
@@ -428,17 +499,23 @@ def moments_to_dataset(
         ``step``, ``inside`` and ``bin_volume`` (m3) on (x, z).
     """
     if not isinstance(grid, Grid):
-        raise TypeError(f"moments_to_dataset: grid must be a granflow.fields.Grid; received {type(grid).__name__}.")
+        raise TypeError(
+            f"moments_to_dataset: grid must be a granflow.fields.Grid; received {type(grid).__name__}."
+        )
     arrays = _stack(moments)
     time = np.atleast_1d(np.asarray(time, dtype=np.float64))
     step = np.atleast_1d(np.asarray(step)).astype(np.int64)
     nt = time.size
     if step.shape != time.shape:
-        raise ValueError(f"moments_to_dataset: step has shape {step.shape} but time has {time.shape}; one of each per frame.")
+        raise ValueError(
+            f"moments_to_dataset: step has shape {step.shape} but time has {time.shape}; one of each per frame."
+        )
     data_vars = {}
     for name, arr in arrays.items():
         if name not in MOMENT_DIMS:
-            raise ValueError(f"moments_to_dataset: unknown moment {name!r}; known: {sorted(MOMENT_DIMS)}.")
+            raise ValueError(
+                f"moments_to_dataset: unknown moment {name!r}; known: {sorted(MOMENT_DIMS)}."
+            )
         dims = ("time",) + MOMENT_DIMS[name]
         want = (nt, *grid.shape, *(3,) * (len(dims) - 3))
         if arr.shape != want:
@@ -455,7 +532,11 @@ def moments_to_dataset(
         "z": ("z", grid.z, {"units": "m", "long_name": "bin centre z"}),
         "i": ("i", ["x", "y", "z"], {"long_name": "tensor row component"}),
         "j": ("j", ["x", "y", "z"], {"long_name": "tensor column component"}),
-        "inside": (("x", "z"), grid.inside, {"units": "1", "long_name": "bin entirely inside the drum"}),
+        "inside": (
+            ("x", "z"),
+            grid.inside,
+            {"units": "1", "long_name": "bin entirely inside the drum"},
+        ),
         "bin_volume": (("x", "z"), grid.bin_volume, {"units": "m3", "long_name": "bin volume"}),
     }
     ds_attrs = dict(attrs or {})

@@ -79,11 +79,15 @@ def pool(
     ['density', 'density_sem']
     """
     if not isinstance(ds, xr.Dataset):
-        raise TypeError(f"pool: expected an xarray.Dataset with moment_* variables; received {type(ds).__name__}.")
+        raise TypeError(
+            f"pool: expected an xarray.Dataset with moment_* variables; received {type(ds).__name__}."
+        )
     if time is not None:
         windows = {"time": time, **windows}
     if not windows:
-        raise ValueError("pool: give a window size, e.g. pool(ds, time=10) for 10 snapshots per window.")
+        raise ValueError(
+            "pool: give a window size, e.g. pool(ds, time=10) for 10 snapshots per window."
+        )
     moments = [v for v in ds.data_vars if v.startswith("moment_")]
     if not moments:
         raise ValueError(
@@ -100,12 +104,18 @@ def pool(
                 "centre, so merging bins is not a plain sum. Bin on a coarser Grid instead."
             )
         if dim not in ds.dims:
-            raise ValueError(f"pool: the Dataset has no dim {dim!r}; its dims are {tuple(ds.dims)}.")
+            raise ValueError(
+                f"pool: the Dataset has no dim {dim!r}; its dims are {tuple(ds.dims)}."
+            )
         if not (isinstance(size, (int, np.integer)) and size >= 1):
-            raise ValueError(f"pool: the window along {dim!r} must be a positive integer; received {size!r}.")
+            raise ValueError(
+                f"pool: the window along {dim!r} must be a positive integer; received {size!r}."
+            )
         n = ds.sizes[dim]
         if size > n:
-            raise ValueError(f"pool: a window of {size} along {dim!r} is longer than the {n} entries there.")
+            raise ValueError(
+                f"pool: a window of {size} along {dim!r} is longer than the {n} entries there."
+            )
         if n % size:
             if boundary == "exact":
                 raise ValueError(
@@ -114,7 +124,10 @@ def pool(
                 )
             from ._derive import _add_note
 
-            _add_note(notes, f"pool: the last {n % size} of {n} entries along {dim!r} did not fill a window of {size} and were dropped.")
+            _add_note(
+                notes,
+                f"pool: the last {n % size} of {n} entries along {dim!r} did not fill a window of {size} and were dropped.",
+            )
 
     sub = ds[moments]
     coord_func: dict[str, Any] = {}
@@ -125,10 +138,20 @@ def pool(
             coord_func["step"] = "min"
         tcoarse = ds["time"].coarsen(time=windows["time"], boundary="trim")
         extra = {
-            "time_first": ("time", tcoarse.min().values, {"units": "s", "long_name": "first snapshot time of the window"}),
-            "time_last": ("time", tcoarse.max().values, {"units": "s", "long_name": "last snapshot time of the window"}),
+            "time_first": (
+                "time",
+                tcoarse.min().values,
+                {"units": "s", "long_name": "first snapshot time of the window"},
+            ),
+            "time_last": (
+                "time",
+                tcoarse.max().values,
+                {"units": "s", "long_name": "last snapshot time of the window"},
+            ),
         }
-    summed = sub.coarsen(windows, boundary="trim", coord_func=coord_func or "mean").reduce(np.sum)  # no NaN scan
+    summed = sub.coarsen(windows, boundary="trim", coord_func=coord_func or "mean").reduce(
+        np.sum
+    )  # no NaN scan
     if extra:
         summed = summed.assign_coords(extra)
     for v in moments:
@@ -175,10 +198,14 @@ def average(ds: xr.Dataset, dim: str | tuple[str, ...] = "time") -> xr.Dataset:
     dims = (dim,) if isinstance(dim, str) else tuple(dim)
     for d in dims:
         if d not in ds.dims:
-            raise ValueError(f"average: the Dataset has no dim {d!r}; its dims are {tuple(ds.dims)}.")
+            raise ValueError(
+                f"average: the Dataset has no dim {d!r}; its dims are {tuple(ds.dims)}."
+            )
     fields = [v for v in ds.data_vars if v in FIELD_ATTRS]
     if not fields:
-        raise ValueError("average: the Dataset has no fields; derive them first (granflow.fields.derive or pool).")
+        raise ValueError(
+            "average: the Dataset has no fields; derive them first (granflow.fields.derive or pool)."
+        )
     out = {}
     with np.errstate(all="ignore"):
         for name in fields:

@@ -183,8 +183,12 @@ def principal_3d(t: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     lead = np.take_along_axis(v, idx[..., None, :], axis=-2)  # (..., 1, 3)
     v = v * np.where(lead < 0, -1.0, 1.0)
     spread = np.max(np.abs(w), axis=-1)  # (..., )
-    gap_up = np.concatenate([np.full(w.shape[:-1] + (1,), np.inf), w[..., :-1] - w[..., 1:]], axis=-1)
-    gap_dn = np.concatenate([w[..., :-1] - w[..., 1:], np.full(w.shape[:-1] + (1,), np.inf)], axis=-1)
+    gap_up = np.concatenate(
+        [np.full(w.shape[:-1] + (1,), np.inf), w[..., :-1] - w[..., 1:]], axis=-1
+    )
+    gap_dn = np.concatenate(
+        [w[..., :-1] - w[..., 1:], np.full(w.shape[:-1] + (1,), np.inf)], axis=-1
+    )
     gap = np.minimum(gap_up, gap_dn)
     with np.errstate(invalid="ignore"):
         unique = (gap >= tol * spread[..., None]) & (spread[..., None] > 0) & finite[..., None]
@@ -249,7 +253,9 @@ def alignment_cosine(t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
     return np.where((sa > 0) & (sb > 0), c, np.nan)
 
 
-def pair_by_direction(values1: np.ndarray, t1: np.ndarray, t2: np.ndarray, tol: float) -> np.ndarray:
+def pair_by_direction(
+    values1: np.ndarray, t1: np.ndarray, t2: np.ndarray, tol: float
+) -> np.ndarray:
     """Reorder the in-plane principal values of ``t1`` to follow the directions of ``t2``.
 
     ``values1`` (..., 2) are ``t1``'s values, major first. Entry k of the result is the

@@ -71,8 +71,8 @@ _GUFUNC_KW = {"allow_rechunk": True}
 # ----------------------------------------------------------------------------- checks
 def _check_tensor(t, name: str, func: str, labels=_PLANE) -> None:
     fix = (
-        f"Fix: pass a tensor variable such as ds['shear_stress'] or ds['strain_rate'] "
-        f"(dims (..., 'i', 'j'), coords i = j = ['x', 'y', 'z'])."
+        "Fix: pass a tensor variable such as ds['shear_stress'] or ds['strain_rate'] "
+        "(dims (..., 'i', 'j'), coords i = j = ['x', 'y', 'z'])."
     )
     if not isinstance(t, xr.DataArray):
         raise TypeError(
@@ -235,14 +235,22 @@ def principal(
             return v, d, np.degrees(psi), u
 
         v, d, ang, u = _ufunc(
-            kern, sub, core=[["i", "j"]], out_core=[["k"], ["i", "k"], [], []],
-            sizes={"k": 2}, n_out=4,
+            kern,
+            sub,
+            core=[["i", "j"]],
+            out_core=[["k"], ["i", "k"], [], []],
+            sizes={"k": 2},
+            n_out=4,
         )
         k = [1, 2]
     else:
         v, d = _ufunc(
-            lambda t: _k.principal_3d(t, tol), sub, core=[["i", "j"]],
-            out_core=[["k"], ["i", "k"]], sizes={"k": 3}, n_out=2,
+            lambda t: _k.principal_3d(t, tol),
+            sub,
+            core=[["i", "j"]],
+            out_core=[["k"], ["i", "k"]],
+            sizes={"k": 3},
+            n_out=2,
         )
         k = [1, 2, 3]
     out = xr.Dataset(
@@ -260,7 +268,8 @@ def principal(
     )
     if plane == "xz":
         out["angle"] = ang.assign_attrs(
-            units="degree", long_name=f"angle of the major principal direction of {name} from +x towards +z"
+            units="degree",
+            long_name=f"angle of the major principal direction of {name} from +x towards +z",
         )
         out["uniqueness"] = u.assign_attrs(
             units="1", long_name=f"uniqueness |l1 - l2| / (|l1| + |l2|) of {name} in (x, z)"
@@ -319,7 +328,10 @@ def coaxiality(
     D = _maybe_dev(D, deviatoric, func, "D")
     theta = _ufunc(
         lambda a, b: np.degrees(_k.coaxiality_angle(a, b, tol)),
-        _plane(tau), _plane(D), core=[["i", "j"], ["i", "j"]], out_core=[[]],
+        _plane(tau),
+        _plane(D),
+        core=[["i", "j"], ["i", "j"]],
+        out_core=[[]],
     )
     theta = _strip_ij(theta).rename("coaxiality")
     theta.attrs = {
@@ -366,7 +378,10 @@ def major_axis_angle(
     D = _maybe_dev(D, deviatoric, func, "D")
     s = _ufunc(
         lambda a, b: np.degrees(_k.signed_major_angle(a, b, tol)),
-        _plane(tau), _plane(D), core=[["i", "j"], ["i", "j"]], out_core=[[]],
+        _plane(tau),
+        _plane(D),
+        core=[["i", "j"], ["i", "j"]],
+        out_core=[[]],
     )
     s = _strip_ij(s).rename("major_axis_angle")
     s.attrs = {
@@ -401,8 +416,10 @@ def uniqueness(tensor: xr.DataArray, *, deviatoric: bool = False) -> xr.DataArra
     _check_tensor(tensor, "tensor", func)
     t = _maybe_dev(tensor, deviatoric, func, "tensor")
     u = _ufunc(
-        lambda a: _k.plane_uniqueness(*_k.plane_parts(a)), _plane(t),
-        core=[["i", "j"]], out_core=[[]],
+        lambda a: _k.plane_uniqueness(*_k.plane_parts(a)),
+        _plane(t),
+        core=[["i", "j"]],
+        out_core=[[]],
     )
     u = _strip_ij(u).rename("uniqueness")
     u.attrs = {
@@ -459,7 +476,11 @@ def colinearity(
         return np.where(ok, r, np.nan)
 
     r = _ufunc(
-        kern, _plane(tau), _plane(Dm), core=[["i", "j"], ["i", "j"]], out_core=[["k"]],
+        kern,
+        _plane(tau),
+        _plane(Dm),
+        core=[["i", "j"], ["i", "j"]],
+        out_core=[["k"]],
         sizes={"k": 2},
     )
     r = _strip_ij(r).assign_coords(k=[1, 2]).rename("colinearity")
@@ -538,7 +559,9 @@ def alignment(
     _check_tensor(tau, "tau", func, labels=_AXES3)
     _check_tensor(D, "D", func, labels=_AXES3)
     D = _maybe_dev(D, deviatoric, func, "D")
-    c = _ufunc(_k.alignment_cosine, _full(tau), _full(D), core=[["i", "j"], ["i", "j"]], out_core=[[]])
+    c = _ufunc(
+        _k.alignment_cosine, _full(tau), _full(D), core=[["i", "j"], ["i", "j"]], out_core=[[]]
+    )
     c = _strip_ij(c).rename("alignment")
     c.attrs = {
         "units": "1",
@@ -583,7 +606,9 @@ def tensor_measures(
     """
     if isinstance(tau, xr.Dataset):
         if D is not None:
-            raise TypeError("tensor_measures: pass a field Dataset alone, or tau and D as DataArrays.")
+            raise TypeError(
+                "tensor_measures: pass a field Dataset alone, or tau and D as DataArrays."
+            )
         missing = [v for v in ("shear_stress", "strain_rate") if v not in tau]
         if missing:
             raise ValueError(
@@ -604,7 +629,11 @@ def tensor_measures(
             "compressibility": compressibility(D, tol=tol),
         }
     )
-    ds["stress_uniqueness"].attrs["long_name"] = "uniqueness zeta_Delta of in-plane principal values of tau"
-    ds["strain_rate_uniqueness"].attrs["long_name"] = "uniqueness delta_Delta of in-plane principal values of D"
+    ds["stress_uniqueness"].attrs["long_name"] = (
+        "uniqueness zeta_Delta of in-plane principal values of tau"
+    )
+    ds["strain_rate_uniqueness"].attrs["long_name"] = (
+        "uniqueness delta_Delta of in-plane principal values of D"
+    )
     ds.attrs.update(deviatoric=int(bool(deviatoric)), tol=tol)
     return ds

@@ -40,16 +40,37 @@ from granflow.errors import (
 
 from .layout import GRANFLOW_MODULE
 
-__all__ = ["open_trajectory", "open_run", "is_granflow", "decode_attr", "attrs_to_dict",
-           "is_live", "refuse_live", "structural_errors", "guarded", "is_disk_full", "out_of_space", "disk_full_error"]
+__all__ = [
+    "open_trajectory",
+    "open_run",
+    "is_granflow",
+    "decode_attr",
+    "attrs_to_dict",
+    "is_live",
+    "refuse_live",
+    "structural_errors",
+    "guarded",
+    "is_disk_full",
+    "out_of_space",
+    "disk_full_error",
+]
 
 
 # what h5py and numpy raise on a damaged structure: a link loop (RuntimeError), a dangling
 # or external link (KeyError), a group where a dataset belongs (TypeError), text where
 # numbers belong (ValueError), a scalar where an array belongs (IndexError, ValueError),
 # a non-UTF-8 attribute (UnicodeDecodeError), an out-of-range integer (OverflowError)
-_STRUCTURAL = (KeyError, RuntimeError, TypeError, ValueError, IndexError, UnicodeError,
-               OverflowError, AttributeError, OSError)
+_STRUCTURAL = (
+    KeyError,
+    RuntimeError,
+    TypeError,
+    ValueError,
+    IndexError,
+    UnicodeError,
+    OverflowError,
+    AttributeError,
+    OSError,
+)
 
 
 @contextlib.contextmanager
@@ -78,13 +99,16 @@ def structural_errors(path, what: str, *, index_errors: bool = True):
 def guarded(what: str, *, index_errors: bool = True):
     """Decorate a reading method or function (first argument: the path or an object with
     ``filename``) with :func:`structural_errors`."""
+
     def wrap(func):
         @functools.wraps(func)
         def inner(first, *args, **kwargs):
             path = getattr(first, "filename", first)
             with structural_errors(path, what, index_errors=index_errors):
                 return func(first, *args, **kwargs)
+
         return inner
+
     return wrap
 
 
@@ -188,7 +212,8 @@ def open_trajectory(path) -> h5py.File:
                 "simulation?); reading it without HDF5 file locking. Frames committed after "
                 "this point are not seen: close this Dataset (ds.close()) and open the file "
                 "again to get them.",
-                ConcurrentWriteWarning, stacklevel=4,
+                ConcurrentWriteWarning,
+                stacklevel=4,
             )
         elif "file locking flag values don't match" in msg:
             # this process already holds the file open without locking (an earlier open
@@ -198,7 +223,8 @@ def open_trajectory(path) -> h5py.File:
                 "granflow.open or universe of it while a run wrote it); this handle shares "
                 "that view, so frames committed since are not seen. Fix: close the first "
                 "Dataset (ds.close()) and open the file again.",
-                ConcurrentWriteWarning, stacklevel=4,
+                ConcurrentWriteWarning,
+                stacklevel=4,
             )
         else:
             msg = None

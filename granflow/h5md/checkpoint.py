@@ -22,8 +22,17 @@ from granflow.errors import CheckpointError, TrajectoryFormatError
 from ._files import decode_attr, open_run
 from .layout import CHECKPOINT_LINK, CHECKPOINT_SLOTS
 
-__all__ = ["write_checkpoint", "read_checkpoint", "has_checkpoint", "complete_slots",
-           "read_slot", "point_link", "check_state", "usable_slot", "discard_newest"]
+__all__ = [
+    "write_checkpoint",
+    "read_checkpoint",
+    "has_checkpoint",
+    "complete_slots",
+    "read_slot",
+    "point_link",
+    "check_state",
+    "usable_slot",
+    "discard_newest",
+]
 
 # slot attributes that are the double buffer's own bookkeeping, not part of the state
 _SLOT_FLAGS = ("complete", "checkpoint_step")
@@ -67,9 +76,7 @@ def write_checkpoint(f: h5py.File, state: Mapping[str, Any], step: int) -> None:
             slot.attrs[key] = value if arr is None else arr[()]
             continue
         if arr.dtype.kind not in "biuf":
-            raise TypeError(
-                f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a numeric array"
-            )
+            raise TypeError(f"checkpoint[{key!r}] has dtype {arr.dtype}; expected a numeric array")
         if key in slot.attrs:
             del slot.attrs[key]
         ds = slot.get(key)
@@ -83,7 +90,10 @@ def write_checkpoint(f: h5py.File, state: Mapping[str, Any], step: int) -> None:
             if all(trailing):
                 rows = max(1, min(arr.shape[0], _MAX_CHUNK_ROWS))
                 ds = slot.create_dataset(
-                    key, shape=arr.shape, maxshape=(None, *trailing), dtype=arr.dtype,
+                    key,
+                    shape=arr.shape,
+                    maxshape=(None, *trailing),
+                    dtype=arr.dtype,
                     chunks=(rows, *trailing),
                 )
             else:  # a zero-width array: nothing to chunk, store as is
@@ -139,8 +149,8 @@ def read_slot(group: h5py.Group) -> dict[str, Any]:
 # history. The kernels index with these arrays without bounds checks (numba), so a damaged
 # slot must be refused here: an out-of-range neighbour index was a SIGSEGV, a short
 # velocity array a SIGABRT (issue 14 row 7).
-_BEAD_VECTORS = ("x", "v", "f", "x_ref")       # (N, 3), finite
-_OPTIONAL_BEAD_VECTORS = ("w", "tq")           # (N, 3) with rotations, else (0, 3)
+_BEAD_VECTORS = ("x", "v", "f", "x_ref")  # (N, 3), finite
+_OPTIONAL_BEAD_VECTORS = ("w", "tq")  # (N, 3) with rotations, else (0, 3)
 _FLAGS = ("touch", "drum_touch", "wall_touch")  # 0 or 1
 
 
@@ -157,6 +167,7 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
     CheckpointError
         Naming ``where`` (the file and slot), the array and what is wrong.
     """
+
     def bad(name: str, what: str):
         raise CheckpointError(f"{where}: checkpoint array {name!r} {what}; the slot is damaged")
 
@@ -195,7 +206,10 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
             bad("nbr", f"holds bead indices outside [0, {n}) (min {nbr.min()}, max {nbr.max()})")
     if start is not None:
         if start.shape != (n + 1,) or start.dtype.kind not in "iu":
-            bad("start", f"has shape {start.shape} and dtype {start.dtype}; expected ({n + 1},) integers")
+            bad(
+                "start",
+                f"has shape {start.shape} and dtype {start.dtype}; expected ({n + 1},) integers",
+            )
         if int(start[0]) != 0 or (np.diff(start.astype(np.int64)) < 0).any():
             bad("start", "is not a non-decreasing list of offsets from 0")
         if m is not None and int(start[-1]) != m:
@@ -219,8 +233,11 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
         if a is not None and a.size and not np.isin(a, (0, 1)).all():
             bad(name, "holds values other than 0 and 1 (contact flags)")
     order = arr("order")
-    if order is not None and (order.shape != (n,) or order.dtype.kind not in "iu"
-                              or not np.array_equal(np.sort(order), np.arange(n))):
+    if order is not None and (
+        order.shape != (n,)
+        or order.dtype.kind not in "iu"
+        or not np.array_equal(np.sort(order), np.arange(n))
+    ):
         bad("order", f"is not a permutation of the {n} beads")
     for name, positive in (("dt", True), ("skin", True), ("time", False)):
         if name in state:
@@ -232,7 +249,11 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
                 bad(name, f"is {value!r}; expected a finite number {'> 0' if positive else '>= 0'}")
     if "step" in state:
         step = state["step"]
-        if isinstance(step, (bool, np.bool_)) or not isinstance(step, (int, np.integer)) or step < 0:
+        if (
+            isinstance(step, (bool, np.bool_))
+            or not isinstance(step, (int, np.integer))
+            or step < 0
+        ):
             bad("step", f"is {step!r}; expected an integer >= 0")
 
 
@@ -275,14 +296,18 @@ def usable_slot(f: h5py.File, path) -> tuple[int, str, dict[str, Any]]:
             try:
                 check_state(_read_slot_checked(f[pslot]), n, f"{path}: {pslot}")
             except CheckpointError:
-                raise CheckpointError(f"{exc}, and so is the previous one ({pslot}); the run "
-                                      "cannot be resumed: start it again") from None
+                raise CheckpointError(
+                    f"{exc}, and so is the previous one ({pslot}); the run "
+                    "cannot be resumed: start it again"
+                ) from None
             raise CheckpointError(
                 f"{exc}. The previous checkpoint ({pslot}, step {pstep}) is sound: resume "
                 f"from it with granflow simulate --resume {path} --previous-checkpoint "
                 f"(granflow.h5md.checkpoint.discard_newest({str(path)!r}) in Python)"
             ) from None
-        raise CheckpointError(f"{exc}; no earlier checkpoint is left: start the run again") from None
+        raise CheckpointError(
+            f"{exc}; no earlier checkpoint is left: start the run again"
+        ) from None
     return step, slot, state
 
 
@@ -290,8 +315,9 @@ def _read_slot_checked(group: h5py.Group) -> dict[str, Any]:
     try:
         return read_slot(group)
     except (OSError, RuntimeError, ValueError, TypeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{group.file.filename}: {group.name} cannot be read ({exc}); "
-                              "the slot is damaged") from None
+        raise CheckpointError(
+            f"{group.file.filename}: {group.name} cannot be read ({exc}); the slot is damaged"
+        ) from None
 
 
 def discard_newest(path) -> int:
@@ -313,8 +339,7 @@ def discard_newest(path) -> int:
                 f"{path}: holds {len(slots)} complete checkpoint(s); there is no previous one "
                 "to fall back to"
             )
-        check_state(_read_slot_checked(f[slots[-2][1]]), _n_beads(f),
-                    f"{path}: {slots[-2][1]}")
+        check_state(_read_slot_checked(f[slots[-2][1]]), _n_beads(f), f"{path}: {slots[-2][1]}")
         f[slots[-1][1]].attrs["complete"] = False
         point_link(f, slots[-2][1])
         f.flush()
@@ -363,4 +388,3 @@ def read_checkpoint(path) -> dict[str, Any]:
     path = pathlib.Path(path)
     with open_run(path, "r") as f:
         return usable_slot(f, path)[2]
-

@@ -37,17 +37,17 @@ from granflow.errors import (
 from ._files import attrs_to_dict, guarded, is_granflow, is_live, open_run, open_trajectory
 from .layout import (
     CONSTANTS,
-    H5MD,
-    PARTICLES_ROOT,
     CONTACT_INDEX,
     CONTACT_SCHEMA,
     CONTACTS,
     ELEMENTS,
     FOREIGN_PARTICLE_GROUPS,
+    H5MD,
     OBSERVABLE_UNITS,
     OBSERVABLES,
     PARAMETERS,
     PARTICLE_GROUP,
+    PARTICLES_ROOT,
     SCENE,
     STEP,
 )
@@ -57,8 +57,17 @@ from .units import si_factor
 _LIVE_OPEN_TRIES = 8
 _LIVE_RETRY_S = 0.05
 
-__all__ = ["H5MDSource", "Contacts", "Observables", "SI_UNITS", "read_observables",
-           "read_parameters", "read_scene", "n_frames", "is_h5md"]
+__all__ = [
+    "H5MDSource",
+    "Contacts",
+    "Observables",
+    "SI_UNITS",
+    "read_observables",
+    "read_parameters",
+    "read_scene",
+    "n_frames",
+    "is_h5md",
+]
 
 #: the units of everything granflow's readers return (MDAnalysis notation)
 SI_UNITS = {"time": "s", "length": "m", "velocity": "m/s", "force": "N"}
@@ -133,8 +142,9 @@ class _RaggedList:
 class _TimeSeries:
     """One H5MD time-dependent element: ``step``, ``time``, ``value``."""
 
-    def __init__(self, src: "H5MDSource", group: h5py.Group, quantity: str | None,
-                 need_time: bool = False):
+    def __init__(
+        self, src: H5MDSource, group: h5py.Group, quantity: str | None, need_time: bool = False
+    ):
         self.path = group.name
         self.where = f"{src.filename}: {group.name}"
         for name in ("value", "step"):
@@ -273,8 +283,9 @@ class H5MDSource:
         self.elements: dict[str, _TimeSeries] = {}
         for elem, spec in ELEMENTS.items():
             if elem in g:
-                self.elements[elem] = _TimeSeries(self, g[elem], spec.quantity,
-                                                  need_time=elem == "position")
+                self.elements[elem] = _TimeSeries(
+                    self, g[elem], spec.quantity, need_time=elem == "position"
+                )
         pos = self.elements["position"]
         self.n_frames = len(pos.step)
         if pos.value.ndim != 3 or pos.value.shape[2] != 3:
@@ -351,8 +362,10 @@ class H5MDSource:
                 f"{fn}: {where}/time[{t}] = {self.time[t]!r}; times must be finite. Fix: "
                 f"the file is damaged; read the frames before it (frames=slice(0, {t}))."
             )
-        for name, values, ok in (("time", self.time, np.diff(self.time) >= 0),
-                                 ("step", self.step, np.diff(self.step) > 0)):
+        for name, values, ok in (
+            ("time", self.time, np.diff(self.time) >= 0),
+            ("step", self.step, np.diff(self.step) > 0),
+        ):
             if not ok.all():
                 t = int(np.flatnonzero(~ok)[0]) + 1
                 raise ShapeMismatchError(
@@ -479,8 +492,11 @@ class H5MDSource:
                         "damaged; rewrite it."
                     )
             factors = {
-                rec.name: self.unit_factor(grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}")
-                for rec in records if rec.quantity is not None
+                rec.name: self.unit_factor(
+                    grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}"
+                )
+                for rec in records
+                if rec.quantity is not None
             }
             self._ragged[kind] = _RaggedList(grp, offset, count, factors)
             if kind == "bead_bead":
@@ -691,8 +707,9 @@ class H5MDSource:
         }
 
     def __setstate__(self, state):
-        self.__init__(state["filename"], units=state["units"],
-                      particle_group=state["particle_group"])
+        self.__init__(
+            state["filename"], units=state["units"], particle_group=state["particle_group"]
+        )
 
     def __repr__(self):
         return (

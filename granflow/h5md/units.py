@@ -11,7 +11,6 @@ particle, the quantity a per-particle trajectory means.
 from __future__ import annotations
 
 import math
-
 import re
 
 from granflow.errors import UnitError
@@ -74,9 +73,27 @@ _SYMBOLS = {
 }
 
 _PREFIXES = {
-    "Y": 1e24, "Z": 1e21, "E": 1e18, "P": 1e15, "T": 1e12, "G": 1e9, "M": 1e6, "k": 1e3,
-    "h": 1e2, "da": 1e1, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "\u00b5": 1e-6,
-    "n": 1e-9, "p": 1e-12, "f": 1e-15, "a": 1e-18, "z": 1e-21, "y": 1e-24,
+    "Y": 1e24,
+    "Z": 1e21,
+    "E": 1e18,
+    "P": 1e15,
+    "T": 1e12,
+    "G": 1e9,
+    "M": 1e6,
+    "k": 1e3,
+    "h": 1e2,
+    "da": 1e1,
+    "d": 1e-1,
+    "c": 1e-2,
+    "m": 1e-3,
+    "u": 1e-6,
+    "\u00b5": 1e-6,
+    "n": 1e-9,
+    "p": 1e-12,
+    "f": 1e-15,
+    "a": 1e-18,
+    "z": 1e-21,
+    "y": 1e-24,
 }
 
 _TOKEN = re.compile(r"^([^\d+\-^]+)\^?([+-]?\d+)?$")
@@ -88,7 +105,7 @@ def _symbol(sym: str):
         return factor, dim
     for prefix in sorted(_PREFIXES, key=len, reverse=True):
         if sym.startswith(prefix):
-            base = sym[len(prefix):]
+            base = sym[len(prefix) :]
             if base in _SYMBOLS and _SYMBOLS[base][2]:
                 factor, dim, _ = _SYMBOLS[base]
                 return _PREFIXES[prefix] * factor, dim

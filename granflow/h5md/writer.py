@@ -52,6 +52,7 @@ import contextvars
 import math
 import os
 import pathlib
+import types
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -74,11 +75,11 @@ from .layout import (
     BOX,
     BOX_EDGES,
     CHECKPOINT_ROOT,
+    CONSTANTS,
     CONTACT_INDEX,
     CONTACT_SCHEMA,
     CONTACTS,
     ELEMENTS,
-    CONSTANTS,
     GRANFLOW_MODULE,
     GRANFLOW_MODULE_VERSION,
     H5MD,
@@ -121,8 +122,9 @@ _SPACE_MARGIN = 32 * 1024
 _SERIES_CHUNK = 1024  # frames per chunk of scalar/small time series (step, observables)
 
 
-_ANNOTATIONS: contextvars.ContextVar[dict] = contextvars.ContextVar("granflow_run_annotations",
-                                                                   default={})
+_ANNOTATIONS: contextvars.ContextVar[Mapping[str, Any]] = contextvars.ContextVar(
+    "granflow_run_annotations", default=types.MappingProxyType({})
+)
 
 
 @contextlib.contextmanager
@@ -178,12 +180,8 @@ def _as_array(name: str, value, shape: tuple, kind: str) -> np.ndarray:
     if value is None:
         raise ValueError(f"{name} is missing: expected an array of shape {_shape_text(shape)}")
     arr = np.asarray(value)
-    if arr.ndim != len(shape) or any(
-        s is not None and s != a for s, a in zip(shape, arr.shape)
-    ):
-        raise ValueError(
-            f"{name} has shape {arr.shape}; expected {_shape_text(shape)}"
-        )
+    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        raise ValueError(f"{name} has shape {arr.shape}; expected {_shape_text(shape)}")
     if kind == "f":
         if arr.dtype.kind not in "fiu" or arr.dtype == np.bool_:
             raise TypeError(f"{name} has dtype {arr.dtype}; expected a real float array")
@@ -198,7 +196,12 @@ def _as_array(name: str, value, shape: tuple, kind: str) -> np.ndarray:
 
 
 def _shape_text(shape: tuple) -> str:
-    return "(" + ", ".join("M" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    return (
+        "("
+        + ", ".join("M" if s is None else str(s) for s in shape)
+        + ("," if len(shape) == 1 else "")
+        + ")"
+    )
 
 
 def _check_indices(name: str, arr: np.ndarray, low: int, high: int) -> np.ndarray:
@@ -342,7 +345,9 @@ class TrajectoryWriter:
         species = _as_array("species", species, (n,), "i")
         for name, arr in (("radius", radius), ("mass", mass)):
             if not np.all(np.isfinite(arr) & (arr > 0)):
-                raise ValueError(f"{name} must be finite and > 0 for every bead; got min {arr.min()!r}")
+                raise ValueError(
+                    f"{name} must be finite and > 0 for every bead; got min {arr.min()!r}"
+                )
         if species.size and species.min() < 0:
             raise ValueError(f"species must be >= 0 (material indices); got {species.min()}")
         if not isinstance(scene_json, str):
@@ -376,8 +381,7 @@ class TrajectoryWriter:
             self._file = h5py.File(target, "w" if exists else "w-")
         except FileExistsError:
             raise FileExistsError(
-                f"{self.path}: was created by another process just now; choose another "
-                "output path"
+                f"{self.path}: was created by another process just now; choose another output path"
             ) from None
         except OSError as exc:
             if is_disk_full(exc):
@@ -448,9 +452,15 @@ class TrajectoryWriter:
         box.attrs["boundary"] = ["none", "periodic" if self.period is not None else "none", "none"]
         edges = f.create_group(BOX_EDGES)
         self._link_step_time(edges)
-        self._box_value = self._create_series_value(edges, (3,), np.float64, ELEMENTS["position"].unit)
+        self._box_value = self._create_series_value(
+            edges, (3,), np.float64, ELEMENTS["position"].unit
+        )
         edges.attrs["granflow_source"] = "beads" if self._box_edges is None else "scene"
-        for name, arr in (("radius", radius), ("mass", mass), ("species", species.astype(np.int32))):
+        for name, arr in (
+            ("radius", radius),
+            ("mass", mass),
+            ("species", species.astype(np.int32)),
+        ):
             beads.create_dataset(name, data=arr).attrs["unit"] = CONSTANTS[name][0]
 
         contacts = f.create_group(CONTACTS)
@@ -476,14 +486,21 @@ class TrajectoryWriter:
                 # (measured: 6 of 30 SIGKILLs). Uncompressed chunks are rewritten in place
                 # with the committed bytes unchanged.
                 ds = grp.create_dataset(
-                    rec.name, shape=(0, *rec.trailing), maxshape=(None, *rec.trailing),
-                    dtype=rec.dtype, chunks=(chunk_rows, *rec.trailing),
+                    rec.name,
+                    shape=(0, *rec.trailing),
+                    maxshape=(None, *rec.trailing),
+                    dtype=rec.dtype,
+                    chunks=(chunk_rows, *rec.trailing),
                 )
                 ds.attrs["unit"] = rec.unit
                 entry[rec.name] = ds
             self._contacts[kind] = entry
-        self._contacts["bead_bead"]["force"].attrs["description"] = "force on pairs[:, 0] by pairs[:, 1]"
-        self._contacts["bead_bead"]["branch"].attrs["description"] = "x[pairs[:, 0]] - x[pairs[:, 1]], minimum image"
+        self._contacts["bead_bead"]["force"].attrs["description"] = (
+            "force on pairs[:, 0] by pairs[:, 1]"
+        )
+        self._contacts["bead_bead"]["branch"].attrs["description"] = (
+            "x[pairs[:, 0]] - x[pairs[:, 1]], minimum image"
+        )
         self._contacts["bead_wall"]["force"].attrs["description"] = "force on the bead by the wall"
         self._contacts["bead_wall"]["branch"].attrs["description"] = "x_bead - contact point"
 
@@ -519,15 +536,23 @@ class TrajectoryWriter:
 
     def _create_frame_value(self, grp, shape, unit):
         ds = grp.create_dataset(
-            "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
-            chunks=(1, *shape), fillvalue=np.nan, **self._filters,
+            "value",
+            shape=(0, *shape),
+            maxshape=(None, *shape),
+            dtype=np.float64,
+            chunks=(1, *shape),
+            fillvalue=np.nan,
+            **self._filters,
         )  # NaN fill: a frame whose chunk a reader cannot see is never read as zeros
         ds.attrs["unit"] = unit
         return ds
 
     def _create_series_value(self, grp, shape, dtype, unit, name="value"):
         ds = grp.create_dataset(
-            name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
+            name,
+            shape=(0, *shape),
+            maxshape=(None, *shape),
+            dtype=dtype,
             chunks=(_SERIES_CHUNK, *shape),
         )
         ds.attrs["unit"] = unit
@@ -604,9 +629,7 @@ class TrajectoryWriter:
             "force": _as_array("force", force, (n, 3), "f"),
         }
         if self.angular_velocity:
-            frame["angular_velocity"] = _as_array(
-                "angular_velocity", angular_velocity, (n, 3), "f"
-            )
+            frame["angular_velocity"] = _as_array("angular_velocity", angular_velocity, (n, 3), "f")
         elif angular_velocity is not None:
             raise ValueError(
                 "angular_velocity was given but this trajectory was created with "
@@ -639,7 +662,9 @@ class TrajectoryWriter:
                 )
         pair_force = _as_array(f"pair_force (for {m} pairs)", pair_force, (m, 3), "f")
         pair_branch = _as_array(f"pair_branch (for {m} pairs)", pair_branch, (m, 3), "f")
-        wall_bead = _check_indices("wall_bead", _as_array("wall_bead", wall_bead, (None,), "i"), 0, n)
+        wall_bead = _check_indices(
+            "wall_bead", _as_array("wall_bead", wall_bead, (None,), "i"), 0, n
+        )
         k = wall_bead.shape[0]
         wall_id = _as_array(f"wall_id (for {k} wall contacts)", wall_id, (k,), "i")
         if k and wall_id.min() < -1:
@@ -662,16 +687,41 @@ class TrajectoryWriter:
         self._check_same_file()
         self._check_space(frame, {"bead_bead": pairs.shape[0], "bead_wall": wall_bead.shape[0]})
         try:
-            self._write_frame(step, time, frame, edges, obs, pairs, pair_force, pair_branch,
-                              wall_bead, wall_id, wall_force, wall_branch)
+            self._write_frame(
+                step,
+                time,
+                frame,
+                edges,
+                obs,
+                pairs,
+                pair_force,
+                pair_branch,
+                wall_bead,
+                wall_id,
+                wall_force,
+                wall_branch,
+            )
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
                 self._abandon_broken()
                 raise disk_full_error(self.path, f"writing the frame of step {step}") from None
             raise
 
-    def _write_frame(self, step, time, frame, edges, obs, pairs, pair_force, pair_branch,
-                     wall_bead, wall_id, wall_force, wall_branch) -> None:
+    def _write_frame(
+        self,
+        step,
+        time,
+        frame,
+        edges,
+        obs,
+        pairs,
+        pair_force,
+        pair_branch,
+        wall_bead,
+        wall_id,
+        wall_force,
+        wall_branch,
+    ) -> None:
         t = self.n_frames
         self._truncate_partial(t)
         # 1. every series but step/time: a kill from here to the commit leaves a partial
@@ -684,7 +734,10 @@ class TrajectoryWriter:
         self._box_value[t] = edges
         for kind, rows in (
             ("bead_bead", {"pairs": pairs, "force": pair_force, "branch": pair_branch}),
-            ("bead_wall", {"bead": wall_bead, "wall": wall_id, "force": wall_force, "branch": wall_branch}),
+            (
+                "bead_wall",
+                {"bead": wall_bead, "wall": wall_id, "force": wall_force, "branch": wall_branch},
+            ),
         ):
             entry = self._contacts[kind]
             start = 0 if t == 0 else int(entry["offset"][t - 1] + entry["count"][t - 1])
@@ -693,7 +746,7 @@ class TrajectoryWriter:
                 ds = entry[name]
                 ds.resize(start + count, axis=0)
                 if count:
-                    ds[start:start + count] = arr
+                    ds[start : start + count] = arr
             for name, value in (("offset", start), ("count", count)):
                 entry[name].resize(t + 1, axis=0)
                 entry[name][t] = value
@@ -715,7 +768,9 @@ class TrajectoryWriter:
 
     def _check_observables(self, observables: Mapping[str, Any]) -> dict[str, np.ndarray]:
         if not isinstance(observables, Mapping):
-            raise TypeError(f"observables must be a dict of name -> value; got {type(observables).__name__}")
+            raise TypeError(
+                f"observables must be a dict of name -> value; got {type(observables).__name__}"
+            )
         missing = [name for name in REQUIRED_OBSERVABLES if name not in observables]
         if missing:
             raise ValueError(
@@ -804,12 +859,14 @@ class TrajectoryWriter:
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
                 self._abandon_broken()
-                raise disk_full_error(self.path, f"writing the checkpoint of step {cstep}") from None
+                raise disk_full_error(
+                    self.path, f"writing the checkpoint of step {cstep}"
+                ) from None
             raise
         self.checkpoint = dict(state)
 
     @classmethod
-    def resume(cls, path) -> "TrajectoryWriter":
+    def resume(cls, path) -> TrajectoryWriter:
         """Reopen a trajectory to append to it, after a finished or a killed run.
 
         Frames written after the newest complete checkpoint, and any partial trailing
@@ -882,14 +939,18 @@ class TrajectoryWriter:
             self._box_value[0] if source == "scene" and self._box_value.shape[0] else None
         )
         self._filters = {
-            k: v for k, v in (
+            k: v
+            for k, v in (
                 ("compression", self._values["position"].compression),
                 ("compression_opts", self._values["position"].compression_opts),
                 ("shuffle", self._values["position"].shuffle),
-            ) if v
+            )
+            if v
         }
         self._obs = {name: grp["value"] for name, grp in f[OBSERVABLES].items()}
-        self._observable_units = {name: decode_attr(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()}
+        self._observable_units = {
+            name: decode_attr(ds.attrs.get("unit", "1")) for name, ds in self._obs.items()
+        }
         self._observable_names = tuple(sorted(self._obs)) if self._obs else None
 
         # validated before any kernel sees it (issue 14 row 7)
@@ -961,8 +1022,15 @@ class TrajectoryWriter:
     def _check_space(self, frame: dict, n_contacts: dict[str, int]) -> None:
         """Refuse a frame whose new chunks do not fit (HDF5 allocates whole chunks)."""
         t = self.n_frames
-        grow = [(ds, t + 1) for ds in (*self._values.values(), self._box_value,
-                                        *self._obs.values(), *self._series_step)]
+        grow = [
+            (ds, t + 1)
+            for ds in (
+                *self._values.values(),
+                self._box_value,
+                *self._obs.values(),
+                *self._series_step,
+            )
+        ]
         for kind, entry in self._contacts.items():
             rows = 0 if t == 0 else int(entry["offset"][t - 1] + entry["count"][t - 1])
             for name, ds in entry.items():
@@ -972,7 +1040,12 @@ class TrajectoryWriter:
             rows = ds.chunks[0] if ds.chunks else max(length, 1)
             new_chunks = -(-length // rows) - -(-ds.shape[0] // rows)
             if new_chunks > 0:
-                nbytes += new_chunks * rows * int(np.prod(ds.shape[1:], dtype=np.int64)) * ds.dtype.itemsize
+                nbytes += (
+                    new_chunks
+                    * rows
+                    * int(np.prod(ds.shape[1:], dtype=np.int64))
+                    * ds.dtype.itemsize
+                )
         self._require_space(nbytes, "writing a frame")
 
     def _abandon(self) -> None:
@@ -1040,7 +1113,7 @@ class TrajectoryWriter:
     def closed(self) -> bool:
         return not self._file
 
-    def __enter__(self) -> "TrajectoryWriter":
+    def __enter__(self) -> TrajectoryWriter:
         return self
 
     def __exit__(self, *exc) -> None:

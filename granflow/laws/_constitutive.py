@@ -16,7 +16,7 @@ law. ``deviatoric=False`` keeps the full D (Jop's formula as written).
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import xarray as xr
@@ -102,7 +102,9 @@ def predict_shear_stress(
     D = ds["strain_rate"]
     if deviatoric:
         tr = sum(D.sel(i=a, j=a, drop=True) for a in ("x", "y", "z"))
-        eye = xr.DataArray(np.eye(3), dims=("i", "j"), coords={"i": D["i"].values, "j": D["j"].values})
+        eye = xr.DataArray(
+            np.eye(3), dims=("i", "j"), coords={"i": D["i"].values, "j": D["j"].values}
+        )
         D = D - tr * eye.sel(i=D["i"], j=D["j"]) / 3.0
     nD = np.sqrt((D**2).sum(("i", "j")))
     mu = evaluate(law, ds["inertial_number"], params, kind="friction")
@@ -114,7 +116,8 @@ def predict_shear_stress(
     tau.attrs = {
         "units": ds["pressure"].attrs.get("units", "Pa"),
         "long_name": "shear stress predicted by the mu(I) law, sqrt(2) mu(I) p D / |D|"
-        if norm == "jop" else "shear stress predicted by the mu(I) law, mu(I) p D / |D| (Frobenius mu)",
+        if norm == "jop"
+        else "shear stress predicted by the mu(I) law, mu(I) p D / |D| (Frobenius mu)",
         "norm": norm,
         "deviatoric": int(bool(deviatoric)),
     }
@@ -176,7 +179,7 @@ def constitutive_misfit(
     use_norm = pred.attrs["norm"]
     k = 1.0 / np.sqrt(2.0) if use_norm == "jop" else 1.0
     p = ds["pressure"]
-    mu_meas = (k * nt_full / p.where(p > 0))
+    mu_meas = k * nt_full / p.where(p > 0)
     law, params_, _ = _law_and_norm(fit, params, norm, func)
     mu_law = evaluate(law, ds["inertial_number"], params_, kind="friction")
     ok_pred = np.isfinite(npred)
@@ -185,16 +188,23 @@ def constitutive_misfit(
     out = xr.Dataset(
         {
             "shear_stress_predicted": pred,
-            "misfit": m.where(ok_pred).assign_attrs(units=pu, long_name="|tau - tau_pred| (Frobenius)"),
-            "relative_misfit": (m / nt).where(ok_pred & (nt > 0)).assign_attrs(
-                units="1", long_name="|tau - tau_pred| / |tau|"),
+            "misfit": m.where(ok_pred).assign_attrs(
+                units=pu, long_name="|tau - tau_pred| (Frobenius)"
+            ),
+            "relative_misfit": (m / nt)
+            .where(ok_pred & (nt > 0))
+            .assign_attrs(units="1", long_name="|tau - tau_pred| / |tau|"),
             "friction_measured": mu_meas.assign_attrs(
-                units="1", long_name=f"measured friction ({'|tau|_J' if use_norm == 'jop' else '|tau|'} / p)"),
+                units="1",
+                long_name=f"measured friction ({'|tau|_J' if use_norm == 'jop' else '|tau|'} / p)",
+            ),
             "friction_law": mu_law.assign_attrs(units="1", long_name="friction from the mu(I) law"),
             "friction_residual": (mu_meas - mu_law).assign_attrs(
-                units="1", long_name="measured minus law friction"),
-            "direction_misfit": np.degrees(np.arccos(cosang)).where(ok_pred & (nt > 0)).assign_attrs(
-                units="degree", long_name="angle between tau and tau_pred as 9-vectors"),
+                units="1", long_name="measured minus law friction"
+            ),
+            "direction_misfit": np.degrees(np.arccos(cosang))
+            .where(ok_pred & (nt > 0))
+            .assign_attrs(units="degree", long_name="angle between tau and tau_pred as 9-vectors"),
         }
     )
     out.attrs.update(norm=use_norm, deviatoric=int(bool(deviatoric)), plane=str(plane))

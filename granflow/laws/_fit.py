@@ -31,7 +31,8 @@ Method
 
 from __future__ import annotations
 
-from typing import Literal, Sequence
+from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 import xarray as xr
@@ -39,7 +40,7 @@ from scipy import optimize, stats
 
 from granflow.errors import FitError
 
-from ._laws import Law, Kind, get_law, law_names
+from ._laws import Kind, Law, get_law, law_names
 
 __all__ = [
     "FitError",
@@ -118,8 +119,9 @@ def _start(law: Law, I: np.ndarray, y: np.ndarray) -> np.ndarray:
     else:  # pragma: no cover - every law with log-parameters has a start above
         raise NotImplementedError(key)
     if best is None:
-        raise FitError(f"{law.kind} law {law.name!r}: no finite start value on the grid.",
-                       reason="no_start")
+        raise FitError(
+            f"{law.kind} law {law.name!r}: no finite start value on the grid.", reason="no_start"
+        )
     return best
 
 
@@ -225,10 +227,14 @@ def fit_law(
         need = "I > 0" if law.needs_positive_I else "I >= 0"
         raise ValueError(f"{where}: the law needs {need}; got min(I) = {I.min():.3g}.")
     if kind == "packing" and law.name == "exponential" and np.any(y <= 0):
-        raise FitError(f"{where}: the exponential law needs phi > 0; got min(phi) = {y.min():.3g}.",
-                       reason="invalid_data")
+        raise FitError(
+            f"{where}: the exponential law needs phi > 0; got min(phi) = {y.min():.3g}.",
+            reason="invalid_data",
+        )
     if covariance not in ("classical", "hc3", "cluster"):
-        raise ValueError(f"{where}: covariance must be 'classical', 'hc3' or 'cluster'; got {covariance!r}.")
+        raise ValueError(
+            f"{where}: covariance must be 'classical', 'hc3' or 'cluster'; got {covariance!r}."
+        )
     if sigma is not None:
         sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64).ravel(), I.shape)
         bad = ~(np.isfinite(sigma) & (sigma > 0))
@@ -241,10 +247,14 @@ def fit_law(
     n_groups = None
     if covariance == "cluster":
         if groups is None:
-            raise ValueError(f"{where}: covariance='cluster' needs groups (one label per sample, e.g. the bin).")
+            raise ValueError(
+                f"{where}: covariance='cluster' needs groups (one label per sample, e.g. the bin)."
+            )
         groups = np.asarray(groups).ravel()
         if groups.shape != I.shape:
-            raise ValueError(f"{where}: groups has {groups.size} labels for {I.size} samples; they must match.")
+            raise ValueError(
+                f"{where}: groups has {groups.size} labels for {I.size} samples; they must match."
+            )
         _, gcode = np.unique(groups, return_inverse=True)
         n_groups = int(gcode.max()) + 1 if gcode.size else 0
     n, p = I.size, law.n_params
@@ -289,8 +299,16 @@ def fit_law(
     q0 = np.where(idx, np.log(np.where(idx, x0, 1.0)), x0)
     with np.errstate(all="ignore"):
         res = optimize.least_squares(
-            resid, q0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-            ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=400 * p,
+            resid,
+            q0,
+            jac=jac,
+            bounds=(lo, hi),
+            method="trf",
+            x_scale="jac",
+            ftol=1e-12,
+            xtol=1e-12,
+            gtol=1e-12,
+            max_nfev=400 * p,
         )
     if res.status <= 0 or not np.all(np.isfinite(res.x)):
         raise FitError(
@@ -337,21 +355,70 @@ def fit_law(
     out = xr.Dataset(
         {
             "value": ("param", values, {"units": "1", "long_name": "fitted parameter value"}),
-            "stderr": ("param", stderr, {"units": "1", "long_name": "standard error of the parameter"}),
-            "ci_low": ("param", ci_low, {"units": "1", "long_name": f"lower bound of the {confidence:.0%} confidence interval"}),
-            "ci_high": ("param", ci_high, {"units": "1", "long_name": f"upper bound of the {confidence:.0%} confidence interval"}),
-            "covariance": (("param", "param2"), cov, {"units": "1", "long_name": "parameter covariance"}),
-            "rmse": ((), np.sqrt(sse / n), {"units": "1", "long_name": "root-mean-square error sqrt(SSE / n)"}),
-            "n": ((), n if n_groups is None else n_groups,
-                  {"units": "1", "long_name": "independent samples (bins) the intervals assume"}),
+            "stderr": (
+                "param",
+                stderr,
+                {"units": "1", "long_name": "standard error of the parameter"},
+            ),
+            "ci_low": (
+                "param",
+                ci_low,
+                {
+                    "units": "1",
+                    "long_name": f"lower bound of the {confidence:.0%} confidence interval",
+                },
+            ),
+            "ci_high": (
+                "param",
+                ci_high,
+                {
+                    "units": "1",
+                    "long_name": f"upper bound of the {confidence:.0%} confidence interval",
+                },
+            ),
+            "covariance": (
+                ("param", "param2"),
+                cov,
+                {"units": "1", "long_name": "parameter covariance"},
+            ),
+            "rmse": (
+                (),
+                np.sqrt(sse / n),
+                {"units": "1", "long_name": "root-mean-square error sqrt(SSE / n)"},
+            ),
+            "n": (
+                (),
+                n if n_groups is None else n_groups,
+                {"units": "1", "long_name": "independent samples (bins) the intervals assume"},
+            ),
             "n_samples": ((), n, {"units": "1", "long_name": "samples fitted"}),
-            "I_min": ((), float(I.min()), {"units": "1", "long_name": "smallest inertial number fitted"}),
-            "I_max": ((), float(I.max()), {"units": "1", "long_name": "largest inertial number fitted"}),
+            "I_min": (
+                (),
+                float(I.min()),
+                {"units": "1", "long_name": "smallest inertial number fitted"},
+            ),
+            "I_max": (
+                (),
+                float(I.max()),
+                {"units": "1", "long_name": "largest inertial number fitted"},
+            ),
             "I": ("sample", I, {"units": "1", "long_name": "inertial number of each fitted bin"}),
             "observed": ("sample", y, {"units": "1", "long_name": f"{qty} of each fitted bin"}),
             "fitted": ("sample", fitted, {"units": "1", "long_name": f"{qty} from the fitted law"}),
-            **({} if sigma is None else {"sigma": ("sample", np.array(sigma), {
-                "units": "1", "long_name": f"standard error of the {qty} (weights 1/sigma^2)"})}),
+            **(
+                {}
+                if sigma is None
+                else {
+                    "sigma": (
+                        "sample",
+                        np.array(sigma),
+                        {
+                            "units": "1",
+                            "long_name": f"standard error of the {qty} (weights 1/sigma^2)",
+                        },
+                    )
+                }
+            ),
         },
         coords={"param": pnames, "param2": pnames},
         attrs={
@@ -362,8 +429,11 @@ def fit_law(
             "confidence": confidence,
             "dof": dof,
             "sse": sse,
-            "interval": ("t distribution with n - p dof" if n_groups is None else
-                         "t distribution with G - 1 dof (G groups)")
+            "interval": (
+                "t distribution with n - p dof"
+                if n_groups is None
+                else "t distribution with G - 1 dof (G groups)"
+            )
             + (f"; on the log scale for {', '.join(law.log_params)}" if law.log_params else ""),
             "covariance": covariance,
             "weights": "none" if sigma is None else "1/sigma^2 (relative)",
@@ -457,7 +527,9 @@ def _window_dims(dims, window_dims, func) -> tuple[str, ...]:
     wd = tuple(d for d in window_dims if d in dims)
     bad = [d for d in wd if d in ("x", "z", "i", "j")]
     if bad:
-        raise ValueError(f"{func}: window_dims must not contain the bin dims {bad}; a bin is one (x, z).")
+        raise ValueError(
+            f"{func}: window_dims must not contain the bin dims {bad}; a bin is one (x, z)."
+        )
     return wd
 
 
@@ -474,17 +546,27 @@ def _select(ds, *, norm, I_range, max_coaxiality, inside_only, min_count, func):
             "pass the Dataset of granflow.open or granflow.fields.pool."
         )
     # load only what the selection reads (one compute for a dask-backed Dataset)
-    use = ["inertial_number", "packing_fraction", "coaxiality", "alignment", "bead_count", "inside",
-           "friction_sem", "packing_fraction_sem"]
+    use = [
+        "inertial_number",
+        "packing_fraction",
+        "coaxiality",
+        "alignment",
+        "bead_count",
+        "inside",
+        "friction_sem",
+        "packing_fraction_sem",
+    ]
     if "friction" not in ds:
         use += ["shear_stress", "pressure"]
     else:
         use.append("friction")
     if max_coaxiality is not None and "alignment" not in ds:
         use += ["shear_stress", "strain_rate"]
-    ds = ds[list(dict.fromkeys(v for v in use if v in ds.data_vars))].assign_coords(
-        {c: ds.coords[c] for c in ("inside",) if c in ds.coords}
-    ).compute()
+    ds = (
+        ds[list(dict.fromkeys(v for v in use if v in ds.data_vars))]
+        .assign_coords({c: ds.coords[c] for c in ("inside",) if c in ds.coords})
+        .compute()
+    )
     I = ds["inertial_number"]
     cols = {"inertial_number": I}
     if "friction" in ds or ("shear_stress" in ds and "pressure" in ds):
@@ -495,8 +577,13 @@ def _select(ds, *, norm, I_range, max_coaxiality, inside_only, min_count, func):
         cols["packing_fraction"] = ds["packing_fraction"]
     if "coaxiality" in ds:
         cols["coaxiality"] = ds["coaxiality"]
-    sel = {"norm": norm, "I_range": I_range, "max_coaxiality": max_coaxiality,
-           "inside_only": bool(inside_only), "min_count": int(min_count)}
+    sel = {
+        "norm": norm,
+        "I_range": I_range,
+        "max_coaxiality": max_coaxiality,
+        "inside_only": bool(inside_only),
+        "min_count": int(min_count),
+    }
     mask = xr.ones_like(I, dtype=bool)
     counts = {"n_bins": int(mask.size)}
     if inside_only:
@@ -556,8 +643,10 @@ def _col_attrs(ds, name, norm):
         return dict(ds[name].attrs)
     if name.endswith("_sem"):
         return {"units": "1", "long_name": f"standard error of the mean of {name[:-4]}"}
-    return {"units": "1",
-            "long_name": f"effective friction ({'|tau|_J' if norm == 'jop' else '|tau|'} / p)"}
+    return {
+        "units": "1",
+        "long_name": f"effective friction ({'|tau|_J' if norm == 'jop' else '|tau|'} / p)",
+    }
 
 
 def _flatten(mask, arrays: dict, extra_coords=()):
@@ -565,8 +654,10 @@ def _flatten(mask, arrays: dict, extra_coords=()):
     mask, *arrs = xr.broadcast(mask, *arrays.values())
     dims = mask.dims
     m = np.asarray(mask.values, dtype=bool).ravel()
-    data = {name: np.asarray(a.transpose(*dims).values, dtype=np.float64).ravel()[m]
-            for name, a in zip(arrays, arrs)}
+    data = {
+        name: np.asarray(a.transpose(*dims).values, dtype=np.float64).ravel()[m]
+        for name, a in zip(arrays, arrs)
+    }
     where = {}
     for k, d in enumerate(dims):
         if d in mask.coords:
@@ -647,8 +738,14 @@ def select_samples(
     if samples not in ("flat", "bin"):
         raise ValueError(f"{func}: samples must be 'flat' or 'bin'; got {samples!r}.")
     ds, mask, cols, sel, counts = _select(
-        ds, norm=norm, I_range=I_range, max_coaxiality=max_coaxiality,
-        inside_only=inside_only, min_count=min_count, func=func)
+        ds,
+        norm=norm,
+        I_range=I_range,
+        max_coaxiality=max_coaxiality,
+        inside_only=inside_only,
+        min_count=min_count,
+        func=func,
+    )
     windows = _window_dims(mask.dims, window_dims, func) if samples == "bin" else ()
     attrs = {k: _col_attrs(ds, k, norm) for k in cols}
     if windows:
@@ -656,8 +753,10 @@ def select_samples(
         cols, mask = _bin_means(mask, base, list(windows))
         for k in list(cols):
             if k.endswith("_sem") and k[:-4] in attrs:
-                attrs[k] = {"units": attrs[k[:-4]].get("units", "1"),
-                            "long_name": f"standard error over windows of {attrs[k[:-4]].get('long_name', k)}"}
+                attrs[k] = {
+                    "units": attrs[k[:-4]].get("units", "1"),
+                    "long_name": f"standard error over windows of {attrs[k[:-4]].get('long_name', k)}",
+                }
         attrs["n_windows"] = {"units": "1", "long_name": "windows averaged into the bin"}
         counts["n_selected_bins"] = int(mask.sum())
     data, where, _, _ = _flatten(mask, cols)
@@ -683,8 +782,10 @@ def _fit_by(ds, by, func, **kw):
             errors.append(str(exc))
     good = [f for f in fits if f is not None]
     if not good:
-        raise FitError(f"{func}: no entry of {by!r} could be fitted: " + " | ".join(errors),
-                       reason="all_failed")
+        raise FitError(
+            f"{func}: no entry of {by!r} could be fitted: " + " | ".join(errors),
+            reason="all_failed",
+        )
     template = good[0]
     nan = template.copy()
     for v in nan.data_vars:
@@ -700,15 +801,44 @@ def _fit_by(ds, by, func, **kw):
     return out
 
 
-def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_only,
-                 min_count, confidence, func, by=None, samples="bin", covariance="classical",
-                 weights=None, window_dims=WINDOW_DIMS):
+def _fit_from_ds(
+    ds,
+    law,
+    kind,
+    yname,
+    *,
+    norm,
+    I_range,
+    max_coaxiality,
+    inside_only,
+    min_count,
+    confidence,
+    func,
+    by=None,
+    samples="bin",
+    covariance="classical",
+    weights=None,
+    window_dims=WINDOW_DIMS,
+):
     if by is not None:
-        return _fit_by(ds, by, func, law=law, kind=kind, yname=yname, norm=norm,
-                       I_range=I_range, max_coaxiality=max_coaxiality,
-                       inside_only=inside_only, min_count=min_count, confidence=confidence,
-                       samples=samples, covariance=covariance, weights=weights,
-                       window_dims=window_dims)
+        return _fit_by(
+            ds,
+            by,
+            func,
+            law=law,
+            kind=kind,
+            yname=yname,
+            norm=norm,
+            I_range=I_range,
+            max_coaxiality=max_coaxiality,
+            inside_only=inside_only,
+            min_count=min_count,
+            confidence=confidence,
+            samples=samples,
+            covariance=covariance,
+            weights=weights,
+            window_dims=window_dims,
+        )
     if samples not in ("bin", "cluster", "flat"):
         raise ValueError(
             f"{func}: samples must be 'bin' (the mean of each bin over its windows, the "
@@ -723,15 +853,27 @@ def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_
     if weights not in (None, "sem"):
         raise ValueError(f"{func}: weights must be None or 'sem'; got {weights!r}.")
     if weights == "sem" and samples != "bin":
-        raise ValueError(f"{func}: weights='sem' weights each bin mean by its standard error; "
-                         f"it needs samples='bin', got samples={samples!r}.")
+        raise ValueError(
+            f"{func}: weights='sem' weights each bin mean by its standard error; "
+            f"it needs samples='bin', got samples={samples!r}."
+        )
     lobj = get_law(law, kind)
     ds_in = ds
     ds, mask, cols, sel, counts = _select(
-        ds, norm=norm, I_range=I_range, max_coaxiality=max_coaxiality,
-        inside_only=inside_only, min_count=min_count, func=func)
+        ds,
+        norm=norm,
+        I_range=I_range,
+        max_coaxiality=max_coaxiality,
+        inside_only=inside_only,
+        min_count=min_count,
+        func=func,
+    )
     if yname not in cols:
-        need = "'friction' (or 'shear_stress' and 'pressure')" if kind == "friction" else "'packing_fraction'"
+        need = (
+            "'friction' (or 'shear_stress' and 'pressure')"
+            if kind == "friction"
+            else "'packing_fraction'"
+        )
         raise ValueError(f"{func}: ds has no {need}; got variables {sorted(ds_in.data_vars)}.")
     I, y = cols["inertial_number"], cols[yname]
     ok = mask & np.isfinite(y)
@@ -747,8 +889,10 @@ def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_
         means, ok = _bin_means(ok, {"I": I, "y": y}, list(windows))
         flat, where, _, _ = _flatten(ok, means)
         counts["n_selected_bins"] = int(ok.sum())
-        grouping = (f"bin: each bin (every dim but {', '.join(windows)}) averaged over the "
-                    "windows that pass the cuts, one sample per bin")
+        grouping = (
+            f"bin: each bin (every dim but {', '.join(windows)}) averaged over the "
+            "windows that pass the cuts, one sample per bin"
+        )
         if weights == "sem":
             sigma = flat["y_sem"]
     else:
@@ -760,26 +904,37 @@ def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_
             if not windows:
                 raise ValueError(
                     f"{func}: samples='cluster' needs a window dim ({', '.join(window_dims)}) to "
-                    f"group by; ds has dims {tuple(full.dims)}. Fix: use samples='bin'.")
+                    f"group by; ds has dims {tuple(full.dims)}. Fix: use samples='bin'."
+                )
             # one group per bin: the flat index over the dims that are not windows
             keep = [d for d in full.dims if d not in windows]
             idx = np.indices([full.sizes[d] for d in full.dims])
-            code = np.ravel_multi_index([idx[full.dims.index(d)] for d in keep],
-                                        [full.sizes[d] for d in keep]) if keep else np.zeros(full.shape, int)
+            code = (
+                np.ravel_multi_index(
+                    [idx[full.dims.index(d)] for d in keep], [full.sizes[d] for d in keep]
+                )
+                if keep
+                else np.zeros(full.shape, int)
+            )
             groups = code.ravel()[m]
-            grouping = (f"cluster: every window a sample, covariance cluster-robust by bin "
-                        f"(groups over {', '.join(keep) or 'nothing'})")
+            grouping = (
+                f"cluster: every window a sample, covariance cluster-robust by bin "
+                f"(groups over {', '.join(keep) or 'nothing'})"
+            )
         elif samples == "bin":
             grouping = "bin: no window dim, each sample is one bin"
         else:
-            grouping = ("flat: every entry of every dim an independent sample (intervals too "
-                        "narrow when a bin is seen in several windows)")
+            grouping = (
+                "flat: every entry of every dim an independent sample (intervals too "
+                "narrow when a bin is seen in several windows)"
+            )
         if weights == "sem":
             if f"{yname}_sem" not in cols:
                 raise ValueError(
                     f"{func}: weights='sem' but ds has no window dim to average over and no "
                     f"'{yname}_sem'. Fix: pass the pooled windows (granflow.fields.pool(ds, "
-                    "time=10)) or their average with standard errors (pool(..., average=True)).")
+                    "time=10)) or their average with standard errors (pool(..., average=True))."
+                )
             sigma = flat["y_sem"]
     I1, y1 = flat["I"], flat["y"]
     if sigma is not None:
@@ -788,8 +943,16 @@ def _fit_from_ds(ds, law, kind, yname, *, norm, I_range, max_coaxiality, inside_
         I1, y1, sigma = I1[good], y1[good], sigma[good]
     selection = {**sel, **counts}
     selection["I_range_requested"] = I_range
-    fit = fit_law(lobj, I1, y1, confidence=confidence, selection=selection, sigma=sigma,
-                  covariance="cluster" if samples == "cluster" else covariance, groups=groups)
+    fit = fit_law(
+        lobj,
+        I1,
+        y1,
+        confidence=confidence,
+        selection=selection,
+        sigma=sigma,
+        covariance="cluster" if samples == "cluster" else covariance,
+        groups=groups,
+    )
     fit.attrs["norm"] = norm if kind == "friction" else "none"
     fit.attrs["samples"] = samples
     fit.attrs["grouping"] = grouping
@@ -904,11 +1067,24 @@ def fit_friction(
     >>> fit = gf.laws.fit_friction(ds, law="jop", max_coaxiality=10)  # doctest: +SKIP
     >>> fit["value"].sel(param="I0")                        # doctest: +SKIP
     """
-    return _fit_from_ds(ds, law, "friction", "friction", norm=norm, I_range=I_range,
-                        max_coaxiality=max_coaxiality, inside_only=inside_only,
-                        min_count=min_count, confidence=confidence, func="fit_friction", by=by,
-                        samples=samples, covariance=covariance, weights=weights,
-                        window_dims=window_dims)
+    return _fit_from_ds(
+        ds,
+        law,
+        "friction",
+        "friction",
+        norm=norm,
+        I_range=I_range,
+        max_coaxiality=max_coaxiality,
+        inside_only=inside_only,
+        min_count=min_count,
+        confidence=confidence,
+        func="fit_friction",
+        by=by,
+        samples=samples,
+        covariance=covariance,
+        weights=weights,
+        window_dims=window_dims,
+    )
 
 
 def fit_packing(
@@ -945,15 +1121,30 @@ def fit_packing(
         ``param`` = ``phi_max, a`` | ``phi_max, b, c`` | ``phi_max, d, f``; otherwise as
         :func:`fit_friction`.
     """
-    return _fit_from_ds(ds, law, "packing", "packing_fraction", norm="jop", I_range=I_range,
-                        max_coaxiality=max_coaxiality, inside_only=inside_only,
-                        min_count=min_count, confidence=confidence, func="fit_packing", by=by,
-                        samples=samples, covariance=covariance, weights=weights,
-                        window_dims=window_dims)
+    return _fit_from_ds(
+        ds,
+        law,
+        "packing",
+        "packing_fraction",
+        norm="jop",
+        I_range=I_range,
+        max_coaxiality=max_coaxiality,
+        inside_only=inside_only,
+        min_count=min_count,
+        confidence=confidence,
+        func="fit_packing",
+        by=by,
+        samples=samples,
+        covariance=covariance,
+        weights=weights,
+        window_dims=window_dims,
+    )
 
 
 if fit_friction.__doc__:  # None under python -OO
-    fit_friction.__doc__ = fit_friction.__doc__.replace("{samples}", _SAMPLES_DOC).replace("{why}", _WHY_BIN)
+    fit_friction.__doc__ = fit_friction.__doc__.replace("{samples}", _SAMPLES_DOC).replace(
+        "{why}", _WHY_BIN
+    )
 
 
 # ------------------------------------------------------------------ comparison table
@@ -1019,8 +1210,12 @@ def comparison_table(
                 arr[k][a, b] = float(fit[k].sel(param=p))
         rmse[a] = float(fit["rmse"])
         n[a] = int(fit["n"])
-        attrs = {k: v for k, v in fit.attrs.items()
-                 if k in ("selection", "norm", "confidence", "samples", "grouping", "covariance", "weights")}
+        attrs = {
+            k: v
+            for k, v in fit.attrs.items()
+            if k
+            in ("selection", "norm", "confidence", "samples", "grouping", "covariance", "weights")
+        }
     out = xr.Dataset(
         {
             **{k: (("law", "param"), v, {"units": "1"}) for k, v in arr.items()},
@@ -1042,13 +1237,24 @@ def format_comparison(table: xr.Dataset) -> str:
     quotes μ as tan of an angle).
     """
     kind = table.attrs.get("kind", "friction")
-    lines = [f"{kind} laws" + (f"  (norm {table.attrs['norm']})" if kind == "friction" and "norm" in table.attrs else "")]
+    lines = [
+        f"{kind} laws"
+        + (
+            f"  (norm {table.attrs['norm']})"
+            if kind == "friction" and "norm" in table.attrs
+            else ""
+        )
+    ]
     width = max(len(str(f)) for f in table["formula"].values) if table.sizes["law"] else 10
-    lines.append(f"{'law':<12} {'formula':<{width}}  {'n':>6}  {'RMSE':>9}  parameters (value ± stderr)")
+    lines.append(
+        f"{'law':<12} {'formula':<{width}}  {'n':>6}  {'RMSE':>9}  parameters (value ± stderr)"
+    )
     for nm in table["law"].values:
         row = table.sel(law=nm)
         if str(row["error"].values):
-            lines.append(f"{nm:<12} {str(row['formula'].values):<{width}}  failed: {row['error'].values}")
+            lines.append(
+                f"{nm:<12} {str(row['formula'].values):<{width}}  failed: {row['error'].values}"
+            )
             continue
         parts = []
         for p in table["param"].values:

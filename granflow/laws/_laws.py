@@ -33,8 +33,9 @@ I from 1e-6 to 1 -- no user start values needed.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Mapping, Sequence
+from typing import Literal
 
 import numpy as np
 import xarray as xr
@@ -157,36 +158,71 @@ def _exp_jac(I, phi_max, d, f):
 
 FRICTION_LAWS: dict[str, Law] = {
     "linear": Law(
-        "linear", "friction", ("mu_min", "b"), "mu = mu_min + b I",
-        "da Cruz et al. (2005), linear", _lin, _lin_jac,
+        "linear",
+        "friction",
+        ("mu_min", "b"),
+        "mu = mu_min + b I",
+        "da Cruz et al. (2005), linear",
+        _lin,
+        _lin_jac,
         scales_with_mu=("mu_min", "b"),
     ),
     "jop": Law(
-        "jop", "friction", ("mu1", "mu2", "I0"), "mu = mu1 + (mu2 - mu1) / (I0 / I + 1)",
-        "Jop et al. (2005), sigmoid", _jop, _jop_jac,
-        log_params=("I0",), bounds={"I0": (1e-9, 1e3)}, scales_with_mu=("mu1", "mu2"),
+        "jop",
+        "friction",
+        ("mu1", "mu2", "I0"),
+        "mu = mu1 + (mu2 - mu1) / (I0 / I + 1)",
+        "Jop et al. (2005), sigmoid",
+        _jop,
+        _jop_jac,
+        log_params=("I0",),
+        bounds={"I0": (1e-9, 1e3)},
+        scales_with_mu=("mu1", "mu2"),
     ),
     "loglinear": Law(
-        "loglinear", "friction", ("c", "d", "e"), "mu = c + d ln(I) + e I",
-        "reference thesis (2017), log-linear", _loglin, _loglin_jac,
-        scales_with_mu=("c", "d", "e"), needs_positive_I=True,
+        "loglinear",
+        "friction",
+        ("c", "d", "e"),
+        "mu = c + d ln(I) + e I",
+        "reference thesis (2017), log-linear",
+        _loglin,
+        _loglin_jac,
+        scales_with_mu=("c", "d", "e"),
+        needs_positive_I=True,
     ),
 }
 
 PACKING_LAWS: dict[str, Law] = {
     "linear": Law(
-        "linear", "packing", ("phi_max", "a"), "phi = phi_max - a I",
-        "da Cruz et al. (2005), linear", _plin, _plin_jac,
+        "linear",
+        "packing",
+        ("phi_max", "a"),
+        "phi = phi_max - a I",
+        "da Cruz et al. (2005), linear",
+        _plin,
+        _plin_jac,
     ),
     "power": Law(
-        "power", "packing", ("phi_max", "b", "c"), "phi = phi_max - b I^c",
-        "Hatano (2007), power law", _pow, _pow_jac,
-        log_params=("c",), bounds={"c": (1e-3, 20.0)},
+        "power",
+        "packing",
+        ("phi_max", "b", "c"),
+        "phi = phi_max - b I^c",
+        "Hatano (2007), power law",
+        _pow,
+        _pow_jac,
+        log_params=("c",),
+        bounds={"c": (1e-3, 20.0)},
     ),
     "exponential": Law(
-        "exponential", "packing", ("phi_max", "d", "f"), "phi = phi_max exp(-d I^f)",
-        "Pathmathas (2015), exponential", _exp, _exp_jac,
-        log_params=("f",), bounds={"f": (1e-3, 20.0)},
+        "exponential",
+        "packing",
+        ("phi_max", "d", "f"),
+        "phi = phi_max exp(-d I^f)",
+        "Pathmathas (2015), exponential",
+        _exp,
+        _exp_jac,
+        log_params=("f",),
+        bounds={"f": (1e-3, 20.0)},
     ),
 }
 
@@ -221,9 +257,7 @@ def get_law(law: str | Law, kind: Kind = "friction") -> Law:
     if law not in table:
         other = "packing" if kind == "friction" else "friction"
         hint = f" ({law!r} is a {other} law: pass kind={other!r})" if law in _LAWS[other] else ""
-        raise ValueError(
-            f"unknown {kind} law {law!r}; expected one of {sorted(table)}{hint}."
-        )
+        raise ValueError(f"unknown {kind} law {law!r}; expected one of {sorted(table)}{hint}.")
     return table[law]
 
 
@@ -326,8 +360,13 @@ def evaluate(
     if is_da:
         quantity = "effective friction" if law_obj.kind == "friction" else "packing fraction"
         return xr.DataArray(
-            y, dims=I.dims, coords=I.coords,
+            y,
+            dims=I.dims,
+            coords=I.coords,
             name="friction_law" if law_obj.kind == "friction" else "packing_law",
-            attrs={"units": "1", "long_name": f"{quantity} from the {law_obj.name} law ({law_obj.formula})"},
+            attrs={
+                "units": "1",
+                "long_name": f"{quantity} from the {law_obj.name} law ({law_obj.formula})",
+            },
         )
     return y

@@ -25,7 +25,11 @@ __all__ = ["literature", "compare_with_literature", "format_literature_compariso
 
 @lru_cache(maxsize=1)
 def _load() -> dict:
-    with resources.files("granflow.laws").joinpath("literature.json").open("r", encoding="utf-8") as fh:
+    with (
+        resources.files("granflow.laws")
+        .joinpath("literature.json")
+        .open("r", encoding="utf-8") as fh
+    ):
         return json.load(fh)
 
 
@@ -39,7 +43,9 @@ def _number(v) -> float:
         return np.nan
     if isinstance(v, dict):
         if set(v) != {"tan_deg"}:
-            raise ValueError(f"literature.json: a value must be a number, null or {{'tan_deg': x}}; got {v}.")
+            raise ValueError(
+                f"literature.json: a value must be a number, null or {{'tan_deg': x}}; got {v}."
+            )
         return float(np.tan(np.radians(v["tan_deg"])))
     return float(v)
 
@@ -100,17 +106,33 @@ def literature(law: str, kind: Kind = "friction", *, norm: str = "jop") -> xr.Da
     obj = lambda x: ("source", np.array(x, dtype=object))  # noqa: E731
     return xr.Dataset(
         {
-            "value": (("source", "param"), np.reshape(vals, shape), {"units": "1", "long_name": "published value"}),
-            "stderr": (("source", "param"), np.reshape(errs, shape), {"units": "1", "long_name": "published standard error"}),
-            "rmse": ("source", np.array(rmse, dtype=float), {"units": "1", "long_name": "published RMSE of the fit"}),
+            "value": (
+                ("source", "param"),
+                np.reshape(vals, shape),
+                {"units": "1", "long_name": "published value"},
+            ),
+            "stderr": (
+                ("source", "param"),
+                np.reshape(errs, shape),
+                {"units": "1", "long_name": "published standard error"},
+            ),
+            "rmse": (
+                "source",
+                np.array(rmse, dtype=float),
+                {"units": "1", "long_name": "published RMSE of the fit"},
+            ),
             "short": obj(shorts),
             "citation": obj(cites),
             "source_norm": obj(norms),
             "note": obj(notes),
         },
         coords={"source": keys, "param": list(lobj.params)},
-        attrs={"law": lobj.name, "kind": lobj.kind, "formula": lobj.formula,
-               "norm": norm if lobj.kind == "friction" else "none"},
+        attrs={
+            "law": lobj.name,
+            "kind": lobj.kind,
+            "formula": lobj.formula,
+            "norm": norm if lobj.kind == "friction" else "none",
+        },
     )
 
 
@@ -164,9 +186,17 @@ def compare_with_literature(fit: xr.Dataset) -> xr.Dataset:
             "fitted": (("source", "param"), b(v), {"units": "1"}),
             "ci_low": (("source", "param"), b(fit["ci_low"].values), {"units": "1"}),
             "ci_high": (("source", "param"), b(fit["ci_high"].values), {"units": "1"}),
-            "z": (("source", "param"), z, {"units": "1", "long_name": "(literature - fitted) / stderr"}),
+            "z": (
+                ("source", "param"),
+                z,
+                {"units": "1", "long_name": "(literature - fitted) / stderr"},
+            ),
             "within_ci": (("source", "param"), within),
-            "rmse_on_data": ("source", np.array(rmse_data), {"units": "1", "long_name": "RMSE of the published law on the fitted bins"}),
+            "rmse_on_data": (
+                "source",
+                np.array(rmse_data),
+                {"units": "1", "long_name": "RMSE of the published law on the fitted bins"},
+            ),
             "rmse": ((), float(fit["rmse"]), {"units": "1", "long_name": "RMSE of the fit"}),
             "short": lit["short"],
         },
@@ -177,25 +207,39 @@ def compare_with_literature(fit: xr.Dataset) -> xr.Dataset:
 
 def format_literature_comparison(cmp: xr.Dataset) -> str:
     """Text table of :func:`compare_with_literature`."""
-    lines = [f"{cmp.attrs['kind']} law {cmp.attrs['law']!r}: {cmp.attrs['formula']}"
-             + (f"  (norm {cmp.attrs['norm']})" if cmp.attrs.get("norm", "none") != "none" else "")]
+    lines = [
+        f"{cmp.attrs['kind']} law {cmp.attrs['law']!r}: {cmp.attrs['formula']}"
+        + (f"  (norm {cmp.attrs['norm']})" if cmp.attrs.get("norm", "none") != "none" else "")
+    ]
     fitted = cmp["fitted"].isel(source=0) if cmp.sizes["source"] else None
     if fitted is not None:
-        lines.append("  this fit: " + ", ".join(
-            f"{p} = {float(fitted.sel(param=p)):.4g} [{float(cmp['ci_low'].isel(source=0).sel(param=p)):.4g}, "
-            f"{float(cmp['ci_high'].isel(source=0).sel(param=p)):.4g}]" for p in cmp["param"].values
-        ) + f"; RMSE {float(cmp['rmse']):.4g}")
+        lines.append(
+            "  this fit: "
+            + ", ".join(
+                f"{p} = {float(fitted.sel(param=p)):.4g} [{float(cmp['ci_low'].isel(source=0).sel(param=p)):.4g}, "
+                f"{float(cmp['ci_high'].isel(source=0).sel(param=p)):.4g}]"
+                for p in cmp["param"].values
+            )
+            + f"; RMSE {float(cmp['rmse']):.4g}"
+        )
     for s in cmp["source"].values:
         row = cmp.sel(source=s)
         parts = []
         for p in cmp["param"].values:
             L = float(row["literature"].sel(param=p))
             if np.isfinite(L):
-                mark = "in CI" if bool(row["within_ci"].sel(param=p)) else f"z = {float(row['z'].sel(param=p)):+.1f}"
+                mark = (
+                    "in CI"
+                    if bool(row["within_ci"].sel(param=p))
+                    else f"z = {float(row['z'].sel(param=p)):+.1f}"
+                )
                 parts.append(f"{p} = {L:.4g} ({mark})")
             else:
                 parts.append(f"{p} = n/a")
         r = float(row["rmse_on_data"])
-        lines.append(f"  {str(row['short'].values):<24} " + ", ".join(parts)
-                     + (f"; RMSE on these bins {r:.4g}" if np.isfinite(r) else ""))
+        lines.append(
+            f"  {str(row['short'].values):<24} "
+            + ", ".join(parts)
+            + (f"; RMSE on these bins {r:.4g}" if np.isfinite(r) else "")
+        )
     return "\n".join(lines)

@@ -29,8 +29,11 @@ def plot_feature(feature: xr.Dataset, ax=None, **kwargs):
     ax = axes(ax, **_FIGURE)
     kind = feature.attrs.get("feature")
     if kind in ("free_surface", "equilibrium_surface"):
-        style = {"color": "tab:red" if kind == "free_surface" else "tab:cyan", "lw": 2,
-                 "label": kind.replace("_", " ")}
+        style = {
+            "color": "tab:red" if kind == "free_surface" else "tab:cyan",
+            "lw": 2,
+            "label": kind.replace("_", " "),
+        }
         style.update(kwargs)
         ax.plot(feature["x"].values, feature["z"].values, **style)
     elif kind == "head_and_toe":
@@ -38,19 +41,32 @@ def plot_feature(feature: xr.Dataset, ax=None, **kwargs):
         style.update(kwargs)
         ax.plot(feature["x"].values, feature["z"].values, **style)
         for p in feature["point"].values:
-            ax.annotate(str(p), (float(feature.x.sel(point=p)), float(feature.z.sel(point=p))),
-                        textcoords="offset points", xytext=(4, 4))
+            ax.annotate(
+                str(p),
+                (float(feature.x.sel(point=p)), float(feature.z.sel(point=p))),
+                textcoords="offset points",
+                xytext=(4, 4),
+            )
     elif kind == "centre_of_circulation":
-        style = {"color": "k", "marker": "x", "ms": 10, "mew": 2, "ls": "none",
-                 "label": "centre of circulation"}
+        style = {
+            "color": "k",
+            "marker": "x",
+            "ms": 10,
+            "mew": 2,
+            "ls": "none",
+            "label": "centre of circulation",
+        }
         style.update(kwargs)
         ax.plot([float(feature["x"])], [float(feature["z"])], **style)
     elif kind == "slices":
         style = {"color": "0.2", "lw": 1}
         style.update(kwargs)
         for q in range(feature.sizes["slice"]):
-            ax.plot([float(feature.x0[q]), float(feature.x1[q])],
-                    [float(feature.z0[q]), float(feature.z1[q])], **style)
+            ax.plot(
+                [float(feature.x0[q]), float(feature.x1[q])],
+                [float(feature.z0[q]), float(feature.z1[q])],
+                **style,
+            )
     elif kind in ("ellipse", "dynamic_repose"):
         a, b = float(feature.semi_major), float(feature.semi_minor)
         ang = np.radians(float(feature.angle)) if np.isfinite(feature.angle) else 0.0
@@ -61,18 +77,30 @@ def plot_feature(feature: xr.Dataset, ax=None, **kwargs):
         style = {"color": "tab:purple", "ls": "--", "lw": 1.5, "label": "fitted ellipse"}
         style.update(kwargs)
         ax.plot(x, z, **style)
-        ax.plot([cx - a * np.cos(ang), cx + a * np.cos(ang)],
-                [cz - a * np.sin(ang), cz + a * np.sin(ang)], color=style["color"], lw=0.8)
+        ax.plot(
+            [cx - a * np.cos(ang), cx + a * np.cos(ang)],
+            [cz - a * np.sin(ang), cz + a * np.sin(ang)],
+            color=style["color"],
+            lw=0.8,
+        )
     else:
-        raise FeatureError(f"plot_feature: unknown feature {kind!r}; expected the output of "
-                           "free_surface, equilibrium_surface, head_and_toe, "
-                           "centre_of_circulation, slices or fit_ellipse")
+        raise FeatureError(
+            f"plot_feature: unknown feature {kind!r}; expected the output of "
+            "free_surface, equilibrium_surface, head_and_toe, "
+            "centre_of_circulation, slices or fit_ellipse"
+        )
     ax.set_aspect("equal")
     return ax
 
 
-def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "speed",
-                  ax=None, cmap: str = "viridis", legend: bool = True):
+def plot_features(
+    ds: xr.Dataset,
+    *features: xr.Dataset,
+    background: str = "speed",
+    ax=None,
+    cmap: str = "viridis",
+    legend: bool = True,
+):
     """Map of ``background`` (``"speed"`` or a variable on x, z) with features drawn over it.
 
     Parameters
@@ -97,13 +125,19 @@ def plot_features(ds: xr.Dataset, *features: xr.Dataset, background: str = "spee
         val = np.asarray(da.transpose("x", "z").values, float)
         label = f"{da.attrs.get('long_name', background)} ({da.attrs.get('units', '')})"
     else:
-        raise FeatureError(f"plot_features: background {background!r} is neither 'speed', "
-                           "'bead_count' nor a variable of the Dataset")
+        raise FeatureError(
+            f"plot_features: background {background!r} is neither 'speed', "
+            "'bead_count' nor a variable of the Dataset"
+        )
     m = ax.pcolormesh(edges(field.x), edges(field.z), val.T, cmap=cmap, shading="flat")
     ax.figure.colorbar(m, ax=ax, label=label, shrink=0.8)
     th = np.linspace(0, 2 * np.pi, 361)
-    ax.plot(field.centre[0] + field.drum_radius * np.cos(th),
-            field.centre[1] + field.drum_radius * np.sin(th), color="k", lw=1)
+    ax.plot(
+        field.centre[0] + field.drum_radius * np.cos(th),
+        field.centre[1] + field.drum_radius * np.sin(th),
+        color="k",
+        lw=1,
+    )
     for f in features:
         plot_feature(f, ax=ax)
     ax.set_xlabel("x (m)")

@@ -6,7 +6,7 @@ when None) and returns the matplotlib Axes; matplotlib is imported only when dra
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr
@@ -74,7 +74,9 @@ def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection
     # fit_packing average each bin over its windows before fitting
     s = select_samples(ds, norm=norm, samples=samples, **selection)
     if yname not in s:
-        raise ValueError(f"plot: ds has no {yname!r} to plot; got variables {sorted(ds.data_vars)}.")
+        raise ValueError(
+            f"plot: ds has no {yname!r} to plot; got variables {sorted(ds.data_vars)}."
+        )
     I = s["inertial_number"].values
     y = s[yname].values
     ok = np.isfinite(y) & ((I > 0) if xscale == "log" else np.ones_like(I, bool))
@@ -91,7 +93,7 @@ def _scatter_vs_I(ds, yname, ylabel, kind, fits, ax, xscale, color_by, selection
     if ok.any():
         lo, hi = I[ok].min(), I[ok].max()
         xs = np.geomspace(max(lo, 1e-12), hi, 300) if xscale == "log" else np.linspace(lo, hi, 300)
-        for label, fit in fdict.items():
+        for _label, fit in fdict.items():
             ax.plot(xs, evaluate(fit, xs), lw=1.8, label=_law_label(fit))
     ax.set_xscale(xscale)
     ax.set_xlabel("inertial number I")
@@ -149,8 +151,9 @@ def plot_friction(
     >>> ax = gf.plot.plot_friction(sweep, fits=None, color_by="rpm")   # doctest: +SKIP
     """
     ylabel = "friction μ = |τ|_J / p" if norm == "jop" else "friction μ = |τ| / p"
-    return _scatter_vs_I(ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection,
-                         norm, samples)
+    return _scatter_vs_I(
+        ds, "friction", ylabel, "friction", fits, ax, xscale, color_by, selection, norm, samples
+    )
 
 
 def plot_packing(
@@ -168,8 +171,19 @@ def plot_packing(
     Parameters are those of :func:`plot_friction` (packing laws): the points are the
     samples :func:`~granflow.laws.fit_packing` fits. Returns the Axes.
     """
-    return _scatter_vs_I(ds, "packing_fraction", "packing fraction φ", "packing", fits, ax,
-                         xscale, color_by, selection, "jop", samples)
+    return _scatter_vs_I(
+        ds,
+        "packing_fraction",
+        "packing fraction φ",
+        "packing",
+        fits,
+        ax,
+        xscale,
+        color_by,
+        selection,
+        "jop",
+        samples,
+    )
 
 
 def plot_coaxiality_vs_inertial(
@@ -210,8 +224,10 @@ def _runs(runs, dim):
         return {"run": runs}
     if isinstance(runs, xr.DataArray):
         if dim in runs.dims:
-            return {runs[dim].values[k].item() if dim in runs.coords else k: runs.isel({dim: k})
-                    for k in range(runs.sizes[dim])}
+            return {
+                runs[dim].values[k].item() if dim in runs.coords else k: runs.isel({dim: k})
+                for k in range(runs.sizes[dim])
+            }
         return {"run": runs}
     if isinstance(runs, Mapping):
         return dict(runs)
@@ -250,7 +266,9 @@ def coaxiality_histograms(
     """
     lo, hi = (float(v) for v in theta_range)
     if not (0 < lo < hi):
-        raise ValueError(f"coaxiality_histograms: theta_range must satisfy 0 < low < high; got {theta_range!r}.")
+        raise ValueError(
+            f"coaxiality_histograms: theta_range must satisfy 0 < low < high; got {theta_range!r}."
+        )
     edges = np.geomspace(lo, hi, int(bins) + 1)
     rows, labels = [], []
     for label, r in _runs(runs, dim).items():
@@ -273,16 +291,28 @@ def coaxiality_histograms(
         labels.append(label)
     centres = np.sqrt(edges[:-1] * edges[1:])
     return xr.DataArray(
-        np.array(rows), dims=("run", "theta"),
+        np.array(rows),
+        dims=("run", "theta"),
         coords={"run": labels, "theta": ("theta", centres, {"units": "degree"})},
         name="coaxiality_histogram",
-        attrs={"units": "1", "long_name": "fraction of bins per log-spaced coaxiality interval",
-               "theta_edges": edges, "run_dim": dim},
+        attrs={
+            "units": "1",
+            "long_name": "fraction of bins per log-spaced coaxiality interval",
+            "theta_edges": edges,
+            "run_dim": dim,
+        },
     )
 
 
-def plot_coaxiality_histograms(runs, *, ax=None, dim: str = "rpm", bins: int = 50,
-                               theta_range: tuple[float, float] = (1e-2, 45.0), **kwargs):
+def plot_coaxiality_histograms(
+    runs,
+    *,
+    ax=None,
+    dim: str = "rpm",
+    bins: int = 50,
+    theta_range: tuple[float, float] = (1e-2, 45.0),
+    **kwargs,
+):
     """One row per run, θ on log bins, colour = normalised frequency (Figure 6.8).
 
     Parameters are those of :func:`coaxiality_histograms`; returns the Axes.
@@ -363,7 +393,9 @@ def plot_colinearity(
         log = bool(a.size) and bool(np.all(a > 0) and np.all(b > 0))
     ax = axes(ax, **_FIGURE)
     scale = "log" if log else "linear"
-    hb = ax.hexbin(a, b, gridsize=gridsize, xscale=scale, yscale=scale, mincnt=1, cmap="viridis", bins="log")
+    hb = ax.hexbin(
+        a, b, gridsize=gridsize, xscale=scale, yscale=scale, mincnt=1, cmap="viridis", bins="log"
+    )
     ax.figure.colorbar(hb, ax=ax, label="bins")
     if a.size:
         lo = min(a.min(), b.min())

@@ -115,8 +115,7 @@ def _draw(ax, da: xr.DataArray, norm, cmap, drum_radius):
         if isinstance(norm, LogNorm):
             bad |= values <= 0
         masked = np.ma.masked_array(values, mask=bad)
-    mesh = ax.pcolormesh(edges(x), edges(z), masked.T, norm=norm, cmap=cmap,
-                         shading="flat")
+    mesh = ax.pcolormesh(edges(x), edges(z), masked.T, norm=norm, cmap=cmap, shading="flat")
     if drum_radius:
         drum_outline(ax, float(drum_radius))
         ax.set_xlim(-1.04 * drum_radius, 1.04 * drum_radius)
@@ -142,7 +141,7 @@ def _style_for(da: xr.DataArray, log, cmap, vmin, vmax):
     return log, cmap, diverging, vmin, vmax
 
 
-def map(  # noqa: A001 - the natural name, as in xarray's plot.map
+def map(
     da: xr.DataArray,
     ax=None,
     *,
@@ -209,8 +208,14 @@ def map(  # noqa: A001 - the natural name, as in xarray's plot.map
     norm = _norm(log, lo, hi) if ok else None
     mesh = _draw(ax, field, norm, cmap, drum_radius)
     if not ok:
-        ax.text(0.5, 0.5, "no finite" + (" positive" if log else "") + " values",
-                transform=ax.transAxes, ha="center", va="center")
+        ax.text(
+            0.5,
+            0.5,
+            "no finite" + (" positive" if log else "") + " values",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+        )
     if colorbar and ok:
         ax.figure.colorbar(mesh, ax=ax, label=_label(field))
     if title is not None:
@@ -275,8 +280,15 @@ def panels(
     n = len(keys)
     ncols = max(1, min(ncols, n))
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size * ncols + 1.2, panel_size * nrows),
-                             squeeze=False, sharex=True, sharey=True, layout="constrained")
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(panel_size * ncols + 1.2, panel_size * nrows),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        layout="constrained",
+    )
     units = da[dim].attrs.get("units", "")
     mesh = None
     for k, (ax, f) in enumerate(zip(axes.flat, fields)):
@@ -319,8 +331,9 @@ def quantity_map(ds: xr.Dataset, name: str, ax=None, *, occupied_only: bool = Tr
     return map(occupied(ds, da) if occupied_only else da, ax, **kwargs)
 
 
-def quantity_panels(ds: xr.Dataset, name: str, dim: str = "rpm", *,
-                    occupied_only: bool = True, **kwargs):
+def quantity_panels(
+    ds: xr.Dataset, name: str, dim: str = "rpm", *, occupied_only: bool = True, **kwargs
+):
     """Panel layout of a quantity of ``ds`` by name (see :func:`panels`)."""
     kwargs.setdefault("drum_radius", ds.attrs.get("drum_radius"))
     da = quantity(ds, name)

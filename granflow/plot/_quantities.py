@@ -8,8 +8,8 @@ the ``ds.granflow`` accessor registers without importing matplotlib.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import xarray as xr
@@ -44,8 +44,9 @@ def _relative_gradient_error(ds: xr.Dataset) -> xr.DataArray:
 def _compressibility(ds: xr.Dataset) -> xr.DataArray:
     """``|D_vol| / |D_dev|`` with ``D_vol = tr(D) I/3`` and ``D_dev = D - D_vol``."""
     D = ds["strain_rate"]
-    tr = xr.dot(D, xr.DataArray(np.eye(3), dims=("i", "j"), coords={"i": D.i, "j": D.j}),
-                dim=("i", "j"))
+    tr = xr.dot(
+        D, xr.DataArray(np.eye(3), dims=("i", "j"), coords={"i": D.i, "j": D.j}), dim=("i", "j")
+    )
     vol = np.abs(tr) / np.sqrt(3.0)  # |tr(D) I / 3| = |tr D| sqrt(3) / 3
     dev = np.sqrt(np.maximum((D**2).sum(("i", "j"), skipna=False) - tr**2 / 3.0, 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -88,45 +89,148 @@ QUANTITIES: dict[str, Quantity] = {
     q.name: q
     for q in [
         Quantity("speed", "|v|", "speed", "m s-1", ("velocity",), _vector_norm("velocity")),
-        Quantity("stress_kinetic_norm", "|σk|", "kinetic stress magnitude", "Pa",
-                 ("stress_kinetic",), _tensor_norm("stress_kinetic"), log=True, cmap="magma"),
-        Quantity("stress_contact_norm", "|σc|", "contact stress magnitude", "Pa",
-                 ("stress_contact",), _tensor_norm("stress_contact"), cmap="magma"),
-        Quantity("stress_norm", "|σ|", "stress magnitude", "Pa", ("stress",),
-                 _tensor_norm("stress"), cmap="magma"),
-        Quantity("shear_stress_norm", "|τ|", "shear stress magnitude", "Pa",
-                 ("shear_stress",), _tensor_norm("shear_stress"), cmap="magma"),
-        Quantity("pressure", "p", "pressure", "Pa", ("pressure",), _variable("pressure"),
-                 cmap="magma"),
-        Quantity("packing_fraction", "φ", "packing fraction", "1", ("packing_fraction",),
-                 _variable("packing_fraction"), cmap="cividis"),
-        Quantity("density", "ρ", "density", "kg m-3", ("density",), _variable("density"),
-                 cmap="cividis"),
-        Quantity("velocity_gradient_norm", "|L|", "velocity gradient magnitude", "s-1",
-                 ("velocity_gradient",), _tensor_norm("velocity_gradient")),
-        Quantity("velocity_gradient_relative_error", "|S_L|/|L|",
-                 "relative standard error of the velocity gradient", "1",
-                 ("velocity_gradient", "velocity_gradient_stderr"), _relative_gradient_error,
-                 log=True, cmap="plasma"),
-        Quantity("shear_rate", "|γ̇|", "shear rate", "s-1", ("shear_rate",),
-                 _variable("shear_rate"), log=True),
-        Quantity("inertial_number", "I", "inertial number", "1", ("inertial_number",),
-                 _variable("inertial_number"), log=True, cmap="plasma"),
-        Quantity("divergence", "div v", "velocity divergence", "s-1", ("divergence",),
-                 _variable("divergence"), cmap="RdBu_r", diverging=True),
-        Quantity("compressibility", "|D_vol|/|D_dev|",
-                 "volumetric over deviatoric strain rate", "1", ("strain_rate",),
-                 _compressibility, log=True, cmap="plasma"),
-        Quantity("friction", "μ", "effective friction |τ|_J/p", "1", ("friction",),
-                 _variable("friction")),
-        Quantity("coaxiality", "θ", "coaxiality of τ and D", "degree", ("coaxiality",),
-                 _variable("coaxiality"), cmap="cividis"),
+        Quantity(
+            "stress_kinetic_norm",
+            "|σk|",
+            "kinetic stress magnitude",
+            "Pa",
+            ("stress_kinetic",),
+            _tensor_norm("stress_kinetic"),
+            log=True,
+            cmap="magma",
+        ),
+        Quantity(
+            "stress_contact_norm",
+            "|σc|",
+            "contact stress magnitude",
+            "Pa",
+            ("stress_contact",),
+            _tensor_norm("stress_contact"),
+            cmap="magma",
+        ),
+        Quantity(
+            "stress_norm",
+            "|σ|",
+            "stress magnitude",
+            "Pa",
+            ("stress",),
+            _tensor_norm("stress"),
+            cmap="magma",
+        ),
+        Quantity(
+            "shear_stress_norm",
+            "|τ|",
+            "shear stress magnitude",
+            "Pa",
+            ("shear_stress",),
+            _tensor_norm("shear_stress"),
+            cmap="magma",
+        ),
+        Quantity(
+            "pressure", "p", "pressure", "Pa", ("pressure",), _variable("pressure"), cmap="magma"
+        ),
+        Quantity(
+            "packing_fraction",
+            "φ",
+            "packing fraction",
+            "1",
+            ("packing_fraction",),
+            _variable("packing_fraction"),
+            cmap="cividis",
+        ),
+        Quantity(
+            "density", "ρ", "density", "kg m-3", ("density",), _variable("density"), cmap="cividis"
+        ),
+        Quantity(
+            "velocity_gradient_norm",
+            "|L|",
+            "velocity gradient magnitude",
+            "s-1",
+            ("velocity_gradient",),
+            _tensor_norm("velocity_gradient"),
+        ),
+        Quantity(
+            "velocity_gradient_relative_error",
+            "|S_L|/|L|",
+            "relative standard error of the velocity gradient",
+            "1",
+            ("velocity_gradient", "velocity_gradient_stderr"),
+            _relative_gradient_error,
+            log=True,
+            cmap="plasma",
+        ),
+        Quantity(
+            "shear_rate",
+            "|γ̇|",
+            "shear rate",
+            "s-1",
+            ("shear_rate",),
+            _variable("shear_rate"),
+            log=True,
+        ),
+        Quantity(
+            "inertial_number",
+            "I",
+            "inertial number",
+            "1",
+            ("inertial_number",),
+            _variable("inertial_number"),
+            log=True,
+            cmap="plasma",
+        ),
+        Quantity(
+            "divergence",
+            "div v",
+            "velocity divergence",
+            "s-1",
+            ("divergence",),
+            _variable("divergence"),
+            cmap="RdBu_r",
+            diverging=True,
+        ),
+        Quantity(
+            "compressibility",
+            "|D_vol|/|D_dev|",
+            "volumetric over deviatoric strain rate",
+            "1",
+            ("strain_rate",),
+            _compressibility,
+            log=True,
+            cmap="plasma",
+        ),
+        Quantity(
+            "friction", "μ", "effective friction |τ|_J/p", "1", ("friction",), _variable("friction")
+        ),
+        Quantity(
+            "coaxiality",
+            "θ",
+            "coaxiality of τ and D",
+            "degree",
+            ("coaxiality",),
+            _variable("coaxiality"),
+            cmap="cividis",
+        ),
         # τ:D / (|τ||D|): the sense that θ folds away (1: τ along D, −1: against it)
-        Quantity("alignment", "τ:D/(|τ||D|)", "alignment cosine of τ and D", "1",
-                 ("alignment",), _variable("alignment"), cmap="RdBu_r", diverging=True,
-                 limits=(-1.0, 1.0)),
-        Quantity("bead_count", "N", "bead centres per bin", "1", ("bead_count",),
-                 _variable("bead_count"), cmap="Greys"),
+        Quantity(
+            "alignment",
+            "τ:D/(|τ||D|)",
+            "alignment cosine of τ and D",
+            "1",
+            ("alignment",),
+            _variable("alignment"),
+            cmap="RdBu_r",
+            diverging=True,
+            limits=(-1.0, 1.0),
+        ),
+        Quantity(
+            "bead_count",
+            "N",
+            "bead centres per bin",
+            "1",
+            ("bead_count",),
+            _variable("bead_count"),
+            cmap="Greys",
+        ),
     ]
 }
 

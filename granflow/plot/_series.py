@@ -37,23 +37,34 @@ def read_observables(path: str | os.PathLike) -> xr.Dataset:
     KeyError
         When the file has no ``/observables`` group.
     """
-    from granflow.h5md import read_observables as read_series, read_parameters
+    from granflow.h5md import read_observables as read_series
+    from granflow.h5md import read_parameters
 
     series = read_series(path)
     data = {
-        name: xr.Variable(("time",) if value.ndim == 1 else ("time", "i"),
-                          np.asarray(value, dtype=float),
-                          {"units": series.units[name], "long_name": name.replace("_", " ")})
+        name: xr.Variable(
+            ("time",) if value.ndim == 1 else ("time", "i"),
+            np.asarray(value, dtype=float),
+            {"units": series.units[name], "long_name": name.replace("_", " ")},
+        )
         for name, value in series.values.items()
     }
     time = series.time
     params = read_parameters(path)
-    attrs = {key: float(params[key]) for key in ("drum_rpm", "drum_radius", "bead_diameter")
-             if key in params}
+    attrs = {
+        key: float(params[key])
+        for key in ("drum_rpm", "drum_radius", "bead_diameter")
+        if key in params
+    }
     n = min(v.shape[0] for v in data.values()) if data else 0
     data = {k: v[:n] for k, v in data.items()}
-    coords = {"time": ("time", (time[:n] if time is not None else np.arange(n, dtype=float)),
-                       {"units": "s", "long_name": "time"})}
+    coords = {
+        "time": (
+            "time",
+            (time[:n] if time is not None else np.arange(n, dtype=float)),
+            {"units": "s", "long_name": "time"},
+        )
+    }
     if any(v.ndim == 2 for v in data.values()):
         coords["i"] = ["x", "y", "z"]
     return xr.Dataset(data, coords=coords, attrs=attrs)
@@ -81,8 +92,11 @@ def series(observables: xr.Dataset, ax=None):
             "series needs the observables head, shoulder or centre_of_mass; got "
             f"{list(observables.data_vars)}"
         )
-    labels = {"head": "head $H_h$", "shoulder": "departure shoulder $H_d$",
-              "centre_of_mass": "centre of mass $H_c$"}
+    labels = {
+        "head": "head $H_h$",
+        "shoulder": "departure shoulder $H_d$",
+        "centre_of_mass": "centre of mass $H_c$",
+    }
     styles = {"head": "-", "shoulder": "--", "centre_of_mass": ":"}
     t = observables["time"].values
     for name in present:

@@ -42,6 +42,7 @@ from granflow.h5md import H5MDSource, is_h5md
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
+
 def _default_cache_bytes() -> int:
     """A quarter of the physical memory, between 256 MiB and 4 GiB."""
     try:
@@ -59,7 +60,7 @@ BLOCK_FRAMES = 16
 #: the Dataset's attributes; gravity (3) and the like are
 MAX_ATTR_VALUES = 16
 
-_REGISTRY: "weakref.WeakValueDictionary[tuple, FieldSource]" = weakref.WeakValueDictionary()
+_REGISTRY: weakref.WeakValueDictionary[tuple, FieldSource] = weakref.WeakValueDictionary()
 _REGISTRY_LOCK = threading.Lock()
 
 
@@ -77,8 +78,11 @@ def _positive(name: str, value, path: str, unit: str) -> float:
 
 def _check_period(period: float, backend, where: str) -> float:
     """A periodic length shorter than a bead is a damaged file (1e-30 m gave phi = 4e27)."""
-    d = (2 * float(np.max(backend.radius)) if backend.radius is not None
-         else float(backend.bead_diameter))
+    d = (
+        2 * float(np.max(backend.radius))
+        if backend.radius is not None
+        else float(backend.bead_diameter)
+    )
     if not (math.isfinite(period) and period > 0 and period >= d):
         raise ShapeMismatchError(
             f"{backend.path}: the period from {where} is {period!r} m, shorter than a bead "
@@ -119,7 +123,9 @@ def _frames_index(frames, n_frames: int, path: str) -> np.ndarray:
     if frames is None:
         return allf
     try:
-        idx = allf[frames] if isinstance(frames, slice) else allf[np.asarray(frames, dtype=np.int64)]
+        idx = (
+            allf[frames] if isinstance(frames, slice) else allf[np.asarray(frames, dtype=np.int64)]
+        )
     except IndexError:
         raise IndexError(
             f"{path}: frames={frames!r} selects frames outside 0..{n_frames - 1}; the file "
@@ -128,7 +134,7 @@ def _frames_index(frames, n_frames: int, path: str) -> np.ndarray:
     return np.atleast_1d(idx)
 
 
-def _get_field_source(key: tuple, kwargs: dict) -> "FieldSource":
+def _get_field_source(key: tuple, kwargs: dict) -> FieldSource:
     """One FieldSource per (file, options) per process (unpickling lands here)."""
     with _REGISTRY_LOCK:
         obj = _REGISTRY.get(key)
@@ -144,18 +150,37 @@ class FieldSource:
     Parameters are those of :func:`granflow.open` (see there).
     """
 
-    def __init__(self, path, *, bin_size: float = 2.5, bead_diameter: float | None = None,
-                 particle_density: float | None = None, frames=None, method: str = "full",
-                 min_count: int = 4, units: dict | None = None,
-                 particle_group: str | None = None, extent=None, wall_contacts: bool = True,
-                 cache_bytes: int = DEFAULT_CACHE_BYTES, source=None):
+    def __init__(
+        self,
+        path,
+        *,
+        bin_size: float = 2.5,
+        bead_diameter: float | None = None,
+        particle_density: float | None = None,
+        frames=None,
+        method: str = "full",
+        min_count: int = 4,
+        units: dict | None = None,
+        particle_group: str | None = None,
+        extent=None,
+        wall_contacts: bool = True,
+        cache_bytes: int = DEFAULT_CACHE_BYTES,
+        source=None,
+    ):
         self.path = os.fspath(path)
         self._kwargs = dict(
-            path=self.path, bin_size=bin_size, bead_diameter=bead_diameter,
+            path=self.path,
+            bin_size=bin_size,
+            bead_diameter=bead_diameter,
             particle_density=particle_density,
             frames=frames if not isinstance(frames, np.ndarray) else frames.tolist(),
-            method=method, min_count=min_count, units=units, particle_group=particle_group,
-            extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+            method=method,
+            min_count=min_count,
+            units=units,
+            particle_group=particle_group,
+            extent=extent,
+            wall_contacts=wall_contacts,
+            cache_bytes=cache_bytes,
         )
         if source is not None:  # an H5MDSource-like adapter (readers._universe_source)
             self._kwargs["source"] = source
@@ -167,8 +192,11 @@ class FieldSource:
         self.method = method
         self.min_count = int(min_count)
         self.wall_contacts = bool(wall_contacts)
-        self.source = source if source is not None else H5MDSource(
-            self.path, units=units, particle_group=particle_group)
+        self.source = (
+            source
+            if source is not None
+            else H5MDSource(self.path, units=units, particle_group=particle_group)
+        )
         src = self.source
         self.notes: list[str] = []
         params = src.parameters
@@ -192,7 +220,11 @@ class FieldSource:
         self.radius = src.radius
         self.mass = src.mass
         if self.mass is None:
-            r = self.radius if self.radius is not None else np.full(src.n_atoms, self.bead_diameter / 2)
+            r = (
+                self.radius
+                if self.radius is not None
+                else np.full(src.n_atoms, self.bead_diameter / 2)
+            )
             self.mass = self.particle_density * (4.0 / 3.0) * np.pi * r**3
             self.notes.append(
                 "masses: the file has none; m = particle_density * pi d^3 / 6 "
@@ -213,13 +245,15 @@ class FieldSource:
         self.frames = _frames_index(frames, src.n_frames, self.path)
         self._note_escaped(drum=self.parameters.get("drum_radius") is not None and extent is None)
         if src.n_frames == 0:
-            self.notes.append("frames: the file has no committed frame yet (a run that has "
-                              "just started, or was killed before its first snapshot).")
+            self.notes.append(
+                "frames: the file has no committed frame yet (a run that has "
+                "just started, or was killed before its first snapshot)."
+            )
         self.time = src.time[self.frames]
         self.step = src.step[self.frames]
 
         self._lock = threading.RLock()
-        self._cache: "OrderedDict[int, dict]" = OrderedDict()
+        self._cache: OrderedDict[int, dict] = OrderedDict()
         self._cache_bytes = int(cache_bytes)
         self._cached = 0
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
@@ -243,22 +277,34 @@ class FieldSource:
             # H5MDSource.read reads one element without counting a frame read; a Universe's
             # adapter (readers._universe_source) has only read_frame
             read = getattr(self.source, "read", None)
-            x = (read("position", t) if read is not None
-                 else self.source.read_frame(t, elements=("position",))["position"])
+            x = (
+                read("position", t)
+                if read is not None
+                else self.source.read_frame(t, elements=("position",))["position"]
+            )
         except TrajectoryError:  # the frame itself says what is wrong when it is asked
             return
         g = self.grid
-        out = ~((x[:, 0] >= g.x_edges[0]) & (x[:, 0] < g.x_edges[-1])
-                & (x[:, 2] >= g.z_edges[0]) & (x[:, 2] < g.z_edges[-1]))
+        out = ~(
+            (x[:, 0] >= g.x_edges[0])
+            & (x[:, 0] < g.x_edges[-1])
+            & (x[:, 2] >= g.z_edges[0])
+            & (x[:, 2] < g.z_edges[-1])
+        )
         k = int(np.count_nonzero(out))
         if not k:
             return
-        text = (f"beads outside the grid: {k} of {len(x)} beads of frame {t} lie outside the "
-                "bin grid and are not counted in the fields")
+        text = (
+            f"beads outside the grid: {k} of {len(x)} beads of frame {t} lie outside the "
+            "bin grid and are not counted in the fields"
+        )
         self.notes.append(text + ".")
         if drum:
-            warnings.warn(f"{self.path}: {text}; outside a drum, the run blew up (lower dt)",
-                          EscapedBeadsWarning, stacklevel=5)
+            warnings.warn(
+                f"{self.path}: {text}; outside a drum, the run blew up (lower dt)",
+                EscapedBeadsWarning,
+                stacklevel=5,
+            )
 
     def _period(self):
         src = self.source
@@ -317,8 +363,7 @@ class FieldSource:
                 x_range, z_range = tuple(map(float, x_range)), tuple(map(float, z_range))
             except (TypeError, ValueError):
                 raise ValueError(
-                    f"{self.path}: extent={extent!r}; expected ((xmin, xmax), (zmin, zmax)) "
-                    "in m."
+                    f"{self.path}: extent={extent!r}; expected ((xmin, xmax), (zmin, zmax)) in m."
                 ) from None
         _check_grid_size(x_range[1] - x_range[0], z_range[1] - z_range[0], b, self.path)
         return Grid.for_extent(x_range, z_range, length_y, b)
@@ -401,9 +446,11 @@ class FieldSource:
         )
         notes = list(self.notes)
         if left_out:
-            notes.append(f"/parameters {', '.join(left_out)}: arrays of over "
-                         f"{MAX_ATTR_VALUES} values, not copied to the attributes; read them "
-                         "with granflow.h5md.read_parameters(path)")
+            notes.append(
+                f"/parameters {', '.join(left_out)}: arrays of over "
+                f"{MAX_ATTR_VALUES} values, not copied to the attributes; read them "
+                "with granflow.h5md.read_parameters(path)"
+            )
         if notes:
             a["notes"] = "\n".join(notes)
         return a
@@ -417,9 +464,13 @@ class FieldSource:
             self.n_binned += len(frames)
             time, step = self.time[frames], self.step[frames]
         ds = moments_to_dataset(moms, self.grid, time, step, attrs=self.attrs())
-        return derive(ds, bead_diameter=self.bead_diameter,
-                      particle_density=self.particle_density, method=self.method,
-                      min_count=self.min_count)
+        return derive(
+            ds,
+            bead_diameter=self.bead_diameter,
+            particle_density=self.particle_density,
+            method=self.method,
+            min_count=self.min_count,
+        )
 
     @property
     def template(self) -> xr.Dataset:
@@ -427,9 +478,11 @@ class FieldSource:
 
     def _reopen_if_closed(self):
         if self.source.closed:  # closed by ds.close(): reopen on demand
-            self.source = H5MDSource(self.path, units=self._kwargs["units"],
-                                     particle_group=self._kwargs["particle_group"])
-
+            self.source = H5MDSource(
+                self.path,
+                units=self._kwargs["units"],
+                particle_group=self._kwargs["particle_group"],
+            )
 
     def get(self, name: str, frames: np.ndarray) -> np.ndarray:
         """``name`` for positions ``frames`` of the time axis, shape (len(frames), ...).
@@ -453,7 +506,7 @@ class FieldSource:
                     self._cache.move_to_end(t)
                     self._served_from(t, name)
             for b in range(0, len(missing), BLOCK_FRAMES):
-                block = missing[b: b + BLOCK_FRAMES]
+                block = missing[b : b + BLOCK_FRAMES]
                 again = [t for t in block if t in self._budget_evicted]
                 if again and not self._warned:
                     self._warned = True
@@ -465,7 +518,8 @@ class FieldSource:
                         "variable then bins every frame once per variable. Fix: open with "
                         "chunks={'time': 10} (dask computes each frame once for all "
                         "variables), or pass a larger cache_bytes.",
-                        FieldCacheWarning, stacklevel=6,
+                        FieldCacheWarning,
+                        stacklevel=6,
                     )
                 ds = self._derive_frames(block)
                 values = {v: ds[v].values for v in ds.data_vars}
@@ -584,26 +638,56 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
     description = "Lazy continuum fields (granflow) from H5MD granular trajectories"
     url = "https://github.com/granflow/granflow"
     open_dataset_parameters = (
-        "filename_or_obj", "drop_variables", "bin_size", "bead_diameter",
-        "particle_density", "frames", "method", "min_count", "units", "particle_group",
-        "extent", "wall_contacts", "cache_bytes",
+        "filename_or_obj",
+        "drop_variables",
+        "bin_size",
+        "bead_diameter",
+        "particle_density",
+        "frames",
+        "method",
+        "min_count",
+        "units",
+        "particle_group",
+        "extent",
+        "wall_contacts",
+        "cache_bytes",
     )
 
-    def open_dataset(self, filename_or_obj, *, drop_variables=None, bin_size=2.5,
-                     bead_diameter=None, particle_density=None, frames=None, method="full",
-                     min_count=4, units=None, particle_group=None, extent=None,
-                     wall_contacts=True, cache_bytes=DEFAULT_CACHE_BYTES):
+    def open_dataset(
+        self,
+        filename_or_obj,
+        *,
+        drop_variables=None,
+        bin_size=2.5,
+        bead_diameter=None,
+        particle_density=None,
+        frames=None,
+        method="full",
+        min_count=4,
+        units=None,
+        particle_group=None,
+        extent=None,
+        wall_contacts=True,
+        cache_bytes=DEFAULT_CACHE_BYTES,
+    ):
         if not isinstance(filename_or_obj, (str, os.PathLike)):
             raise TypeError(
                 f"engine='granflow' opens a trajectory by path; received "
                 f"{type(filename_or_obj).__name__}. Fix: pass the file name."
             )
         kwargs = dict(
-            path=os.fspath(filename_or_obj), bin_size=bin_size, bead_diameter=bead_diameter,
+            path=os.fspath(filename_or_obj),
+            bin_size=bin_size,
+            bead_diameter=bead_diameter,
             particle_density=particle_density,
             frames=frames.tolist() if isinstance(frames, np.ndarray) else frames,
-            method=method, min_count=min_count, units=units, particle_group=particle_group,
-            extent=extent, wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+            method=method,
+            min_count=min_count,
+            units=units,
+            particle_group=particle_group,
+            extent=extent,
+            wall_contacts=wall_contacts,
+            cache_bytes=cache_bytes,
         )
         fs = open_field_source(**kwargs)
         return dataset_from_source(fs, drop_variables=drop_variables)
@@ -613,7 +697,7 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             path = os.fspath(filename_or_obj)
         except TypeError:
             return False
-        if not os.path.splitext(path)[1].lower() in (".h5", ".h5md", ".hdf5", ".hdf"):
+        if os.path.splitext(path)[1].lower() not in (".h5", ".h5md", ".hdf5", ".hdf"):
             return False
         return is_h5md(path)
 
@@ -626,8 +710,12 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
 
     n = len(fs.frames)
     if n == 0:
-        return {name: da.from_array(np.empty((0,) + fs.template[name].shape[1:],
-                                             fs.template[name].dtype)) for name in names}
+        return {
+            name: da.from_array(
+                np.empty((0,) + fs.template[name].shape[1:], fs.template[name].dtype)
+            )
+            for name in names
+        }
     bounds = list(range(0, n, time_chunk)) + [n]
     chunks_t = tuple(b - a for a, b in zip(bounds[:-1], bounds[1:]))
     token = tokenize(fs.registry_key(), time_chunk)
@@ -648,12 +736,15 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
         graph = HighLevelGraph(
             {block_name: block_layer, vname: layer}, {block_name: set(), vname: {block_name}}
         )
-        out[name] = da.Array(graph, vname, chunks=(chunks_t,) + tuple((s,) for s in tail),
-                             dtype=tmpl.dtype)
+        out[name] = da.Array(
+            graph, vname, chunks=(chunks_t,) + tuple((s,) for s in tail), dtype=tmpl.dtype
+        )
     return out
 
 
-def dataset_from_source(fs: FieldSource, drop_variables=None, time_chunk: int | None = None) -> xr.Dataset:
+def dataset_from_source(
+    fs: FieldSource, drop_variables=None, time_chunk: int | None = None
+) -> xr.Dataset:
     """The lazy Dataset of a :class:`FieldSource`.
 
     ``time_chunk=None``: lazily indexed numpy-backed variables (frames computed on
@@ -681,8 +772,11 @@ def dataset_from_source(fs: FieldSource, drop_variables=None, time_chunk: int | 
         coords[name] = c.variable.copy()
     coords["time"] = xr.Variable("time", fs.time, attrs=dict(tmpl.coords["time"].attrs))
     coords["step"] = xr.Variable("time", fs.step, attrs=dict(tmpl.coords["step"].attrs))
-    coords["frame"] = xr.Variable("time", fs.frames.astype(np.int64),
-                                  attrs={"units": "1", "long_name": "frame index in the file"})
+    coords["frame"] = xr.Variable(
+        "time",
+        fs.frames.astype(np.int64),
+        attrs={"units": "1", "long_name": "frame index in the file"},
+    )
     ds = xr.Dataset(data_vars, coords=coords, attrs=dict(tmpl.attrs))
     ds.set_close(fs.close)
     return ds

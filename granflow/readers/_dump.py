@@ -143,48 +143,72 @@ class DumpReader:
                 continue
             start = self._line
             if not head.startswith(b"ITEM: TIMESTEP"):
-                raise self._fail(index, start, f"expected 'ITEM: TIMESTEP', found {head[:60]!r}",
-                                 "Give a text dump written by 'dump custom' or 'dump local' "
-                                 "(binary, netCDF and H5MD dumps are not read here)")
+                raise self._fail(
+                    index,
+                    start,
+                    f"expected 'ITEM: TIMESTEP', found {head[:60]!r}",
+                    "Give a text dump written by 'dump custom' or 'dump local' "
+                    "(binary, netCDF and H5MD dumps are not read here)",
+                )
             lines = [self._readline() for _ in range(7)]
             if not lines[-1].endswith(b"\n"):
-                self.truncated = (f"{self.path}: frame {index} (line {start}) is cut off in its "
-                                  "header; it was dropped and the frames before it kept")
+                self.truncated = (
+                    f"{self.path}: frame {index} (line {start}) is cut off in its "
+                    "header; it was dropped and the frames before it kept"
+                )
                 return
             step_text, n_text, box_item = lines[0], lines[2], lines[3]
             try:
                 step = int(step_text)
                 n = int(n_text)
             except ValueError:
-                raise self._fail(index, start, f"the step {step_text.strip()!r} or the count "
-                                 f"{n_text.strip()!r} is not an integer",
-                                 "The file is not a LAMMPS text dump, or it is corrupted") from None
+                raise self._fail(
+                    index,
+                    start,
+                    f"the step {step_text.strip()!r} or the count "
+                    f"{n_text.strip()!r} is not an integer",
+                    "The file is not a LAMMPS text dump, or it is corrupted",
+                ) from None
             if not box_item.startswith(b"ITEM: BOX BOUNDS"):
-                raise self._fail(index, start + 4, f"expected 'ITEM: BOX BOUNDS', found "
-                                 f"{box_item[:60]!r}", "Give a text dump of LAMMPS or LIGGGHTS")
+                raise self._fail(
+                    index,
+                    start + 4,
+                    f"expected 'ITEM: BOX BOUNDS', found {box_item[:60]!r}",
+                    "Give a text dump of LAMMPS or LIGGGHTS",
+                )
             flags = box_item.split()[3:]
             if len(flags) > 3 and flags[0] == b"xy":
-                raise self._fail(index, start + 4, "the box is triclinic (BOX BOUNDS xy xz yz)",
-                                 "Only orthogonal boxes are read; a drum needs no tilt")
-            periodic = np.array([f == b"pp" for f in flags[:3]] if len(flags) >= 3
-                                else [False] * 3)
+                raise self._fail(
+                    index,
+                    start + 4,
+                    "the box is triclinic (BOX BOUNDS xy xz yz)",
+                    "Only orthogonal boxes are read; a drum needs no tilt",
+                )
+            periodic = np.array([f == b"pp" for f in flags[:3]] if len(flags) >= 3 else [False] * 3)
             try:
                 box = np.array([lines[4 + k].split()[:2] for k in range(3)], dtype=np.float64)
             except ValueError:
-                raise self._fail(index, start + 5, "the box bounds are not numbers",
-                                 "The file is corrupted") from None
+                raise self._fail(
+                    index, start + 5, "the box bounds are not numbers", "The file is corrupted"
+                ) from None
             columns_line = self._readline()
             want = b"ITEM: " + self.item.encode()
             if not columns_line.startswith(want):
                 if not columns_line.endswith(b"\n"):
-                    self.truncated = (f"{self.path}: frame {index} (line {start}) is cut off "
-                                      "in its header; it was dropped and the frames before "
-                                      "it kept")
+                    self.truncated = (
+                        f"{self.path}: frame {index} (line {start}) is cut off "
+                        "in its header; it was dropped and the frames before "
+                        "it kept"
+                    )
                     return
                 other = "dump local" if self.item == "ATOMS" else "dump custom"
-                raise self._fail(index, self._line, f"expected '{want.decode()} ...', found "
-                                 f"{columns_line[:40]!r}", f"This looks like a {other} file; "
-                                 "check which file was passed as atoms and which as contacts")
+                raise self._fail(
+                    index,
+                    self._line,
+                    f"expected '{want.decode()} ...', found {columns_line[:40]!r}",
+                    f"This looks like a {other} file; "
+                    "check which file was passed as atoms and which as contacts",
+                )
             columns = tuple(c.decode() for c in columns_line.split()[2:])
             block = b"".join(itertools.islice(self._file, n))
             self._line += n
@@ -193,17 +217,24 @@ class DumpReader:
             if bad is not None or values.size != expected or (n and not block.endswith(b"\n")):
                 if self._file.peek(1) == b"":  # the file ends inside this frame
                     lines_read = block.count(b"\n")
-                    self.truncated = (f"{self.path}: frame {index} (step {step}, line {start}) "
-                                      f"is cut off ({lines_read} of {n} lines); it was "
-                                      "dropped and the frames before it kept")
+                    self.truncated = (
+                        f"{self.path}: frame {index} (step {step}, line {start}) "
+                        f"is cut off ({lines_read} of {n} lines); it was "
+                        "dropped and the frames before it kept"
+                    )
                     return
                 got = "non-numeric text" if bad is not None else f"{values.size} values"
-                raise self._fail(index, start, f"its block holds {got}, expected {n} rows of "
-                                 f"{len(columns)} numbers ({expected} values)",
-                                 "Every column must be numeric (drop 'element' or string "
-                                 "columns from the dump command) and every row complete")
-            yield DumpFrame(step, index, start, box, periodic, columns,
-                            values.reshape(n, len(columns)))
+                raise self._fail(
+                    index,
+                    start,
+                    f"its block holds {got}, expected {n} rows of "
+                    f"{len(columns)} numbers ({expected} values)",
+                    "Every column must be numeric (drop 'element' or string "
+                    "columns from the dump command) and every row complete",
+                )
+            yield DumpFrame(
+                step, index, start, box, periodic, columns, values.reshape(n, len(columns))
+            )
             index += 1
 
 
@@ -218,8 +249,9 @@ def _parse_block(block: bytes, n: int, ncol: int):
     if n == 0:
         return np.empty(0), None
     try:
-        table = pd.read_csv(io.BytesIO(block), sep=" ", header=None, dtype=np.float64,
-                            engine="c", na_filter=True).to_numpy()
+        table = pd.read_csv(
+            io.BytesIO(block), sep=" ", header=None, dtype=np.float64, engine="c", na_filter=True
+        ).to_numpy()
         if table.shape[0] == n and table.shape[1] >= ncol:
             values, extra = table[:, :ncol], table[:, ncol:]
             # a trailing space per row (dump local) is an empty last field, nothing else
@@ -275,8 +307,10 @@ def scan_boxes(path):
                 step, n = int(lines[0]), int(lines[2])
                 box = np.array([lines[4 + k].split()[:2] for k in range(3)], dtype=np.float64)
             except ValueError:
-                raise DumpError(f"{path}: frame {len(steps)}: its header is not a LAMMPS dump "
-                                "header (step, count, box bounds)") from None
+                raise DumpError(
+                    f"{path}: frame {len(steps)}: its header is not a LAMMPS dump "
+                    "header (step, count, box bounds)"
+                ) from None
             block = list(itertools.islice(f, n))
             if len(block) < n or (n and not block[-1].endswith(b"\n")):
                 break
@@ -290,5 +324,10 @@ def scan_boxes(path):
     finally:
         f.close()
         raw.close()
-    return (np.asarray(steps, np.int64), np.asarray(boxes).reshape(-1, 3, 2),
-            np.asarray(flags, bool).reshape(-1, 3), columns, row)
+    return (
+        np.asarray(steps, np.int64),
+        np.asarray(boxes).reshape(-1, 3, 2),
+        np.asarray(flags, bool).reshape(-1, 3),
+        columns,
+        row,
+    )

@@ -84,8 +84,16 @@ class GranflowReader(ReaderBase):
     units = dict(SI_UNITS)
 
     @store_init_arguments
-    def __init__(self, filename, convert_units=True, *, contacts: bool = True,
-                 units: dict | None = None, particle_group: str | None = None, **kwargs):
+    def __init__(
+        self,
+        filename,
+        convert_units=True,
+        *,
+        contacts: bool = True,
+        units: dict | None = None,
+        particle_group: str | None = None,
+        **kwargs,
+    ):
         super().__init__(filename, convert_units=convert_units, **kwargs)
         self.filename = os.fspath(filename)
         self._read_contacts = contacts
@@ -134,13 +142,13 @@ class GranflowReader(ReaderBase):
 
     def _read_next_timestep(self, ts=None):
         if self._frame + 1 >= self.n_frames:
-            raise IOError(f"{self.filename}: no frame after frame {self._frame}")
+            raise OSError(f"{self.filename}: no frame after frame {self._frame}")
         return self._read_frame(self._frame + 1, ts)
 
     def _read_frame(self, frame, ts=None):
         src = self._source
         if not 0 <= frame < src.n_frames:
-            raise IOError(f"{self.filename}: frame {frame} out of range ({src.n_frames} frames)")
+            raise OSError(f"{self.filename}: frame {frame} out of range ({src.n_frames} frames)")
         self._frame = frame
         ts = self.ts if ts is None else ts
         ts.frame = frame
@@ -216,9 +224,14 @@ class GranflowParser(TopologyReaderBase):
 
     format = "GRANFLOW"
 
-    def parse(self, bead_diameter: float | None = None,
-              particle_density: float | None = None, units: dict | None = None,
-              particle_group: str | None = None, **kwargs):
+    def parse(
+        self,
+        bead_diameter: float | None = None,
+        particle_density: float | None = None,
+        units: dict | None = None,
+        particle_group: str | None = None,
+        **kwargs,
+    ):
         with H5MDSource(self.filename, units=units, particle_group=particle_group) as src:
             n = src.n_atoms
             radius, mass, species = src.radius, src.mass, src.species
@@ -249,9 +262,15 @@ class GranflowParser(TopologyReaderBase):
         return Topology(n, 1, 1, attrs=attrs, atom_resindex=np.zeros(n, dtype=np.int64))
 
 
-def universe(path: str | os.PathLike, *, contacts: bool = True,
-             bead_diameter: float | None = None, particle_density: float | None = None,
-             units: dict | None = None, particle_group: str | None = None) -> mda.Universe:
+def universe(
+    path: str | os.PathLike,
+    *,
+    contacts: bool = True,
+    bead_diameter: float | None = None,
+    particle_density: float | None = None,
+    units: dict | None = None,
+    particle_group: str | None = None,
+) -> mda.Universe:
     """Open an H5MD trajectory as an :class:`MDAnalysis.Universe`, in SI units.
 
     The Universe streams one frame at a time (nothing is loaded into memory); radii,
@@ -306,10 +325,17 @@ def universe(path: str | os.PathLike, *, contacts: bool = True,
                 f"units ({'m' if name == 'bead_diameter' else 'kg m-3'})."
             )
     top = GranflowParser(os.fspath(path)).parse(
-        bead_diameter=bead_diameter, particle_density=particle_density, units=units,
+        bead_diameter=bead_diameter,
+        particle_density=particle_density,
+        units=units,
         particle_group=particle_group,
     )
     return mda.Universe(
-        top, os.fspath(path), format=GranflowReader, contacts=contacts, units=units,
-        particle_group=particle_group, to_guess=(),
+        top,
+        os.fspath(path),
+        format=GranflowReader,
+        contacts=contacts,
+        units=units,
+        particle_group=particle_group,
+        to_guess=(),
     )

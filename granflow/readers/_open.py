@@ -32,11 +32,23 @@ __all__ = ["open", "open_sweep", "sweep_paths", "SWEEP_MANIFEST"]
 SWEEP_MANIFEST = "sweep.json"
 
 
-def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float | None = None,
-         particle_density: float | None = None, frames=None, chunks=None,
-         method: str = "full", min_count: int = 4, units: dict | None = None,
-         particle_group: str | None = None, extent=None, wall_contacts: bool = True,
-         cache_bytes: int = DEFAULT_CACHE_BYTES, **universe_options) -> xr.Dataset:
+def open(
+    path: str | os.PathLike,
+    *,
+    bin_size: float = 2.5,
+    bead_diameter: float | None = None,
+    particle_density: float | None = None,
+    frames=None,
+    chunks=None,
+    method: str = "full",
+    min_count: int = 4,
+    units: dict | None = None,
+    particle_group: str | None = None,
+    extent=None,
+    wall_contacts: bool = True,
+    cache_bytes: int = DEFAULT_CACHE_BYTES,
+    **universe_options,
+) -> xr.Dataset:
     """Open an H5MD trajectory as per-snapshot continuum fields on the (x, z) bin grid.
 
     Returns at once: only metadata is read. Each variable is computed on demand for the
@@ -117,15 +129,30 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
                 "granflow.open_sweep(paths, first_frame=K) to skip a transient"
             )
         return open_sweep(
-            path, bin_size=bin_size, chunks=chunks, bead_diameter=bead_diameter,
-            particle_density=particle_density, method=method,
-            min_count=min_count, units=units, particle_group=particle_group, extent=extent,
-            wall_contacts=wall_contacts, cache_bytes=cache_bytes,
+            path,
+            bin_size=bin_size,
+            chunks=chunks,
+            bead_diameter=bead_diameter,
+            particle_density=particle_density,
+            method=method,
+            min_count=min_count,
+            units=units,
+            particle_group=particle_group,
+            extent=extent,
+            wall_contacts=wall_contacts,
+            cache_bytes=cache_bytes,
         )
     kwargs = dict(
-        bin_size=bin_size, bead_diameter=bead_diameter, particle_density=particle_density,
-        frames=frames, method=method, min_count=min_count, units=units,
-        particle_group=particle_group, extent=extent, wall_contacts=wall_contacts,
+        bin_size=bin_size,
+        bead_diameter=bead_diameter,
+        particle_density=particle_density,
+        frames=frames,
+        method=method,
+        min_count=min_count,
+        units=units,
+        particle_group=particle_group,
+        extent=extent,
+        wall_contacts=wall_contacts,
         cache_bytes=cache_bytes,
     )
     if is_universe(path):  # an MDAnalysis Universe: an adapter stands in for the file
@@ -133,12 +160,15 @@ def open(path: str | os.PathLike, *, bin_size: float = 2.5, bead_diameter: float
 
         fs = universe_field_source(path, **kwargs, **universe_options)
         time_chunk, other = _time_chunk(chunks, fs.path) if chunks is not None else (None, {})
-        ds = dataset_from_source(fs, time_chunk=None if chunks is None
-                                 else (time_chunk or max(1, len(fs.frames))))
+        ds = dataset_from_source(
+            fs, time_chunk=None if chunks is None else (time_chunk or max(1, len(fs.frames)))
+        )
         return ds.chunk(other) if other else ds
     if universe_options:
-        raise TypeError(f"granflow.open({os.fspath(path)!r}): {sorted(universe_options)} apply "
-                        "to an MDAnalysis Universe only")
+        raise TypeError(
+            f"granflow.open({os.fspath(path)!r}): {sorted(universe_options)} apply "
+            "to an MDAnalysis Universe only"
+        )
     if chunks is None:
         return xr.open_dataset(os.fspath(path), engine="granflow", **kwargs)
     # dask: one task per time chunk computes every variable of its frames (one binning),
@@ -263,19 +293,23 @@ def open_sweep(
     for p in paths:
         ds = open(p, bin_size=bin_size, frames=frames, chunks=chunks, **open_kwargs)
         if "drum_rpm" not in ds.attrs:
-            raise SweepError(f"{p}: the run has no drum speed (/parameters drum_rpm); a sweep "
-                             "stacks drum runs at different speeds")
+            raise SweepError(
+                f"{p}: the run has no drum speed (/parameters drum_rpm); a sweep "
+                "stacks drum runs at different speeds"
+            )
         runs.append((float(ds.attrs["drum_rpm"]), p, ds))
     runs.sort(key=lambda r: r[0])
     speeds = [r[0] for r in runs]
     if len(set(speeds)) != len(speeds):
         dup = sorted({s for s in speeds if speeds.count(s) > 1})
         names = [str(p) for r, p, _ in runs if r in dup]
-        raise SweepError(f"runs share the speed(s) {dup} rpm: {names}; open one run per speed "
-                         "(several seeds: one open_sweep per seed folder)")
+        raise SweepError(
+            f"runs share the speed(s) {dup} rpm: {names}; open one run per speed "
+            "(several seeds: one open_sweep per seed folder)"
+        )
     ref_rpm, ref_path, ref = runs[0]
     stacked = []
-    for r, p, ds in runs:
+    for _r, p, ds in runs:
         for dim in ("x", "z"):
             if ds.sizes[dim] != ref.sizes[dim] or not np.allclose(ds[dim].values, ref[dim].values):
                 raise SweepError(
@@ -286,14 +320,21 @@ def open_sweep(
         t = ds["time"]
         rel = (t - t.isel(time=0)).values if ds.sizes["time"] else t.values
         ds = ds.assign_coords(run_time=("time", t.values, t.attrs))
-        ds = ds.assign_coords(time=("time", rel, {"units": "s",
-                                                  "long_name": "time since the first kept snapshot"}))
+        ds = ds.assign_coords(
+            time=("time", rel, {"units": "s", "long_name": "time since the first kept snapshot"})
+        )
         if "step" in ds.coords:
             ds = ds.assign_coords(step=("time", ds["step"].values, ds["step"].attrs))
         stacked.append(ds)
-    out = xr.concat(stacked, dim=xr.DataArray(speeds, dims="rpm", name="rpm"),
-                    coords="different", compat="equals", join="outer",
-                    combine_attrs="drop_conflicts", data_vars="all")
+    out = xr.concat(
+        stacked,
+        dim=xr.DataArray(speeds, dims="rpm", name="rpm"),
+        coords="different",
+        compat="equals",
+        join="outer",
+        combine_attrs="drop_conflicts",
+        data_vars="all",
+    )
     out["rpm"].attrs.update(units="rpm", long_name="drum speed")
     out.attrs["runs"] = [str(p) for _, p, _ in runs]
     return out

@@ -81,8 +81,11 @@ _MDA_BASE = {"length": "Angstrom", "time": "ps"}
 
 def is_universe(obj) -> bool:
     """Whether ``obj`` is an MDAnalysis Universe (without importing MDAnalysis)."""
-    return hasattr(obj, "trajectory") and hasattr(obj, "atoms") and not isinstance(
-        obj, (str, bytes, os.PathLike))
+    return (
+        hasattr(obj, "trajectory")
+        and hasattr(obj, "atoms")
+        and not isinstance(obj, (str, bytes, os.PathLike))
+    )
 
 
 def _reader_units(reader, units, label: str, contacts: bool):
@@ -109,8 +112,10 @@ def _reader_units(reader, units, label: str, contacts: bool):
                 "convert the trajectory yourself"
             )
     if style == "mdanalysis" and contacts:
-        raise UnitError(f"{label}: units='mdanalysis' says nothing about the LAMMPS contacts "
-                        "dumps; give their style, units='si' or 'cgs'")
+        raise UnitError(
+            f"{label}: units='mdanalysis' says nothing about the LAMMPS contacts "
+            "dumps; give their style, units='si' or 'cgs'"
+        )
     if fmt == "MEMORY" and style is None:
         raise UnitError(
             f"{label}: a Universe in memory (transfer_to_memory, MemoryReader) keeps no "
@@ -123,8 +128,7 @@ def _reader_units(reader, units, label: str, contacts: bool):
         length, mass, time = UNITS[style]
         return length, time, mass, True, style
     if raw and style is None:
-        ignored = ("; lengthunit= and timeunit= are ignored by it" if fmt == "LAMMPSDUMP"
-                   else "")
+        ignored = "; lengthunit= and timeunit= are ignored by it" if fmt == "LAMMPSDUMP" else ""
         raise UnitError(
             f"{label}: MDAnalysis's {fmt} reader does not convert units (its units are "
             f"{declared or 'unset'}{ignored}), and the file does not say which units wrote "
@@ -145,9 +149,13 @@ def _reader_units(reader, units, label: str, contacts: bool):
     else:
         have = {"length": declared.get("length"), "time": declared.get("time") or "ps"}
     where = f"{label}: the Universe's"
-    return (si_factor(have["length"], "length", where=where),
-            si_factor(have["time"], "time", where=where),
-            si_factor("u", "mass", where=where), False, style)
+    return (
+        si_factor(have["length"], "length", where=where),
+        si_factor(have["time"], "time", where=where),
+        si_factor("u", "mass", where=where),
+        False,
+        style,
+    )
 
 
 class UniverseSource:
@@ -160,11 +168,22 @@ class UniverseSource:
     scene_json = None
     is_granflow = False
 
-    def __init__(self, universe, *, units: str | None = None, dt: float | None = None,
-                 drum_radius: float | None = None, drum_axis: str = "y",
-                 period: float | None = None, bead_diameter: float | None = None,
-                 contacts=None, wall_dump=None, contact_columns: Mapping | None = None,
-                 wall_columns: Mapping | None = None, preset: str | None = "lammps"):
+    def __init__(
+        self,
+        universe,
+        *,
+        units: str | None = None,
+        dt: float | None = None,
+        drum_radius: float | None = None,
+        drum_axis: str = "y",
+        period: float | None = None,
+        bead_diameter: float | None = None,
+        contacts=None,
+        wall_dump=None,
+        contact_columns: Mapping | None = None,
+        wall_columns: Mapping | None = None,
+        preset: str | None = "lammps",
+    ):
         from .lammps import (
             _PERMUTATION,
             PRESETS,
@@ -175,16 +194,28 @@ class UniverseSource:
         self.universe = universe
         reader = universe.trajectory
         fname = getattr(reader, "filename", None)
-        self.filename = os.fspath(fname) if isinstance(fname, (str, os.PathLike)) else repr(universe)
+        self.filename = (
+            os.fspath(fname) if isinstance(fname, (str, os.PathLike)) else repr(universe)
+        )
         label = self.filename
-        self._options = dict(units=units, dt=dt, drum_radius=drum_radius, drum_axis=drum_axis,
-                             period=period, bead_diameter=bead_diameter, contacts=contacts,
-                             wall_dump=wall_dump, contact_columns=contact_columns,
-                             wall_columns=wall_columns, preset=preset)
+        self._options = dict(
+            units=units,
+            dt=dt,
+            drum_radius=drum_radius,
+            drum_axis=drum_axis,
+            period=period,
+            bead_diameter=bead_diameter,
+            contacts=contacts,
+            wall_dump=wall_dump,
+            contact_columns=contact_columns,
+            wall_columns=wall_columns,
+            preset=preset,
+        )
         self.n_frame_reads = 0
         self.notes: list[str] = []
         self.length, self.time_u, self.mass_u, self.raw, self.style = _reader_units(
-            reader, units, label, contacts is not None or wall_dump is not None)
+            reader, units, label, contacts is not None or wall_dump is not None
+        )
         if drum_axis not in _PERMUTATION:
             raise ValueError(f"{label}: drum_axis={drum_axis!r}; expected 'x', 'y' or 'z'")
         self.perm = list(_PERMUTATION[drum_axis])
@@ -194,7 +225,9 @@ class UniverseSource:
 
         # times: step * dt for readers that give no times of their own (LAMMPSDUMP)
         kw = getattr(reader, "_kwargs", {}) or {}
-        is_dump = getattr(reader, "format", None) == "LAMMPSDUMP" and isinstance(fname, (str, os.PathLike))
+        is_dump = getattr(reader, "format", None) == "LAMMPSDUMP" and isinstance(
+            fname, (str, os.PathLike)
+        )
         headers = scan_boxes(fname) if is_dump else None
         if headers is not None:  # the steps from the headers: no second parse of the atoms
             steps = headers[0][: self.n_frames]
@@ -219,8 +252,10 @@ class UniverseSource:
         if dt is not None:
             dt = _positive("dt", dt, label, "the run's time unit")
             if kw.get("dt") is not None and not math.isclose(float(kw["dt"]), dt, rel_tol=1e-12):
-                raise ValueError(f"{label}: dt={dt!r} disagrees with the Universe's dt = "
-                                 f"{kw['dt']!r}; give it once")
+                raise ValueError(
+                    f"{label}: dt={dt!r} disagrees with the Universe's dt = "
+                    f"{kw['dt']!r}; give it once"
+                )
             self.time = self.step * dt * self.time_u
             self.dt = dt * self.time_u
         else:
@@ -236,9 +271,11 @@ class UniverseSource:
         if headers is not None:
             h_steps, bounds, periodic, columns, row = headers
             if len(h_steps) < self.n_frames:
-                raise DumpError(f"{label}: its headers give {len(h_steps)} frames, MDAnalysis "
-                                f"{self.n_frames}; the file changed since the Universe was "
-                                "made: make it again")
+                raise DumpError(
+                    f"{label}: its headers give {len(h_steps)} frames, MDAnalysis "
+                    f"{self.n_frames}; the file changed since the Universe was "
+                    "made: make it again"
+                )
             self._dump_columns = columns
             shift = self._corner_multiple(reader, bounds[0], columns, row, label)
             bounds = bounds[: self.n_frames, self.perm] * self.length
@@ -253,8 +290,10 @@ class UniverseSource:
         self.species = None
         self.radius = self._radii(bead_diameter, label)
         self.mass = self._masses()
-        self.parameters: dict[str, Any] = {"source": f"MDAnalysis {getattr(reader, 'format', '')} Universe",
-                                           "source_files": [self.filename]}
+        self.parameters: dict[str, Any] = {
+            "source": f"MDAnalysis {getattr(reader, 'format', '')} Universe",
+            "source_files": [self.filename],
+        }
         if self.style is not None:
             self.parameters["source_units"] = self.style
         if self.dt is not None:
@@ -266,13 +305,16 @@ class UniverseSource:
             self.boundary = (self.boundary[0], "periodic", self.boundary[2])
         elif self.boundary[1] == "periodic":
             self.parameters["period"] = float(self.box(0)[1])
-            self.notes.append(f"period: the dump's box is periodic along y ('pp'), "
-                              f"{self.parameters['period']:g} m.")
+            self.notes.append(
+                f"period: the dump's box is periodic along y ('pp'), "
+                f"{self.parameters['period']:g} m."
+            )
         if self.radius is not None:
             self.parameters["bead_diameter"] = float(np.median(2 * self.radius))
             if self.mass is not None:
                 self.parameters["particle_density"] = float(
-                    np.median(self.mass / (4.0 / 3.0 * np.pi * self.radius**3)))
+                    np.median(self.mass / (4.0 / 3.0 * np.pi * self.radius**3))
+                )
 
         self.parameters["import_notes"] = "\n".join(self.notes)
 
@@ -292,8 +334,10 @@ class UniverseSource:
             p = PRESETS.get(preset or "", {})
             cc = contact_columns if contact_columns is not None else p.get("contact_columns")
             if contacts is not None and cc is None:
-                raise ValueError(f"{contacts}: contact_columns is needed to read a dump local; "
-                                 "pass e.g. preset='lammps'")
+                raise ValueError(
+                    f"{contacts}: contact_columns is needed to read a dump local; "
+                    "pass e.g. preset='lammps'"
+                )
             pw = p.get("wall_columns", {})
             if wall_columns is None and pw and (wall_dump is not None) == ("id" in pw):
                 # as the converter does: the preset's per-atom wall columns when all are there
@@ -306,8 +350,11 @@ class UniverseSource:
                 None if contacts is None else os.fspath(contacts),
                 None if wall_dump is None else os.fspath(wall_dump),
                 None if cc is None or contacts is None else _check_contact_columns(cc),
-                None if wall_columns is None else _check_wall_columns(wall_columns, wall_dump is not None),
-                label)
+                None
+                if wall_columns is None
+                else _check_wall_columns(wall_columns, wall_dump is not None),
+                label,
+            )
         self.closed = False
 
     def _corner_multiple(self, reader, box0, columns, row, label) -> int:
@@ -318,9 +365,12 @@ class UniverseSource:
         ``lo`` again). Frame 0's first row, parsed here, tells which this reader did.
         """
         conv = getattr(reader, "lammps_coordinate_convention", "unscaled")
-        names = {"unscaled": ("x", "y", "z"), "scaled": ("xs", "ys", "zs"),
-                 "unwrapped": ("xu", "yu", "zu"),
-                 "scaled_unwrapped": ("xsu", "ysu", "zsu")}.get(conv)
+        names = {
+            "unscaled": ("x", "y", "z"),
+            "scaled": ("xs", "ys", "zs"),
+            "unwrapped": ("xu", "yu", "zu"),
+            "scaled_unwrapped": ("xsu", "ysu", "zsu"),
+        }.get(conv)
         lo, hi = box0[:, 0], box0[:, 1]
         if names is None or "id" not in columns or not row.size or not np.any(lo != 0):
             return 1
@@ -349,9 +399,15 @@ class UniverseSource:
         if hasattr(u.atoms, "radii"):
             r, how = np.asarray(u.atoms.radii, np.float64) * self.length, "the topology's radii"
         elif "radius" in ts.data:
-            r, how = np.asarray(ts.data["radius"], np.float64) * self.length, "the dump's radius column"
+            r, how = (
+                np.asarray(ts.data["radius"], np.float64) * self.length,
+                "the dump's radius column",
+            )
         elif "diameter" in ts.data:
-            r, how = 0.5 * np.asarray(ts.data["diameter"], np.float64) * self.length, "the dump's diameter column"
+            r, how = (
+                0.5 * np.asarray(ts.data["diameter"], np.float64) * self.length,
+                "the dump's diameter column",
+            )
         u.trajectory.rewind()
         if r is not None:
             if r.shape != (self.n_atoms,) or not (np.isfinite(r).all() and (r > 0).all()):
@@ -360,19 +416,26 @@ class UniverseSource:
             return r
         if bead_diameter is not None:
             d = _positive("bead_diameter", bead_diameter, label, "m")
-            self.notes.append(f"radii: the Universe has none; every bead has d = {d:g} m "
-                              "(bead_diameter), for the packing fraction.")
+            self.notes.append(
+                f"radii: the Universe has none; every bead has d = {d:g} m "
+                "(bead_diameter), for the packing fraction."
+            )
             return np.full(self.n_atoms, d / 2)
-        self.notes.append("radii: the Universe has none (no topology radii, no 'radius' in "
-                          "additional_columns, no bead_diameter), so no packing fraction.")
+        self.notes.append(
+            "radii: the Universe has none (no topology radii, no 'radius' in "
+            "additional_columns, no bead_diameter), so no packing fraction."
+        )
         return None
 
     def _masses(self):
         attr = getattr(self.universe._topology, "masses", None)
         # MDAnalysis's LAMMPSDUMP parser sets masses of 1.0 without marking them guessed
         # when the dump has no mass column: only the column makes them real
-        guessed = (getattr(attr, "is_guessed", False) if self._dump_columns is None
-                   else "mass" not in self._dump_columns)
+        guessed = (
+            getattr(attr, "is_guessed", False)
+            if self._dump_columns is None
+            else "mass" not in self._dump_columns
+        )
         if attr is None or guessed:
             self.notes.append("masses: the Universe's are guessed (or absent), not used.")
             return None
@@ -388,14 +451,30 @@ class UniverseSource:
         length, mass_u, time_u = UNITS[self.style]
         factors = (length, mass_u, length / time_u, mass_u * length / time_u**2, 1.0 / time_u)
         R = self.parameters.get("drum_radius")
-        conv = _Conversion(label, contacts, wall_dump, cc, wc, self.perm, factors, None,
-                           R, None, None, math.inf, self.style, "y")
+        conv = _Conversion(
+            label,
+            contacts,
+            wall_dump,
+            cc,
+            wc,
+            self.perm,
+            factors,
+            None,
+            R,
+            None,
+            None,
+            math.inf,
+            self.style,
+            "y",
+        )
         ids = np.asarray(self.universe.atoms.ids, np.int64)
         self._id_order = np.argsort(ids, kind="stable")  # sorted-id position -> atom index
         conv.ids, conv.n = ids[self._id_order], self.n_atoms
         if np.any(conv.ids[1:] == conv.ids[:-1]):
-            raise DumpError(f"{label}: the Universe's atom ids repeat; contacts name atoms "
-                            "by id, so they must be unique")
+            raise DumpError(
+                f"{label}: the Universe's atom ids repeat; contacts name atoms "
+                "by id, so they must be unique"
+            )
         self._conv = conv
         self._cursors = {}
         if contacts is not None:
@@ -405,8 +484,10 @@ class UniverseSource:
             self.has_wall_contacts = True
         elif wc is not None:
             if R is None and "point" not in wc:
-                raise ValueError(f"{label}: wall contacts need their contact points: pass "
-                                 "drum_radius or map wall_columns['point']")
+                raise ValueError(
+                    f"{label}: wall contacts need their contact points: pass "
+                    "drum_radius or map wall_columns['point']"
+                )
             cols = [wc["flag"], *wc["force"], *wc.get("point", ())]
             ts = self.universe.trajectory[0]
             missing = [c for c in cols if c not in ts.data]
@@ -434,9 +515,11 @@ class UniverseSource:
             cur = self._local[key] = self._LocalFrames(self._cursors[key])
         frame = cur.at(SimpleNamespace(step=step, index=t), self.filename)
         if frame is None:
-            raise DumpError(f"{cur.reader.truncated}; the Universe's frame {t} (step {step}) "
-                            "has no contacts there. Fix: open the frames before it "
-                            f"(frames=slice(0, {t}))")
+            raise DumpError(
+                f"{cur.reader.truncated}; the Universe's frame {t} (step {step}) "
+                "has no contacts there. Fix: open the frames before it "
+                f"(frames=slice(0, {t}))"
+            )
         return frame
 
     # ------------------------------------------------------------------ frames
@@ -445,8 +528,10 @@ class UniverseSource:
         if t < 0:
             t += self.n_frames
         if not 0 <= t < self.n_frames:
-            raise IndexError(f"{self.filename}: frame {frame} is out of range; the Universe "
-                             f"has {self.n_frames} frames.")
+            raise IndexError(
+                f"{self.filename}: frame {frame} is out of range; the Universe "
+                f"has {self.n_frames} frames."
+            )
         return t
 
     def _ts(self, t: int):
@@ -467,14 +552,17 @@ class UniverseSource:
                 x += self._origin[t]
             out["position"] = x
         if "velocity" in elements and "velocity" in self.elements:
-            out["velocity"] = (np.asarray(ts.velocities, np.float64)[:, self.perm]
-                               * (self.length / self.time_u))
+            out["velocity"] = np.asarray(ts.velocities, np.float64)[:, self.perm] * (
+                self.length / self.time_u
+            )
         for name, arr in out.items():
             if not np.isfinite(arr).all():
                 bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
-                raise NonFiniteError(f"{self.filename}: frame {t} (step {self.step[t]}) has "
-                                     f"NaN or infinite {name}s (first: atom {bad}). Fix: "
-                                     f"open the frames before it (frames=slice(0, {t}))")
+                raise NonFiniteError(
+                    f"{self.filename}: frame {t} (step {self.step[t]}) has "
+                    f"NaN or infinite {name}s (first: atom {bad}). Fix: "
+                    f"open the frames before it (frames=slice(0, {t}))"
+                )
         return out
 
     def box(self, frame: int):
@@ -488,10 +576,15 @@ class UniverseSource:
     def read_contacts(self, frame: int) -> Contacts:
         """The contacts of ``frame`` from the LAMMPS dumps, as in a converted file."""
         t = self._frame_index(frame)
-        empty = dict(pairs=np.empty((0, 2), np.int64), force=np.empty((0, 3)),
-                     branch=np.empty((0, 3)), wall_bead=np.empty(0, np.int64),
-                     wall=np.empty(0, np.int64), wall_force=np.empty((0, 3)),
-                     wall_branch=np.empty((0, 3)))
+        empty = dict(
+            pairs=np.empty((0, 2), np.int64),
+            force=np.empty((0, 3)),
+            branch=np.empty((0, 3)),
+            wall_bead=np.empty(0, np.int64),
+            wall=np.empty(0, np.int64),
+            wall_force=np.empty((0, 3)),
+            wall_branch=np.empty((0, 3)),
+        )
         if self._conv is None:
             return Contacts(frame=t, step=int(self.step[t]), time=float(self.time[t]), **empty)
         conv, order = self._conv, self._id_order
@@ -502,25 +595,30 @@ class UniverseSource:
         periodic = np.array([b == "periodic" for b in self.boundary])
         out = dict(empty)
         if "pairs" in self._cursors:
-            pairs, force, branch = conv._pair_records(self._local_frame("pairs", t), spos,
-                                                      box, periodic)
+            pairs, force, branch = conv._pair_records(
+                self._local_frame("pairs", t), spos, box, periodic
+            )
             a, b = order[pairs[:, 0]], order[pairs[:, 1]]
             swap = a > b  # the layout keeps alpha < beta, force on alpha
             a[swap], b[swap] = b[swap], a[swap]
             force[swap] *= -1.0
             branch[swap] *= -1.0
-            out.update(pairs=np.stack([a, b], axis=1).astype(np.int64), force=force,
-                       branch=branch)
+            out.update(pairs=np.stack([a, b], axis=1).astype(np.int64), force=force, branch=branch)
         if "walls" in self._cursors:
             bead, wforce, wbranch = conv._wall_local_records(self._local_frame("walls", t), spos)
         elif self.has_wall_contacts:
             ts = self._ts(t)
-            data = np.stack([np.asarray(ts.data[c], np.float64) for c in self._wall_cols],
-                            axis=1)[order]
+            data = np.stack([np.asarray(ts.data[c], np.float64) for c in self._wall_cols], axis=1)[
+                order
+            ]
             bead, wforce, wbranch = conv._wall_records(SimpleNamespace(index=t), data, spos)
         if self.has_wall_contacts:
-            out.update(wall_bead=order[bead].astype(np.int64), wall=np.full(bead.size, -1, np.int64),
-                       wall_force=wforce, wall_branch=wbranch)
+            out.update(
+                wall_bead=order[bead].astype(np.int64),
+                wall=np.full(bead.size, -1, np.int64),
+                wall_force=wforce,
+                wall_branch=wbranch,
+            )
         return Contacts(frame=t, step=int(self.step[t]), time=float(self.time[t]), **out)
 
     # ------------------------------------------------------------------ lifecycle
@@ -536,8 +634,13 @@ class UniverseSource:
         self.__init__(state["universe"], **state["options"])
 
     def __repr__(self):
-        opts = json.dumps({k: v if isinstance(v, (str, int, float, type(None))) else repr(v)
-                           for k, v in self._options.items()}, sort_keys=True)
+        opts = json.dumps(
+            {
+                k: v if isinstance(v, (str, int, float, type(None))) else repr(v)
+                for k, v in self._options.items()
+            },
+            sort_keys=True,
+        )
         return f"<UniverseSource {self.filename!r} {opts}>"
 
 
@@ -552,12 +655,22 @@ def _positive(name, value, label, unit):
 
 
 #: keywords of granflow.open that only a Universe takes
-UNIVERSE_OPTIONS = ("dt", "drum_radius", "drum_axis", "period", "contacts", "wall_dump",
-                    "contact_columns", "wall_columns", "preset")
+UNIVERSE_OPTIONS = (
+    "dt",
+    "drum_radius",
+    "drum_axis",
+    "period",
+    "contacts",
+    "wall_dump",
+    "contact_columns",
+    "wall_columns",
+    "preset",
+)
 
 
-def universe_field_source(universe, *, units=None, bead_diameter=None, particle_group=None,
-                          **kwargs):
+def universe_field_source(
+    universe, *, units=None, bead_diameter=None, particle_group=None, **kwargs
+):
     """The :class:`FieldSource` of ``granflow.open(universe, ...)``.
 
     Parameters
@@ -599,11 +712,15 @@ def universe_field_source(universe, *, units=None, bead_diameter=None, particle_
     from ._backend import FieldSource
 
     if particle_group is not None:
-        raise TypeError("particle_group= selects a group of an H5MD file; select atoms of a "
-                        "Universe with u.select_atoms(...) before making a new Universe")
+        raise TypeError(
+            "particle_group= selects a group of an H5MD file; select atoms of a "
+            "Universe with u.select_atoms(...) before making a new Universe"
+        )
     src_kw = {k: kwargs.pop(k) for k in UNIVERSE_OPTIONS if k in kwargs}
     if units is not None and not isinstance(units, str):
-        raise TypeError(f"units={units!r}: for a Universe, units is the LAMMPS units style "
-                        "of its raw numbers ('si' or 'cgs'), not a dict of dataset units")
+        raise TypeError(
+            f"units={units!r}: for a Universe, units is the LAMMPS units style "
+            "of its raw numbers ('si' or 'cgs'), not a dict of dataset units"
+        )
     src = UniverseSource(universe, units=units, bead_diameter=bead_diameter, **src_kw)
     return FieldSource(src.filename, source=src, bead_diameter=bead_diameter, **kwargs)

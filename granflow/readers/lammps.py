@@ -97,7 +97,8 @@ UNITS: dict[str, tuple[float, float, float]] = {
 PRESETS: dict[str, dict[str, Any]] = {
     "lammps": {
         "contact_columns": {
-            "id1": "c_pid[1]", "id2": "c_pid[2]",
+            "id1": "c_pid[1]",
+            "id2": "c_pid[2]",
             "normal_force": ("c_pl[2]", "c_pl[3]", "c_pl[4]"),
             "tangential_force": ("c_pl[5]", "c_pl[6]", "c_pl[7]"),
         },
@@ -108,11 +109,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # point(3) x(3) mesh triangle id f(3), the force on the atom (a second dump local)
     "liggghts": {
         "contact_columns": {
-            "id1": "c_pgl[7]", "id2": "c_pgl[8]",
+            "id1": "c_pgl[7]",
+            "id2": "c_pgl[8]",
             "force": ("c_pgl[10]", "c_pgl[11]", "c_pgl[12]"),
         },
         "wall_columns": {
-            "id": "c_wgl[9]", "force": ("c_wgl[10]", "c_wgl[11]", "c_wgl[12]"),
+            "id": "c_wgl[9]",
+            "force": ("c_wgl[10]", "c_wgl[11]", "c_wgl[12]"),
             "point": ("c_wgl[1]", "c_wgl[2]", "c_wgl[3]"),
         },
     },
@@ -145,8 +148,9 @@ def _check_contact_columns(cc: Mapping[str, Any]) -> dict[str, Any]:
     out = {"id1": str(cc["id1"]), "id2": str(cc["id2"])}
     if "force" in cc:
         if "normal_force" in cc or "tangential_force" in cc:
-            raise ValueError("contact_columns: give 'force' or 'normal_force' + "
-                             "'tangential_force', not both")
+            raise ValueError(
+                "contact_columns: give 'force' or 'normal_force' + 'tangential_force', not both"
+            )
         out["force"] = [_vector_columns(cc, "force", "contact_columns")]
     elif "normal_force" in cc:
         out["force"] = [_vector_columns(cc, "normal_force", "contact_columns")]
@@ -159,8 +163,10 @@ def _check_contact_columns(cc: Mapping[str, Any]) -> dict[str, Any]:
         )
     unknown = set(cc) - {"id1", "id2", "force", "normal_force", "tangential_force"}
     if unknown:
-        raise ValueError(f"contact_columns: unknown key(s) {sorted(unknown)}; expected id1, "
-                         "id2, force or normal_force and tangential_force")
+        raise ValueError(
+            f"contact_columns: unknown key(s) {sorted(unknown)}; expected id1, "
+            "id2, force or normal_force and tangential_force"
+        )
     return out
 
 
@@ -179,8 +185,10 @@ def _check_wall_columns(wc: Mapping[str, Any], local: bool) -> dict[str, Any]:
             out["point"] = _vector_columns(wc, "point", "wall_columns")
         unknown = set(wc) - {"id", "force", "point"}
         if unknown:
-            raise ValueError(f"wall_columns: unknown key(s) {sorted(unknown)}; a wall_contacts "
-                             "dump takes id, force and optionally point")
+            raise ValueError(
+                f"wall_columns: unknown key(s) {sorted(unknown)}; a wall_contacts "
+                "dump takes id, force and optionally point"
+            )
         return out
     if not isinstance(wc, Mapping) or "flag" not in wc or "force" not in wc:
         raise ValueError(
@@ -193,8 +201,10 @@ def _check_wall_columns(wc: Mapping[str, Any], local: bool) -> dict[str, Any]:
         out["point"] = _vector_columns(wc, "point", "wall_columns")
     unknown = set(wc) - {"flag", "force", "point"}
     if unknown:
-        raise ValueError(f"wall_columns: unknown key(s) {sorted(unknown)}; expected flag, "
-                         "force and optionally point")
+        raise ValueError(
+            f"wall_columns: unknown key(s) {sorted(unknown)}; expected flag, "
+            "force and optionally point"
+        )
     return out
 
 
@@ -206,8 +216,10 @@ def _gravity_vector(gravity, acc: float) -> np.ndarray | None:
         # ``fix gravity g vector 0 0 -1``, the usual drum set-up
         g = np.array([0.0, 0.0, -float(g)])
     if g.shape != (3,) or not np.isfinite(g).all():
-        raise ValueError(f"gravity={gravity!r}; expected the acceleration as a number g "
-                         "(meaning (0, 0, -g)) or a vector (gx, gy, gz), in the run's units")
+        raise ValueError(
+            f"gravity={gravity!r}; expected the acceleration as a number g "
+            "(meaning (0, 0, -g)) or a vector (gx, gy, gz), in the run's units"
+        )
     return g * acc
 
 
@@ -222,7 +234,9 @@ def _positive(name: str, value, unit: str) -> float:
     except (TypeError, ValueError):
         v = math.nan
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name}={value!r}; expected a positive number ({unit}, in the run's units)")
+        raise ValueError(
+            f"{name}={value!r}; expected a positive number ({unit}, in the run's units)"
+        )
     return v
 
 
@@ -339,8 +353,11 @@ def convert(
     R = None if drum_radius is None else _positive("drum_radius", drum_radius, "length") * length
     g_run = _gravity_vector(gravity, length / time_u**2)
     g = None if g_run is None else g_run[perm]
-    rho_given = (None if particle_density is None
-                 else _positive("particle_density", particle_density, "density") * mass_u / length**3)
+    rho_given = (
+        None
+        if particle_density is None
+        else _positive("particle_density", particle_density, "density") * mass_u / length**3
+    )
     if preset is not None:
         if preset not in PRESETS:
             raise ValueError(f"preset={preset!r}; expected one of {sorted(PRESETS)}")
@@ -357,24 +374,47 @@ def convert(
         )
     cc = None if contact_columns is None else _check_contact_columns(contact_columns)
     if wall_contacts is not None and wall_columns is None:
-        raise ValueError(f"{wall_contacts}: wall_columns is needed to read a wall contacts dump "
-                         "local; pass e.g. preset='liggghts' or wall_columns={'id': ..., "
-                         "'force': (...), 'point': (...)}")
-    wc = None if wall_columns is None else _check_wall_columns(wall_columns, wall_contacts is not None)
+        raise ValueError(
+            f"{wall_contacts}: wall_columns is needed to read a wall contacts dump "
+            "local; pass e.g. preset='liggghts' or wall_columns={'id': ..., "
+            "'force': (...), 'point': (...)}"
+        )
+    wc = (
+        None
+        if wall_columns is None
+        else _check_wall_columns(wall_columns, wall_contacts is not None)
+    )
     if os.path.exists(output) and not overwrite:
-        raise FileExistsError(f"{output}: file already exists; pass overwrite=True "
-                              "(--overwrite) to replace it, or choose another output path")
+        raise FileExistsError(
+            f"{output}: file already exists; pass overwrite=True "
+            "(--overwrite) to replace it, or choose another output path"
+        )
     for path in (atoms, contacts, wall_contacts):
         if path is not None and not os.path.isfile(path):
             raise FileNotFoundError(f"{path}: no such dump file")
 
     directory = os.path.dirname(os.path.abspath(output))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(output)}.", suffix=".partial",
-                               dir=directory)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{os.path.basename(output)}.", suffix=".partial", dir=directory
+    )
     os.close(fd)
     factors = (length, mass_u, velocity_u, force_u, 1.0 / time_u)
-    conv = _Conversion(atoms, contacts, wall_contacts, cc, wc, perm, factors,
-                       dt, R, g, rho_given, balance_tolerance, key, drum_axis)
+    conv = _Conversion(
+        atoms,
+        contacts,
+        wall_contacts,
+        cc,
+        wc,
+        perm,
+        factors,
+        dt,
+        R,
+        g,
+        rho_given,
+        balance_tolerance,
+        key,
+        drum_axis,
+    )
     conv.engine = "liggghts" if preset == "liggghts" else "lammps"
     try:
         conv.run(tmp, TrajectoryWriter, progress)
@@ -392,8 +432,9 @@ def convert(
 class _Conversion:
     """The state of one conversion: the first frame's beads, the notes, the residuals."""
 
-    def __init__(self, atoms, contacts, wall_contacts, cc, wc, perm, factors, dt, R, g, rho, tol,
-                 units, axis):
+    def __init__(
+        self, atoms, contacts, wall_contacts, cc, wc, perm, factors, dt, R, g, rho, tol, units, axis
+    ):
         self.atoms, self.contacts, self.cc, self.wc = atoms, contacts, cc, wc
         self.wall_contacts = wall_contacts
         self.perm = perm
@@ -420,8 +461,9 @@ class _Conversion:
                 "to the dump custom line"
             )
         self.pos_cols = [cols.index(c) for c in self.pos_kind]
-        self.vel_cols = require_columns(path, frame, ("vx", "vy", "vz"), "velocities",
-                                        "Add 'vx vy vz' to the dump custom line")
+        self.vel_cols = require_columns(
+            path, frame, ("vx", "vy", "vz"), "velocities", "Add 'vx vy vz' to the dump custom line"
+        )
         if "radius" in cols:
             self.radius_col, self.radius_factor = cols.index("radius"), 1.0
         elif "diameter" in cols:
@@ -437,15 +479,26 @@ class _Conversion:
         if self.wc is not None and self.wall_contacts is not None:
             self.wall_point = "point" in self.wc or None
             if self.wall_point is None and self.R is None:
-                raise ValueError(f"{self.wall_contacts}: wall contacts need their contact "
-                                 "points: pass drum_radius or map wall_columns['point']")
+                raise ValueError(
+                    f"{self.wall_contacts}: wall contacts need their contact "
+                    "points: pass drum_radius or map wall_columns['point']"
+                )
         elif self.wc is not None:
-            fix = ("Dump the columns of 'fix ID all wall/gran/region ... contacts' (f_ID[1] to "
-                   "f_ID[4]), or pass wall_columns=None for a run without wall contacts")
-            self.wall_flag = require_columns(path, frame, [self.wc["flag"]], "wall_columns flag", fix)[0]
-            self.wall_force = require_columns(path, frame, self.wc["force"], "wall_columns force", fix)
-            self.wall_point = (require_columns(path, frame, self.wc["point"], "wall_columns point", fix)
-                               if "point" in self.wc else None)
+            fix = (
+                "Dump the columns of 'fix ID all wall/gran/region ... contacts' (f_ID[1] to "
+                "f_ID[4]), or pass wall_columns=None for a run without wall contacts"
+            )
+            self.wall_flag = require_columns(
+                path, frame, [self.wc["flag"]], "wall_columns flag", fix
+            )[0]
+            self.wall_force = require_columns(
+                path, frame, self.wc["force"], "wall_columns force", fix
+            )
+            self.wall_point = (
+                require_columns(path, frame, self.wc["point"], "wall_columns point", fix)
+                if "point" in self.wc
+                else None
+            )
             if self.wall_point is None and self.R is None:
                 raise ValueError(
                     f"{path}: wall contacts need their contact points: pass drum_radius (the "
@@ -457,9 +510,11 @@ class _Conversion:
         self.ids = ids[order]
         if np.any(self.ids[1:] == self.ids[:-1]):
             dup = self.ids[1:][self.ids[1:] == self.ids[:-1]]
-            raise DumpError(f"{path}: frame {frame.index} (step {frame.step}) lists atom id "
-                            f"{dup[0]} more than once ({dup.size} repeats); give one dump file "
-                            "of one run (not concatenated processor files)")
+            raise DumpError(
+                f"{path}: frame {frame.index} (step {frame.step}) lists atom id "
+                f"{dup[0]} more than once ({dup.size} repeats); give one dump file "
+                "of one run (not concatenated processor files)"
+            )
         self.n = ids.size
         data = frame.data[order]
         self.radius = data[:, self.radius_col] * self.radius_factor * self.length
@@ -477,8 +532,10 @@ class _Conversion:
                 "particle_density= (--particle-density) in the run's units"
             )
         if not (np.all(self.radius > 0) and np.all(self.mass > 0)):
-            raise DumpError(f"{path}: frame {frame.index}: radius and mass must be > 0 for every "
-                            "atom (point particles cannot be converted)")
+            raise DumpError(
+                f"{path}: frame {frame.index}: radius and mass must be > 0 for every "
+                "atom (point particles cannot be converted)"
+            )
         if self.rho_given is not None:
             self.density = self.rho_given
         else:
@@ -488,15 +545,21 @@ class _Conversion:
         periodic = frame.periodic[self.perm]
         self.period = float(box[1, 1] - box[1, 0]) if periodic[1] else None
         if periodic[0] or periodic[2]:
-            self.notes.append("box: periodic across x or z too; branch vectors use the minimum "
-                              "image there, but granflow's layout records only y's period.")
+            self.notes.append(
+                "box: periodic across x or z too; branch vectors use the minimum "
+                "image there, but granflow's layout records only y's period."
+            )
         if self.force_cols is None:
-            self.notes.append("force: the dump has no fx fy fz; per-bead force = sum of the "
-                              "contact records, and no force balance was checked.")
+            self.notes.append(
+                "force: the dump has no fx fy fz; per-bead force = sum of the "
+                "contact records, and no force balance was checked."
+            )
         elif self.g is None:
-            self.notes.append("force: gravity was not given, so the stored per-bead force is "
-                              "LAMMPS's fx fy fz, which include fix gravity (pass gravity= to "
-                              "subtract m g).")
+            self.notes.append(
+                "force: gravity was not given, so the stored per-bead force is "
+                "LAMMPS's fx fy fz, which include fix gravity (pass gravity= to "
+                "subtract m g)."
+            )
         if self.contacts is None:
             self.notes.append("contacts: no contact dump, so no bead-bead records.")
         if self.wc is None:
@@ -515,8 +578,9 @@ class _Conversion:
         extra = np.setdiff1d(ids, self.ids)
         what = []
         if missing.size:
-            what.append(f"{missing.size} atom id(s) of the first frame are missing (first: "
-                        f"{missing[0]})")
+            what.append(
+                f"{missing.size} atom id(s) of the first frame are missing (first: {missing[0]})"
+            )
         if extra.size:
             what.append(f"{extra.size} id(s) are new (first: {extra[0]})")
         if not what:
@@ -537,15 +601,20 @@ class _Conversion:
             x = lo + x * (hi - lo)
         return x[:, self.perm] * self.length
 
-    def _pair_records(self, cframe: DumpFrame, pos: np.ndarray, box_len: np.ndarray,
-                      periodic: np.ndarray):
+    def _pair_records(
+        self, cframe: DumpFrame, pos: np.ndarray, box_len: np.ndarray, periodic: np.ndarray
+    ):
         path, cc = self.contacts, self.cc
-        fix = ("Name the dump local's columns in contact_columns (for the recipe of "
-               "docs/importers.rst: preset='lammps')")
+        fix = (
+            "Name the dump local's columns in contact_columns (for the recipe of "
+            "docs/importers.rst: preset='lammps')"
+        )
         i1, i2 = require_columns(path, cframe, [cc["id1"], cc["id2"]], "contact_columns ids", fix)
         force = np.zeros((cframe.data.shape[0], 3))
         for triple in cc["force"]:
-            force += cframe.data[:, require_columns(path, cframe, triple, "contact_columns force", fix)]
+            force += cframe.data[
+                :, require_columns(path, cframe, triple, "contact_columns force", fix)
+            ]
         force = force[:, self.perm] * self.force_u
         keep = np.any(force != 0.0, axis=1)
         self.dropped_zero += int((~keep).sum())
@@ -565,9 +634,11 @@ class _Conversion:
                     "contacts of the same group at the same steps"
                 )
         if np.any(a == b):
-            raise DumpError(f"{path}: frame {cframe.index} (step {cframe.step}): a contact "
-                            f"joins atom {a_id[a == b][0]} to itself; the box is too small for "
-                            "its cutoff")
+            raise DumpError(
+                f"{path}: frame {cframe.index} (step {cframe.step}): a contact "
+                f"joins atom {a_id[a == b][0]} to itself; the box is too small for "
+                "its cutoff"
+            )
         swap = a > b
         a[swap], b[swap] = b[swap], a[swap]
         force[swap] *= -1.0  # the record is the force ON the lower index BY the other
@@ -590,12 +661,17 @@ class _Conversion:
 
     def _wall_local_records(self, wframe: DumpFrame, pos: np.ndarray):
         path, wc = self.wall_contacts, self.wc
-        fix = ("Name the wall contacts dump's columns in wall_columns (for the recipe of "
-               "docs/importers.rst: preset='liggghts')")
+        fix = (
+            "Name the wall contacts dump's columns in wall_columns (for the recipe of "
+            "docs/importers.rst: preset='liggghts')"
+        )
         (i,) = require_columns(path, wframe, [wc["id"]], "wall_columns id", fix)
         fcols = require_columns(path, wframe, wc["force"], "wall_columns force", fix)
-        pcols = (require_columns(path, wframe, wc["point"], "wall_columns point", fix)
-                 if "point" in wc else None)
+        pcols = (
+            require_columns(path, wframe, wc["point"], "wall_columns point", fix)
+            if "point" in wc
+            else None
+        )
         ids = wframe.data[:, i].astype(np.int64)
         bead = np.searchsorted(self.ids, ids)
         bead[bead >= self.n] = 0
@@ -620,8 +696,10 @@ class _Conversion:
         """Projections of bead centres ``p`` on the drum (axis y through the origin)."""
         rho = np.hypot(p[:, 0], p[:, 2])
         if np.any(rho == 0.0):
-            raise DumpError(f"{self.atoms}: frame {frame.index}: a bead in wall contact "
-                            "sits on the drum axis; its contact point is undefined")
+            raise DumpError(
+                f"{self.atoms}: frame {frame.index}: a bead in wall contact "
+                "sits on the drum axis; its contact point is undefined"
+            )
         point = p.copy()
         point[:, 0] *= self.R / rho
         point[:, 2] *= self.R / rho
@@ -645,9 +723,14 @@ class _Conversion:
         wlocal = _LocalFrames(self.wall_contacts) if self.wall_contacts else None
         writer = None
         last_step = None
-        bar = tqdm(total=areader.size, unit="B", unit_scale=True, disable=(
-            None if progress is None else not progress), desc=os.path.basename(self.atoms),
-            leave=False)
+        bar = tqdm(
+            total=areader.size,
+            unit="B",
+            unit_scale=True,
+            disable=(None if progress is None else not progress),
+            desc=os.path.basename(self.atoms),
+            leave=False,
+        )
         try:
             for frame in areader:
                 if last_step is not None and frame.step <= last_step:
@@ -665,26 +748,36 @@ class _Conversion:
                 data = frame.data[order]
                 pos = self._positions(frame, data)
                 vel = self._vectors(data, self.vel_cols, self.velocity_u)
-                omega = (None if self.omega_cols is None
-                         else self._vectors(data, self.omega_cols, self.omega_u))
+                omega = (
+                    None
+                    if self.omega_cols is None
+                    else self._vectors(data, self.omega_cols, self.omega_u)
+                )
                 box = frame.box[self.perm] * self.length
                 box_len = box[:, 1] - box[:, 0]
                 periodic = frame.periodic[self.perm]
-                pairs, pforce, pbranch = (np.zeros((0, 2), np.int32), np.zeros((0, 3)),
-                                          np.zeros((0, 3)))
+                pairs, pforce, pbranch = (
+                    np.zeros((0, 2), np.int32),
+                    np.zeros((0, 3)),
+                    np.zeros((0, 3)),
+                )
                 if clocal is not None:
                     cframe = clocal.at(frame, self.atoms)
                     if cframe is None:
-                        self.notes.append(clocal.reader.truncated + "; the atoms frames from "
-                                          f"step {frame.step} on were dropped with it.")
+                        self.notes.append(
+                            clocal.reader.truncated + "; the atoms frames from "
+                            f"step {frame.step} on were dropped with it."
+                        )
                         break
                     pairs, pforce, pbranch = self._pair_records(cframe, pos, box_len, periodic)
                 wbead, wforce, wbranch = (np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3)))
                 if wlocal is not None:
                     wframe = wlocal.at(frame, self.atoms)
                     if wframe is None:
-                        self.notes.append(wlocal.reader.truncated + "; the atoms frames from "
-                                          f"step {frame.step} on were dropped with it.")
+                        self.notes.append(
+                            wlocal.reader.truncated + "; the atoms frames from "
+                            f"step {frame.step} on were dropped with it."
+                        )
                         break
                     wbead, wforce, wbranch = self._wall_local_records(wframe, pos)
                 elif self.wc is not None:
@@ -697,8 +790,11 @@ class _Conversion:
                     fdump = self._vectors(data, self.force_cols, self.force_u)
                     weight = 0.0 if self.g is None else self.mass[:, None] * self.g
                     residual = np.abs(fdump - contact_sum - weight).max() if self.n else 0.0
-                    scale = np.median(np.linalg.norm(np.concatenate([pforce, wforce]), axis=1)) if (
-                        pforce.shape[0] + wforce.shape[0]) else 0.0
+                    scale = (
+                        np.median(np.linalg.norm(np.concatenate([pforce, wforce]), axis=1))
+                        if (pforce.shape[0] + wforce.shape[0])
+                        else 0.0
+                    )
                     rel = residual / scale if scale > 0 else (0.0 if residual == 0 else math.inf)
                     if self.g is not None:
                         self.residuals.append((frame.step, float(residual), float(rel)))
@@ -712,25 +808,40 @@ class _Conversion:
                 if omega is not None:
                     ke += 0.5 * float(np.sum(self.inertia[:, None] * omega**2))
                 observables = dict(
-                    kinetic_energy=ke, contact_count=pairs.shape[0],
-                    wall_contact_count=wbead.size, head=float(pos[:, 2].max()),
+                    kinetic_energy=ke,
+                    contact_count=pairs.shape[0],
+                    wall_contact_count=wbead.size,
+                    head=float(pos[:, 2].max()),
                     shoulder=float(pos[touching, 2].max()) if touching.any() else math.nan,
                     centre_of_mass=(self.mass[:, None] * pos).sum(0) / self.mass.sum(),
-                    force_balance_residual=residual, force_balance_relative=rel,
+                    force_balance_residual=residual,
+                    force_balance_relative=rel,
                 )
                 writer.append(
-                    frame.step, frame.step * self.dt, position=pos, velocity=vel, force=force,
-                    angular_velocity=omega, pairs=pairs, pair_force=pforce, pair_branch=pbranch,
-                    wall_bead=wbead, wall_id=np.full(wbead.size, -1, np.int32), wall_force=wforce,
-                    wall_branch=wbranch, observables=observables,
+                    frame.step,
+                    frame.step * self.dt,
+                    position=pos,
+                    velocity=vel,
+                    force=force,
+                    angular_velocity=omega,
+                    pairs=pairs,
+                    pair_force=pforce,
+                    pair_branch=pbranch,
+                    wall_bead=wbead,
+                    wall_id=np.full(wbead.size, -1, np.int32),
+                    wall_force=wforce,
+                    wall_branch=wbranch,
+                    observables=observables,
                     box_edges=None if self.R is not None else box_len,
                 )
                 last_step = frame.step
                 bar.update(areader.bytes_read - bar.n)
             if writer is None:
-                raise DumpError(f"{self.atoms}: holds no complete frame"
-                                + (f" ({areader.truncated})" if areader.truncated else "")
-                                + "; nothing to convert")
+                raise DumpError(
+                    f"{self.atoms}: holds no complete frame"
+                    + (f" ({areader.truncated})" if areader.truncated else "")
+                    + "; nothing to convert"
+                )
             if areader.truncated:
                 self.notes.append(areader.truncated + ".")
             self._write_notes(writer)
@@ -748,16 +859,20 @@ class _Conversion:
             return ""
         first = self.residuals[0]
         worst = max(self.residuals, key=lambda r: r[2])
-        return (f"force balance (pair + wall records + m g vs the dumped force, per bead): "
-                f"first frame (step {first[0]}) {first[1]:.3g} N = {first[2]:.3g} of the median "
-                f"contact force; worst (step {worst[0]}) {worst[1]:.3g} N = {worst[2]:.3g}. "
-                "It closes to round-off only on a frame written at a run's set-up step: "
-                "pair/local re-evaluates the forces with end-of-step velocities.")
+        return (
+            f"force balance (pair + wall records + m g vs the dumped force, per bead): "
+            f"first frame (step {first[0]}) {first[1]:.3g} N = {first[2]:.3g} of the median "
+            f"contact force; worst (step {worst[0]}) {worst[1]:.3g} N = {worst[2]:.3g}. "
+            "It closes to round-off only on a frame written at a run's set-up step: "
+            "pair/local re-evaluates the forces with end-of-step velocities."
+        )
 
     def _write_notes(self, writer) -> None:
         if self.dropped_zero:
-            self.notes.append(f"contacts: {self.dropped_zero} dump local entries with zero "
-                              "force (pairs within the cutoff, not touching) were skipped.")
+            self.notes.append(
+                f"contacts: {self.dropped_zero} dump local entries with zero "
+                "force (pairs within the cutoff, not touching) were skipped."
+            )
         summary = self._balance_summary()
         if summary:
             self.notes.append(summary)
@@ -778,7 +893,8 @@ class _Conversion:
                 f"{len(self.residuals)} frame(s) (worst: step {worst[0]}, {worst[2]:.3g}). "
                 "Check contact_columns / wall_columns (the tangential part, the sign) and "
                 "gravity; frames not at a run's set-up step differ by O(dt)",
-                ForceBalanceWarning, stacklevel=3,
+                ForceBalanceWarning,
+                stacklevel=3,
             )
 
 
@@ -801,17 +917,20 @@ class _LocalFrames:
                     return None
                 raise DumpError(
                     f"{self.path}: has no frame at step {frame.step} (frame {frame.index} of "
-                    f"{atoms}); dump it every N steps with the N of the atoms dump")
+                    f"{atoms}); dump it every N steps with the N of the atoms dump"
+                )
             if prev is not None and self._frame.step <= prev:
                 raise DumpError(
                     f"{self.path}: frame {self._frame.index} (line {self._frame.line}) is at "
                     f"step {self._frame.step}, not after step {prev}: two runs appended; cut "
-                    "the file, or convert each run on its own")
+                    "the file, or convert each run on its own"
+                )
         if self._frame.step != frame.step:
             raise DumpError(
                 f"{self.path}: has no frame at step {frame.step} (frame {frame.index} of "
                 f"{atoms}; the next is at step {self._frame.step}); dump it every N steps with "
-                "the N of the atoms dump")
+                "the N of the atoms dump"
+            )
         return self._frame
 
 
@@ -841,18 +960,26 @@ class _WriterArgs:
             "drum_radius": c.R,
             "gravity": c.g,
             "source": c.engine,
-            "source_files": [record[k] for k in ("atoms", "contacts", "wall_contacts") if record[k]],
+            "source_files": [
+                record[k] for k in ("atoms", "contacts", "wall_contacts") if record[k]
+            ],
             "source_units": c.units,
             "column_mapping": json.dumps(record, sort_keys=True),
             "force_includes_gravity": bool(c.force_cols is not None and c.g is None),
         }
         edges = None
         if c.R is not None:
-            edges = np.array([2 * c.R, c.period if c.period else self.box[1, 1] - self.box[1, 0],
-                              2 * c.R])
+            edges = np.array(
+                [2 * c.R, c.period if c.period else self.box[1, 1] - self.box[1, 0], 2 * c.R]
+            )
         return dict(
-            radius=c.radius, mass=c.mass, species=np.zeros(c.n, np.int32),
-            scene_json=json.dumps(record, sort_keys=True), parameters=params,
-            period=c.period, box_edges=edges, angular_velocity=c.omega_cols is not None,
+            radius=c.radius,
+            mass=c.mass,
+            species=np.zeros(c.n, np.int32),
+            scene_json=json.dumps(record, sort_keys=True),
+            parameters=params,
+            period=c.period,
+            box_edges=edges,
+            angular_velocity=c.omega_cols is not None,
             observable_units={"force_balance_residual": "N", "force_balance_relative": "1"},
         )

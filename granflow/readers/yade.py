@@ -55,9 +55,23 @@ __all__ = ["EXPORTER", "YadeError", "convert"]
 #: the exporter to run inside YADE (a standalone file: numpy only)
 EXPORTER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "yade_export.py")
 _FORMAT = "granflow-yade-frames 1"
-_FRAME_KEYS = ("step", "time", "dt", "ids", "radius", "mass", "position", "velocity",
-               "angular_velocity", "force", "id1", "id2", "normal_force", "shear_force",
-               "contact_point")
+_FRAME_KEYS = (
+    "step",
+    "time",
+    "dt",
+    "ids",
+    "radius",
+    "mass",
+    "position",
+    "velocity",
+    "angular_velocity",
+    "force",
+    "id1",
+    "id2",
+    "normal_force",
+    "shear_force",
+    "contact_point",
+)
 
 
 class YadeError(DumpError):
@@ -76,12 +90,16 @@ def _frames(folder: str) -> tuple[dict, list[str]]:
     with open(meta_path) as f:
         meta = json.load(f)
     if meta.get("format") != _FORMAT:
-        raise YadeError(f"{meta_path}: format {meta.get('format')!r}, expected {_FORMAT!r}; "
-                        "export again with this granflow's yade_export.py")
+        raise YadeError(
+            f"{meta_path}: format {meta.get('format')!r}, expected {_FORMAT!r}; "
+            "export again with this granflow's yade_export.py"
+        )
     paths = sorted(glob.glob(os.path.join(folder, "frame_*.npz")))
     if not paths:
-        raise YadeError(f"{folder}: meta.json but no frame_*.npz; the YADE run exported no "
-                        "frame (is the PyRunner dead, or its iterPeriod longer than the run?)")
+        raise YadeError(
+            f"{folder}: meta.json but no frame_*.npz; the YADE run exported no "
+            "frame (is the PyRunner dead, or its iterPeriod longer than the run?)"
+        )
     return meta, paths
 
 
@@ -95,15 +113,23 @@ def _load(path: str) -> dict | None:
             return None
     missing = [k for k in _FRAME_KEYS if k not in data]
     if missing:
-        raise MissingDataError(f"{path}: no {', '.join(missing)} in the frame file; "
-                               "export again with granflow's yade_export.py")
+        raise MissingDataError(
+            f"{path}: no {', '.join(missing)} in the frame file; "
+            "export again with granflow's yade_export.py"
+        )
     return data
 
 
-def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
-            drum_radius: float | None = None, drum_axis: str = "y",
-            overwrite: bool = False, balance_tolerance: float = 1e-6,
-            progress: bool | None = None) -> str:
+def convert(
+    frames: str | os.PathLike,
+    output: str | os.PathLike,
+    *,
+    drum_radius: float | None = None,
+    drum_axis: str = "y",
+    overwrite: bool = False,
+    balance_tolerance: float = 1e-6,
+    progress: bool | None = None,
+) -> str:
     """Convert a folder of YADE frames (:mod:`granflow.readers.yade_export`) to H5MD.
 
     Parameters
@@ -159,8 +185,10 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
         if not (math.isfinite(R) and R > 0):
             raise ValueError(f"drum_radius={drum_radius!r}; expected a positive length in m")
     if os.path.exists(output) and not overwrite:
-        raise FileExistsError(f"{output}: file already exists; pass overwrite=True "
-                              "(--overwrite) to replace it, or choose another output path")
+        raise FileExistsError(
+            f"{output}: file already exists; pass overwrite=True "
+            "(--overwrite) to replace it, or choose another output path"
+        )
     meta, paths = _frames(folder)
     drum = {int(i) for i in meta.get("drum", meta.get("walls", []))}
     others = sorted({int(i) for i in meta.get("walls", [])} - drum)
@@ -168,33 +196,45 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
     cell = meta.get("periodic_cell")
     box_len = None if cell is None else np.array([cell[k][k] for k in range(3)])[perm]
     if cell is not None and np.any(np.abs(np.array(cell) - np.diag(np.diag(cell))) > 0):
-        raise YadeError(f"{folder}: the periodic cell is sheared ({cell}); only orthogonal "
-                        "cells are converted")
+        raise YadeError(
+            f"{folder}: the periodic cell is sheared ({cell}); only orthogonal cells are converted"
+        )
     gravity = np.asarray(meta.get("gravity", [0, 0, 0]), np.float64)[perm]
 
     directory = os.path.dirname(os.path.abspath(output))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(output)}.", suffix=".partial",
-                               dir=directory)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{os.path.basename(output)}.", suffix=".partial", dir=directory
+    )
     os.close(fd)
     notes, residuals = [], []
     writer = None
-    bar = tqdm(paths, disable=None if progress is None else not progress, leave=False,
-               desc=os.path.basename(folder.rstrip("/")), unit="frame")
+    bar = tqdm(
+        paths,
+        disable=None if progress is None else not progress,
+        leave=False,
+        desc=os.path.basename(folder.rstrip("/")),
+        unit="frame",
+    )
     try:
         last = None
         for k, path in enumerate(bar):
             fr = _load(path)
             if fr is None:
                 if k == len(paths) - 1:
-                    notes.append(f"{path}: cut off (a killed run); dropped, the frames before "
-                                 "it kept.")
+                    notes.append(
+                        f"{path}: cut off (a killed run); dropped, the frames before it kept."
+                    )
                     break
-                raise YadeError(f"{path}: unreadable (damaged), and frames follow it; export "
-                                "again, or move it away to convert the others")
+                raise YadeError(
+                    f"{path}: unreadable (damaged), and frames follow it; export "
+                    "again, or move it away to convert the others"
+                )
             step = int(fr["step"])
             if last is not None and step <= last:
-                raise YadeError(f"{path}: step {step} does not follow the previous frame's "
-                                f"{last}; two runs in one folder: give each its own folder")
+                raise YadeError(
+                    f"{path}: step {step} does not follow the previous frame's "
+                    f"{last}; two runs in one folder: give each its own folder"
+                )
             ids = fr["ids"].astype(np.int64)
             if writer is None:
                 order = np.argsort(ids, kind="stable")
@@ -207,26 +247,40 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
                 dt = float(fr["dt"])
                 period = None if box_len is None else float(box_len[1])
                 params = {
-                    "dt": dt, "bead_diameter": float(np.median(2 * radius)),
+                    "dt": dt,
+                    "bead_diameter": float(np.median(2 * radius)),
                     "particle_density": float(np.median(mass / (4 / 3 * np.pi * radius**3))),
-                    "drum_radius": R, "gravity": gravity, "source": "yade",
-                    "source_files": [os.path.abspath(folder)], "source_units": "si",
+                    "drum_radius": R,
+                    "gravity": gravity,
+                    "source": "yade",
+                    "source_files": [os.path.abspath(folder)],
+                    "source_units": "si",
                     "yade_version": str(meta.get("yade_version", "unknown")),
                     "force_includes_gravity": False,
-                    "column_mapping": json.dumps({"importer": "granflow.readers.yade",
-                                                  "folder": os.path.abspath(folder),
-                                                  "drum_axis": drum_axis,
-                                                  "force_on_id1": meta.get("force_on_id1")}),
+                    "column_mapping": json.dumps(
+                        {
+                            "importer": "granflow.readers.yade",
+                            "folder": os.path.abspath(folder),
+                            "drum_axis": drum_axis,
+                            "force_on_id1": meta.get("force_on_id1"),
+                        }
+                    ),
                 }
                 edges = None if R is None else np.array([2 * R, period or 0.0, 2 * R])
                 if edges is not None and not edges[1]:
                     edges[1] = float(np.ptp(fr["position"][:, perm[1]])) + 2 * radius.max()
                 writer = TrajectoryWriter(
-                    tmp, overwrite=True, radius=radius, mass=mass, species=np.zeros(n, np.int32),
-                    scene_json=params["column_mapping"], parameters=params, period=period,
-                    box_edges=edges, angular_velocity=True,
-                    observable_units={"force_balance_residual": "N",
-                                      "force_balance_relative": "1"},
+                    tmp,
+                    overwrite=True,
+                    radius=radius,
+                    mass=mass,
+                    species=np.zeros(n, np.int32),
+                    scene_json=params["column_mapping"],
+                    parameters=params,
+                    period=period,
+                    box_edges=edges,
+                    angular_velocity=True,
+                    observable_units={"force_balance_residual": "N", "force_balance_relative": "1"},
                 )
             else:
                 order = np.argsort(ids, kind="stable")
@@ -237,11 +291,16 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
                         f"{path}: step {step}: the spheres differ from the first frame's "
                         f"({lost.size} missing, first {lost[:1].tolist()}; {new.size} new, "
                         f"first {new[:1].tolist()}); granflow keeps one set of beads: "
-                        "convert the frames before bodies were added or erased separately")
-            pos, vel, omega, fdump = (fr[name][order][:, perm] for name in (
-                "position", "velocity", "angular_velocity", "force"))
+                        "convert the frames before bodies were added or erased separately"
+                    )
+            pos, vel, omega, fdump = (
+                fr[name][order][:, perm]
+                for name in ("position", "velocity", "angular_velocity", "force")
+            )
             # the interactions: ids -> bead indices (-1: not a sphere)
-            bead_of = np.full(int(max(ids.max(), fr["id1"].max(initial=0), fr["id2"].max(initial=0))) + 1, -1)
+            bead_of = np.full(
+                int(max(ids.max(), fr["id1"].max(initial=0), fr["id2"].max(initial=0))) + 1, -1
+            )
             bead_of[ref_ids] = np.arange(n)
             i1, i2 = bead_of[fr["id1"]], bead_of[fr["id2"]]
             f1 = -(fr["normal_force"] + fr["shear_force"])[:, perm]  # on id1 (YADE's Law2)
@@ -262,8 +321,9 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
             wbody = np.where(first, fr["id2"][one], fr["id1"][one])
             wforce = np.where(first[:, None], f1[one], -f1[one])
             wbranch = pos[wbead] - point[one]
-            wid = np.array([-1 if int(w) in drum else wall_index.get(int(w), -1) for w in wbody],
-                           np.int32)
+            wid = np.array(
+                [-1 if int(w) in drum else wall_index.get(int(w), -1) for w in wbody], np.int32
+            )
             total = np.zeros((n, 3))
             np.add.at(total, a, fp)
             np.add.at(total, b, -fp)
@@ -276,18 +336,32 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
             touching = np.zeros(n, bool)
             touching[wbead[wid == -1]] = True
             ke = 0.5 * float(np.sum(mass[:, None] * vel**2)) + 0.5 * float(
-                np.sum(0.4 * mass[:, None] * radius[:, None] ** 2 * omega**2))
+                np.sum(0.4 * mass[:, None] * radius[:, None] ** 2 * omega**2)
+            )
             writer.append(
-                step, float(fr["time"]), position=pos, velocity=vel, force=fdump,
-                angular_velocity=omega, pairs=np.stack([a, b], axis=1).astype(np.int32),
-                pair_force=fp, pair_branch=branch, wall_bead=wbead.astype(np.int32),
-                wall_id=wid, wall_force=wforce, wall_branch=wbranch,
+                step,
+                float(fr["time"]),
+                position=pos,
+                velocity=vel,
+                force=fdump,
+                angular_velocity=omega,
+                pairs=np.stack([a, b], axis=1).astype(np.int32),
+                pair_force=fp,
+                pair_branch=branch,
+                wall_bead=wbead.astype(np.int32),
+                wall_id=wid,
+                wall_force=wforce,
+                wall_branch=wbranch,
                 observables=dict(
-                    kinetic_energy=ke, contact_count=a.size, wall_contact_count=wbead.size,
+                    kinetic_energy=ke,
+                    contact_count=a.size,
+                    wall_contact_count=wbead.size,
                     head=float(pos[:, 2].max()),
                     shoulder=float(pos[touching, 2].max()) if touching.any() else math.nan,
                     centre_of_mass=(mass[:, None] * pos).sum(0) / mass.sum(),
-                    force_balance_residual=residual, force_balance_relative=rel),
+                    force_balance_residual=residual,
+                    force_balance_relative=rel,
+                ),
             )
             last = step
         if writer is None:
@@ -296,12 +370,17 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
         notes.append(
             f"force balance (pair + wall records vs O.forces.f, per bead): worst (step "
             f"{worst[0]}) {worst[1]:.3g} N = {worst[2]:.3g} of the median contact force, over "
-            f"{len(residuals)} frames.")
-        notes.append("velocities: YADE's leapfrog mid-step values (t - dt/2) when exported "
-                     "between InteractionLoop and NewtonIntegrator.")
-        writer.annotate(import_notes="\n".join(notes),
-                        force_balance_residual_max=max(r[1] for r in residuals),
-                        force_balance_relative_max=max(r[2] for r in residuals))
+            f"{len(residuals)} frames."
+        )
+        notes.append(
+            "velocities: YADE's leapfrog mid-step values (t - dt/2) when exported "
+            "between InteractionLoop and NewtonIntegrator."
+        )
+        writer.annotate(
+            import_notes="\n".join(notes),
+            force_balance_residual_max=max(r[1] for r in residuals),
+            force_balance_relative_max=max(r[2] for r in residuals),
+        )
         writer.close()
         os.replace(tmp, output)
     except BaseException:
@@ -323,7 +402,8 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
             f"step {worst[0]}, {worst[2]:.3g}). Export between InteractionLoop and "
             "NewtonIntegrator (after it, the positions have moved on), and check that the "
             "contact law applies -(normalForce + shearForce) to id1",
-            ForceBalanceWarning, stacklevel=2,
+            ForceBalanceWarning,
+            stacklevel=2,
         )
     return output
 
@@ -331,8 +411,9 @@ def convert(frames: str | os.PathLike, output: str | os.PathLike, *,
 def _main(argv=None) -> int:
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m granflow.readers.yade",
-                                description="granflow's YADE exporter and converter")
+    p = argparse.ArgumentParser(
+        prog="python -m granflow.readers.yade", description="granflow's YADE exporter and converter"
+    )
     p.add_argument("--exporter", action="store_true", help="print the exporter's path")
     args = p.parse_args(argv)
     if args.exporter:

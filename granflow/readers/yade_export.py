@@ -71,30 +71,48 @@ class GranflowExporter:
         spheres = [b for b in O.bodies if b is not None and isinstance(b.shape, yade.Sphere)]
         ids = np.array([b.id for b in spheres], np.int64)
         sphere = set(ids.tolist())
-        vec = lambda v: (v[0], v[1], v[2])
+
+        def vec(v):
+            return (v[0], v[1], v[2])
+
         data = {
-            "step": np.int64(O.iter), "time": np.float64(O.time), "dt": np.float64(O.dt),
+            "step": np.int64(O.iter),
+            "time": np.float64(O.time),
+            "dt": np.float64(O.dt),
             "ids": ids,
             "radius": np.array([b.shape.radius for b in spheres], np.float64),
             "mass": np.array([b.state.mass for b in spheres], np.float64),
             "position": np.array([vec(b.state.pos) for b in spheres], np.float64).reshape(-1, 3),
             "velocity": np.array([vec(b.state.vel) for b in spheres], np.float64).reshape(-1, 3),
-            "angular_velocity": np.array([vec(b.state.angVel) for b in spheres],
-                                         np.float64).reshape(-1, 3),
+            "angular_velocity": np.array(
+                [vec(b.state.angVel) for b in spheres], np.float64
+            ).reshape(-1, 3),
             # sync: per-thread force buffers summed first (OpenMP builds; a no-op after)
-            "force": np.array([vec(O.forces.f(b.id, sync=True)) for b in spheres],
-                              np.float64).reshape(-1, 3),
+            "force": np.array(
+                [vec(O.forces.f(b.id, sync=True)) for b in spheres], np.float64
+            ).reshape(-1, 3),
         }
         rows = []
         for i in O.interactions:
             if not i.isReal or (i.id1 not in sphere and i.id2 not in sphere):
                 continue
-            rows.append((i.id1, i.id2, *vec(i.phys.normalForce), *vec(i.phys.shearForce),
-                         *vec(i.geom.contactPoint)))
+            rows.append(
+                (
+                    i.id1,
+                    i.id2,
+                    *vec(i.phys.normalForce),
+                    *vec(i.phys.shearForce),
+                    *vec(i.geom.contactPoint),
+                )
+            )
         table = np.array(rows, np.float64).reshape(-1, 11)
-        data.update(id1=table[:, 0].astype(np.int64), id2=table[:, 1].astype(np.int64),
-                    normal_force=table[:, 2:5], shear_force=table[:, 5:8],
-                    contact_point=table[:, 8:11])
+        data.update(
+            id1=table[:, 0].astype(np.int64),
+            id2=table[:, 1].astype(np.int64),
+            normal_force=table[:, 2:5],
+            shear_force=table[:, 5:8],
+            contact_point=table[:, 8:11],
+        )
         if self.frames == 0:
             self._meta(O, yade, sphere)
         path = os.path.join(self.folder, f"frame_{O.iter:010d}.npz")
@@ -114,7 +132,9 @@ class GranflowExporter:
             cell = [[float(h[r, c]) for c in range(3)] for r in range(3)]
         meta = {
             "format": FORMAT,
-            "yade_version": getattr(yade.config, "version", "unknown") if hasattr(yade, "config") else "unknown",
+            "yade_version": getattr(yade.config, "version", "unknown")
+            if hasattr(yade, "config")
+            else "unknown",
             "units": "si",
             "gravity": gravity,
             "periodic_cell": cell,

@@ -137,8 +137,11 @@ def open_source(source, *, bin_size: float, first_frame, chunks=None):
     if first_frame == "auto":
         chosen = [_steady_frame(o) for _, o in obs if o is not None]
         first = max((c[0] for c in chosen), default=0)
-        how = "; ".join(c[1] for c in chosen) if len(chosen) == 1 else (
-            f"from frame {first} (latest steady frame over the runs)")
+        how = (
+            "; ".join(c[1] for c in chosen)
+            if len(chosen) == 1
+            else (f"from frame {first} (latest steady frame over the runs)")
+        )
     else:
         first = int(first_frame or 0)
         how = f"from frame {first}" if first else "all frames"
@@ -153,7 +156,6 @@ def open_source(source, *, bin_size: float, first_frame, chunks=None):
 
         ds = open_sweep(paths, bin_size=bin_size, first_frame=first or None, chunks=chunks)
     return ds, obs, how
-
 
 
 def page_info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
@@ -172,7 +174,9 @@ def page_info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
         info["axial period"] = f"{float(a['period']) * 1e3:g} mm"
     if "time" in ds.dims:
         t = ds["time"].values
-        info["snapshots"] = f"{ds.sizes['time']} ({float(np.min(t)):.4g} s – {float(np.max(t)):.4g} s)"
+        info["snapshots"] = (
+            f"{ds.sizes['time']} ({float(np.min(t)):.4g} s – {float(np.max(t)):.4g} s)"
+        )
     info["frames analysed"] = frames_how
     if any(str(v).startswith("moment_") for v in ds.data_vars):
         info["pooling"] = f"windows of {window} snapshots (moments summed exactly)"

@@ -54,31 +54,66 @@ def _plt():
 
 
 _MAPS = [
-    ("map_speed", "speed", "Speed |v| of the bins, mean over the pooled windows (thesis Fig. 5.2)."),
-    ("map_stress_kinetic", "stress_kinetic_norm",
-     "Magnitude of the kinetic stress |σk| (log scale; Fig. 5.3): large only in the "
-     "collisional flowing layer."),
-    ("map_stress_contact", "stress_contact_norm",
-     "Magnitude of the contact stress |σc| (Fig. 5.4): it grows with depth."),
-    ("map_shear_stress", "shear_stress_norm", "Magnitude of the shear stress |τ| = |σ + pI| (Fig. 5.5)."),
+    (
+        "map_speed",
+        "speed",
+        "Speed |v| of the bins, mean over the pooled windows (thesis Fig. 5.2).",
+    ),
+    (
+        "map_stress_kinetic",
+        "stress_kinetic_norm",
+        "Magnitude of the kinetic stress |σk| (log scale; Fig. 5.3): large only in the "
+        "collisional flowing layer.",
+    ),
+    (
+        "map_stress_contact",
+        "stress_contact_norm",
+        "Magnitude of the contact stress |σc| (Fig. 5.4): it grows with depth.",
+    ),
+    (
+        "map_shear_stress",
+        "shear_stress_norm",
+        "Magnitude of the shear stress |τ| = |σ + pI| (Fig. 5.5).",
+    ),
     ("map_pressure", "pressure", "Pressure p = −tr σ / 3 (tension-positive stress)."),
-    ("map_packing_fraction", "packing_fraction",
-     "Packing fraction φ from the exact sphere ∩ bin volumes."),
-    ("map_velocity_gradient", "velocity_gradient_norm",
-     "Magnitude of the velocity gradient |L| from the regression in each bin."),
-    ("map_velocity_gradient_error", "velocity_gradient_relative_error",
-     "Relative standard error of the regression |S_L| / |L| (log scale)."),
-    ("map_inertial_number", "inertial_number",
-     "Inertial number I = √2 |D| d √(ρp / p) (log scale); quasi-static below 1e-2, "
-     "collisional above 0.2."),
-    ("map_divergence", "divergence",
-     "Divergence of the velocity div v = tr D (Fig. 6.1): the incompressibility test."),
-    ("map_compressibility", "compressibility",
-     "Volumetric over deviatoric strain rate |D_vol| / |D_dev| (log scale): ≪ 1 where "
-     "the flow is incompressible."),
-    ("map_coaxiality", "coaxiality",
-     "Coaxiality θ (degrees) between the principal directions of τ and D in the (x, z) "
-     "plane (Fig. 6.4); blank where either has repeated eigenvalues."),
+    (
+        "map_packing_fraction",
+        "packing_fraction",
+        "Packing fraction φ from the exact sphere ∩ bin volumes.",
+    ),
+    (
+        "map_velocity_gradient",
+        "velocity_gradient_norm",
+        "Magnitude of the velocity gradient |L| from the regression in each bin.",
+    ),
+    (
+        "map_velocity_gradient_error",
+        "velocity_gradient_relative_error",
+        "Relative standard error of the regression |S_L| / |L| (log scale).",
+    ),
+    (
+        "map_inertial_number",
+        "inertial_number",
+        "Inertial number I = √2 |D| d √(ρp / p) (log scale); quasi-static below 1e-2, "
+        "collisional above 0.2.",
+    ),
+    (
+        "map_divergence",
+        "divergence",
+        "Divergence of the velocity div v = tr D (Fig. 6.1): the incompressibility test.",
+    ),
+    (
+        "map_compressibility",
+        "compressibility",
+        "Volumetric over deviatoric strain rate |D_vol| / |D_dev| (log scale): ≪ 1 where "
+        "the flow is incompressible.",
+    ),
+    (
+        "map_coaxiality",
+        "coaxiality",
+        "Coaxiality θ (degrees) between the principal directions of τ and D in the (x, z) "
+        "plane (Fig. 6.4); blank where either has repeated eigenvalues.",
+    ),
 ]
 
 
@@ -133,8 +168,9 @@ def _axes_grid(n: int):
         return fig, [ax]
     ncols = min(3, n)
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.8 * nrows), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(4.2 * ncols, 3.8 * nrows), squeeze=False, layout="constrained"
+    )
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     return fig, list(axes.flat)[:n]
@@ -191,15 +227,16 @@ def _draw_law(ctx: Context, family: str):
     draw = plot.plot_friction if family == "friction" else plot.plot_packing
     draw(ctx.pooled, fits=fits, ax=ax)
     if failures:
-        ax.set_title("not fitted: " + ", ".join(f.split(" (")[0] for f in failures),
-                     fontsize="small")
+        ax.set_title(
+            "not fitted: " + ", ".join(f.split(" (")[0] for f in failures), fontsize="small"
+        )
     lines = []
     for law, fit in fits.items():
         pars = ", ".join(
             f"{p} = {float(v):.4g} ± {float(e):.2g}"
-            for p, v, e in zip(fit["param"].values, fit["value"].values, fit["stderr"].values))
-        lines.append(f"{law:<12s} {pars}   RMSE {float(fit['rmse']):.4g}, "
-                     f"n = {int(fit['n'])} bins")
+            for p, v, e in zip(fit["param"].values, fit["value"].values, fit["stderr"].values)
+        )
+        lines.append(f"{law:<12s} {pars}   RMSE {float(fit['rmse']):.4g}, n = {int(fit['n'])} bins")
     lines += [f"{f.split(' (')[0]:<12s} not fitted: {f.split(' (', 1)[1][:-1]}" for f in failures]
     # every law is fitted to the same selection, so one grouping line serves them all
     groupings = sorted({str(fit.attrs.get("grouping", "")) for fit in fits.values()} - {""})
@@ -269,8 +306,10 @@ def _scaling_lines(runs, fits) -> str:
         v = {str(p): float(x) for p, x in zip(fit["param"].values, fit["value"].values)}
         lo, hi = (float(fit[k].sel(param="m")) for k in ("ci_low", "ci_high"))
         head = f"{rpm:g} rpm: " if rpm is not None else ""
-        lines.append(f"{head}m = {v['m']:.3f} (95 % CI {lo:.3f} – {hi:.3f}), a = {v['a']:.3g}, "
-                     f"<v_t> ~ h^{2 * v['m'] - 1:.2f}, n = {int(fit['n'])} slices")
+        lines.append(
+            f"{head}m = {v['m']:.3f} (95 % CI {lo:.3f} – {hi:.3f}), a = {v['a']:.3g}, "
+            f"<v_t> ~ h^{2 * v['m'] - 1:.2f}, n = {int(fit['n'])} slices"
+        )
     return "\n".join(lines)
 
 
@@ -287,8 +326,10 @@ def _draw_ellipse(ctx: Context):
         angle = abs(float(rep["angle"]))
         _title(ax, rpm, f"repose {angle:.1f}°")
         head = f"{rpm:g} rpm: " if rpm is not None else ""
-        lines.append(f"{head}dynamic angle of repose {angle:.2f}°, semi-axes "
-                     f"{float(rep['semi_major']) * 1e3:.1f} mm × {float(rep['semi_minor']) * 1e3:.1f} mm")
+        lines.append(
+            f"{head}dynamic angle of repose {angle:.2f}°, semi-axes "
+            f"{float(rep['semi_major']) * 1e3:.1f} mm × {float(rep['semi_minor']) * 1e3:.1f} mm"
+        )
     return fig, "\n".join(lines)
 
 
@@ -296,16 +337,17 @@ def _draw_series(ctx: Context):
     from granflow import features, plot
 
     if not ctx.observables:
-        raise KeyError("no /observables series in the run file(s) (head, shoulder, "
-                       "centre_of_mass)")
+        raise KeyError("no /observables series in the run file(s) (head, shoulder, centre_of_mass)")
     fig, axes = _axes_grid(len(ctx.observables))
     lines = []
     for ax, (rpm, obs) in zip(axes, ctx.observables):
         head = f"{float(rpm):g} rpm: " if rpm is not None else ""
         try:
             steady = features.steady_state(obs)
-            lines.append(f"{head}steady from frame {int(steady['first_frame'])} "
-                         f"(t = {float(steady['first_time']):.4g} s)")
+            lines.append(
+                f"{head}steady from frame {int(steady['first_frame'])} "
+                f"(t = {float(steady['first_time']):.4g} s)"
+            )
         except Exception as exc:  # noqa: BLE001 - a run still settling: no marker
             steady = None
             lines.append(f"{head}no steady state detected: {exc}")
@@ -319,30 +361,59 @@ def _draw_series(ctx: Context):
 def _figure_specs() -> list[tuple[str, str, Callable[[Context], Any]]]:
     specs = [(name, caption, _map_figure(q)) for name, q, caption in _MAPS]
     specs += [
-        ("surfaces", "Equilibrium surface (white: minimum |v| along lines through the bed, "
-         "thesis Algorithm 2) and free surface (red dashed: upper boundary of the occupied "
-         "bins) over |v| (Fig. 7.1).", _draw_surfaces),
-        ("slices", "The 20 slices through the middle 80 % of the flowing layer (s = 10), "
-         "normal to the free surface, over |v|.", _draw_slices),
-        ("friction_law", "Effective friction μ = |τ|_J / p (Jop's norm) against the inertial "
-         "number, one point per bin (its mean over the pooled windows that pass the "
-         "selection): the samples the laws are fitted to. Coloured by θ, with the fitted "
-         "linear (da Cruz), sigmoid (Jop) and log-linear laws; below, each law's "
-         "parameters, n (bins fitted) and how the samples were grouped.",
-         lambda c: _draw_law(c, "friction")),
-        ("packing_law", "Packing fraction φ against the inertial number, one point per bin "
-         "(its mean over the pooled windows that pass the selection), as fitted, with the "
-         "fitted linear, power (Hatano) and exponential (Pathmathas) laws; below, n (bins "
-         "fitted) and the grouping.", lambda c: _draw_law(c, "packing")),
-        ("coaxiality_histogram", "Histogram of the coaxiality θ on logarithmic bins "
-         "(Fig. 6.8).", _draw_coaxiality_histogram),
-        ("scaling", "Thickness–flux scaling √Q* = a (h/d)^m along the slices, with the 95 % "
-         "interval of m (Table 7.1).", _draw_scaling),
-        ("ellipse", "Ellipse fitted to the equilibrium surface (Halir & Flusser); the angle "
-         "of its semi-major axis is the global dynamic angle of repose.", _draw_ellipse),
-        ("settling", "Head H_h (max z of the beads), departure shoulder H_d (max z of the beads "
-         "touching the drum) and centre of mass H_c against time (thesis §3.4.3).",
-         _draw_series),
+        (
+            "surfaces",
+            "Equilibrium surface (white: minimum |v| along lines through the bed, "
+            "thesis Algorithm 2) and free surface (red dashed: upper boundary of the occupied "
+            "bins) over |v| (Fig. 7.1).",
+            _draw_surfaces,
+        ),
+        (
+            "slices",
+            "The 20 slices through the middle 80 % of the flowing layer (s = 10), "
+            "normal to the free surface, over |v|.",
+            _draw_slices,
+        ),
+        (
+            "friction_law",
+            "Effective friction μ = |τ|_J / p (Jop's norm) against the inertial "
+            "number, one point per bin (its mean over the pooled windows that pass the "
+            "selection): the samples the laws are fitted to. Coloured by θ, with the fitted "
+            "linear (da Cruz), sigmoid (Jop) and log-linear laws; below, each law's "
+            "parameters, n (bins fitted) and how the samples were grouped.",
+            lambda c: _draw_law(c, "friction"),
+        ),
+        (
+            "packing_law",
+            "Packing fraction φ against the inertial number, one point per bin "
+            "(its mean over the pooled windows that pass the selection), as fitted, with the "
+            "fitted linear, power (Hatano) and exponential (Pathmathas) laws; below, n (bins "
+            "fitted) and the grouping.",
+            lambda c: _draw_law(c, "packing"),
+        ),
+        (
+            "coaxiality_histogram",
+            "Histogram of the coaxiality θ on logarithmic bins (Fig. 6.8).",
+            _draw_coaxiality_histogram,
+        ),
+        (
+            "scaling",
+            "Thickness–flux scaling √Q* = a (h/d)^m along the slices, with the 95 % "
+            "interval of m (Table 7.1).",
+            _draw_scaling,
+        ),
+        (
+            "ellipse",
+            "Ellipse fitted to the equilibrium surface (Halir & Flusser); the angle "
+            "of its semi-major axis is the global dynamic angle of repose.",
+            _draw_ellipse,
+        ),
+        (
+            "settling",
+            "Head H_h (max z of the beads), departure shoulder H_d (max z of the beads "
+            "touching the drum) and centre of mass H_c against time (thesis §3.4.3).",
+            _draw_series,
+        ),
     ]
     return specs
 
@@ -351,8 +422,14 @@ FIGURES: tuple[str, ...] = tuple(name for name, _, _ in _figure_specs())
 """Names (PNG stems) of the figures a report writes, in order."""
 
 
-def draw_figures(ctx: Context, out_dir: pathlib.Path, *, only: Sequence[str] | None = None,
-                 dpi: int = 100, progress: bool = False) -> list[Figure]:
+def draw_figures(
+    ctx: Context,
+    out_dir: pathlib.Path,
+    *,
+    only: Sequence[str] | None = None,
+    dpi: int = 100,
+    progress: bool = False,
+) -> list[Figure]:
     """Draw every figure of :data:`FIGURES` (or ``only`` those) into ``out_dir`` as PNGs.
 
     Parameters

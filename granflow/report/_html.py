@@ -52,27 +52,31 @@ pre.details { font-size: 0.8em; background: #f6f6f6; padding: 0.5em; white-space
 
 def page(title: str, info: dict[str, str], figures: list[Figure], out_dir: pathlib.Path) -> str:
     """The text of ``index.html``: the parameters table, then each figure or its note."""
-    rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
-                     for k, v in info.items())
+    rows = "\n".join(
+        f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in info.items()
+    )
     items = []
     for f in figures:
         cap = html.escape(f.caption)
         if f.ok:
             src = html.escape(f.path.relative_to(out_dir).as_posix())
-            details = (f'<pre class="details">{html.escape(f.details)}</pre>'
-                       if f.details else "")
-            items.append(f'<figure id="{f.name}"><img src="{src}" alt="{html.escape(f.name)}">'
-                         f"<figcaption><b>{html.escape(f.name)}</b>. {cap}</figcaption>"
-                         f"{details}</figure>")
+            details = f'<pre class="details">{html.escape(f.details)}</pre>' if f.details else ""
+            items.append(
+                f'<figure id="{f.name}"><img src="{src}" alt="{html.escape(f.name)}">'
+                f"<figcaption><b>{html.escape(f.name)}</b>. {cap}</figcaption>"
+                f"{details}</figure>"
+            )
         else:
-            items.append(f'<figure id="{f.name}" class="note"><figcaption><b>{html.escape(f.name)}'
-                         f"</b>. {cap}</figcaption><p>Not drawn for this data: "
-                         f"<code>{html.escape(f.note or '')}</code></p></figure>")
+            items.append(
+                f'<figure id="{f.name}" class="note"><figcaption><b>{html.escape(f.name)}'
+                f"</b>. {cap}</figcaption><p>Not drawn for this data: "
+                f"<code>{html.escape(f.note or '')}</code></p></figure>"
+            )
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
         f"<h1>{html.escape(title)}</h1>\n<table>{rows}</table>\n"
-        f"<div class=\"grid\">\n" + "\n".join(items) + "\n</div>\n</body></html>\n"
+        f'<div class="grid">\n' + "\n".join(items) + "\n</div>\n</body></html>\n"
     )
 
 
@@ -104,15 +108,28 @@ def remove_written(out_dir: pathlib.Path, created: bool) -> None:
             out_dir.rmdir()
 
 
-def write_page(out_dir: pathlib.Path, title: str, info: dict[str, str],
-               figures: list[Figure]) -> Report:
+def write_page(
+    out_dir: pathlib.Path, title: str, info: dict[str, str], figures: list[Figure]
+) -> Report:
     """Write ``index.html`` and ``report.json`` into ``out_dir``; the :class:`Report`."""
     index = out_dir / "index.html"
     index.write_text(page(title, info, figures, out_dir), encoding="utf-8")
     # the same page as data, for scripts comparing runs
-    summary = {"title": title, "info": info, "figures": [
-        {"name": f.name, "caption": f.caption, "png": f.path.name if f.ok else None,
-         "note": f.note, "details": f.details} for f in figures]}
-    (out_dir / "report.json").write_text(json.dumps(summary, indent=1, ensure_ascii=False),
-                                         encoding="utf-8")
+    summary = {
+        "title": title,
+        "info": info,
+        "figures": [
+            {
+                "name": f.name,
+                "caption": f.caption,
+                "png": f.path.name if f.ok else None,
+                "note": f.note,
+                "details": f.details,
+            }
+            for f in figures
+        ],
+    }
+    (out_dir / "report.json").write_text(
+        json.dumps(summary, indent=1, ensure_ascii=False), encoding="utf-8"
+    )
     return Report(index=index, figures=figures)

@@ -117,8 +117,9 @@ def report(
             title += f": {pathlib.Path(source).name}"
     created = make_folder(out_dir)
     try:
-        figures = draw_figures(Context(ds, obs, window), out_dir, only=only, dpi=dpi,
-                               progress=progress)
+        figures = draw_figures(
+            Context(ds, obs, window), out_dir, only=only, dpi=dpi, progress=progress
+        )
         return write_page(out_dir, title, page_info(ds, window, frames_how), figures)
     except OSError as exc:  # a read-only or full folder: leave nothing half-written
         remove_written(out_dir, created)

@@ -17,8 +17,9 @@ from ._run import sweep
 
 __all__ = ["add_parser"]
 
-DESCRIPTION = ("``granflow sweep``: the test space of the reference, nine drum speeds on "
-               "dask.distributed.")
+DESCRIPTION = (
+    "``granflow sweep``: the test space of the reference, nine drum speeds on dask.distributed."
+)
 
 # Scene.drum parameters set by the sweep itself or not expressible as one flag
 _NOT_FLAGS = {"rpm", "seed", "material", "drum_material", "gravity"}
@@ -31,8 +32,12 @@ def _scene_parameters() -> list[tuple[str, Any, str]]:
 
         sig = inspect.signature(Scene.drum)
     except (ImportError, AttributeError):  # engine not in this build: the pinned set
-        return [("drum_diameter", 0.15, "float"), ("drum_length", 0.024, "float"),
-                ("bead_diameter", 0.003, "float"), ("fill", 0.4, "float")]
+        return [
+            ("drum_diameter", 0.15, "float"),
+            ("drum_length", 0.024, "float"),
+            ("bead_diameter", 0.003, "float"),
+            ("fill", 0.4, "float"),
+        ]
     out = []
     for name, par in sig.parameters.items():
         if name in _NOT_FLAGS or par.kind in (par.VAR_KEYWORD, par.VAR_POSITIONAL):
@@ -60,15 +65,27 @@ def _command(args: argparse.Namespace) -> int:
             scene[name] = value
     try:
         seeds = [int(s) for s in str(args.seeds).split(",") if s.strip()]
-        res = sweep(args.rpm, args.output, scene=scene, seeds=seeds, settle=args.settle,
-                    duration=args.duration, snapshot_every=args.snapshot_every,
-                    settle_snapshot_every=args.settle_snapshot_every, dt=args.dt,
-                    scheduler=args.scheduler, workers=args.workers, threads=args.threads)
+        res = sweep(
+            args.rpm,
+            args.output,
+            scene=scene,
+            seeds=seeds,
+            settle=args.settle,
+            duration=args.duration,
+            snapshot_every=args.snapshot_every,
+            settle_snapshot_every=args.settle_snapshot_every,
+            dt=args.dt,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            threads=args.threads,
+        )
     except (SweepError, ValueError, FileNotFoundError) as exc:
         print(f"granflow sweep: error: {exc}")
         return 1
-    print(f"{len(res.rpm)} speeds x {len(res.seeds)} seed(s) in {res.seconds:.1f} s "
-          f"({len(res.reused)} run files reused)")
+    print(
+        f"{len(res.rpm)} speeds x {len(res.seeds)} seed(s) in {res.seconds:.1f} s "
+        f"({len(res.reused)} run files reused)"
+    )
     for paths in res.runs.values():
         for p in paths:
             print(p)
@@ -78,35 +95,75 @@ def _command(args: argparse.Namespace) -> int:
 def add_parser(subparsers) -> None:
     """Register ``granflow sweep --rpm 7:63:7 -o DIR [scene flags] ...``."""
     parser = subparsers.add_parser(
-        "sweep", help="run the test space (several drum speeds) on dask.distributed",
+        "sweep",
+        help="run the test space (several drum speeds) on dask.distributed",
         description=DESCRIPTION,
     )
-    parser.add_argument("--rpm", default="7:63:7",
-                        help="speeds: start:stop:step (stop included) or a list (default 7:63:7)")
+    parser.add_argument(
+        "--rpm",
+        default="7:63:7",
+        help="speeds: start:stop:step (stop included) or a list (default 7:63:7)",
+    )
     parser.add_argument("-o", "--output", default="sweep", help="output folder (default sweep/)")
-    parser.add_argument("--settle", type=float, default=1.0,
-                        help="simulated seconds of settling at each speed (default 1.0)")
-    parser.add_argument("--duration", type=float, default=2.0,
-                        help="simulated seconds recorded at each speed (default 2.0)")
-    parser.add_argument("--snapshot-every", type=int, default=10_000,
-                        help="steps between snapshots (default 10000)")
-    parser.add_argument("--settle-snapshot-every", type=int, default=None,
-                        help="steps between snapshots while settling (default --snapshot-every)")
-    parser.add_argument("--dt", type=float, default=None, help="time step in s (default: engine rule)")
-    parser.add_argument("--seeds", default="0", help="comma-separated seeds, one chain each (default 0)")
-    parser.add_argument("--scheduler", default=None,
-                        help="address of an existing dask scheduler (default: a LocalCluster)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="LocalCluster worker processes (default: CPU count)")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="numba threads per simulation (default: CPUs // workers)")
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=1.0,
+        help="simulated seconds of settling at each speed (default 1.0)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=2.0,
+        help="simulated seconds recorded at each speed (default 2.0)",
+    )
+    parser.add_argument(
+        "--snapshot-every", type=int, default=10_000, help="steps between snapshots (default 10000)"
+    )
+    parser.add_argument(
+        "--settle-snapshot-every",
+        type=int,
+        default=None,
+        help="steps between snapshots while settling (default --snapshot-every)",
+    )
+    parser.add_argument(
+        "--dt", type=float, default=None, help="time step in s (default: engine rule)"
+    )
+    parser.add_argument(
+        "--seeds", default="0", help="comma-separated seeds, one chain each (default 0)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of an existing dask scheduler (default: a LocalCluster)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="LocalCluster worker processes (default: CPU count)",
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="numba threads per simulation (default: CPUs // workers)",
+    )
     group = parser.add_argument_group("scene (granflow.Scene.drum parameters)")
     for name, default, ann in _scene_parameters():
         flag = "--" + name.replace("_", "-")
         if isinstance(default, bool):
-            group.add_argument(flag, action="store_true", default=default,
-                               help=f"Scene.drum {name} (default {default})")
+            group.add_argument(
+                flag,
+                action="store_true",
+                default=default,
+                help=f"Scene.drum {name} (default {default})",
+            )
         else:
-            group.add_argument(flag, type=_flag_type(default, ann), default=default,
-                               help=f"Scene.drum {name} (default {default})")
+            group.add_argument(
+                flag,
+                type=_flag_type(default, ann),
+                default=default,
+                help=f"Scene.drum {name} (default {default})",
+            )
     parser.set_defaults(func=_command)

@@ -71,7 +71,9 @@ def parse_rpm(text: str | Sequence[float]) -> list[float]:
                 "comma-separated list (e.g. 7,35,63) of positive speeds in rpm"
             ) from None
     if not values or any(not np.isfinite(v) or v <= 0 for v in values):
-        raise SweepError(f"--rpm {text!r}: expected at least one positive speed in rpm, got {values}")
+        raise SweepError(
+            f"--rpm {text!r}: expected at least one positive speed in rpm, got {values}"
+        )
     if len(set(values)) != len(values):
         raise SweepError(f"--rpm {text!r}: speeds repeat ({values}); give each speed once")
     return sorted(values)
@@ -146,27 +148,39 @@ def plan(
     rpms = parse_rpm(rpm if isinstance(rpm, str) else list(rpm))
     out = pathlib.Path(out_dir)
     if settle <= 0 or duration <= 0:
-        raise SweepError(f"settle and duration must be positive (s); got settle={settle}, "
-                         f"duration={duration}")
+        raise SweepError(
+            f"settle and duration must be positive (s); got settle={settle}, duration={duration}"
+        )
     if snapshot_every < 1:
         raise SweepError(f"snapshot_every must be a positive number of steps, got {snapshot_every}")
     scene = dict(scene or {})
     bad = {"rpm", "seed"} & set(scene)
     if bad:
-        raise SweepError(f"scene parameters {sorted(bad)} are set by the sweep itself (rpm= and "
-                         "seeds=); remove them from scene")
+        raise SweepError(
+            f"scene parameters {sorted(bad)} are set by the sweep itself (rpm= and "
+            "seeds=); remove them from scene"
+        )
     chains = []
     for seed in seeds:
         base = out if len(seeds) == 1 else out / f"seed{seed}"
         chain = []
         for k, r in enumerate(rpms):
             name = rpm_name(r) + ".h5"
-            chain.append(RunSpec(
-                rpm=r, seed=int(seed), index=k,
-                settle_path=str(base / "settle" / name), run_path=str(base / name),
-                settle=float(settle), duration=float(duration),
-                snapshot_every=int(snapshot_every),
-                settle_snapshot_every=int(settle_snapshot_every or snapshot_every),
-                dt=dt, threads=threads, scene=scene))
+            chain.append(
+                RunSpec(
+                    rpm=r,
+                    seed=int(seed),
+                    index=k,
+                    settle_path=str(base / "settle" / name),
+                    run_path=str(base / name),
+                    settle=float(settle),
+                    duration=float(duration),
+                    snapshot_every=int(snapshot_every),
+                    settle_snapshot_every=int(settle_snapshot_every or snapshot_every),
+                    dt=dt,
+                    threads=threads,
+                    scene=scene,
+                )
+            )
         chains.append(chain)
     return chains

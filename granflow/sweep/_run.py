@@ -80,13 +80,29 @@ def _simulate(scene, path: pathlib.Path, duration: float, spec: RunSpec, every: 
     from granflow.h5md import has_checkpoint
 
     if path.exists() and has_checkpoint(path):
-        gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
-                    resume=True, progress=False, threads=spec.threads)
+        gf.simulate(
+            scene,
+            path,
+            duration=duration,
+            dt=spec.dt,
+            snapshot_every=every,
+            resume=True,
+            progress=False,
+            threads=spec.threads,
+        )
         return str(path)
     # no file, or one killed before its first complete checkpoint: it holds at most the
     # initial frame, which starting again rewrites exactly, so nothing is lost
-    gf.simulate(scene, path, duration=duration, dt=spec.dt, snapshot_every=every,
-                progress=False, threads=spec.threads, overwrite=True)
+    gf.simulate(
+        scene,
+        path,
+        duration=duration,
+        dt=spec.dt,
+        snapshot_every=every,
+        progress=False,
+        threads=spec.threads,
+        overwrite=True,
+    )
     return str(path)
 
 
@@ -98,8 +114,9 @@ def _settle_task(spec: RunSpec, previous: str | None) -> str:
         scene = gf.Scene.drum(rpm=spec.rpm, seed=spec.seed, **spec.scene)
     else:
         scene = gf.Scene.from_run(previous, frame=-1, rpm=spec.rpm)
-    return _simulate(scene, pathlib.Path(spec.settle_path), spec.settle, spec,
-                     spec.settle_snapshot_every)
+    return _simulate(
+        scene, pathlib.Path(spec.settle_path), spec.settle, spec, spec.settle_snapshot_every
+    )
 
 
 def _production_task(spec: RunSpec, settled: str) -> str:
@@ -202,17 +219,31 @@ def sweep(
 
     t0 = _time.perf_counter()
     rpms = parse_rpm(rpm) if isinstance(rpm, str) else parse_rpm(list(rpm))
-    chains = plan(rpms, out_dir, seeds=seeds, scene=scene, settle=settle, duration=duration,
-                  snapshot_every=snapshot_every, settle_snapshot_every=settle_snapshot_every,
-                  dt=dt, threads=threads)
+    chains = plan(
+        rpms,
+        out_dir,
+        seeds=seeds,
+        scene=scene,
+        settle=settle,
+        duration=duration,
+        snapshot_every=snapshot_every,
+        settle_snapshot_every=settle_snapshot_every,
+        dt=dt,
+        threads=threads,
+    )
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_manifest(out, chains)
 
-    reused = [pathlib.Path(s.run_path) for c in chains for s in c
-              if run_complete(s.run_path, s.duration)]
-    reused += [pathlib.Path(s.settle_path) for c in chains for s in c
-               if run_complete(s.settle_path, s.settle)]
+    reused = [
+        pathlib.Path(s.run_path) for c in chains for s in c if run_complete(s.run_path, s.duration)
+    ]
+    reused += [
+        pathlib.Path(s.settle_path)
+        for c in chains
+        for s in c
+        if run_complete(s.settle_path, s.settle)
+    ]
 
     ncpu = os.cpu_count() or 1
     cluster = None
@@ -223,8 +254,13 @@ def sweep(
         chains = [[_with_threads(s, spec_threads) for s in c] for c in chains]
         # worker logs would interleave with the progress lines; failures still surface
         # through fut.result() with their tracebacks
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.CRITICAL,
+        )
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -234,10 +270,17 @@ def sweep(
             previous = None
             for s in chain:
                 tag = f"{rpm_name(s.rpm)}-seed{s.seed}"
-                settled = client.submit(_settle_task, s, previous, key=f"settle-{tag}",
-                                        pure=False, priority=100 - s.index)
-                run = client.submit(_production_task, s, settled, key=f"run-{tag}",
-                                    pure=False, priority=-s.index)
+                settled = client.submit(
+                    _settle_task,
+                    s,
+                    previous,
+                    key=f"settle-{tag}",
+                    pure=False,
+                    priority=100 - s.index,
+                )
+                run = client.submit(
+                    _production_task, s, settled, key=f"run-{tag}", pure=False, priority=-s.index
+                )
                 futures[settled] = ("settled", s)
                 futures[run] = ("run", s)
                 previous = settled
@@ -245,17 +288,23 @@ def sweep(
             kind, s = futures[fut]
             path = fut.result()  # re-raises a failed run here, with its traceback
             if progress:
-                print(f"[{_time.perf_counter() - t0:8.1f} s] {kind:>7s} {s.rpm:g} rpm "
-                      f"(seed {s.seed}): {path}", flush=True)
+                print(
+                    f"[{_time.perf_counter() - t0:8.1f} s] {kind:>7s} {s.rpm:g} rpm "
+                    f"(seed {s.seed}): {path}",
+                    flush=True,
+                )
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
     return SweepResult(
-        out_dir=out, rpm=rpms, seeds=[c[0].seed for c in chains],
+        out_dir=out,
+        rpm=rpms,
+        seeds=[c[0].seed for c in chains],
         runs={c[0].seed: [pathlib.Path(s.run_path) for s in c] for c in chains},
         settle_runs={c[0].seed: [pathlib.Path(s.settle_path) for s in c] for c in chains},
-        reused=reused, seconds=_time.perf_counter() - t0,
+        reused=reused,
+        seconds=_time.perf_counter() - t0,
     )
 
 

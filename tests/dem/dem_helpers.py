@@ -7,10 +7,20 @@ import numpy as np
 import granflow as gf
 
 R = 0.0015  # bead radius [m]
-GLASS0 = gf.Material(density=2500, friction=0.0, restitution_normal=0.56,
-                     restitution_tangential=0.46, contact_duration=1e-4)
-STEEL0 = gf.Material(density=7800, friction=0.0, restitution_normal=0.46,
-                     restitution_tangential=0.46, contact_duration=1e-4)
+GLASS0 = gf.Material(
+    density=2500,
+    friction=0.0,
+    restitution_normal=0.56,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
+STEEL0 = gf.Material(
+    density=7800,
+    friction=0.0,
+    restitution_normal=0.46,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
 
 
 def measure_collision(engine, overlap, normal_speed, max_steps=20000):
@@ -39,32 +49,54 @@ def measure_collision(engine, overlap, normal_speed, max_steps=20000):
     return -normal_speed(engine) / v_in, t_off - t_on
 
 
-def pair_collision(material=GLASS0, no_tension=False, dt=None, v0=0.1, gap=1e-5, friction_spin=False):
+def pair_collision(
+    material=GLASS0, no_tension=False, dt=None, v0=0.1, gap=1e-5, friction_spin=False
+):
     """Two equal beads meeting head on along x."""
-    scene = gf.Scene([[-R - gap / 2, 0, 0], [R + gap / 2, 0, 0]], R,
-                     velocities=[[v0 / 2, 0, 0], [-v0 / 2, 0, 0]], gravity=(0, 0, 0),
-                     material=material, no_tension=no_tension)
+    scene = gf.Scene(
+        [[-R - gap / 2, 0, 0], [R + gap / 2, 0, 0]],
+        R,
+        velocities=[[v0 / 2, 0, 0], [-v0 / 2, 0, 0]],
+        gravity=(0, 0, 0),
+        material=material,
+        no_tension=no_tension,
+    )
     e = gf.dem.Engine(scene, dt)
     return measure_collision(
-        e, lambda e: 2 * R - np.linalg.norm(e.x[1] - e.x[0]), lambda e: e.v[0, 0] - e.v[1, 0])
+        e, lambda e: 2 * R - np.linalg.norm(e.x[1] - e.x[0]), lambda e: e.v[0, 0] - e.v[1, 0]
+    )
 
 
 def wall_collision(wall_material=STEEL0, no_tension=False, dt=None, v0=0.1, gap=1e-5):
     """A bead falling (no gravity) onto the flat wall z = 0."""
-    scene = gf.Scene([[0, 0, R + gap]], R, velocities=[[0, 0, -v0]], gravity=(0, 0, 0),
-                     material=GLASS0, walls=[gf.Wall((0, 0, 0), (0, 0, 1), wall_material)],
-                     no_tension=no_tension)
+    scene = gf.Scene(
+        [[0, 0, R + gap]],
+        R,
+        velocities=[[0, 0, -v0]],
+        gravity=(0, 0, 0),
+        material=GLASS0,
+        walls=[gf.Wall((0, 0, 0), (0, 0, 1), wall_material)],
+        no_tension=no_tension,
+    )
     e = gf.dem.Engine(scene, dt)
     return measure_collision(e, lambda e: R - e.x[0, 2], lambda e: -e.v[0, 2])
 
 
-def drum_collision(drum_material=STEEL0, no_tension=False, dt=None, v0=0.1, gap=1e-5,
-                   diameter=0.03, rpm=0.0):
+def drum_collision(
+    drum_material=STEEL0, no_tension=False, dt=None, v0=0.1, gap=1e-5, diameter=0.03, rpm=0.0
+):
     """A bead moving radially (along +x) into the drum wall."""
     rd = diameter / 2
-    scene = gf.Scene([[rd - R - gap, 0, 0]], R, velocities=[[v0, 0, 0]], gravity=(0, 0, 0),
-                     material=GLASS0, drum=gf.Drum(diameter, rpm=rpm, material=drum_material),
-                     no_tension=no_tension)
+    scene = gf.Scene(
+        [[rd - R - gap, 0, 0]],
+        R,
+        velocities=[[v0, 0, 0]],
+        gravity=(0, 0, 0),
+        material=GLASS0,
+        drum=gf.Drum(diameter, rpm=rpm, material=drum_material),
+        no_tension=no_tension,
+    )
     e = gf.dem.Engine(scene, dt)
-    return measure_collision(e, lambda e: np.hypot(e.x[0, 0], e.x[0, 2]) + R - rd,
-                             lambda e: e.v[0, 0])
+    return measure_collision(
+        e, lambda e: np.hypot(e.x[0, 0], e.x[0, 2]) + R - rd, lambda e: e.v[0, 0]
+    )

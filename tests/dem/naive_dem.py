@@ -40,8 +40,24 @@ def _tangential(h, n, vt, vtp, kt, gt, mt, mu, fn, dt, wd):
     return ft, h
 
 
-def forces(x, v, w, vp, wp, rad, mass, pairs, hist, touch, coef, period, dt,
-           drum=None, drum_hist=None, drum_touch=None):
+def forces(
+    x,
+    v,
+    w,
+    vp,
+    wp,
+    rad,
+    mass,
+    pairs,
+    hist,
+    touch,
+    coef,
+    period,
+    dt,
+    drum=None,
+    drum_hist=None,
+    drum_touch=None,
+):
     """Forces and torques on every bead; updated pair and drum springs.
 
     ``drum`` = (radius, omega, coef) or None.
@@ -73,15 +89,18 @@ def forces(x, v, w, vp, wp, rad, mass, pairs, hist, touch, coef, period, dt,
 
         def vcontact(vv, ww):
             # velocity of j's contact point relative to i's
-            return (vv[j] + np.cross(ww[j], -rad[j] * nrm)) - (vv[i] + np.cross(ww[i], rad[i] * nrm))
+            return (vv[j] + np.cross(ww[j], -rad[j] * nrm)) - (
+                vv[i] + np.cross(ww[i], rad[i] * nrm)
+            )
 
         vc, vcp = vcontact(v, w), vcontact(vp, wp)
         vn, vnp = vc @ nrm, vcp @ nrm
         wd = _onset(touch[k], delta, vn, dt)
         fn = meff * (kn * delta - gn * wd * vnp)
-        ft, hist[k] = _tangential(hist[k], nrm, vc - vn * nrm, vcp - vnp * nrm, kt, gt, mt, mu,
-                                  fn, dt, wd)
-        fj = fn * nrm + ft                 # force on j
+        ft, hist[k] = _tangential(
+            hist[k], nrm, vc - vn * nrm, vcp - vnp * nrm, kt, gt, mt, mu, fn, dt, wd
+        )
+        fj = fn * nrm + ft  # force on j
         f[j] += fj
         f[i] -= fj
         tq[i] += np.cross(rad[i] * nrm, -fj)
@@ -93,7 +112,7 @@ def forces(x, v, w, vp, wp, rad, mass, pairs, hist, touch, coef, period, dt,
         for i in range(n):
             r = np.hypot(x[i, 0], x[i, 2])
             delta = r + rad[i] - R
-            nrm = np.array([x[i, 0], 0, x[i, 2]]) / r          # bead -> wall
+            nrm = np.array([x[i, 0], 0, x[i, 2]]) / r  # bead -> wall
             if delta <= 0:
                 drum_hist[i] = 0
                 if drum_touch[i] == 1:
@@ -111,8 +130,9 @@ def forces(x, v, w, vp, wp, rad, mass, pairs, hist, touch, coef, period, dt,
             wd = _onset(drum_touch[i], delta, vn, dt)
             m = mass[i]
             fn = m * (kn * delta - gn * wd * vnp)
-            ft, drum_hist[i] = _tangential(drum_hist[i], nrm, vc - vn * nrm, vcp - vnp * nrm,
-                                           kt, gt, 2 / 7 * m, mu, fn, dt, wd)
+            ft, drum_hist[i] = _tangential(
+                drum_hist[i], nrm, vc - vn * nrm, vcp - vnp * nrm, kt, gt, 2 / 7 * m, mu, fn, dt, wd
+            )
             fb = -(fn * nrm + ft)
             f[i] += fb
             tq[i] += np.cross(rad[i] * nrm, fb)

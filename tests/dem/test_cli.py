@@ -51,18 +51,41 @@ class FakeScene:
 
 
 def _write_run(path, scene, frames=2):
-    with TrajectoryWriter(path, radius=[1e-3], mass=[1e-5], species=[0],
-                          scene_json=scene.to_json(), parameters={}, period=None,
-                          box_edges=None, angular_velocity=False, overwrite=True) as w:
+    with TrajectoryWriter(
+        path,
+        radius=[1e-3],
+        mass=[1e-5],
+        species=[0],
+        scene_json=scene.to_json(),
+        parameters={},
+        period=None,
+        box_edges=None,
+        angular_velocity=False,
+        overwrite=True,
+    ) as w:
         for k in range(frames):
-            w.append(k, 1e-3 * k, position=np.zeros((1, 3)), velocity=np.zeros((1, 3)),
-                     force=np.zeros((1, 3)), pairs=np.zeros((0, 2), int),
-                     pair_force=np.zeros((0, 3)), pair_branch=np.zeros((0, 3)),
-                     wall_bead=[], wall_id=[], wall_force=np.zeros((0, 3)),
-                     wall_branch=np.zeros((0, 3)),
-                     observables=dict(kinetic_energy=0.0, contact_count=0,
-                                      wall_contact_count=0, head=0.0, shoulder=np.nan,
-                                      centre_of_mass=np.zeros(3)))
+            w.append(
+                k,
+                1e-3 * k,
+                position=np.zeros((1, 3)),
+                velocity=np.zeros((1, 3)),
+                force=np.zeros((1, 3)),
+                pairs=np.zeros((0, 2), int),
+                pair_force=np.zeros((0, 3)),
+                pair_branch=np.zeros((0, 3)),
+                wall_bead=[],
+                wall_id=[],
+                wall_force=np.zeros((0, 3)),
+                wall_branch=np.zeros((0, 3)),
+                observables=dict(
+                    kinetic_energy=0.0,
+                    contact_count=0,
+                    wall_contact_count=0,
+                    head=0.0,
+                    shoulder=np.nan,
+                    centre_of_mass=np.zeros(3),
+                ),
+            )
             w.write_checkpoint({"step": k})
 
 
@@ -70,11 +93,33 @@ def _write_run(path, scene, frames=2):
 def fake(monkeypatch):
     calls = []
 
-    def simulate(scene, path, duration=1.0, dt=None, snapshot_every=10_000, *, resume=False,
-                 progress=True, threads=None, skin=None, compression=None):
-        calls.append(dict(scene=scene, path=pathlib.Path(path), duration=duration, dt=dt,
-                          snapshot_every=snapshot_every, resume=resume, progress=progress,
-                          threads=threads, skin=skin, compression=compression))
+    def simulate(
+        scene,
+        path,
+        duration=1.0,
+        dt=None,
+        snapshot_every=10_000,
+        *,
+        resume=False,
+        progress=True,
+        threads=None,
+        skin=None,
+        compression=None,
+    ):
+        calls.append(
+            dict(
+                scene=scene,
+                path=pathlib.Path(path),
+                duration=duration,
+                dt=dt,
+                snapshot_every=snapshot_every,
+                resume=resume,
+                progress=progress,
+                threads=threads,
+                skin=skin,
+                compression=compression,
+            )
+        )
         if not resume:
             _write_run(path, scene, frames=3)
         return None
@@ -85,16 +130,50 @@ def fake(monkeypatch):
 
 def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
     out = tmp_path / "run.h5"
-    rc = main(["simulate", "--rpm", "35", "--drum-diameter", "0.15", "--bead-diameter", "0.003",
-               "--fill", "0.4", "--drum-length", "0.012", "--seed", "7", "--duration", "0.5",
-               "--dt", "1e-6", "--snapshot-every", "500", "--threads", "2", "--no-progress",
-               "--skin", "2e-4", "--compression", "lzf", "-o", str(out)])
+    rc = main(
+        [
+            "simulate",
+            "--rpm",
+            "35",
+            "--drum-diameter",
+            "0.15",
+            "--bead-diameter",
+            "0.003",
+            "--fill",
+            "0.4",
+            "--drum-length",
+            "0.012",
+            "--seed",
+            "7",
+            "--duration",
+            "0.5",
+            "--dt",
+            "1e-6",
+            "--snapshot-every",
+            "500",
+            "--threads",
+            "2",
+            "--no-progress",
+            "--skin",
+            "2e-4",
+            "--compression",
+            "lzf",
+            "-o",
+            str(out),
+        ]
+    )
     assert rc == 0
     (call,) = fake
     assert call["scene"].how == "drum"
-    assert call["scene"].kw == dict(rpm=35.0, drum_diameter=0.15, bead_diameter=0.003,
-                                    fill=0.4, drum_length=0.012, seed=7)
-    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (0.5, 1e-6, 500, 2)
+    assert call["scene"].kw == dict(
+        rpm=35.0, drum_diameter=0.15, bead_diameter=0.003, fill=0.4, drum_length=0.012, seed=7
+    )
+    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (
+        0.5,
+        1e-6,
+        500,
+        2,
+    )
     assert call["progress"] is False and call["resume"] is False and call["path"] == out
     assert (call["skin"], call["compression"]) == (2e-4, "lzf")
     assert f"wrote {out.resolve()} (3 snapshots" in capsys.readouterr().out
@@ -104,7 +183,12 @@ def test_defaults_leave_the_engine_defaults(tmp_path, fake):
     assert main(["simulate", "-o", str(tmp_path / "run.h5")]) == 0
     (call,) = fake
     assert call["scene"].kw == {}
-    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (1.0, None, 10_000, None)
+    assert (call["duration"], call["dt"], call["snapshot_every"], call["threads"]) == (
+        1.0,
+        None,
+        10_000,
+        None,
+    )
     assert call["progress"] is True
 
 
@@ -119,8 +203,23 @@ def test_scene_file_and_speed_changes(tmp_path, fake):
 def test_from_run_with_rpm_and_frame(tmp_path, fake):
     earlier = tmp_path / "rpm28.h5"
     _write_run(earlier, FakeScene("drum", rpm=28))
-    assert main(["simulate", "--from-run", str(earlier), "--frame", "1", "--rpm", "35",
-                 "--no-tension", "-o", str(tmp_path / "rpm35.h5")]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--from-run",
+                str(earlier),
+                "--frame",
+                "1",
+                "--rpm",
+                "35",
+                "--no-tension",
+                "-o",
+                str(tmp_path / "rpm35.h5"),
+            ]
+        )
+        == 0
+    )
     assert fake[0]["scene"].kw == dict(path=str(earlier), frame=1, rpm=35.0, no_tension=True)
 
 
@@ -140,7 +239,9 @@ def test_resume_without_duration_uses_the_recorded_one(tmp_path, fake, capsys):
     run = tmp_path / "run.h5"
     _write_run(run, FakeScene("drum"))
     assert main(["simulate", "--resume", str(run)]) == 2
-    assert "does not record the duration it was started with; say how long" in capsys.readouterr().err
+    assert (
+        "does not record the duration it was started with; say how long" in capsys.readouterr().err
+    )
     with h5py.File(run, "r+") as f:
         f["parameters"].attrs["duration"] = 0.75
     assert main(["simulate", "--resume", str(run)]) == 0
@@ -170,14 +271,26 @@ def test_overwrite(tmp_path, fake, capsys):
     [
         ([], "give the output file: -o OUT.h5"),
         (["{tmp}/nope.toml", "-o", "{tmp}/r.h5"], "nope.toml: scene file not found"),
-        (["--from-run", "{tmp}/nope.h5", "-o", "{tmp}/r.h5"], "nope.h5: run file not found (--from-run)"),
+        (
+            ["--from-run", "{tmp}/nope.h5", "-o", "{tmp}/r.h5"],
+            "nope.h5: run file not found (--from-run)",
+        ),
         (["--resume", "{tmp}/nope.h5"], "nope.h5: no such run to resume"),
-        (["--resume", "{run}", "--rpm", "40"], "--rpm cannot change them (start a new run with --from-run"),
+        (
+            ["--resume", "{run}", "--rpm", "40"],
+            "--rpm cannot change them (start a new run with --from-run",
+        ),
         (["--resume", "{run}", "--dt", "1e-6"], "--dt cannot change them"),
         (["--resume", "{run}", "--skin", "1e-4"], "--skin cannot change them"),
         (["--resume", "{run}", "-o", "{tmp}/other.h5"], "--resume writes into"),
-        (["--resume", "{run}", "--from-run", "{run}"], "give one of a scene file, --from-run or --resume"),
-        (["--from-run", "{run}", "--fill", "0.3", "-o", "{tmp}/r.h5"], "--fill cannot change the beads of the --from-run"),
+        (
+            ["--resume", "{run}", "--from-run", "{run}"],
+            "give one of a scene file, --from-run or --resume",
+        ),
+        (
+            ["--from-run", "{run}", "--fill", "0.3", "-o", "{tmp}/r.h5"],
+            "--fill cannot change the beads of the --from-run",
+        ),
         (["--frame", "3", "-o", "{tmp}/r.h5"], "--frame selects a frame of --from-run"),
         (["-o", "{tmp}"], "is a directory; give a file name"),
         (["-o", "{tmp}/no/such/dir/r.h5"], "folder does not exist"),
@@ -238,16 +351,28 @@ def test_interrupt_says_how_to_resume(tmp_path, monkeypatch, capsys):
 
 
 # ------------------------------------------------------------------ end to end (real engine)
-_TINY = ["--drum-diameter", "0.03", "--drum-length", "0.012", "--fill", "0.3",
-         "--snapshot-every", "250", "--no-progress"]
+_TINY = [
+    "--drum-diameter",
+    "0.03",
+    "--drum-length",
+    "0.012",
+    "--fill",
+    "0.3",
+    "--snapshot-every",
+    "250",
+    "--no-progress",
+]
 
 
 def _positions(path):
     import h5py
 
     with h5py.File(path) as f:
-        return (f["particles/beads/position/step"][()], f["particles/beads/position/value"][()],
-                f["particles/beads/velocity/value"][()])
+        return (
+            f["particles/beads/position/step"][()],
+            f["particles/beads/position/value"][()],
+            f["particles/beads/velocity/value"][()],
+        )
 
 
 def test_end_to_end_simulate_then_resume_equals_one_run(tmp_path, capsys):
@@ -271,10 +396,30 @@ def test_end_to_end_scene_file_and_from_run(tmp_path, capsys):
     scene = tmp_path / "scene.toml"
     assert main(["simulate", *_TINY, "--rpm", "20", "--write-scene", str(scene)]) == 0
     first = tmp_path / "first.h5"
-    assert main(["simulate", str(scene), "--duration", "0.0005", "--no-progress", "-o", str(first)]) == 0
+    assert (
+        main(["simulate", str(scene), "--duration", "0.0005", "--no-progress", "-o", str(first)])
+        == 0
+    )
     second = tmp_path / "second.h5"
-    assert main(["simulate", "--from-run", str(first), "--rpm", "40", "--duration", "0.0005",
-                 "--snapshot-every", "250", "--no-progress", "-o", str(second)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--from-run",
+                str(first),
+                "--rpm",
+                "40",
+                "--duration",
+                "0.0005",
+                "--snapshot-every",
+                "250",
+                "--no-progress",
+                "-o",
+                str(second),
+            ]
+        )
+        == 0
+    )
     _, x1, v1 = _positions(first)
     _, x2, v2 = _positions(second)
     # the new run starts from the earlier run's last frame, at the new speed
@@ -304,11 +449,25 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
 
     # 201 frames of 100 steps: the killer polls every 50 ms, and the whole run of these
     # ~100 beads takes well under a second after start-up (51 frames left ~0.3 s)
-    args = ["--drum-diameter", "0.03", "--drum-length", "0.012", "--fill", "0.3",
-            "--snapshot-every", "100", "--duration", "0.04", "--no-progress"]
+    args = [
+        "--drum-diameter",
+        "0.03",
+        "--drum-length",
+        "0.012",
+        "--fill",
+        "0.3",
+        "--snapshot-every",
+        "100",
+        "--duration",
+        "0.04",
+        "--no-progress",
+    ]
     part, whole = tmp_path / "part.h5", tmp_path / "whole.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "granflow.cli", "simulate", *args,
-                             "-o", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granflow.cli", "simulate", *args, "-o", str(part)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         deadline = time.monotonic() + 120
         frames = 0
@@ -328,10 +487,16 @@ def test_end_to_end_sigkill_then_resume_equals_one_run(tmp_path):
     assert main(["simulate", "--resume", str(part), "--duration", "0.04", "--no-progress"]) == 0
     assert main(["simulate", *args, "-o", str(whole)]) == 0
     with h5py.File(part) as a, h5py.File(whole) as b:
-        for name in ("particles/beads/position/step", "particles/beads/position/value",
-                     "particles/beads/velocity/value", "particles/beads/angular_velocity/value",
-                     "contacts/bead_bead/pairs", "contacts/bead_bead/force",
-                     "contacts/bead_wall/offset", "observables/kinetic_energy/value"):
+        for name in (
+            "particles/beads/position/step",
+            "particles/beads/position/value",
+            "particles/beads/velocity/value",
+            "particles/beads/angular_velocity/value",
+            "contacts/bead_bead/pairs",
+            "contacts/bead_bead/force",
+            "contacts/bead_wall/offset",
+            "observables/kinetic_energy/value",
+        ):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
         assert a["particles/beads/position/step"].shape[0] == 201
 
@@ -347,7 +512,10 @@ def test_end_to_end_plain_resume_finishes_a_killed_run(tmp_path, capsys):
     with h5py.File(run) as f:
         assert f["parameters"].attrs["duration"] == 0.001
         command = f["parameters"].attrs["command"]
-    assert command.startswith("granflow simulate --drum-diameter 0.03") and "--duration 0.001" in command
+    assert (
+        command.startswith("granflow simulate --drum-diameter 0.03")
+        and "--duration 0.001" in command
+    )
     # emulate a run killed after its second snapshot: frames and checkpoint of step 250
     w = TrajectoryWriter.resume(run)
     w._truncate_partial(2)

@@ -9,9 +9,9 @@ integrator's error at the default dt (tc/50) is <= 0.25 % in e and <= 0.05 % in 
 import math
 
 import pytest
+from dem_helpers import GLASS0, STEEL0, drum_collision, pair_collision, wall_collision
 
 import granflow as gf
-from dem_helpers import GLASS0, STEEL0, drum_collision, pair_collision, wall_collision
 
 TOL = 0.01
 
@@ -39,8 +39,13 @@ def test_bead_drum(no_tension):
 
 def test_wall_uses_its_own_material():
     """Bead-wall contacts take the wall's en (0.3 here), not the bead's 0.56."""
-    soft = gf.Material(density=1000, friction=0, restitution_normal=0.3,
-                       restitution_tangential=0.5, contact_duration=2e-4)
+    soft = gf.Material(
+        density=1000,
+        friction=0,
+        restitution_normal=0.3,
+        restitution_tangential=0.5,
+        contact_duration=2e-4,
+    )
     e, tc = wall_collision(wall_material=soft)
     assert e == pytest.approx(0.3, rel=TOL)
     assert tc == pytest.approx(2e-4, rel=TOL)
@@ -68,8 +73,13 @@ def test_head_on_frictional_beads_realise_en_and_tc(no_tension):
     """With friction switched on (the frictional kernel, whose contact law is a branch-free
     vectorised pass: onset weight, separation share, no-tension clip as selects), a head-on
     impact has no tangential motion, so the normal answer must be the same as without."""
-    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                        restitution_tangential=0.46, contact_duration=1e-4)
+    glass = gf.Material(
+        density=2500,
+        friction=0.5,
+        restitution_normal=0.56,
+        restitution_tangential=0.46,
+        contact_duration=1e-4,
+    )
     e, tc = pair_collision(material=glass, no_tension=no_tension)
     e0, tc0 = pair_collision(no_tension=no_tension)
     assert e == pytest.approx(0.56, rel=TOL) and tc == pytest.approx(1e-4, rel=TOL)

@@ -15,8 +15,13 @@ import pytest
 import granflow as gf
 
 R = 0.0015
-ELASTIC = gf.Material(density=2500, friction=0.0, restitution_normal=1.0,
-                      restitution_tangential=1.0, contact_duration=1e-4)
+ELASTIC = gf.Material(
+    density=2500,
+    friction=0.0,
+    restitution_normal=1.0,
+    restitution_tangential=1.0,
+    contact_duration=1e-4,
+)
 
 
 def _box(n_side=4, spacing=2.4 * R, speed=0.5, seed=3, walls=True):
@@ -28,8 +33,12 @@ def _box(n_side=4, spacing=2.4 * R, speed=0.5, seed=3, walls=True):
     L = n_side * spacing
     wall_list = []
     if walls:
-        wall_list = [gf.Wall((0, 0, 0), (1, 0, 0), ELASTIC), gf.Wall((L, 0, 0), (-1, 0, 0), ELASTIC),
-                     gf.Wall((0, 0, 0), (0, 0, 1), ELASTIC), gf.Wall((0, 0, L), (0, 0, -1), ELASTIC)]
+        wall_list = [
+            gf.Wall((0, 0, 0), (1, 0, 0), ELASTIC),
+            gf.Wall((L, 0, 0), (-1, 0, 0), ELASTIC),
+            gf.Wall((0, 0, 0), (0, 0, 1), ELASTIC),
+            gf.Wall((0, 0, L), (0, 0, -1), ELASTIC),
+        ]
     return gf.Scene(pos, R, vel, material=ELASTIC, gravity=(0, 0, 0), period=L, walls=wall_list)
 
 
@@ -84,8 +93,13 @@ def test_momentum_conserved_to_round_off():
 
 def test_dissipative_beads_lose_energy():
     """A check that the energy test can fail: en = 0.5 loses energy in the same box."""
-    lossy = gf.Material(density=2500, friction=0.0, restitution_normal=0.5,
-                        restitution_tangential=1.0, contact_duration=1e-4)
+    lossy = gf.Material(
+        density=2500,
+        friction=0.0,
+        restitution_normal=0.5,
+        restitution_tangential=1.0,
+        contact_duration=1e-4,
+    )
     s = _box()
     s = s.replace(material=lossy)
     e = gf.dem.Engine(s)

@@ -12,18 +12,35 @@ import pytest
 
 import granflow as gf
 
-GLASS = gf.Material(density=2500, friction=0.9, restitution_normal=0.56,
-                    restitution_tangential=0.46, contact_duration=1e-3)
-STEEL = gf.Material(density=7800, friction=0.95, restitution_normal=0.46,
-                    restitution_tangential=0.46, contact_duration=1e-3)
+GLASS = gf.Material(
+    density=2500,
+    friction=0.9,
+    restitution_normal=0.56,
+    restitution_tangential=0.46,
+    contact_duration=1e-3,
+)
+STEEL = gf.Material(
+    density=7800,
+    friction=0.95,
+    restitution_normal=0.46,
+    restitution_tangential=0.46,
+    contact_duration=1e-3,
+)
 RPM = 2.0
 OMEGA = RPM * 2 * np.pi / 60
 
 
 @pytest.fixture(scope="module")
 def settled():
-    s = gf.Scene.drum(rpm=0, drum_diameter=0.03, drum_length=0.012, fill=0.4,
-                      material=GLASS, drum_material=STEEL, speed=0.02)
+    s = gf.Scene.drum(
+        rpm=0,
+        drum_diameter=0.03,
+        drum_length=0.012,
+        fill=0.4,
+        material=GLASS,
+        drum_material=STEEL,
+        speed=0.02,
+    )
     e = gf.dem.Engine(s)
     # settled: kinetic energy below 1e-8 J (146 beads of 35 mg); how long that takes
     # depends on the packing the fall happens to reach (15 000 - 20 000 steps)
@@ -57,8 +74,13 @@ def test_bed_turns_rigidly_with_the_drum(settled):
 def test_smooth_drum_speed_is_irrelevant(settled):
     """With mu = 0 at the wall, the drum's speed cannot act on the bed: +2 and -2 rpm give
     the same run bit for bit (the frictional test above could not pass by accident)."""
-    smooth = gf.Material(density=7800, friction=0.0, restitution_normal=0.46,
-                         restitution_tangential=0.46, contact_duration=1e-3)
+    smooth = gf.Material(
+        density=7800,
+        friction=0.0,
+        restitution_normal=0.46,
+        restitution_tangential=0.46,
+        contact_duration=1e-3,
+    )
     runs = []
     for rpm in (RPM, -RPM):
         e = gf.dem.Engine(settled.replace(drum=gf.Drum(0.03, rpm=rpm, material=smooth)))

@@ -16,15 +16,31 @@ G = 9.81
 
 
 def _sliding_engine(mu=0.4, v0=0.5):
-    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                        restitution_tangential=0.46, contact_duration=1e-4)
-    floor = gf.Material(density=7800, friction=mu, restitution_normal=0.46,
-                        restitution_tangential=0.46, contact_duration=1e-4)
+    glass = gf.Material(
+        density=2500,
+        friction=0.5,
+        restitution_normal=0.56,
+        restitution_tangential=0.46,
+        contact_duration=1e-4,
+    )
+    floor = gf.Material(
+        density=7800,
+        friction=mu,
+        restitution_normal=0.46,
+        restitution_tangential=0.46,
+        contact_duration=1e-4,
+    )
     # start at the static overlap m g / kn (wall: m_eff = m) so that the bead does not bounce
     kn_over_m = contact_factors(glass, floor, no_tension=False)[0]
     z0 = R - G / kn_over_m
-    scene = gf.Scene([[0, 0, z0]], R, velocities=[[v0, 0, 0]], material=glass,
-                     gravity=(0, 0, -G), walls=[gf.Wall((0, 0, 0), (0, 0, 1), floor)])
+    scene = gf.Scene(
+        [[0, 0, z0]],
+        R,
+        velocities=[[v0, 0, 0]],
+        material=glass,
+        gravity=(0, 0, -G),
+        walls=[gf.Wall((0, 0, 0), (0, 0, 1), floor)],
+    )
     return gf.dem.Engine(scene)
 
 

@@ -27,8 +27,12 @@ def _writer(path, n=N, **kw):
         mass=np.full(n, 3.5e-5),
         species=np.zeros(n, dtype=np.int32),
         scene_json=json.dumps({"kind": "test", "n": N}),
-        parameters={"dt": 1.23e-6, "bead_diameter": 3e-3, "gravity": [0.0, 0.0, -9.81],
-                    "drum_radius": None},
+        parameters={
+            "dt": 1.23e-6,
+            "bead_diameter": 3e-3,
+            "gravity": [0.0, 0.0, -9.81],
+            "drum_radius": None,
+        },
         period=0.024,
         box_edges=[0.15, 0.024, 0.15],
         angular_velocity=True,
@@ -58,8 +62,12 @@ def _frame(k, n_pairs=None, n_wall=None, n=N):
         wall_force=rng.normal(size=(kw, 3)),
         wall_branch=rng.normal(size=(kw, 3)),
         observables=dict(
-            kinetic_energy=float(k), contact_count=m, wall_contact_count=kw,
-            head=float(x[:, 2].max()), shoulder=np.nan, centre_of_mass=x.mean(axis=0),
+            kinetic_energy=float(k),
+            contact_count=m,
+            wall_contact_count=kw,
+            head=float(x[:, 2].max()),
+            shoulder=np.nan,
+            centre_of_mass=x.mean(axis=0),
         ),
     )
 
@@ -68,8 +76,14 @@ def _write(path, n, **kw):
     with _writer(path, **kw) as w:
         for k in range(n):
             w.append(100 * k, 1e-4 * k, **_frame(k))
-            w.write_checkpoint({"step": 100 * k, "time": 1e-4 * k, "position": _frame(k)["position"],
-                                "history": np.arange(3 * k, dtype=float).reshape(k, 3)})
+            w.write_checkpoint(
+                {
+                    "step": 100 * k,
+                    "time": 1e-4 * k,
+                    "position": _frame(k)["position"],
+                    "history": np.arange(3 * k, dtype=float).reshape(k, 3),
+                }
+            )
     return path
 
 
@@ -85,18 +99,29 @@ def test_layout_is_h5md_1_1_with_units_and_links(tmp_path):
         assert list(beads["box"].attrs["boundary"]) == ["none", "periodic", "none"]
         # every step/time is the same HDF5 object: one commit point for the file
         ref_step, ref_time = beads["position/step"].id, beads["position/time"].id
-        series = ["particles/beads/velocity", "particles/beads/force",
-                  "particles/beads/angular_velocity", "particles/beads/box/edges",
-                  "contacts/bead_bead", "contacts/bead_wall",
-                  *[f"observables/{k}" for k in f["observables"]]]
+        series = [
+            "particles/beads/velocity",
+            "particles/beads/force",
+            "particles/beads/angular_velocity",
+            "particles/beads/box/edges",
+            "contacts/bead_bead",
+            "contacts/bead_wall",
+            *[f"observables/{k}" for k in f["observables"]],
+        ]
         for name in series:
             assert f[name]["step"].id == ref_step, name
             assert f[name]["time"].id == ref_time, name
         # unit attribute on every dataset
         missing = []
-        f.visititems(lambda name, obj: missing.append(name)
-                     if isinstance(obj, h5py.Dataset) and "unit" not in obj.attrs
-                     and not name.startswith(("granflow/", "parameters/")) else None)
+        f.visititems(
+            lambda name, obj: (
+                missing.append(name)
+                if isinstance(obj, h5py.Dataset)
+                and "unit" not in obj.attrs
+                and not name.startswith(("granflow/", "parameters/"))
+                else None
+            )
+        )
         assert missing == []
         assert beads["position/value"].attrs["unit"] == "m"
         assert beads["velocity/value"].attrs["unit"] == "m s-1"
@@ -129,14 +154,15 @@ def test_round_trip_and_ragged_contacts(tmp_path):
             for name in ("position", "velocity", "force", "angular_velocity"):
                 np.testing.assert_array_equal(f[f"particles/beads/{name}/value"][k], ref[name])
             o, c = cc["offset"][k], cc["count"][k]
-            np.testing.assert_array_equal(cc["pairs"][o:o + c], ref["pairs"])
-            np.testing.assert_array_equal(cc["force"][o:o + c], ref["pair_force"])
-            np.testing.assert_array_equal(cc["branch"][o:o + c], ref["pair_branch"])
+            np.testing.assert_array_equal(cc["pairs"][o : o + c], ref["pairs"])
+            np.testing.assert_array_equal(cc["force"][o : o + c], ref["pair_force"])
+            np.testing.assert_array_equal(cc["branch"][o : o + c], ref["pair_branch"])
             o, c = wc["offset"][k], wc["count"][k]
-            np.testing.assert_array_equal(wc["bead"][o:o + c], ref["wall_bead"])
-            np.testing.assert_array_equal(wc["wall"][o:o + c], ref["wall_id"])
-            np.testing.assert_array_equal(f["observables/centre_of_mass/value"][k],
-                                          ref["observables"]["centre_of_mass"])
+            np.testing.assert_array_equal(wc["bead"][o : o + c], ref["wall_bead"])
+            np.testing.assert_array_equal(wc["wall"][o : o + c], ref["wall_id"])
+            np.testing.assert_array_equal(
+                f["observables/centre_of_mass/value"][k], ref["observables"]["centre_of_mass"]
+            )
             assert f["observables/contact_count/value"][k] == ref["observables"]["contact_count"]
             assert np.isnan(f["observables/shoulder/value"][k])
     state = read_checkpoint(path)
@@ -153,8 +179,9 @@ def test_box_edges_from_beads_without_period(tmp_path):
     with h5py.File(path) as f:
         assert list(f["particles/beads/box"].attrs["boundary"]) == ["none"] * 3
         x = fr["position"]
-        np.testing.assert_allclose(f["particles/beads/box/edges/value"][0],
-                                   x.max(0) - x.min(0) + 3e-3, rtol=1e-12)
+        np.testing.assert_allclose(
+            f["particles/beads/box/edges/value"][0], x.max(0) - x.min(0) + 3e-3, rtol=1e-12
+        )
 
 
 def test_refuses_to_overwrite(tmp_path):
@@ -168,19 +195,59 @@ def test_refuses_to_overwrite(tmp_path):
 @pytest.mark.parametrize(
     "change, exc, match",
     [
-        (dict(position=np.zeros((N + 1, 3))), ValueError, r"position has shape \(7, 3\); expected \(6, 3\)"),
-        (dict(velocity=np.zeros((N, 3), dtype=complex)), TypeError, "velocity has dtype complex128; expected a real float"),
-        (dict(pairs=np.zeros((2, 3), int)), ValueError, r"pairs has shape \(2, 3\); expected \(M, 2\)"),
+        (
+            dict(position=np.zeros((N + 1, 3))),
+            ValueError,
+            r"position has shape \(7, 3\); expected \(6, 3\)",
+        ),
+        (
+            dict(velocity=np.zeros((N, 3), dtype=complex)),
+            TypeError,
+            "velocity has dtype complex128; expected a real float",
+        ),
+        (
+            dict(pairs=np.zeros((2, 3), int)),
+            ValueError,
+            r"pairs has shape \(2, 3\); expected \(M, 2\)",
+        ),
         (dict(pairs=np.array([[0, N]])), ValueError, r"pairs holds 1 value\(s\) outside \[0, 6\)"),
-        (dict(pairs=np.zeros((2, 2), float) + 0.5), TypeError, "pairs has dtype float64; expected an integer"),
-        (dict(pairs=np.array([[0, 1], [3, 2]])), ValueError, r"pairs row 1 is \[3, 2\]: each pair must be listed once"),
-        (dict(pairs=np.array([[0, 2], [0, 1]])), ValueError, r"pairs rows 0 and 1 \(\[0, 2\], \[0, 1\]\) are out of order"),
+        (
+            dict(pairs=np.zeros((2, 2), float) + 0.5),
+            TypeError,
+            "pairs has dtype float64; expected an integer",
+        ),
+        (
+            dict(pairs=np.array([[0, 1], [3, 2]])),
+            ValueError,
+            r"pairs row 1 is \[3, 2\]: each pair must be listed once",
+        ),
+        (
+            dict(pairs=np.array([[0, 2], [0, 1]])),
+            ValueError,
+            r"pairs rows 0 and 1 \(\[0, 2\], \[0, 1\]\) are out of order",
+        ),
         (dict(pairs=np.array([[1, 2], [1, 2]])), ValueError, r"are out of order or repeated"),
-        (dict(force=np.full((N, 3), np.nan)), ValueError, "force at step 0 is not finite for 6 bead"),
-        (dict(pair_force=np.zeros((9, 3))), ValueError, r"pair_force \(for \d pairs\) has shape \(9, 3\)"),
-        (dict(wall_id=np.full(5, -2)), ValueError, r"wall_id \(for \d wall contacts\) has shape \(5,\)"),
+        (
+            dict(force=np.full((N, 3), np.nan)),
+            ValueError,
+            "force at step 0 is not finite for 6 bead",
+        ),
+        (
+            dict(pair_force=np.zeros((9, 3))),
+            ValueError,
+            r"pair_force \(for \d pairs\) has shape \(9, 3\)",
+        ),
+        (
+            dict(wall_id=np.full(5, -2)),
+            ValueError,
+            r"wall_id \(for \d wall contacts\) has shape \(5,\)",
+        ),
         (dict(angular_velocity=None), ValueError, "angular_velocity is missing"),
-        (dict(observables={"kinetic_energy": 1.0}), ValueError, r"observables lack \['contact_count'"),
+        (
+            dict(observables={"kinetic_energy": 1.0}),
+            ValueError,
+            r"observables lack \['contact_count'",
+        ),
     ],
 )
 def test_append_validates_input(tmp_path, change, exc, match):
@@ -209,7 +276,9 @@ def test_append_refuses_steps_out_of_order_and_bad_observables(tmp_path):
         extra = dict(fr, observables=dict(fr["observables"], pressure=1.0))
         with pytest.raises(ValueError, match=r"observables \[.*'pressure'.*\] differ from those"):
             w.append(20, 0.2, **extra)
-        with pytest.raises(ValueError, match="checkpoint step 5 differs from the last snapshot's step 10"):
+        with pytest.raises(
+            ValueError, match="checkpoint step 5 differs from the last snapshot's step 10"
+        ):
             w.write_checkpoint({"step": 5})
     with pytest.raises(ValueError, match="trajectory writer is closed"):
         w.append(30, 0.3, **fr)
@@ -269,9 +338,14 @@ def test_resume_continues_and_drops_frames_after_checkpoint(tmp_path):
     # identical to an uninterrupted run
     ref = _write(tmp_path / "ref.h5", 6)
     with h5py.File(path) as a, h5py.File(ref) as b:
-        for name in ("particles/beads/position/value", "particles/beads/position/step",
-                     "contacts/bead_bead/pairs", "contacts/bead_bead/offset",
-                     "contacts/bead_wall/force", "observables/head/value"):
+        for name in (
+            "particles/beads/position/value",
+            "particles/beads/position/step",
+            "contacts/bead_bead/pairs",
+            "contacts/bead_bead/offset",
+            "contacts/bead_wall/force",
+            "observables/head/value",
+        ):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
 
 
@@ -327,8 +401,12 @@ def test_mdanalysis_h5md_reader_reads_the_same_positions(tmp_path):
     with h5py.File(path) as f:
         for ts in u.trajectory:
             k = ts.frame
-            np.testing.assert_allclose(ts.positions, f["particles/beads/position/value"][k], rtol=1e-6)
-            np.testing.assert_allclose(ts.velocities, f["particles/beads/velocity/value"][k], rtol=1e-6)
+            np.testing.assert_allclose(
+                ts.positions, f["particles/beads/position/value"][k], rtol=1e-6
+            )
+            np.testing.assert_allclose(
+                ts.velocities, f["particles/beads/velocity/value"][k], rtol=1e-6
+            )
             np.testing.assert_allclose(ts.forces, f["particles/beads/force/value"][k], rtol=1e-6)
             assert ts.time == pytest.approx(1e-4 * k)
             assert ts.data["step"] == 100 * k
@@ -361,8 +439,9 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
     path = tmp_path / "killed.h5"
     script = tmp_path / "writer.py"
     script.write_text(_KILLED_WRITER.format(tests=os.path.dirname(__file__)))
-    proc = subprocess.Popen([sys.executable, str(script), str(path)], stdout=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(path)], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(delay)
@@ -382,7 +461,8 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
             ref = _frame(k % 7, n_pairs=500 + 37 * (k % 5), n_wall=50, n=64)
             np.testing.assert_array_equal(f["particles/beads/position/value"][k], ref["position"])
             np.testing.assert_array_equal(
-                f["contacts/bead_bead/pairs"][off[k]:off[k] + cnt[k]], ref["pairs"])
+                f["contacts/bead_bead/pairs"][off[k] : off[k] + cnt[k]], ref["pairs"]
+            )
     w = TrajectoryWriter.resume(path)
     try:
         k = w.checkpoint["k"]
@@ -390,7 +470,9 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
         np.testing.assert_array_equal(w.checkpoint["x"], _frame(k % 7, n=64)["position"])
         fr = _frame((k + 1) % 7, n_pairs=500 + 37 * ((k + 1) % 5), n_wall=50, n=64)
         w.append(100 * (k + 1), 1e-4 * (k + 1), **fr)
-        w.write_checkpoint({"step": 100 * (k + 1), "k": k + 1, "x": fr["position"], "pairs": fr["pairs"]})
+        w.write_checkpoint(
+            {"step": 100 * (k + 1), "k": k + 1, "x": fr["position"], "pairs": fr["pairs"]}
+        )
     finally:
         w.close()
     with h5py.File(path) as f:
@@ -400,7 +482,7 @@ def test_killed_writer_leaves_a_valid_resumable_file(tmp_path, delay):
             assert f[f"particles/beads/{name}/value"].shape[0] == t2
         cc = f["contacts/bead_bead"]
         assert cc["pairs"].shape[0] == cc["offset"][-1] + cc["count"][-1]
-        np.testing.assert_array_equal(cc["pairs"][cc["offset"][-1]:], fr["pairs"])
+        np.testing.assert_array_equal(cc["pairs"][cc["offset"][-1] :], fr["pairs"])
 
 
 def test_granflow_reader_reads_what_the_writer_wrote(tmp_path):

@@ -9,9 +9,9 @@ kernels use fastmath).
 import os
 
 import numpy as np
+from naive_dem import forces
 
 import granflow as gf
-from naive_dem import forces
 
 R = 0.0015
 
@@ -27,10 +27,19 @@ def _engine(seed=0):
     mat = gf.Material(2500, 0.4, 0.56, 0.46, 1e-4)
     # the drum touches the outermost beads (overlap 30 um)
     rmax = np.hypot(pos[:, 0], pos[:, 2]).max()
-    drum = gf.Drum(2 * (rmax + R - 3e-5), rpm=30,
-                   material=gf.Material(7800, 0.9, 0.46, 0.5, 1.2e-4))
-    s = gf.Scene(pos, R, rng.normal(0, 0.05, (125, 3)), rng.normal(0, 30, (125, 3)),
-                 material=mat, gravity=(0, 0, 0), period=period, drum=drum)
+    drum = gf.Drum(
+        2 * (rmax + R - 3e-5), rpm=30, material=gf.Material(7800, 0.9, 0.46, 0.5, 1.2e-4)
+    )
+    s = gf.Scene(
+        pos,
+        R,
+        rng.normal(0, 0.05, (125, 3)),
+        rng.normal(0, 30, (125, 3)),
+        material=mat,
+        gravity=(0, 0, 0),
+        period=period,
+        drum=drum,
+    )
     e = gf.dem.Engine(s)
     # load the springs: random tangential history, some large (sliding), random flags
     e.hist[:] = rng.normal(0, 2e-7, e.hist.shape)
@@ -47,11 +56,25 @@ def _engine(seed=0):
 def test_pair_and_drum_forces_match_the_naive_reference():
     e = _engine()
     pairs = np.column_stack([np.repeat(np.arange(e.n), np.diff(e.start)), e.nbr])
-    args = (e.x.copy(), e.v.copy(), e.w.copy(), e.vp.copy(), e.wp.copy(), e.rad, e.mass,
-            pairs, e.hist.copy(), e.touch.copy(), e.coef_bb, e.period, e.dt)
+    args = (
+        e.x.copy(),
+        e.v.copy(),
+        e.w.copy(),
+        e.vp.copy(),
+        e.wp.copy(),
+        e.rad,
+        e.mass,
+        pairs,
+        e.hist.copy(),
+        e.touch.copy(),
+        e.coef_bb,
+        e.period,
+        e.dt,
+    )
     drum = (e.drum_radius, e.scene.drum.omega_at(0), e.coef_drum)
-    f_ref, t_ref, h_ref, dh_ref = forces(*args, drum=drum, drum_hist=e.drum_hist.copy(),
-                                         drum_touch=e.drum_touch.copy())
+    f_ref, t_ref, h_ref, dh_ref = forces(
+        *args, drum=drum, drum_hist=e.drum_hist.copy(), drum_touch=e.drum_touch.copy()
+    )
     e._pairs()
     e._finish(kick=False)
     assert np.count_nonzero(e.touch == 1) > 200 and np.count_nonzero(e.drum_touch == 1) > 5
@@ -74,17 +97,30 @@ def test_frictionless_kernel_matches_the_naive_reference():
     X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
     pos = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.normal(0, 2e-6, (64, 3))
     mat = gf.Material(2500, 0.0, 0.56, 0.46, 1e-4)
-    s = gf.Scene(pos, R, rng.normal(0, 0.05, (64, 3)), material=mat, gravity=(0, 0, 0),
-                 period=4 * a)
+    s = gf.Scene(
+        pos, R, rng.normal(0, 0.05, (64, 3)), material=mat, gravity=(0, 0, 0), period=4 * a
+    )
     e = gf.dem.Engine(s)
     assert e.w.shape == (0, 3) and e.hist.shape == (0, 3)  # nothing rotational is modelled
     e.touch[:] = rng.integers(0, 2, e.touch.shape)
     e.vp = e.v + rng.normal(0, 0.01, e.v.shape)
     pairs = np.column_stack([np.repeat(np.arange(e.n), np.diff(e.start)), e.nbr])
     zeros = np.zeros((e.n, 3))
-    f_ref, t_ref, _, _ = forces(e.x.copy(), e.v.copy(), zeros, e.vp.copy(), zeros, e.rad,
-                                e.mass, pairs, np.zeros((len(pairs), 3)), e.touch.copy(),
-                                e.coef_bb, e.period, e.dt)
+    f_ref, t_ref, _, _ = forces(
+        e.x.copy(),
+        e.v.copy(),
+        zeros,
+        e.vp.copy(),
+        zeros,
+        e.rad,
+        e.mass,
+        pairs,
+        np.zeros((len(pairs), 3)),
+        e.touch.copy(),
+        e.coef_bb,
+        e.period,
+        e.dt,
+    )
     e._pairs()
     e._finish(kick=False)
     assert np.count_nonzero(e.touch == 1) > 50
@@ -108,8 +144,11 @@ def test_import_sets_up_no_threading_and_the_engine_does():
         "granflow.dem.Engine(s).step(2)\n"
         "print(os.environ.get('GOMP_SPINCOUNT'), numba.threading_layer())\n"
     )
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "NUMBA_THREADING_LAYER")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "NUMBA_THREADING_LAYER")
+    }
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     spin, layer = out.stdout.split()
@@ -163,8 +202,12 @@ def test_results_do_not_depend_on_numba_num_threads(tmp_path):
     ckpt = tmp_path / "ckpt.npz"
     for nt, extra in (("1", str(ckpt) + "write"), ("2", str(ckpt))):
         env = dict(os.environ, NUMBA_NUM_THREADS=nt)
-        out = subprocess.run([sys.executable, str(script), nt, str(tmp_path / f"t{nt}.npz"),
-                              extra], capture_output=True, text=True, env=env)
+        out = subprocess.run(
+            [sys.executable, str(script), nt, str(tmp_path / f"t{nt}.npz"), extra],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
         assert out.returncode == 0, out.stderr
     one = np.load(tmp_path / "t1.npz")
     two = np.load(tmp_path / "t2.npz")

@@ -25,16 +25,26 @@ def test_linear_factors_match_science_formulas():
 
 def _ode_no_tension(k, g):
     """Integrate xi'' = -(k xi + g xi') while that force is repulsive, by scipy (independent)."""
+
     def rhs(t, y):
         f = k * y[0] + g * y[1]
         return [y[1], -f if f > 0 else 0.0]
 
     def closed(t, y):
         return y[0]
+
     closed.terminal = True
     closed.direction = -1
-    sol = solve_ivp(rhs, (0, 10 / math.sqrt(k)), [0.0, 1.0], events=closed, rtol=1e-11,
-                    atol=1e-16, max_step=0.005 / math.sqrt(k), first_step=1e-6 / math.sqrt(k))
+    sol = solve_ivp(
+        rhs,
+        (0, 10 / math.sqrt(k)),
+        [0.0, 1.0],
+        events=closed,
+        rtol=1e-11,
+        atol=1e-16,
+        max_step=0.005 / math.sqrt(k),
+        first_step=1e-6 / math.sqrt(k),
+    )
     return -sol.y_events[0][0][1], sol.t_events[0][0]
 
 
@@ -71,8 +81,13 @@ def test_unreachable_no_tension_restitution_is_refused():
     ],
 )
 def test_material_validation(kwargs, match):
-    base = dict(density=2500, friction=0.5, restitution_normal=0.56,
-                restitution_tangential=0.46, contact_duration=1e-4)
+    base = dict(
+        density=2500,
+        friction=0.5,
+        restitution_normal=0.56,
+        restitution_tangential=0.46,
+        contact_duration=1e-4,
+    )
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         gf.Material(**base)

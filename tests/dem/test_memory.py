@@ -20,5 +20,5 @@ print(s.n_beads, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
 def test_reference_scene_within_2_gb():
     out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, check=True)
     n, mb = out.stdout.split()
-    assert 65_000 < int(n) < 66_500   # the reference's 65 863 beads (fill 0.4 -> 65 88x)
+    assert 65_000 < int(n) < 66_500  # the reference's 65 863 beads (fill 0.4 -> 65 88x)
     assert float(mb) < 2048

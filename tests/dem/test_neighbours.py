@@ -18,7 +18,7 @@ def test_verlet_list_equals_brute_force(period):
     rad = rng.uniform(0.0008, 0.0015, n)
     skin = 0.0003
     start, nbr = NB.build_list(x, rad, skin, period)
-    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
+    got = {(i, int(j)) for i in range(n) for j in nbr[start[i] : start[i + 1]]}
     # brute force in numpy: all pairs, minimum image along y
     d = x[None, :, :] - x[:, None, :]
     if period:
@@ -28,7 +28,7 @@ def test_verlet_list_equals_brute_force(period):
     assert got == want and len(want) > 50
     # rows are sorted (the canonical order that makes results grid-independent)
     for i in range(n):
-        row = nbr[start[i]:start[i + 1]]
+        row = nbr[start[i] : start[i + 1]]
         assert np.all(np.diff(row) > 0) and np.all(row > i)
 
 
@@ -45,14 +45,14 @@ def test_rows_longer_than_the_first_scan_holds_are_complete():
     rad[0] = 0.005
     skin = 0.0003
     start, nbr = NB.build_list(x + 0.01, rad, skin, 0.0)
-    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
+    got = {(i, int(j)) for i in range(n) for j in nbr[start[i] : start[i + 1]]}
     d = x[None, :, :] - x[:, None, :]
     close = np.linalg.norm(d, axis=2) < rad[:, None] + rad[None, :] + skin
     want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(close, 1)))}
     assert got == want
     assert start[1] - start[0] > 100  # the big bead's row
     for i in range(n):
-        row = nbr[start[i]:start[i + 1]]
+        row = nbr[start[i] : start[i + 1]]
         assert np.all(np.diff(row) > 0) and np.all(row > i)
 
 
@@ -64,7 +64,7 @@ def test_transpose_lists_each_entry_once():
     tstart, tidx = NB.transpose(start, nbr, 200)
     assert sorted(tidx.tolist()) == list(range(nbr.size))
     for j in range(200):
-        assert np.all(nbr[tidx[tstart[j]:tstart[j + 1]]] == j)
+        assert np.all(nbr[tidx[tstart[j] : tstart[j + 1]]] == j)
 
 
 def _sheared_pair():
@@ -72,8 +72,13 @@ def _sheared_pair():
     whose tangential spring is loaded."""
     R = 0.0015
     m = gf.Material(2500, 0.9, 0.56, 0.46, 1e-4)
-    return gf.Scene([[0, 0, 0], [2 * R - 3e-6, 0, 0]], R, velocities=[[0, 0.001, 0], [0, -0.001, 0]],
-                    material=m, gravity=(0, 0, 0))
+    return gf.Scene(
+        [[0, 0, 0], [2 * R - 3e-6, 0, 0]],
+        R,
+        velocities=[[0, 0.001, 0], [0, -0.001, 0]],
+        material=m,
+        gravity=(0, 0, 0),
+    )
 
 
 def test_history_survives_rebuild():
@@ -98,26 +103,33 @@ def test_history_survives_rebuild():
 def test_scattered_beads_capped_grid_still_exact():
     """Beads metres apart: the cell grid is capped (cells grow) and the list stays exact."""
     rng = np.random.default_rng(4)
-    x = np.vstack([rng.uniform(0, 0.01, (300, 3)), [[10.0, 0, 0], [0, 0, -7.0], [10.001, 0, 0.002]]])
+    x = np.vstack(
+        [rng.uniform(0, 0.01, (300, 3)), [[10.0, 0, 0], [0, 0, -7.0], [10.001, 0, 0.002]]]
+    )
     rad = np.full(len(x), 0.001)
     lo, size, dims, cstart, cbeads = NB.build_cells(x, 0.0023, 0.0)
     assert dims.prod() <= max(4096, 8 * len(x))
     start, nbr = NB.build_list(x, rad, 0.0003, 0.0)
     d = np.linalg.norm(x[None] - x[:, None], axis=2)
     want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(d < 0.0023, 1)))}
-    got = {(i, int(j)) for i in range(len(x)) for j in nbr[start[i]:start[i + 1]]}
+    got = {(i, int(j)) for i in range(len(x)) for j in nbr[start[i] : start[i + 1]]}
     assert got == want and (300, 302) in want
 
 
 def test_contact_flags_survive_rebuild_without_friction():
     """Frictionless scenes keep no springs, but a rebuild in mid-contact must not make an
     ongoing contact look new (its dashpot would get the first-step weight again)."""
-    from dem_helpers import GLASS0, R as R0
+    from dem_helpers import GLASS0
+    from dem_helpers import R as R0
 
     def scene():
-        return gf.Scene([[-R0 - 5e-6, 0, 0], [R0 + 5e-6, 0, 0]], R0,
-                        velocities=[[0.05, 0, 0], [-0.05, 0, 0]], gravity=(0, 0, 0),
-                        material=GLASS0)
+        return gf.Scene(
+            [[-R0 - 5e-6, 0, 0], [R0 + 5e-6, 0, 0]],
+            R0,
+            velocities=[[0.05, 0, 0], [-0.05, 0, 0]],
+            gravity=(0, 0, 0),
+            material=GLASS0,
+        )
 
     a, b = gf.dem.Engine(scene()), gf.dem.Engine(scene())
     a.step(70)

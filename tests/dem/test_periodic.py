@@ -1,14 +1,18 @@
 """Issue 2, test 4: a contact across the periodic seam equals the same contact in the middle."""
 
 import numpy as np
-import pytest
 
 import granflow as gf
 
 R = 0.0015
 L = 0.012
-GLASS = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                    restitution_tangential=0.46, contact_duration=1e-4)
+GLASS = gf.Material(
+    density=2500,
+    friction=0.5,
+    restitution_normal=0.56,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
 
 
 def _pair(y0, overlap=2e-5):
@@ -23,9 +27,9 @@ def _pair(y0, overlap=2e-5):
 
 
 def test_seam_contact_equals_middle_contact():
-    seam = gf.dem.Engine(_pair(L - 0.0005))   # the second bead wraps to y ~ 0.002
+    seam = gf.dem.Engine(_pair(L - 0.0005))  # the second bead wraps to y ~ 0.002
     middle = gf.dem.Engine(_pair(0.004))
-    assert seam.x[1, 1] < seam.x[0, 1]        # really across the seam
+    assert seam.x[1, 1] < seam.x[0, 1]  # really across the seam
     for e in (seam, middle):
         assert e.touch.sum() == 1
         e.step(20)
@@ -33,7 +37,7 @@ def test_seam_contact_equals_middle_contact():
     np.testing.assert_allclose(seam.tq, middle.tq, rtol=1e-9, atol=1e-17)
     np.testing.assert_allclose(seam.v, middle.v, rtol=1e-10, atol=1e-15)
     np.testing.assert_allclose(seam.w, middle.w, rtol=1e-10, atol=1e-12)
-    assert np.abs(seam.f).max() > 1e-3       # a real contact force
+    assert np.abs(seam.f).max() > 1e-3  # a real contact force
     # the branch vector of the stored contact is the minimum image
     pairs, force, branch = seam.contacts()
     assert np.linalg.norm(branch[0]) < 2 * R

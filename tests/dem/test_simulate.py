@@ -1,20 +1,24 @@
 """simulate(): the file it writes, resume, thread-count independence, seeds, scene files."""
 
-import json
-
 import h5py
 import numpy as np
 import pytest
 
 import granflow as gf
 
-GLASS = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                    restitution_tangential=0.46, contact_duration=1e-4)
+GLASS = gf.Material(
+    density=2500,
+    friction=0.5,
+    restitution_normal=0.56,
+    restitution_tangential=0.46,
+    contact_duration=1e-4,
+)
 
 
 def _scene(seed=0, rpm=35):
-    return gf.Scene.drum(rpm=rpm, drum_diameter=0.03, drum_length=0.012, fill=0.35, seed=seed,
-                         speed=0.2)
+    return gf.Scene.drum(
+        rpm=rpm, drum_diameter=0.03, drum_length=0.012, fill=0.35, seed=seed, speed=0.2
+    )
 
 
 def _frames(path, name="position"):
@@ -36,9 +40,11 @@ def test_result_and_frames(run):
     assert res.particle_steps_per_second > 0
     with h5py.File(path, "r") as f:
         assert f["particles/beads/position/step"][()].tolist() == [0, 10000, 20000, 30000, 40000]
-        scene = gf.Scene.from_json(f["parameters/scene"][()].decode()
-                                   if isinstance(f["parameters/scene"][()], bytes)
-                                   else f["parameters/scene"][()])
+        scene = gf.Scene.from_json(
+            f["parameters/scene"][()].decode()
+            if isinstance(f["parameters/scene"][()], bytes)
+            else f["parameters/scene"][()]
+        )
         assert scene.n_beads == _scene().n_beads
         assert f["parameters"].attrs["dt"] == pytest.approx(2e-6)
         # frame 0 is the scene itself
@@ -52,9 +58,9 @@ def test_force_per_bead_is_sum_of_listed_contacts(run):
         force = f["particles/beads/force/value"][-1]
         bb, bw = f["contacts/bead_bead"], f["contacts/bead_wall"]
         o, c = int(bb["offset"][-1]), int(bb["count"][-1])
-        pairs, pf = bb["pairs"][o:o + c], bb["force"][o:o + c]
+        pairs, pf = bb["pairs"][o : o + c], bb["force"][o : o + c]
         o2, c2 = int(bw["offset"][-1]), int(bw["count"][-1])
-        wb, wf = bw["bead"][o2:o2 + c2], bw["force"][o2:o2 + c2]
+        wb, wf = bw["bead"][o2 : o2 + c2], bw["force"][o2 : o2 + c2]
         n = force.shape[0]
         total = np.zeros((n, 3))
         np.add.at(total, pairs[:, 0], pf)
@@ -63,7 +69,7 @@ def test_force_per_bead_is_sum_of_listed_contacts(run):
         assert c > 10 and c2 > 5
         np.testing.assert_allclose(total, force, rtol=1e-9, atol=1e-12 * np.abs(force).max())
         # branch is x_alpha - x_beta (minimum image) and its length is about a diameter
-        br = bb["branch"][o:o + c]
+        br = bb["branch"][o : o + c]
         assert np.all(np.linalg.norm(br, axis=1) < 0.0031)
 
 
@@ -129,8 +135,9 @@ def test_from_run_continues_the_last_frame(run):
     s = gf.Scene.from_run(path, rpm=42)
     with h5py.File(path, "r") as f:
         np.testing.assert_array_equal(s.positions, f["particles/beads/position/value"][-1])
-        np.testing.assert_array_equal(s.angular_velocities,
-                                      f["particles/beads/angular_velocity/value"][-1])
+        np.testing.assert_array_equal(
+            s.angular_velocities, f["particles/beads/angular_velocity/value"][-1]
+        )
     assert s.drum.rpm == 42 and s.period == 0.012
     s0 = gf.Scene.from_run(path, frame=0)
     np.testing.assert_array_equal(s0.positions, _scene().positions)
@@ -178,11 +185,13 @@ def test_bead_sorting_is_invisible_in_the_file(tmp_path):
     assert not np.array_equal(order, np.arange(order.size))  # a real permutation
     a, b = tmp_path / "sorted.h5", tmp_path / "plain.h5"
     gf.simulate(_scene(), a, duration=0.002, snapshot_every=500, progress=False)
-    gf.simulate(_scene(), b, duration=0.002, snapshot_every=500, progress=False,
-                sort_beads=False)
+    gf.simulate(_scene(), b, duration=0.002, snapshot_every=500, progress=False, sort_beads=False)
     np.testing.assert_allclose(_frames(a), _frames(b), rtol=0, atol=1e-12)
     np.testing.assert_allclose(_frames(a, "velocity"), _frames(b, "velocity"), rtol=0, atol=1e-9)
     with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
         for name in ("pairs", "force"):
-            np.testing.assert_allclose(fa[f"contacts/bead_bead/{name}"][()],
-                                       fb[f"contacts/bead_bead/{name}"][()], atol=1e-9)
+            np.testing.assert_allclose(
+                fa[f"contacts/bead_bead/{name}"][()],
+                fb[f"contacts/bead_bead/{name}"][()],
+                atol=1e-9,
+            )

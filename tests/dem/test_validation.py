@@ -56,7 +56,9 @@ def test_bead_behind_wall():
 
 
 def test_period_shorter_than_two_beads():
-    with pytest.raises(SceneError, match=r"Scene period 0.005 m is shorter than two bead diameters"):
+    with pytest.raises(
+        SceneError, match=r"Scene period 0.005 m is shorter than two bead diameters"
+    ):
         gf.Scene([[0, 0, 0]], R, period=0.005)
 
 
@@ -81,7 +83,9 @@ def test_dt_above_stability_limit():
     assert 2e-5 < limit < 1e-4 / np.pi * 2
     with pytest.raises(TimeStepError, match=r"is above the stability limit .* use dt <= "):
         gf.dem.Engine(s, dt=1.01 * limit)
-    with pytest.warns(TimeStepWarning, match=r"resolves the contact duration tc = 0.0001 s with only 10.0 steps"):
+    with pytest.warns(
+        TimeStepWarning, match=r"resolves the contact duration tc = 0.0001 s with only 10.0 steps"
+    ):
         gf.dem.Engine(s, dt=1e-5)
     with pytest.raises(TimeStepError, match=r"dt must be > 0 s; got -1e-06"):
         gf.dem.Engine(s, dt=-1e-6)
@@ -100,8 +104,13 @@ def test_stability_limit_is_real():
     g = 100.0
     w0 = np.pi / 1e-4
     delta_eq = g / w0**2
-    s = gf.Scene([[0, 0, R - 1.5 * delta_eq]], R, gravity=(0, 0, -g), material=elastic,
-                 walls=[gf.Wall((0, 0, 0), (0, 0, 1), elastic)])
+    s = gf.Scene(
+        [[0, 0, R - 1.5 * delta_eq]],
+        R,
+        gravity=(0, 0, -g),
+        material=elastic,
+        walls=[gf.Wall((0, 0, 0), (0, 0, 1), elastic)],
+    )
     limit = gf.dem.stability_limit(s)
     assert limit == pytest.approx(2 / w0, rel=1e-12)  # undamped: 2/w0
 

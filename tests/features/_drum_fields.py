@@ -88,8 +88,13 @@ class Truth:
     @property
     def ellipse(self):
         cx, cz = self.xz(0.0, -self.c * (1 - self.k))
-        return dict(center_x=float(cx), center_z=float(cz), semi_major=self.R,
-                    semi_minor=self.k * self.R, angle=-np.degrees(self.beta))
+        return dict(
+            center_x=float(cx),
+            center_z=float(cz),
+            semi_major=self.R,
+            semi_minor=self.k * self.R,
+            angle=-np.degrees(self.beta),
+        )
 
     @property
     def h_rising(self):
@@ -149,8 +154,9 @@ def drum(
     omega = 2 * np.pi * rpm / 60
     gdot = ratio * omega
     k = 1.0 / (1.0 + np.sqrt(ratio))
-    tr = Truth(R=R, c=offset * R, beta=np.radians(beta_deg), k=k, omega=omega, gdot=gdot,
-               eps=eps, d=d)
+    tr = Truth(
+        R=R, c=offset * R, beta=np.radians(beta_deg), k=k, omega=omega, gdot=gdot, eps=eps, d=d
+    )
 
     # sub-points of every bin
     off = (np.arange(sub) + 0.5) / sub - 0.5
@@ -171,8 +177,14 @@ def drum(
     with np.errstate(invalid="ignore", divide="ignore"):
         mvx = np.where(bed, vx, 0).sum(axis=(2, 3)) / bed.sum(axis=(2, 3))
         mvz = np.where(bed, vz, 0).sum(axis=(2, 3)) / bed.sum(axis=(2, 3))
-    corners = np.max([np.hypot(xc[:, None] + sx * h / 2, zc[None, :] + sz * h / 2)
-                      for sx in (-1, 1) for sz in (-1, 1)], axis=0)
+    corners = np.max(
+        [
+            np.hypot(xc[:, None] + sx * h / 2, zc[None, :] + sz * h / 2)
+            for sx in (-1, 1)
+            for sz in (-1, 1)
+        ],
+        axis=0,
+    )
     inside = corners <= R
 
     period = 8 * d

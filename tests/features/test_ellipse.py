@@ -14,21 +14,28 @@ from granflow.features import FeatureError
 
 def _ellipse(a, b, ang_deg, cx, cz, t):
     ca, sa = np.cos(np.radians(ang_deg)), np.sin(np.radians(ang_deg))
-    return (cx + a * np.cos(t) * ca - b * np.sin(t) * sa,
-            cz + a * np.cos(t) * sa + b * np.sin(t) * ca)
+    return (
+        cx + a * np.cos(t) * ca - b * np.sin(t) * sa,
+        cz + a * np.cos(t) * sa + b * np.sin(t) * ca,
+    )
 
 
-@pytest.mark.parametrize("a,b,ang,cx,cz", [
-    (0.2, 0.05, -28.0, 0.01, -0.03),
-    (3.0, 2.0, 0.0, 0.0, 0.0),
-    (1.0, 0.999, 60.0, -2.0, 5.0),        # nearly a circle
-    (1e-3, 2e-4, 89.0, 1e3, -1e3),        # small ellipse far from the origin
-    (5e2, 1e2, -89.5, 0.0, 1e2),
-    (0.15, 0.0375, -30.0, -0.009, -0.0156),
-])
+@pytest.mark.parametrize(
+    "a,b,ang,cx,cz",
+    [
+        (0.2, 0.05, -28.0, 0.01, -0.03),
+        (3.0, 2.0, 0.0, 0.0, 0.0),
+        (1.0, 0.999, 60.0, -2.0, 5.0),  # nearly a circle
+        (1e-3, 2e-4, 89.0, 1e3, -1e3),  # small ellipse far from the origin
+        (5e2, 1e2, -89.5, 0.0, 1e2),
+        (0.15, 0.0375, -30.0, -0.009, -0.0156),
+    ],
+)
 def test_exact_points_give_the_ellipse_back_to_round_off(a, b, ang, cx, cz):
-    for t in (np.linspace(0, 2 * np.pi, 40, endpoint=False),
-              np.linspace(-0.1, np.pi + 0.1, 25)):  # a half arc, as a surface gives
+    for t in (
+        np.linspace(0, 2 * np.pi, 40, endpoint=False),
+        np.linspace(-0.1, np.pi + 0.1, 25),
+    ):  # a half arc, as a surface gives
         x, z = _ellipse(a, b, ang, cx, cz, t)
         e = feat.fit_ellipse(x, z)
         scale = max(a, abs(cx), abs(cz))
@@ -114,7 +121,8 @@ def test_dynamic_repose_of_the_synthetic_drum(ratio, beta):
     assert float(r.repose) == pytest.approx(beta, abs=1.0)
     assert float(r.angle) < 0  # falls towards +x
     assert float(r.semi_major) == pytest.approx(tr.R, rel=0.05)
-    mirrored = feat.dynamic_repose(feat.equilibrium_surface(drum(ratio=ratio, beta_deg=beta,
-                                                             mirror=True)[0]))
+    mirrored = feat.dynamic_repose(
+        feat.equilibrium_surface(drum(ratio=ratio, beta_deg=beta, mirror=True)[0])
+    )
     assert float(mirrored.repose) == pytest.approx(float(r.repose), abs=1e-6)
     assert float(mirrored.angle) == pytest.approx(-float(r.angle), abs=1e-6)

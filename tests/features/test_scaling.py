@@ -87,9 +87,11 @@ def test_scaling_table_shape_and_rpm_invariance():
     np.testing.assert_allclose(m, m.isel(rpm=0).broadcast_like(m), rtol=1e-9)
     a = tab.value.sel(param="a")
     ratio = a / a.sel(rpm=35.0)
-    np.testing.assert_allclose(ratio.transpose(..., "rpm"),
-                               np.broadcast_to(np.sqrt(np.array(rpms) / 35.0), ratio.shape),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        ratio.transpose(..., "rpm"),
+        np.broadcast_to(np.sqrt(np.array(rpms) / 35.0), ratio.shape),
+        rtol=1e-9,
+    )
     # the pooled table: same m as each run (identical geometry), n = 3 x 20 slices
     pooled = feat.scaling_table(runs, s=(10,), normal_to=("free",), velocity=("total",))
     assert int(pooled.n.squeeze()) == 60

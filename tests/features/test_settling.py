@@ -58,8 +58,12 @@ def _write(path, pos, rad, *, observables=None, wall=None):
         p["value"] = pos
         g["radius"] = rad
         g["mass"] = np.ones(len(rad))
-        for name, unit in (("position/time", "s"), ("position/value", "m"), ("radius", "m"),
-                           ("mass", "kg")):
+        for name, unit in (
+            ("position/time", "s"),
+            ("position/value", "m"),
+            ("radius", "m"),
+            ("mass", "kg"),
+        ):
             g[name].attrs["unit"] = unit
         f.create_group("parameters").attrs["drum_radius"] = R
         if wall is not None:
@@ -83,8 +87,11 @@ def _write(path, pos, rad, *, observables=None, wall=None):
 def test_settling_from_file_frames_and_observables_agree(tmp_path):
     pos, rad = _beads()
     ref = feat.settling_from_positions(pos, rad, R)
-    obs = {"head": ref["head"].values, "shoulder": ref.shoulder.values,
-           "centre_of_mass": ref.centre_of_mass.values}
+    obs = {
+        "head": ref["head"].values,
+        "shoulder": ref.shoulder.values,
+        "centre_of_mass": ref.centre_of_mass.values,
+    }
     path = tmp_path / "run.h5"
     _write(path, pos, rad, observables=obs)
     a = feat.settling(path)
@@ -139,13 +146,15 @@ def test_steady_state_of_an_exponential_relaxation(seed):
 def test_steady_state_of_steady_and_drifting_series():
     rng = np.random.default_rng(1)
     t = np.arange(300) * 0.1
-    flat = xr.Dataset({"head": ("time", 0.05 + 1e-4 * rng.standard_normal(300))},
-                      coords={"time": t})
+    flat = xr.Dataset(
+        {"head": ("time", 0.05 + 1e-4 * rng.standard_normal(300))}, coords={"time": t}
+    )
     assert int(feat.steady_state(flat, names=["head"]).first_frame) <= 10
     const = xr.Dataset({"head": ("time", np.full(300, 0.05))}, coords={"time": t})
     assert int(feat.steady_state(const, names=["head"]).first_frame) == 0
-    drift = xr.Dataset({"head": ("time", 0.05 + 1e-4 * t + 1e-4 * rng.standard_normal(300))},
-                       coords={"time": t})
+    drift = xr.Dataset(
+        {"head": ("time", 0.05 + 1e-4 * t + 1e-4 * rng.standard_normal(300))}, coords={"time": t}
+    )
     with pytest.raises(FeatureError, match="'head' still drifts over the last 50% of the run"):
         feat.steady_state(drift, names=["head"])
     with pytest.raises(FeatureError, match="need at least 5 windows"):
@@ -155,10 +164,17 @@ def test_steady_state_of_steady_and_drifting_series():
 def test_steady_state_takes_the_latest_series_and_skips_nan():
     a = _relaxing(1.0, 0)
     b = _relaxing(3.0, 0)
-    ds = xr.Dataset({"head": a["head"], "shoulder": ("time", np.full(400, np.nan)),
-                     "centre_of_mass": (("time", "i"),
-                                        np.stack([b["head"] * 0, b["head"] * 0, b["head"]], axis=1))},
-                    coords={"time": a.time, "i": ["x", "y", "z"]})
+    ds = xr.Dataset(
+        {
+            "head": a["head"],
+            "shoulder": ("time", np.full(400, np.nan)),
+            "centre_of_mass": (
+                ("time", "i"),
+                np.stack([b["head"] * 0, b["head"] * 0, b["head"]], axis=1),
+            ),
+        },
+        coords={"time": a.time, "i": ["x", "y", "z"]},
+    )
     ss = feat.steady_state(ds)
     assert list(ss.series.values) == ["head", "centre_of_mass_x", "centre_of_mass_z"]
     assert ss.attrs["skipped"] == "shoulder"
@@ -171,8 +187,9 @@ def test_leading_nan_is_transient_later_nan_skips_the_series():
     a = _relaxing(1.0, 0)
     y = a["head"].values.copy()
     y[:37] = np.nan
-    lead = feat.steady_state(xr.Dataset({"shoulder": ("time", y)}, coords={"time": a.time}),
-                           names=["shoulder"])
+    lead = feat.steady_state(
+        xr.Dataset({"shoulder": ("time", y)}, coords={"time": a.time}), names=["shoulder"]
+    )
     assert int(lead.first_frame) >= 37
     y = a["head"].values.copy()
     y[200] = np.nan

@@ -97,8 +97,14 @@ def test_mirrored_drum_gives_the_same_slices():
     a, _ = drum()
     b, _ = drum(mirror=True)
     sa, sb = feat.slices(a), feat.slices(b)
-    for v in ("thickness", "velocity_tangential", "flux", "flux_total", "repose_free",
-              "repose_equilibrium"):
+    for v in (
+        "thickness",
+        "velocity_tangential",
+        "flux",
+        "flux_total",
+        "repose_free",
+        "repose_equilibrium",
+    ):
         np.testing.assert_allclose(sa[v], sb[v], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(sa.x0, -sb.x0, atol=1e-9)
 
@@ -133,8 +139,11 @@ def test_layer_thinner_than_two_bins_is_unresolved():
     sl = feat.slices(ds, free=feat.free_surface(ds, method="packing"))
     assert not np.any(sl.resolved) and sl.attrs["min_thickness"] == pytest.approx(2 * B)
     assert np.all(sl.thickness < 2 * B)
-    with pytest.raises(FeatureError, match=r"only 0 of 20 slices are resolved \(thicker than "
-                                           r"min_thickness = 0.015 m"):
+    with pytest.raises(
+        FeatureError,
+        match=r"only 0 of 20 slices are resolved \(thicker than "
+        r"min_thickness = 0.015 m",
+    ):
         feat.fit_scaling(sl)
 
 

@@ -119,8 +119,11 @@ def test_equilibrium_surface_lies_below_the_free_surface(kinked):
 def test_surfaces_mirror_with_the_drum():
     a, _ = drum()
     b, _ = drum(mirror=True)
-    for f in (lambda d: feat.free_surface(d), lambda d: feat.free_surface(d, method="packing"),
-              lambda d: feat.equilibrium_surface(d)):
+    for f in (
+        lambda d: feat.free_surface(d),
+        lambda d: feat.free_surface(d, method="packing"),
+        lambda d: feat.equilibrium_surface(d),
+    ):
         sa, sb = f(a), f(b)
         np.testing.assert_allclose(sa.x.values, -sb.x.values, atol=1e-9)
         np.testing.assert_allclose(sa.z.values, sb.z.values, atol=1e-9)
@@ -200,8 +203,9 @@ def test_plot_features_draws_the_surfaces(kinked):
     fs = feat.free_surface(ds)
     es = feat.equilibrium_surface(ds, free=fs)
     cc = feat.centre_of_circulation(ds, equilibrium=es)
-    ax = gp.plot_features(ds, fs, es, feat.head_and_toe(fs), cc, feat.slices(ds, free=fs,
-                                                                         equilibrium=es))
+    ax = gp.plot_features(
+        ds, fs, es, feat.head_and_toe(fs), cc, feat.slices(ds, free=fs, equilibrium=es)
+    )
     drawn = [ln for ln in ax.get_lines() if ln.get_label() == "free surface"]
     assert len(drawn) == 1
     np.testing.assert_array_equal(drawn[0].get_xdata(), fs.x.values)
@@ -257,18 +261,36 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     contact stiffness), analysed from the steady state the detector proposes."""
     import granflow as gf
 
-    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                        restitution_tangential=0.46, contact_duration=4e-4)
-    steel = gf.Material(density=7800, friction=0.95, restitution_normal=0.46,
-                        restitution_tangential=0.46, contact_duration=4e-4)
-    scene = gf.Scene.drum(rpm=35, drum_diameter=0.06, drum_length=0.012, fill=0.4, seed=0,
-                          material=glass, drum_material=steel)
+    glass = gf.Material(
+        density=2500,
+        friction=0.5,
+        restitution_normal=0.56,
+        restitution_tangential=0.46,
+        contact_duration=4e-4,
+    )
+    steel = gf.Material(
+        density=7800,
+        friction=0.95,
+        restitution_normal=0.46,
+        restitution_tangential=0.46,
+        contact_duration=4e-4,
+    )
+    scene = gf.Scene.drum(
+        rpm=35,
+        drum_diameter=0.06,
+        drum_length=0.012,
+        fill=0.4,
+        seed=0,
+        material=glass,
+        drum_material=steel,
+    )
     path = tmp_path / "drum35.h5"
     gf.simulate(scene, path, duration=0.8, snapshot_every=1250, progress=False, threads=1)
     series = feat.settling(path)
     assert series.attrs["source"] == "observables"
-    np.testing.assert_allclose(series["head"], feat.settling(path, source="frames")["head"],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        series["head"], feat.settling(path, source="frames")["head"], rtol=1e-12
+    )
     steady = feat.steady_state(series)
     first = int(steady.first_frame)
     half = series.sizes["time"] // 2
@@ -276,8 +298,7 @@ def test_real_granflow_drum_run_at_35_rpm(tmp_path):
     # departure shoulder of ~590 beads fluctuates more, and may only be accepted at the
     # start of the detector's reference tail (half + 1): trajectories that differ by
     # round-off (a kernel change) give 12 - 41 for seeds 0 - 2
-    settled = steady.series_first_frame.sel(series=["head", "centre_of_mass_x",
-                                                     "centre_of_mass_z"])
+    settled = steady.series_first_frame.sel(series=["head", "centre_of_mass_x", "centre_of_mass_z"])
     assert int(settled.max()) < half
     assert first <= half + 1
     ds = gf.open(path, bin_size=1.0, frames=slice(first, None))
@@ -298,8 +319,9 @@ def test_scaled_reference_drum_at_35_rpm(tmp_path):
     import granflow as gf
 
     path = tmp_path / "scaled35.h5"
-    gf.simulate(gf.Scene.drum(rpm=35, seed=0), path, duration=0.8, snapshot_every=4000,
-                progress=False)
+    gf.simulate(
+        gf.Scene.drum(rpm=35, seed=0), path, duration=0.8, snapshot_every=4000, progress=False
+    )
     ds = gf.open(path, bin_size=2.5)
     ds = ds[["bead_count", "density", "packing_fraction", "velocity"]].sel(time=slice(0.4, None))
     fs, es, cc, rep = _check_drum_features(ds.load())

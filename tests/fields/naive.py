@@ -35,6 +35,7 @@ def members(grid, pos):
 def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
     """V(ball ∩ [x0, x1] x R x [z0, z1]) by nested adaptive quadrature of the chord
     length, with substitutions that make both integrands smooth."""
+
     def area(x):  # cross-section at x: ∫ 2 sqrt(s^2 - (z - cz)^2) dz over the z range
         s2 = r * r - (x - cx) ** 2
         if s2 <= 0:
@@ -45,7 +46,9 @@ def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
             return 0.0
         ta = math.asin(max(-1.0, min(1.0, (lo - cz) / s)))
         tb = math.asin(max(-1.0, min(1.0, (hi - cz) / s)))
-        val, _ = integrate.quad(lambda t: 2.0 * s2 * math.cos(t) ** 2, ta, tb, epsabs=1e-15, epsrel=1e-13)
+        val, _ = integrate.quad(
+            lambda t: 2.0 * s2 * math.cos(t) ** 2, ta, tb, epsabs=1e-15, epsrel=1e-13
+        )
         return val
 
     lo, hi = max(x0, cx - r), min(x1, cx + r)
@@ -64,8 +67,13 @@ def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
                 if pa < ph < pb:
                     pts.append(ph)
     val, _ = integrate.quad(
-        lambda ph: area(cx + r * math.sin(ph)) * r * math.cos(ph), pa, pb,
-        points=sorted(pts) or None, epsabs=1e-16, epsrel=1e-13, limit=400,
+        lambda ph: area(cx + r * math.sin(ph)) * r * math.cos(ph),
+        pa,
+        pb,
+        points=sorted(pts) or None,
+        epsabs=1e-16,
+        epsrel=1e-13,
+        limit=400,
     )
     return val
 

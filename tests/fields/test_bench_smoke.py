@@ -28,8 +28,15 @@ def _granflow_cli(args, *, pythonpath, cwd):
     env = {k: v for k, v in os.environ.items() if k != "GRANFLOW_BENCHMARKS"}
     env["PYTHONPATH"] = str(pythonpath)
     code = "import sys; from granflow.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300, check=False)
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
 
 
 def test_bench_from_an_installed_package_says_it_needs_a_checkout(tmp_path):
@@ -37,15 +44,23 @@ def test_bench_from_an_installed_package_says_it_needs_a_checkout(tmp_path):
 
     # an installed layout: site-packages/granflow without the checkout's benchmarks/ beside it
     site = tmp_path / "site-packages"
-    shutil.copytree(pathlib.Path(__file__).parents[2] / "granflow", site / "granflow",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    shutil.copytree(
+        pathlib.Path(__file__).parents[2] / "granflow",
+        site / "granflow",
+        ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"),
+    )
     proc = _granflow_cli(["bench", "dem"], pythonpath=site, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr  # one line, no traceback
     assert lines[0].startswith("granflow bench needs a source checkout (no benchmarks/ beside ")
-    for hint in ("git clone", "pip install -e .", "make bench", "--benchmarks-dir",
-                 "GRANFLOW_BENCHMARKS"):
+    for hint in (
+        "git clone",
+        "pip install -e .",
+        "make bench",
+        "--benchmarks-dir",
+        "GRANFLOW_BENCHMARKS",
+    ):
         assert hint in lines[0], hint
 
 
@@ -56,7 +71,8 @@ def test_bench_dir_from_the_option_or_the_environment(tmp_path, monkeypatch, cap
     bench = tmp_path / "bench"
     bench.mkdir()
     (bench / "bench_hello.py").write_text(
-        "def main(argv):\n    print('hello', *argv)\n    return 0\n")
+        "def main(argv):\n    print('hello', *argv)\n    return 0\n"
+    )
     monkeypatch.delenv("GRANFLOW_BENCHMARKS", raising=False)
     assert main(["bench", "--benchmarks-dir", str(bench), "hello", "--x", "1"]) == 0
     assert capsys.readouterr().out.splitlines() == ["== granflow bench hello", "hello --x 1"]
@@ -65,7 +81,8 @@ def test_bench_dir_from_the_option_or_the_environment(tmp_path, monkeypatch, cap
     assert main(["bench", "--benchmarks-dir", str(tmp_path / "nope"), "dem"]) == 2
     assert capsys.readouterr().err.strip() == (
         f"granflow bench: --benchmarks-dir '{tmp_path / 'nope'}' is not a folder; point it at "
-        "the benchmarks/ folder of a granflow source checkout")
+        "the benchmarks/ folder of a granflow source checkout"
+    )
     monkeypatch.setenv("GRANFLOW_BENCHMARKS", str(tmp_path / "nope"))
     assert main(["bench", "dem"]) == 2
     assert capsys.readouterr().err.startswith("granflow bench: $GRANFLOW_BENCHMARKS '")

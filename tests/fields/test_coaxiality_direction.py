@@ -30,7 +30,9 @@ D0 = np.array([[0.3, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 0.0, -0.3]])  # in-plane 
 
 def test_opposite_stress_is_folded_to_coaxial_but_anti_aligned():
     tau, D = da(-2 * D0), da(D0)
-    assert float(coaxiality(tau, D)) == pytest.approx(0.0, abs=1e-12)  # the reference's θ, unchanged
+    assert float(coaxiality(tau, D)) == pytest.approx(
+        0.0, abs=1e-12
+    )  # the reference's θ, unchanged
     assert float(alignment(tau, D)) == pytest.approx(-1.0, abs=1e-12)
     assert abs(float(major_axis_angle(tau, D))) == pytest.approx(90.0, abs=1e-9)
     # paired by direction: tau's major value lies along D's minor direction
@@ -54,7 +56,9 @@ def test_rotated_by_30_degrees():
 def _naive(tau, D):
     """eigh of each (x, z) block; the cosine by einsum; theta from the eigenvector angles."""
     t2 = 0.5 * (tau + np.swapaxes(tau, -1, -2))
-    cos = np.einsum("...ij,...ij", t2, D) / (np.linalg.norm(t2, axis=(-2, -1)) * np.linalg.norm(D, axis=(-2, -1)))
+    cos = np.einsum("...ij,...ij", t2, D) / (
+        np.linalg.norm(t2, axis=(-2, -1)) * np.linalg.norm(D, axis=(-2, -1))
+    )
     ang = []
     for T in (t2, D):
         blk = T[..., [0, 2]][..., [0, 2], :]
@@ -73,7 +77,9 @@ def test_random_tensors_against_numpy():
     D = rng.normal(size=(500, 3, 3))
     D = 0.5 * (D + np.swapaxes(D, -1, -2))
     cos, psi, theta = _naive(tau, D)
-    np.testing.assert_allclose(alignment(da(tau, ["b"]), da(D, ["b"])).values, cos, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        alignment(da(tau, ["b"]), da(D, ["b"])).values, cos, rtol=1e-12, atol=1e-14
+    )
     np.testing.assert_allclose(coaxiality(da(tau, ["b"]), da(D, ["b"])).values, theta, atol=1e-8)
     got = major_axis_angle(da(tau, ["b"]), da(D, ["b"])).values
     # (-90, 90] against [-90, 90): compare as lines
@@ -104,20 +110,28 @@ def test_fit_selection_keeps_only_bins_aligned_in_both_senses():
     tau = sign[:, None, None] * np.sqrt(2) * (mu * p)[:, None, None] * D / np.linalg.norm(D0)
     ds = xr.Dataset(
         {
-            "inertial_number": ("b", I), "pressure": ("b", np.full(n, p)),
-            "shear_stress": (("b", "i", "j"), tau), "strain_rate": (("b", "i", "j"), D),
+            "inertial_number": ("b", I),
+            "pressure": ("b", np.full(n, p)),
+            "shear_stress": (("b", "i", "j"), tau),
+            "strain_rate": (("b", "i", "j"), D),
             "friction": ("b", np.sqrt(np.sum(tau**2, axis=(1, 2)) / 2) / p),
             "coaxiality": ("b", coaxiality(da(tau, ["b"]), da(D, ["b"])).values),
         },
         coords=AX,
     )
     s = gl.select_samples(ds, max_coaxiality=10.0, inside_only=False, min_count=0)
-    assert s.sizes["sample"] == n // 2 and s.attrs["n_coaxial"] == n and s.attrs["n_aligned"] == n // 2
+    assert (
+        s.sizes["sample"] == n // 2 and s.attrs["n_coaxial"] == n and s.attrs["n_aligned"] == n // 2
+    )
     assert s.attrs["direction_checked"] == 1
     # the alignment field, where present, is used as it is
     ds["alignment"] = alignment(ds["shear_stress"], ds["strain_rate"])
-    s2 = gl.select_samples(ds.drop_vars(["shear_stress", "strain_rate"]), max_coaxiality=10.0,
-                           inside_only=False, min_count=0)
+    s2 = gl.select_samples(
+        ds.drop_vars(["shear_stress", "strain_rate"]),
+        max_coaxiality=10.0,
+        inside_only=False,
+        min_count=0,
+    )
     assert s2.sizes["sample"] == n // 2
     fit = gl.fit_friction(ds, "linear", max_coaxiality=10.0, inside_only=False, min_count=0)
     np.testing.assert_allclose(fit["value"].values, [0.3, 1.2], rtol=1e-9)

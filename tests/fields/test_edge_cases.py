@@ -41,8 +41,17 @@ def _scene():
 
 def test_empty_one_particle_and_collinear_bins_follow_the_nan_rules():
     pos, vel, pairs, force = _scene()
-    ds = _ds(GRID, pos, vel, np.full(7, 0.05), None, pairs, force, pos[pairs[:, 0]] - pos[pairs[:, 1]],
-             attrs={"bead_diameter": 0.1, "particle_density": 2500.0})
+    ds = _ds(
+        GRID,
+        pos,
+        vel,
+        np.full(7, 0.05),
+        None,
+        pairs,
+        force,
+        pos[pairs[:, 0]] - pos[pairs[:, 1]],
+        attrs={"bead_diameter": 0.1, "particle_density": 2500.0},
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no RuntimeWarning from numpy may escape
         f = derive(ds).isel(time=0, z=0)
@@ -85,7 +94,9 @@ def test_min_count_sets_the_regression_threshold():
     assert np.isnan(derive(ds, min_count=11).velocity_gradient.values).all()
     # 4 points: L defined (exact), no residual dof so no standard error
     f4 = derive(_ds(grid, pos[:4], vel[:4]))
-    np.testing.assert_allclose(f4.velocity_gradient.values[0, 0, 0], np.diag([1.0, 2.0, 3.0]), atol=1e-9)
+    np.testing.assert_allclose(
+        f4.velocity_gradient.values[0, 0, 0], np.diag([1.0, 2.0, 3.0]), atol=1e-9
+    )
     assert np.isnan(f4.velocity_gradient_stderr.values).all()
 
 
@@ -94,22 +105,33 @@ def test_non_positive_pressure_gives_nan_inertial_number_and_friction():
     with no stress has p = 0: both NaN for I and μ, finite pressure."""
     rng = np.random.default_rng(2)
     grid = Grid([0.0, 1.0, 2.0, 3.0], [0.0, 1.0], 1.0)
-    pos = np.r_[np.c_[rng.uniform(0.1, 0.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)],
-                np.c_[rng.uniform(1.1, 1.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)],
-                np.c_[rng.uniform(2.1, 2.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)]]
+    pos = np.r_[
+        np.c_[rng.uniform(0.1, 0.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)],
+        np.c_[rng.uniform(1.1, 1.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)],
+        np.c_[rng.uniform(2.1, 2.9, 8), rng.uniform(0, 1, 8), rng.uniform(0.1, 0.9, 8)],
+    ]
     vel = np.c_[pos[:, 2], np.zeros(24), np.zeros(24)]  # a shear in bins 0, 1
     vel[16:] = 0.0  # bin 2 at rest and without contacts: zero stress, p = 0
     pairs = np.array([[0, 1], [8, 9]])
     br = pos[pairs[:, 0]] - pos[pairs[:, 1]]
     force = np.array([-1e3 * br[0], 1e3 * br[1]])  # bin 0 tension, bin 1 compression
-    ds = _ds(grid, pos, vel, pairs=pairs, force=force, branch=br,
-             attrs={"bead_diameter": 0.01, "particle_density": 2500.0})
+    ds = _ds(
+        grid,
+        pos,
+        vel,
+        pairs=pairs,
+        force=force,
+        branch=br,
+        attrs={"bead_diameter": 0.01, "particle_density": 2500.0},
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         f = derive(ds).isel(time=0, z=0)
     p = f.pressure.values
     assert p[0] < 0 and p[1] > 0 and p[2] == 0
-    assert np.isnan(f.inertial_number.values[[0, 2]]).all() and np.isfinite(f.inertial_number.values[1])
+    assert np.isnan(f.inertial_number.values[[0, 2]]).all() and np.isfinite(
+        f.inertial_number.values[1]
+    )
     assert np.isnan(f.friction.values[[0, 2]]).all() and np.isfinite(f.friction.values[1])
     # the friction is Jop's |τ|_J / p
     tau = f.shear_stress.values[1]
@@ -132,18 +154,37 @@ def test_absent_moments_make_absent_fields_with_notes():
 
 def test_every_variable_has_units_and_long_name_and_contract_dims():
     pos, vel, pairs, force = _scene()
-    ds = _ds(GRID, pos, vel, np.full(7, 0.05), None, pairs, force, None,
-             attrs={"bead_diameter": 0.1, "particle_density": 2500.0})
+    ds = _ds(
+        GRID,
+        pos,
+        vel,
+        np.full(7, 0.05),
+        None,
+        pairs,
+        force,
+        None,
+        attrs={"bead_diameter": 0.1, "particle_density": 2500.0},
+    )
     f = derive(ds)
     for name, var in f.data_vars.items():
         assert "units" in var.attrs and "long_name" in var.attrs, name
-    tensors = {"stress_kinetic", "stress_contact", "stress", "shear_stress", "velocity_gradient",
-               "velocity_gradient_stderr", "strain_rate"}
+    tensors = {
+        "stress_kinetic",
+        "stress_contact",
+        "stress",
+        "shear_stress",
+        "velocity_gradient",
+        "velocity_gradient_stderr",
+        "strain_rate",
+    }
     for name in FIELD_ATTRS:
         if name not in f:
             continue
-        want = ("time", "x", "z", "i", "j") if name in tensors else (
-            ("time", "x", "z", "i") if name == "velocity" else ("time", "x", "z"))
+        want = (
+            ("time", "x", "z", "i", "j")
+            if name in tensors
+            else (("time", "x", "z", "i") if name == "velocity" else ("time", "x", "z"))
+        )
         assert f[name].dims == want, name
     assert f["i"].values.tolist() == ["x", "y", "z"]
     assert f.inside.dtype == bool and f.time.attrs["units"] == "s"
@@ -156,15 +197,23 @@ def test_bad_input_messages():
     with pytest.raises(ValueError, match=r"no moment_count variable"):
         derive(xr.Dataset())
     ds = _ds(GRID, *_scene()[:2])
-    with pytest.raises(ValueError, match=r"method must be 'full' or 'componentwise'; received 'ols'"):
+    with pytest.raises(
+        ValueError, match=r"method must be 'full' or 'componentwise'; received 'ols'"
+    ):
         derive(ds, method="ols")
     with pytest.raises(ValueError, match=r"bead_diameter must be a positive number; received -1.0"):
         derive(ds, bead_diameter=-1.0)
-    with pytest.raises(ValueError, match=r"position must have shape \(N, 3\); received shape \(4, 2\)"):
+    with pytest.raises(
+        ValueError, match=r"position must have shape \(N, 3\); received shape \(4, 2\)"
+    ):
         frame_moments(GRID, np.zeros((4, 2)), None, None, None)
-    with pytest.raises(ValueError, match=r"velocity must have shape \(4, 3\); received shape \(3, 3\)"):
+    with pytest.raises(
+        ValueError, match=r"velocity must have shape \(4, 3\); received shape \(3, 3\)"
+    ):
         frame_moments(GRID, np.zeros((4, 3)), np.zeros((3, 3)), None, None)
-    with pytest.raises(ValueError, match=r"moment 'count' has shape \(1, 2, 2\); expected \(1, 3, 1\)"):
+    with pytest.raises(
+        ValueError, match=r"moment 'count' has shape \(1, 2, 2\); expected \(1, 3, 1\)"
+    ):
         moments_to_dataset({"count": np.zeros((1, 2, 2))}, GRID, [0.0], [0])
     with pytest.raises(ValueError, match=r"frame 1 has moments"):
         moments_to_dataset([{"count": np.zeros((3, 1))}, {}], GRID, [0.0, 1.0], [0, 1])
@@ -178,21 +227,42 @@ def test_dask_backed_derive_is_lazy_and_equal_to_numpy_with_leading_dims():
         pos = rng.uniform(0, 1, (200, 3))
         vel = rng.normal(size=(200, 3))
         pairs = np.c_[np.arange(199), np.arange(1, 200)]
-        frames.append(frame_moments(grid, pos, vel, np.full(200, 0.02), np.ones(200), pairs,
-                                    rng.normal(size=(199, 3)), None))
-    ds = moments_to_dataset(frames, grid, np.arange(4.0), np.arange(4),
-                            attrs={"bead_diameter": 0.02, "particle_density": 1000.0})
+        frames.append(
+            frame_moments(
+                grid,
+                pos,
+                vel,
+                np.full(200, 0.02),
+                np.ones(200),
+                pairs,
+                rng.normal(size=(199, 3)),
+                None,
+            )
+        )
+    ds = moments_to_dataset(
+        frames,
+        grid,
+        np.arange(4.0),
+        np.arange(4),
+        attrs={"bead_diameter": 0.02, "particle_density": 1000.0},
+    )
     # a leading "rpm" dim of two runs
-    two = xr.concat([ds, ds.isel(time=slice(None, None, -1)).assign_coords(time=ds.time, step=ds.step)],
-                    dim="rpm").assign_coords(rpm=[7, 14])
+    two = xr.concat(
+        [ds, ds.isel(time=slice(None, None, -1)).assign_coords(time=ds.time, step=ds.step)],
+        dim="rpm",
+    ).assign_coords(rpm=[7, 14])
     eager = derive(two)
     lazy = derive(two.chunk({"time": 1}))
     assert lazy.pressure.chunks is not None  # still a dask array
     for name in eager.data_vars:
-        np.testing.assert_allclose(lazy[name].values, eager[name].values, rtol=1e-13, equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(
+            lazy[name].values, eager[name].values, rtol=1e-13, equal_nan=True, err_msg=name
+        )
     assert eager.velocity_gradient.dims == ("rpm", "time", "x", "z", "i", "j")
     # pooling a dask Dataset gives the numpy answer too
-    np.testing.assert_allclose(pool(lazy, time=2).stress.values, pool(eager, time=2).stress.values, rtol=1e-13)
+    np.testing.assert_allclose(
+        pool(lazy, time=2).stress.values, pool(eager, time=2).stress.values, rtol=1e-13
+    )
 
 
 def test_flat_two_dimensional_set_gives_the_in_plane_gradient():

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from granflow_fields_naive import members
 
 from granflow.fields import Grid, frame_moments, moments_to_dataset
-from granflow_fields_naive import members
 
 
 def test_for_drum_covers_the_drum_symmetrically_with_square_bins():
@@ -40,7 +40,9 @@ def test_inside_mask_matches_dense_sampling_of_each_bin():
 def test_particle_assignment_is_half_open_and_matches_naive():
     rng = np.random.default_rng(0)
     g = Grid(np.array([0.0, 0.3, 0.5, 1.0]), np.array([0.0, 0.5, 1.0]), 1.0)
-    pos = np.r_[rng.uniform(-0.1, 1.1, (500, 3)), [[0.3, 0.5, 0.5], [1.0, 0.5, 0.2], [0.0, 0.0, 0.0]]]
+    pos = np.r_[
+        rng.uniform(-0.1, 1.1, (500, 3)), [[0.3, 0.5, 0.5], [1.0, 0.5, 0.2], [0.0, 0.0, 0.0]]
+    ]
     m = frame_moments(g, pos, None, None, None)
     want = np.zeros(g.shape, int)
     for (i, j), idx in members(g, pos).items():
@@ -55,7 +57,9 @@ def test_for_extent_and_dataset_round_trip():
     ds = moments_to_dataset([frame_moments(g, np.zeros((1, 3)), None, None, None)], g, [0.0], [5])
     assert Grid.from_dataset(ds) == g
     gd = Grid.for_drum(0.05, 0.01, 0.01)
-    ds2 = moments_to_dataset([frame_moments(gd, np.zeros((1, 3)), None, None, None)], gd, [0.0], [5])
+    ds2 = moments_to_dataset(
+        [frame_moments(gd, np.zeros((1, 3)), None, None, None)], gd, [0.0], [5]
+    )
     assert Grid.from_dataset(ds2) == gd
     np.testing.assert_array_equal(ds2.inside.values, gd.inside)
     assert ds2.x.attrs["units"] == "m" and ds2.bin_volume.attrs["units"] == "m3"
@@ -64,11 +68,16 @@ def test_for_extent_and_dataset_round_trip():
 def test_bad_grid_messages():
     with pytest.raises(ValueError, match=r"x_edges must be strictly increasing"):
         Grid([0.0, 0.0, 1.0], [0.0, 1.0], 1.0)
-    with pytest.raises(ValueError, match=r"z_edges must be a 1-D array of at least 2 bin edges \(m\); received shape \(1,\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"z_edges must be a 1-D array of at least 2 bin edges \(m\); received shape \(1,\)",
+    ):
         Grid([0.0, 1.0], [0.0], 1.0)
     with pytest.raises(ValueError, match=r"length_y must be a positive finite length"):
         Grid([0.0, 1.0], [0.0, 1.0], 0.0)
-    with pytest.raises(ValueError, match=r"period must be the positive periodic length of the drum"):
+    with pytest.raises(
+        ValueError, match=r"period must be the positive periodic length of the drum"
+    ):
         Grid.for_drum(0.1, None, 0.01)
     with pytest.raises(ValueError, match=r"bin_size must be a positive length \(m\); received -1"):
         Grid.for_drum(0.1, 0.01, -1)
@@ -80,7 +89,9 @@ def test_bad_grid_messages():
 
 def test_period_must_match_the_grid():
     g = Grid.for_drum(0.05, 0.01, 0.01)
-    with pytest.raises(ValueError, match=r"period 0.02 m differs from the length the grid's bins span"):
+    with pytest.raises(
+        ValueError, match=r"period 0.02 m differs from the length the grid's bins span"
+    ):
         frame_moments(g, np.zeros((1, 3)), None, None, None, period=0.02)
 
 

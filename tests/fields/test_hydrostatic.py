@@ -29,7 +29,10 @@ def _column(nx=4, ny=3, nz=7, d=0.003, rho=2500.0):
     pos = np.c_[(gi.ravel() + 0.5) * d, (gj.ravel() + 0.5) * d, (gk.ravel() + 0.5) * d]
     period = ny * d
     pairs, force = [], []
-    lateral = lambda k: (nz - k - 0.5) * m * G
+
+    def lateral(k):
+        return (nz - k - 0.5) * m * G
+
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -50,14 +53,30 @@ def _column(nx=4, ny=3, nz=7, d=0.003, rho=2500.0):
     wb, wf, wbr = [], [], []
     for i in range(nx):
         for j in range(ny):
-            wb.append(idx[i, j, 0]); wf.append((0.0, 0.0, nz * m * G)); wbr.append((0.0, 0.0, d / 2))
+            wb.append(idx[i, j, 0])
+            wf.append((0.0, 0.0, nz * m * G))
+            wbr.append((0.0, 0.0, d / 2))
     for j in range(ny):
         for k in range(nz):
-            wb.append(idx[0, j, k]); wf.append((lateral(k), 0.0, 0.0)); wbr.append((d / 2, 0.0, 0.0))
-            wb.append(idx[nx - 1, j, k]); wf.append((-lateral(k), 0.0, 0.0)); wbr.append((-d / 2, 0.0, 0.0))
+            wb.append(idx[0, j, k])
+            wf.append((lateral(k), 0.0, 0.0))
+            wbr.append((d / 2, 0.0, 0.0))
+            wb.append(idx[nx - 1, j, k])
+            wf.append((-lateral(k), 0.0, 0.0))
+            wbr.append((-d / 2, 0.0, 0.0))
     walls = np.array(wb), np.array(wf), np.array(wbr)
-    return dict(pos=pos, m=m, d=d, rho=rho, period=period, pairs=pairs, force=force, branch=branch,
-                walls=walls, n=(nx, ny, nz))
+    return dict(
+        pos=pos,
+        m=m,
+        d=d,
+        rho=rho,
+        period=period,
+        pairs=pairs,
+        force=force,
+        branch=branch,
+        walls=walls,
+        n=(nx, ny, nz),
+    )
 
 
 def test_the_column_is_in_static_equilibrium():
@@ -76,11 +95,23 @@ def test_pressure_rises_linearly_with_depth_as_rho_bulk_g_depth():
     d = c["d"]
     grid = Grid(np.array([0.0, 2 * d, nx * d]), np.arange(nz + 1) * d, c["period"])
     wb, wf, wbr = c["walls"]
-    mom = frame_moments(grid, c["pos"], np.zeros_like(c["pos"]), np.full(len(c["pos"]), d / 2),
-                        np.full(len(c["pos"]), c["m"]), c["pairs"], c["force"], c["branch"],
-                        period=c["period"], wall_bead=wb, wall_force=wf, wall_branch=wbr)
-    f = derive(moments_to_dataset([mom], grid, [0.0], [0]), bead_diameter=d,
-               particle_density=c["rho"]).isel(time=0)
+    mom = frame_moments(
+        grid,
+        c["pos"],
+        np.zeros_like(c["pos"]),
+        np.full(len(c["pos"]), d / 2),
+        np.full(len(c["pos"]), c["m"]),
+        c["pairs"],
+        c["force"],
+        c["branch"],
+        period=c["period"],
+        wall_bead=wb,
+        wall_force=wf,
+        wall_branch=wbr,
+    )
+    f = derive(
+        moments_to_dataset([mom], grid, [0.0], [0]), bead_diameter=d, particle_density=c["rho"]
+    ).isel(time=0)
     rho_bulk = f.density.values
     np.testing.assert_allclose(rho_bulk, c["m"] / d**3, rtol=1e-13)
     np.testing.assert_allclose(f.packing_fraction.values, np.pi / 6, rtol=1e-12)  # simple cubic

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from granflow_fields_naive import bin_fields
 
 from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
-from granflow_fields_naive import bin_fields
 
 GAMMA = 3.7  # s-1
 
@@ -99,7 +99,9 @@ def test_regression_and_stderr_match_naive_least_squares(method):
     ref = bin_fields(grid, pos, vel, mass)
     key = "L_full" if method == "full" else "L_cw"
     np.testing.assert_allclose(f.velocity_gradient.values, ref[key], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(f.velocity_gradient_stderr.values, ref[key + "_stderr"], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(
+        f.velocity_gradient_stderr.values, ref[key + "_stderr"], rtol=1e-6, atol=1e-12
+    )
     if method == "full":  # unbiased: within a few standard errors of A
         z = (f.velocity_gradient.values - A) / f.velocity_gradient_stderr.values
         assert np.abs(z).max() < 6
@@ -127,7 +129,11 @@ def test_kinetic_stress_of_a_known_velocity_set():
 def test_fields_match_naive_per_bin_computation():
     rng = np.random.default_rng(4)
     grid = Grid.for_drum(0.05, 0.01, 0.0125)
-    pos = np.c_[rng.uniform(-0.05, 0.05, 2000), rng.uniform(-0.02, 0.03, 2000), rng.uniform(-0.05, 0.05, 2000)]
+    pos = np.c_[
+        rng.uniform(-0.05, 0.05, 2000),
+        rng.uniform(-0.02, 0.03, 2000),
+        rng.uniform(-0.05, 0.05, 2000),
+    ]
     vel = rng.normal(size=(2000, 3))
     mass = rng.uniform(1, 3, 2000)
     m = frame_moments(grid, pos, vel, None, mass, period=0.01)
@@ -139,5 +145,7 @@ def test_fields_match_naive_per_bin_computation():
     np.testing.assert_array_equal(f["bead_count"].values, ref["count"])
     np.testing.assert_allclose(f.density.values, ref["density"], rtol=1e-13)
     np.testing.assert_allclose(f.velocity.values, ref["velocity"], rtol=1e-11, atol=1e-14)
-    np.testing.assert_allclose(f.stress_kinetic.values, ref["stress_kinetic"], rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(
+        f.stress_kinetic.values, ref["stress_kinetic"], rtol=1e-10, atol=1e-9
+    )
     np.testing.assert_allclose(f.velocity_gradient.values, ref["L_full"], rtol=1e-8, atol=1e-8)

@@ -12,21 +12,25 @@ import math
 
 import numpy as np
 import pytest
+from granflow_fields_naive import sphere_prism_volume as quad_volume
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from granflow.fields import Grid, frame_moments, moments_to_dataset, derive
+from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
 from granflow.fields._kernels import cap_volume, sphere_prism_volume, wedge_volume
-from granflow_fields_naive import sphere_prism_volume as quad_volume
 
 BALL = 4.0 / 3.0 * math.pi
 
 
 def test_sphere_wholly_inside_one_bin_is_the_ball():
     r = 0.3
-    assert sphere_prism_volume(r, 0.1, -0.2, -1.0, 1.0, -1.0, 1.0) == pytest.approx(BALL * r**3, rel=1e-15)
+    assert sphere_prism_volume(r, 0.1, -0.2, -1.0, 1.0, -1.0, 1.0) == pytest.approx(
+        BALL * r**3, rel=1e-15
+    )
     # touching a face from inside is still the whole ball
-    assert sphere_prism_volume(r, 0.7, 0.0, -1.0, 1.0, -1.0, 1.0) == pytest.approx(BALL * r**3, rel=1e-15)
+    assert sphere_prism_volume(r, 0.7, 0.0, -1.0, 1.0, -1.0, 1.0) == pytest.approx(
+        BALL * r**3, rel=1e-15
+    )
 
 
 @pytest.mark.parametrize("h", [-0.9, -0.5, 0.0, 0.2, 0.75, 0.999])
@@ -49,7 +53,9 @@ def test_cap_and_wedge_closed_forms():
     # b = 0 is half a cap; the formula is symmetric in (a, b)
     for a in (-1.0, -0.3, 0.0, 0.4, 1.2):
         assert wedge_volume(r, a, 0.0) == pytest.approx(cap_volume(r, a) / 2, rel=1e-12, abs=1e-15)
-        assert wedge_volume(r, 0.37, a) == pytest.approx(wedge_volume(r, a, 0.37), rel=1e-12, abs=1e-15)
+        assert wedge_volume(r, 0.37, a) == pytest.approx(
+            wedge_volume(r, a, 0.37), rel=1e-12, abs=1e-15
+        )
     # outside the disc a^2 + b^2 >= r^2 the quarter space misses the ball
     assert wedge_volume(r, 0.8 * r, 0.7 * r) == 0.0
 
@@ -76,7 +82,9 @@ def test_random_configurations_against_quadrature():
         x0, z0 = rng.uniform(-1.5, 0.5, 2)
         x1, z1 = x0 + rng.uniform(0.1, 2.5), z0 + rng.uniform(0.1, 2.5)
         v = sphere_prism_volume(r, cx, cz, x0, x1, z0, z1)
-        assert v == pytest.approx(quad_volume(r, cx, cz, x0, x1, z0, z1), rel=1e-9, abs=1e-12 * r**3)
+        assert v == pytest.approx(
+            quad_volume(r, cx, cz, x0, x1, z0, z1), rel=1e-9, abs=1e-12 * r**3
+        )
 
 
 def test_packing_partition_invariant_random_packing():
@@ -93,10 +101,18 @@ def test_packing_partition_invariant_random_packing():
     phi_v = (ds.packing_fraction * ds.bin_volume).sum().item()
     assert phi_v == pytest.approx(total, rel=1e-12)
     # every bin's overlap agrees with the quadrature reference for a few bins with cuts
-    cut = np.argwhere((m["volume"] > 0))[:5]
+    cut = np.argwhere(m["volume"] > 0)[:5]
     for i, j in cut:
         ref = sum(
-            quad_volume(rk, px, pz, grid.x_edges[i], grid.x_edges[i + 1], grid.z_edges[j], grid.z_edges[j + 1])
+            quad_volume(
+                rk,
+                px,
+                pz,
+                grid.x_edges[i],
+                grid.x_edges[i + 1],
+                grid.z_edges[j],
+                grid.z_edges[j + 1],
+            )
             for rk, (px, _, pz) in zip(r, pos)
             if abs(px - grid.x[i]) < rk + grid.dx[i] and abs(pz - grid.z[j]) < rk + grid.dz[j]
         )
@@ -105,8 +121,11 @@ def test_packing_partition_invariant_random_packing():
 
 @settings(max_examples=60, deadline=None)
 @given(
-    cx=st.floats(-1.0, 1.0), cz=st.floats(-1.0, 1.0), r=st.floats(0.01, 0.9),
-    nx=st.integers(1, 6), nz=st.integers(1, 6),
+    cx=st.floats(-1.0, 1.0),
+    cz=st.floats(-1.0, 1.0),
+    r=st.floats(0.01, 0.9),
+    nx=st.integers(1, 6),
+    nz=st.integers(1, 6),
 )
 def test_hypothesis_any_sphere_on_any_grid_sums_to_the_ball(cx, cz, r, nx, nz):
     """A sphere inside the grid's outer box splits over the bins into exactly its volume,
@@ -129,9 +148,16 @@ def test_sphere_outside_the_grid_adds_nothing_and_bad_rows_are_refused():
     assert m["count"].sum() == 0
     # float32 input is binned in float64, identically
     m32 = frame_moments(grid, pos.astype(np.float32), None, np.array([0.2, 0.2], np.float32), None)
-    np.testing.assert_allclose(m32["volume"], frame_moments(grid, pos.astype(np.float32).astype(float), None,
-                               np.float32(0.2) * np.ones(2), None)["volume"], rtol=1e-15)
-    with pytest.raises(ValueError, match=r"position has 1 non-finite row\(s\) \(NaN or inf\), the first at index 1"):
+    np.testing.assert_allclose(
+        m32["volume"],
+        frame_moments(
+            grid, pos.astype(np.float32).astype(float), None, np.float32(0.2) * np.ones(2), None
+        )["volume"],
+        rtol=1e-15,
+    )
+    with pytest.raises(
+        ValueError, match=r"position has 1 non-finite row\(s\) \(NaN or inf\), the first at index 1"
+    ):
         frame_moments(grid, np.array([[0.5, 0, 0.5], [np.nan, 0, 0.5]]), None, None, None)
     with pytest.raises(ValueError, match=r"radius must be positive; received -0.1 at index 0"):
         frame_moments(grid, pos, None, np.array([-0.1, 0.2]), None)

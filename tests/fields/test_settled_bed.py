@@ -22,12 +22,30 @@ def test_settled_bed_pressure_rises_linearly_with_depth(tmp_path):
     import granflow as gf
     from granflow.fields import pool
 
-    glass = gf.Material(density=2500, friction=0.5, restitution_normal=0.56,
-                        restitution_tangential=0.46, contact_duration=4e-4)
-    steel = gf.Material(density=7800, friction=0.95, restitution_normal=0.46,
-                        restitution_tangential=0.46, contact_duration=4e-4)
-    scene = gf.Scene.drum(rpm=0, drum_diameter=0.06, drum_length=0.012, fill=0.4, seed=0,
-                          material=glass, drum_material=steel, speed=0.02)
+    glass = gf.Material(
+        density=2500,
+        friction=0.5,
+        restitution_normal=0.56,
+        restitution_tangential=0.46,
+        contact_duration=4e-4,
+    )
+    steel = gf.Material(
+        density=7800,
+        friction=0.95,
+        restitution_normal=0.46,
+        restitution_tangential=0.46,
+        contact_duration=4e-4,
+    )
+    scene = gf.Scene.drum(
+        rpm=0,
+        drum_diameter=0.06,
+        drum_length=0.012,
+        fill=0.4,
+        seed=0,
+        material=glass,
+        drum_material=steel,
+        speed=0.02,
+    )
     path = tmp_path / "settled.h5"
     gf.simulate(scene, path, duration=0.5, snapshot_every=2500, progress=False, threads=1)
     ds = gf.open(path, bin_size=2.0)

@@ -115,7 +115,9 @@ def test_dask_backed_equals_numpy_backed_and_stays_lazy():
         assert lazy[name].chunks is not None, name
         np.testing.assert_array_equal(lazy[name].values, eager[name].values)
     both = xr.Dataset({"shear_stress": t, "strain_rate": d})
-    np.testing.assert_array_equal(gff.tensor_measures(both)["coaxiality"].values, eager["coaxiality"].values)
+    np.testing.assert_array_equal(
+        gff.tensor_measures(both)["coaxiality"].values, eager["coaxiality"].values
+    )
     with pytest.raises(ValueError, match=r"the Dataset lacks \['strain_rate'\]"):
         gff.tensor_measures(both.drop_vars("strain_rate"))
     p_eager = gff.principal(t, plane=None)
@@ -159,7 +161,9 @@ def test_principal_3d_reconstructs_and_sorts():
     assert np.all(np.diff(w, axis=-1) <= 0)
     recon = v @ (w[..., None] * np.swapaxes(v, -1, -2))
     np.testing.assert_allclose(recon, sym, atol=1e-12)
-    np.testing.assert_allclose(np.swapaxes(v, -1, -2) @ v, np.broadcast_to(np.eye(3), v.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        np.swapaxes(v, -1, -2) @ v, np.broadcast_to(np.eye(3), v.shape), atol=1e-12
+    )
     # independent check of the values
     np.testing.assert_allclose(w, np.sort(np.linalg.eigvalsh(sym))[:, ::-1], atol=1e-12)
     # the discarded antisymmetric part is reported
@@ -281,8 +285,12 @@ def test_scale_invariance(alpha, beta, a, b, sa, sb, ea, eb):
     base = gff.tensor_measures(labelled(ta, lead=()), labelled(db, lead=()))
     scaled = gff.tensor_measures(labelled(ka * ta, lead=()), labelled(kb * db, lead=()))
     assert float(scaled["coaxiality"]) == pytest.approx(float(base["coaxiality"]), abs=1e-9)
-    assert float(scaled["stress_uniqueness"]) == pytest.approx(float(base["stress_uniqueness"]), rel=1e-12)
-    assert float(scaled["compressibility"]) == pytest.approx(float(base["compressibility"]), rel=1e-12)
+    assert float(scaled["stress_uniqueness"]) == pytest.approx(
+        float(base["stress_uniqueness"]), rel=1e-12
+    )
+    assert float(scaled["compressibility"]) == pytest.approx(
+        float(base["compressibility"]), rel=1e-12
+    )
     # a negative factor swaps major and minor: the signed angle moves by 90 deg
     s0, s1 = float(base["major_axis_angle"]), float(scaled["major_axis_angle"])
     shift = 0.0 if sa == sb else 90.0
@@ -317,7 +325,10 @@ def test_rotation_equivariance(alpha, beta, phi, a, b, e):
     assert min(d, 180.0 - d) < 1e-8
     np.testing.assert_allclose(p1["value"].values, p0["value"].values, rtol=1e-12, atol=1e-12 * k)
     # 3-D: values invariant, directions rotate (up to sign)
-    q0, q1 = gff.principal(labelled(ta, lead=()), plane=None), gff.principal(labelled(tr, lead=()), plane=None)
+    q0, q1 = (
+        gff.principal(labelled(ta, lead=()), plane=None),
+        gff.principal(labelled(tr, lead=()), plane=None),
+    )
     np.testing.assert_allclose(q1["value"].values, q0["value"].values, rtol=1e-10, atol=1e-10 * k)
     v0 = q0["direction"].transpose("i", "k").values
     v1 = q1["direction"].transpose("i", "k").values
@@ -327,10 +338,14 @@ def test_rotation_equivariance(alpha, beta, phi, a, b, e):
 # ------------------------------------------------------------------ bad input
 def test_error_messages_name_the_argument_and_the_fix():
     good = labelled(np.eye(3), lead=())
-    with pytest.raises(TypeError, match=r"coaxiality: tau must be an xarray.DataArray.*got ndarray"):
+    with pytest.raises(
+        TypeError, match=r"coaxiality: tau must be an xarray.DataArray.*got ndarray"
+    ):
         gff.coaxiality(np.eye(3), good)
     bad_dims = xr.DataArray(np.zeros((2, 3)), dims=("x", "z"))
-    with pytest.raises(ValueError, match=r"coaxiality: D must have tensor dims 'i' and 'j'.*missing \['i', 'j'\]"):
+    with pytest.raises(
+        ValueError, match=r"coaxiality: D must have tensor dims 'i' and 'j'.*missing \['i', 'j'\]"
+    ):
         gff.coaxiality(good, bad_dims)
     no_coords = xr.DataArray(np.eye(3), dims=("i", "j"))
     with pytest.raises(ValueError, match=r"without coordinate labels.*assign_coords"):
@@ -343,7 +358,9 @@ def test_error_messages_name_the_argument_and_the_fix():
     with pytest.raises(ValueError, match=r"tol is a relative tolerance in \[0, 1\); got 2.0"):
         gff.coaxiality(good, good, tol=2.0)
     plane_only = xr.DataArray(np.eye(2), dims=("i", "j"), coords={"i": ["x", "z"], "j": ["x", "z"]})
-    with pytest.raises(ValueError, match=r"compressibility: D coordinate 'i' must contain \['x', 'y', 'z'\]"):
+    with pytest.raises(
+        ValueError, match=r"compressibility: D coordinate 'i' must contain \['x', 'y', 'z'\]"
+    ):
         gff.compressibility(plane_only)
 
 

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from granflow_fields_naive import segment_weights
+from granflow_fields_naive import virial as naive_virial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from granflow.fields import Grid, derive, frame_moments, moments_to_dataset
 from granflow.fields._kernels import clip_fraction
-from granflow_fields_naive import segment_weights, virial as naive_virial
 
 
 def _random_contacts(rng, n, m, lo, hi, period, reach):
@@ -41,7 +42,9 @@ def test_partition_invariant_with_segments_crossing_many_bins_and_the_seam():
     pos, pairs, force, branch = _random_contacts(rng, 300, 2000, -0.05, 0.05, period, reach=0.05)
     seam = np.abs(pos[pairs[:, 0], 1] - pos[pairs[:, 1], 1]) > period / 2
     assert seam.sum() > 100  # many contacts wrap across the periodic seam
-    crossing = [len(segment_weights(grid, pos[a], pos[a] - br)) for (a, _), br in zip(pairs, branch)]
+    crossing = [
+        len(segment_weights(grid, pos[a], pos[a] - br)) for (a, _), br in zip(pairs, branch)
+    ]
     assert max(crossing) >= 6  # some segments cross many bins
     m = frame_moments(grid, pos, None, None, None, pairs, force, branch, period=period)
     total = -np.einsum("ka,kb->ab", force, branch)
@@ -98,7 +101,8 @@ def test_degenerate_segments_count_once():
 @given(
     p=st.tuples(st.floats(-0.9, 0.9), st.floats(-0.9, 0.9)),
     q=st.tuples(st.floats(-0.9, 0.9), st.floats(-0.9, 0.9)),
-    nx=st.integers(1, 9), nz=st.integers(1, 9),
+    nx=st.integers(1, 9),
+    nz=st.integers(1, 9),
 )
 def test_hypothesis_segment_weights_sum_to_one(p, q, nx, nz):
     grid = Grid(np.linspace(-1, 1, nx + 1), np.linspace(-1, 1, nz + 1), 1.0)
@@ -116,8 +120,16 @@ def test_wall_contacts_add_to_the_virial():
     grid = Grid([0.0, 1.0, 2.0], [0.0, 1.0], 1.0)
     pos = np.array([[0.5, 0.5, 0.5]])
     # wall at x = 1.5 pushing the bead towards -x; branch = bead - contact point
-    m = frame_moments(grid, pos, None, None, None, wall_bead=np.array([0]),
-                      wall_force=np.array([[-2.0, 0.0, 0.0]]), wall_branch=np.array([[-1.0, 0.0, 0.0]]))
+    m = frame_moments(
+        grid,
+        pos,
+        None,
+        None,
+        None,
+        wall_bead=np.array([0]),
+        wall_force=np.array([[-2.0, 0.0, 0.0]]),
+        wall_branch=np.array([[-1.0, 0.0, 0.0]]),
+    )
     # segment from x = 0.5 to 1.5: half in each bin
     assert m["virial"][0, 0, 0, 0] == pytest.approx(1.0)
     assert m["virial"][1, 0, 0, 0] == pytest.approx(1.0)
@@ -130,7 +142,11 @@ def test_bad_contact_input_messages():
         frame_moments(grid, pos, None, None, None, np.array([[0, 5]]), np.zeros((1, 3)))
     with pytest.raises(ValueError, match=r"pairs were given without pair_force"):
         frame_moments(grid, pos, None, None, None, np.array([[0, 1]]))
-    with pytest.raises(ValueError, match=r"pair_force must have shape \(1, 3\); received shape \(2, 3\)"):
+    with pytest.raises(
+        ValueError, match=r"pair_force must have shape \(1, 3\); received shape \(2, 3\)"
+    ):
         frame_moments(grid, pos, None, None, None, np.array([[0, 1]]), np.zeros((2, 3)))
-    with pytest.raises(TypeError, match=r"pairs must be integer particle indices; received dtype float64"):
+    with pytest.raises(
+        TypeError, match=r"pairs must be integer particle indices; received dtype float64"
+    ):
         frame_moments(grid, pos, None, None, None, np.array([[0.0, 1.0]]), np.zeros((1, 3)))

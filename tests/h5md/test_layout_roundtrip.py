@@ -33,15 +33,26 @@ def _frame(k: int) -> dict:
     x = rng.normal(size=(N, 3))
     pairs, wall = PAIRS[k], WALL[k]
     return dict(
-        position=x, velocity=rng.normal(size=(N, 3)), force=rng.normal(size=(N, 3)),
+        position=x,
+        velocity=rng.normal(size=(N, 3)),
+        force=rng.normal(size=(N, 3)),
         angular_velocity=rng.normal(size=(N, 3)),
-        pairs=pairs, pair_force=rng.normal(size=(len(pairs), 3)),
+        pairs=pairs,
+        pair_force=rng.normal(size=(len(pairs), 3)),
         pair_branch=rng.normal(size=(len(pairs), 3)),
-        wall_bead=wall, wall_id=np.arange(len(wall)) - 1,
-        wall_force=rng.normal(size=(len(wall), 3)), wall_branch=rng.normal(size=(len(wall), 3)),
-        observables=dict(kinetic_energy=0.5 * k, contact_count=len(pairs),
-                         wall_contact_count=len(wall), head=float(x[:, 2].max()),
-                         shoulder=np.nan, centre_of_mass=x.mean(axis=0), drum_torque=2.0 * k),
+        wall_bead=wall,
+        wall_id=np.arange(len(wall)) - 1,
+        wall_force=rng.normal(size=(len(wall), 3)),
+        wall_branch=rng.normal(size=(len(wall), 3)),
+        observables=dict(
+            kinetic_energy=0.5 * k,
+            contact_count=len(pairs),
+            wall_contact_count=len(wall),
+            head=float(x[:, 2].max()),
+            shoulder=np.nan,
+            centre_of_mass=x.mean(axis=0),
+            drum_torque=2.0 * k,
+        ),
     )
 
 
@@ -49,9 +60,15 @@ def _frame(k: int) -> dict:
 def run(tmp_path):
     path = tmp_path / "run.h5"
     with TrajectoryWriter(
-        path, radius=np.full(N, 1e-3), mass=np.full(N, 2e-5), species=[0, 1, 0, 1, 0],
-        scene_json=json.dumps({"kind": "test"}), parameters={"dt": 1e-6, "drum_rpm": 35.0},
-        period=0.01, box_edges=[0.1, 0.01, 0.1], angular_velocity=True,
+        path,
+        radius=np.full(N, 1e-3),
+        mass=np.full(N, 2e-5),
+        species=[0, 1, 0, 1, 0],
+        scene_json=json.dumps({"kind": "test"}),
+        parameters={"dt": 1e-6, "drum_rpm": 35.0},
+        period=0.01,
+        box_edges=[0.1, 0.01, 0.1],
+        angular_velocity=True,
         observable_units={"drum_torque": "N m"},
     ) as w:
         for k in range(len(PAIRS)):
@@ -79,11 +96,20 @@ def test_every_dataset_written_is_declared_in_layout_with_its_unit(run):
     expected: dict[str, str | None] = {}
     for name, element in layout.ELEMENTS.items():
         group = layout.element_path(name)
-        expected.update({f"{group}/step": layout.STEP_UNIT, f"{group}/time": layout.TIME_UNIT,
-                         f"{group}/value": element.unit})
-    expected.update({f"{layout.BOX_EDGES}/step": layout.STEP_UNIT,
-                     f"{layout.BOX_EDGES}/time": layout.TIME_UNIT,
-                     f"{layout.BOX_EDGES}/value": layout.ELEMENTS["position"].unit})
+        expected.update(
+            {
+                f"{group}/step": layout.STEP_UNIT,
+                f"{group}/time": layout.TIME_UNIT,
+                f"{group}/value": element.unit,
+            }
+        )
+    expected.update(
+        {
+            f"{layout.BOX_EDGES}/step": layout.STEP_UNIT,
+            f"{layout.BOX_EDGES}/time": layout.TIME_UNIT,
+            f"{layout.BOX_EDGES}/value": layout.ELEMENTS["position"].unit,
+        }
+    )
     for name, (unit, _) in layout.CONSTANTS.items():
         expected[layout.element_path(name)] = unit
     for kind, records in layout.CONTACT_SCHEMA.items():
@@ -94,8 +120,13 @@ def test_every_dataset_written_is_declared_in_layout_with_its_unit(run):
     units = {**layout.OBSERVABLE_UNITS, "drum_torque": "N m"}
     for name, unit in units.items():
         group = layout.observable_path(name)
-        expected.update({f"{group}/step": layout.STEP_UNIT, f"{group}/time": layout.TIME_UNIT,
-                         f"{group}/value": unit})
+        expected.update(
+            {
+                f"{group}/step": layout.STEP_UNIT,
+                f"{group}/time": layout.TIME_UNIT,
+                f"{group}/value": unit,
+            }
+        )
     expected[layout.SCENE] = None
     with h5py.File(run) as f:
         written = _datasets(f)
@@ -127,7 +158,12 @@ def test_source_reads_back_frames_and_ragged_contacts_exactly(run):
             for name in layout.ELEMENTS:
                 np.testing.assert_array_equal(data[name], ref[name])  # float64, no rounding
             c = src.read_contacts(k)
-            assert (c.frame, c.step, c.n_pairs, c.n_wall) == (k, 10 * k, len(PAIRS[k]), len(WALL[k]))
+            assert (c.frame, c.step, c.n_pairs, c.n_wall) == (
+                k,
+                10 * k,
+                len(PAIRS[k]),
+                len(WALL[k]),
+            )
             np.testing.assert_array_equal(c.pairs, ref["pairs"])
             np.testing.assert_array_equal(c.force, ref["pair_force"])
             np.testing.assert_array_equal(c.branch, ref["pair_branch"])
@@ -189,10 +225,16 @@ def test_foreign_and_missing_files(tmp_path):
 
 def test_the_format_layer_imports_nothing_above_it():
     """granflow.h5md is the bottom layer: importing it loads only granflow.errors besides."""
-    code = ("import sys, granflow.h5md; "
-            "print(' '.join(sorted(m for m in sys.modules if m.startswith('granflow'))))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    others = [m for m in out if m not in ("granflow", "granflow.errors")
-              and not m.startswith("granflow.h5md")]
+    code = (
+        "import sys, granflow.h5md; "
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith('granflow'))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    others = [
+        m
+        for m in out
+        if m not in ("granflow", "granflow.errors") and not m.startswith("granflow.h5md")
+    ]
     assert others == [], others

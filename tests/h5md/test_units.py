@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from granflow.readers import UnitError
 from granflow.h5md.units import AVOGADRO, parse_unit, si_factor
+from granflow.readers import UnitError
 
 
 @pytest.mark.parametrize(
@@ -47,9 +47,13 @@ def test_powers_compose():
 
 
 def test_errors_name_unit_dataset_and_fix():
-    with pytest.raises(UnitError, match=r"f\.h5: /particles/beads/velocity/value: unit 'm' is not a velocity unit"):
+    with pytest.raises(
+        UnitError, match=r"f\.h5: /particles/beads/velocity/value: unit 'm' is not a velocity unit"
+    ):
         si_factor("m", "velocity", where="f.h5: /particles/beads/velocity/value")
-    with pytest.raises(UnitError, match=r"unit 'parsec' has no known conversion to SI .*units=\{'force': 'N'\}"):
+    with pytest.raises(
+        UnitError, match=r"unit 'parsec' has no known conversion to SI .*units=\{'force': 'N'\}"
+    ):
         si_factor("parsec", "force", where="f.h5: /particles/beads/force/value")
     with pytest.raises(UnitError, match=r"unknown unit symbol 'Xm'"):
         si_factor("Xm", "length", where="f.h5: /a/position/value")

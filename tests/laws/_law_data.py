@@ -85,7 +85,9 @@ def law_dataset(
     Rb = rot_xz(beta)
     direction = Dt / nD[..., None, None]
     tau = np.sqrt(2.0) * (mu * p)[..., None, None] * (Rb @ direction @ np.swapaxes(Rb, -1, -2))
-    phi = evaluate(packing_law, I, PACKING_TRUE[packing_law], kind="packing") + phi_noise * rng.normal(size=shape)
+    phi = evaluate(
+        packing_law, I, PACKING_TRUE[packing_law], kind="packing"
+    ) + phi_noise * rng.normal(size=shape)
     x = (np.arange(nx) - nx / 2 + 0.5) * 2.5 * d
     z = (np.arange(nz) - nz / 2 + 0.5) * 2.5 * d
     inside = np.hypot(*np.meshgrid(x, z, indexing="ij")) < 0.45 * nx * 2.5 * d
@@ -100,7 +102,11 @@ def law_dataset(
             "strain_rate": (tdims, Dt, {"units": "s-1", "long_name": "strain rate"}),
             "shear_stress": (tdims, tau, {"units": "Pa", "long_name": "shear stress"}),
             "inertial_number": (dims, I, {"units": "1", "long_name": "inertial number"}),
-            "friction": (dims, friction, {"units": "1", "long_name": "effective friction |tau|_J / p"}),
+            "friction": (
+                dims,
+                friction,
+                {"units": "1", "long_name": "effective friction |tau|_J / p"},
+            ),
             "packing_fraction": (dims, phi, {"units": "1", "long_name": "packing fraction"}),
             "coaxiality": (dims, np.degrees(beta), {"units": "degree", "long_name": "coaxiality"}),
         },

@@ -18,7 +18,9 @@ def test_prediction_reproduces_tau_built_from_the_law(law):
     # law_dataset builds tau along the full D (its yy part makes tr D != 0): compare with
     # the full-D prediction
     pred = gl.predict_shear_stress(ds, law, params=FRICTION_TRUE[law], deviatoric=False)
-    np.testing.assert_allclose(pred.values, ds["shear_stress"].values, rtol=1e-12, atol=1e-12 * 2000)
+    np.testing.assert_allclose(
+        pred.values, ds["shear_stress"].values, rtol=1e-12, atol=1e-12 * 2000
+    )
     assert pred.dims == ds["strain_rate"].dims and pred.attrs["units"] == "Pa"
     mis = gl.constitutive_misfit(ds, law, params=FRICTION_TRUE[law], deviatoric=False)
     assert float(mis["relative_misfit"].max()) < 1e-12
@@ -33,8 +35,11 @@ def test_prediction_from_a_fit_reproduces_tau():
     np.testing.assert_allclose(pred.values, ds["shear_stress"].values, rtol=1e-7)
     # the same with mu in the Frobenius norm: the factor follows the fit's norm
     fitf = gl.fit_friction(ds, "jop", norm="frobenius", min_count=0, inside_only=False)
-    np.testing.assert_allclose(gl.predict_shear_stress(ds, fitf, deviatoric=False).values,
-                               ds["shear_stress"].values, rtol=1e-7)
+    np.testing.assert_allclose(
+        gl.predict_shear_stress(ds, fitf, deviatoric=False).values,
+        ds["shear_stress"].values,
+        rtol=1e-7,
+    )
 
 
 def test_misfit_of_misaligned_stress_is_analytic():
@@ -113,12 +118,15 @@ def test_in_plane_misfit_ignores_out_of_plane_components():
 
 def _tensor_ds(tau, D, p=100.0, I=0.1):
     ax = {"i": list("xyz"), "j": list("xyz")}
-    return xr.Dataset({
-        "shear_stress": (("i", "j"), np.asarray(tau, float), {"units": "Pa"}),
-        "strain_rate": (("i", "j"), np.asarray(D, float), {"units": "s-1"}),
-        "pressure": ((), p, {"units": "Pa"}),
-        "inertial_number": ((), I, {"units": "1"}),
-    }, coords=ax)
+    return xr.Dataset(
+        {
+            "shear_stress": (("i", "j"), np.asarray(tau, float), {"units": "Pa"}),
+            "strain_rate": (("i", "j"), np.asarray(D, float), {"units": "s-1"}),
+            "pressure": ((), p, {"units": "Pa"}),
+            "inertial_number": ((), I, {"units": "1"}),
+        },
+        coords=ax,
+    )
 
 
 def test_relative_misfit_is_2_for_opposite_and_sqrt2_for_orthogonal_tensors():
@@ -126,7 +134,9 @@ def test_relative_misfit_is_2_for_opposite_and_sqrt2_for_orthogonal_tensors():
     params = {"mu_min": 0.4, "b": 0.0}  # mu = 0.4 everywhere
     D = np.diag([1.0, 0.0, -1.0])  # traceless: the default (deviatoric) leaves it as it is
     tau_law = np.sqrt(2) * 0.4 * 100.0 * D / np.linalg.norm(D)
-    rot45 = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]) / np.sqrt(2)  # D rotated 45 deg
+    rot45 = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]) / np.sqrt(
+        2
+    )  # D rotated 45 deg
     tau_orth = np.linalg.norm(tau_law) * rot45
     cases = [(tau_law, 0.0, 0.0), (-tau_law, 2.0, 180.0), (tau_orth, np.sqrt(2), 90.0)]
     for tau, rel, ang in cases:
@@ -144,6 +154,8 @@ def test_deviatoric_default_has_no_misfit_floor_for_a_compressible_flow():
     tau = np.sqrt(2) * 0.4 * 100.0 * Ddev / np.linalg.norm(Ddev)  # traceless, as measured
     ds = _tensor_ds(tau, D)
     assert float(gl.constitutive_misfit(ds, "linear", params=params)["relative_misfit"]) < 1e-12
-    full = float(gl.constitutive_misfit(ds, "linear", params=params, deviatoric=False)["relative_misfit"])
+    full = float(
+        gl.constitutive_misfit(ds, "linear", params=params, deviatoric=False)["relative_misfit"]
+    )
     vol = abs(np.trace(D)) / np.sqrt(3) / np.linalg.norm(D)
     assert 0.9 * vol < full < 1.1 * vol

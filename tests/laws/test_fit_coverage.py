@@ -174,29 +174,45 @@ def test_option_errors_say_what_and_how():
     ds = pooled("friction", "linear", FRICTION_TRUE["linear"], 0)
     with pytest.raises(ValueError, match=r"fit_friction: samples must be 'bin' .*got 'windows'"):
         gl.fit_friction(ds, "linear", samples="windows")
-    with pytest.raises(ValueError, match=r"weights='sem' .* needs samples='bin', got samples='flat'"):
+    with pytest.raises(
+        ValueError, match=r"weights='sem' .* needs samples='bin', got samples='flat'"
+    ):
         gl.fit_friction(ds, "linear", samples="flat", weights="sem")
     with pytest.raises(ValueError, match=r"covariance must be 'classical' or 'hc3'"):
         gl.fit_packing(ds.rename(friction="packing_fraction"), "linear", covariance="cluster")
-    with pytest.raises(ValueError, match=r"samples='cluster' needs a window dim .* Fix: use samples='bin'"):
+    with pytest.raises(
+        ValueError, match=r"samples='cluster' needs a window dim .* Fix: use samples='bin'"
+    ):
         gl.fit_friction(ds.mean("time"), "linear", inside_only=False, samples="cluster")
-    with pytest.raises(ValueError, match=r"weights='sem' but ds has no window dim .* and no 'friction_sem'"):
+    with pytest.raises(
+        ValueError, match=r"weights='sem' but ds has no window dim .* and no 'friction_sem'"
+    ):
         gl.fit_friction(ds.mean("time"), "linear", inside_only=False, weights="sem")
     with pytest.raises(ValueError, match=r"covariance='cluster' needs groups"):
         gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), covariance="cluster")
     with pytest.raises(ValueError, match=r"sigma must be finite and positive; got 1 of 10"):
-        gl.fit_law("linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), sigma=np.r_[np.ones(9), 0.0])
+        gl.fit_law(
+            "linear", np.linspace(0, 1, 10), np.linspace(0, 1, 10), sigma=np.r_[np.ones(9), 0.0]
+        )
 
 
 def test_select_samples_per_bin_gives_means_sem_and_window_counts():
     ds = pooled("friction", "jop", FRICTION_TRUE["jop"], 1)
-    ds["bead_count"] = ds["bead_count"].where(ds["time"] < 30, 5)  # the last 10 windows fail min_count
+    ds["bead_count"] = ds["bead_count"].where(
+        ds["time"] < 30, 5
+    )  # the last 10 windows fail min_count
     s = gl.select_samples(ds, samples="bin", inside_only=False)
     assert s.sizes["sample"] == NX * NZ and s.attrs["samples"] == "bin"
     np.testing.assert_array_equal(s["n_windows"].values, 30)
     mu = ds["friction"].isel(time=slice(0, 30))
     np.testing.assert_allclose(s["friction"].values, mu.mean("time").values.ravel(), rtol=1e-12)
-    np.testing.assert_allclose(s["friction_sem"].values,
-                               (mu.std("time", ddof=1) / np.sqrt(30)).values.ravel(), rtol=1e-10)
-    assert s["friction_sem"].attrs["units"] == "1" and "standard error" in s["friction_sem"].attrs["long_name"]
-    assert gl.select_samples(ds, inside_only=False).sizes["sample"] == NX * NZ * 30  # flat: every window
+    np.testing.assert_allclose(
+        s["friction_sem"].values, (mu.std("time", ddof=1) / np.sqrt(30)).values.ravel(), rtol=1e-10
+    )
+    assert (
+        s["friction_sem"].attrs["units"] == "1"
+        and "standard error" in s["friction_sem"].attrs["long_name"]
+    )
+    assert (
+        gl.select_samples(ds, inside_only=False).sizes["sample"] == NX * NZ * 30
+    )  # flat: every window

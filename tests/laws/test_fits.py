@@ -62,7 +62,8 @@ def test_interval_coverage_is_95_percent(kind, law, true, sigma):
         y = evaluate(law, I, true, kind=kind) + sigma * rng.normal(size=I.size)
         fit = fit_law(law, I, y, kind=kind)
         hits += (fit["ci_low"].values <= [true[p] for p in names]) & (
-            fit["ci_high"].values >= [true[p] for p in names])
+            fit["ci_high"].values >= [true[p] for p in names]
+        )
     cover = hits / 400
     assert np.all(np.abs(cover - 0.95) < 0.025), dict(zip(names, cover))
 
@@ -77,8 +78,16 @@ def test_agrees_with_independent_curve_fit(kind, law, true, sigma):
     lobj = get_law(law, kind)
     fit = fit_law(law, I, y, kind=kind)
     p0 = [true[p] for p in lobj.params]
-    popt, pcov = optimize.curve_fit(lambda x, *a: lobj.func(x, *a), I, y, p0=p0, method="lm",
-                                    ftol=1e-14, xtol=1e-14, maxfev=20000)
+    popt, pcov = optimize.curve_fit(
+        lambda x, *a: lobj.func(x, *a),
+        I,
+        y,
+        p0=p0,
+        method="lm",
+        ftol=1e-14,
+        xtol=1e-14,
+        maxfev=20000,
+    )
     # both solve the same smooth problem to ~1e-10; 1e-7 relative leaves room for conditioning
     np.testing.assert_allclose(fit["value"].values, popt, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(fit["stderr"].values, np.sqrt(np.diag(pcov)), rtol=1e-4)
@@ -102,7 +111,9 @@ def test_converges_from_builtin_start_over_any_I_window(kind, law, true, sigma, 
     assert float(fit["rmse"]) < 1e-9
     if law == "jop" and window[1] <= 1e-2:
         return  # fitted curve exact; parameters barely constrained far below I0
-    np.testing.assert_allclose(fit["value"].values, [true[p] for p in get_law(law, kind).params], rtol=1e-5)
+    np.testing.assert_allclose(
+        fit["value"].values, [true[p] for p in get_law(law, kind).params], rtol=1e-5
+    )
 
 
 def test_exact_for_linear_laws_against_polyfit():
@@ -135,7 +146,6 @@ def test_result_contract():
         assert "inside_only=True" in fit.attrs["selection"]
         assert np.all(fit["ci_low"] <= fit["value"]) and np.all(fit["value"] <= fit["ci_high"])
         assert 0 < float(fit["I_min"]) < float(fit["I_max"]) <= 1.0
-        fit.to_netcdf  # attrs are netCDF-compatible types
         for v in fit.attrs.values():
             assert isinstance(v, (str, int, float, list, np.integer, np.floating)), v
 
@@ -177,7 +187,12 @@ def test_selection_matches_naive_mask():
     b, a = np.polyfit(Ib, mub, 1)
     np.testing.assert_allclose(fit["value"].values, [a, b], rtol=1e-10)
     # the attrs record how many entries passed each cut, and how many bins that made
-    assert fit.attrs["n_inside"] >= fit.attrs["n_count_ge_20"] >= fit.attrs["n_coaxial"] >= int(m.sum())
+    assert (
+        fit.attrs["n_inside"]
+        >= fit.attrs["n_count_ge_20"]
+        >= fit.attrs["n_coaxial"]
+        >= int(m.sum())
+    )
     assert fit.attrs["n_selected_bins"] == int(fit["n"]) and fit.attrs["samples"] == "bin"
 
 
@@ -191,18 +206,24 @@ def test_friction_from_shear_stress_and_pressure_and_norms():
     np.testing.assert_allclose(f["value"].values, np.sqrt(2) * a["value"].values, rtol=1e-12)
     assert f.attrs["norm"] == "frobenius"
     j = gl.fit_friction(ds, "jop"), gl.fit_friction(ds, "jop", norm="frobenius")
-    np.testing.assert_allclose(j[1]["value"].sel(param="I0"), j[0]["value"].sel(param="I0"), rtol=1e-6)
+    np.testing.assert_allclose(
+        j[1]["value"].sel(param="I0"), j[0]["value"].sel(param="I0"), rtol=1e-6
+    )
 
 
 def test_recovers_law_from_dataset_with_misaligned_bins_cut():
     ds = law_dataset(3, friction_law="jop", nt=6, mu_noise=0.0, misalign_deg=30.0)
     fit = gl.fit_friction(ds, "jop", max_coaxiality=10.0, min_count=0, inside_only=False)
-    np.testing.assert_allclose(fit["value"].values, [FRICTION_TRUE["jop"][p] for p in ("mu1", "mu2", "I0")], rtol=1e-6)
+    np.testing.assert_allclose(
+        fit["value"].values, [FRICTION_TRUE["jop"][p] for p in ("mu1", "mu2", "I0")], rtol=1e-6
+    )
 
 
 def test_failures_say_why():
     I = np.geomspace(1e-3, 1, 3)
-    with pytest.raises(FitError, match=r"too few bins: 3 selected.*need at least 4 for 3 parameters") as e:
+    with pytest.raises(
+        FitError, match=r"too few bins: 3 selected.*need at least 4 for 3 parameters"
+    ) as e:
         fit_law("jop", I, 0.4 + I)
     assert e.value.reason == "too_few_bins"
     with pytest.raises(FitError, match=r"no spread in I: 1 distinct value") as e:
@@ -219,7 +240,9 @@ def test_failures_say_why():
     with pytest.raises(ValueError, match=r"the law needs I > 0"):
         fit_law("loglinear", [0.0, 0.1, 0.2, 0.3], [1, 2, 3, 4])
     with pytest.raises(FitError, match=r"exponential law needs phi > 0"):
-        fit_law("exponential", np.geomspace(1e-3, 1, 10), np.linspace(-0.1, 0.5, 10), kind="packing")
+        fit_law(
+            "exponential", np.geomspace(1e-3, 1, 10), np.linspace(-0.1, 0.5, 10), kind="packing"
+        )
     ds = law_dataset(0)
     with pytest.raises(FitError, match=r"fit_friction|too few bins: 0 selected.*inside"):
         gl.fit_friction(ds, "jop", I_range=(2.0, 3.0))
@@ -227,7 +250,9 @@ def test_failures_say_why():
         gl.fit_friction(ds, "power")
     with pytest.raises(ValueError, match=r"norm must be 'jop'.*got 'l2'"):
         gl.fit_friction(ds, "jop", norm="l2")
-    with pytest.raises(ValueError, match=r"inside_only=True but ds has no 'inside'.*inside_only=False"):
+    with pytest.raises(
+        ValueError, match=r"inside_only=True but ds has no 'inside'.*inside_only=False"
+    ):
         gl.fit_friction(ds.drop_vars("inside"), "jop")
     with pytest.raises(ValueError, match=r"max_coaxiality=10 but ds has no 'coaxiality'"):
         gl.fit_friction(ds.drop_vars("coaxiality"), "jop", max_coaxiality=10)
@@ -354,14 +379,22 @@ def test_fit_by_run():
     np.testing.assert_allclose(fit["value"].sel(rpm=63).values, [0.30, 1.20], rtol=1e-9)
     jop = gl.fit_friction(sweep, "jop", by="rpm")
     assert np.isnan(jop["value"].sel(rpm=35)).all() and int(jop["n"].sel(rpm=35)) == 0
-    assert "not identifiable" in str(jop["error"].sel(rpm=35).values) or "bound" in str(jop["error"].sel(rpm=35).values)
+    assert "not identifiable" in str(jop["error"].sel(rpm=35).values) or "bound" in str(
+        jop["error"].sel(rpm=35).values
+    )
     assert str(jop["error"].sel(rpm=7).values) == ""
     I = np.geomspace(1e-3, 1, 5)
-    np.testing.assert_allclose(gl.evaluate(fit.sel(rpm=7), I), gl.evaluate(gl.fit_friction(a, "linear"), I))
-    with pytest.raises(ValueError, match=r"fit has dims \['rpm'\] besides 'param'.*fit.sel\(rpm=...\)"):
+    np.testing.assert_allclose(
+        gl.evaluate(fit.sel(rpm=7), I), gl.evaluate(gl.fit_friction(a, "linear"), I)
+    )
+    with pytest.raises(
+        ValueError, match=r"fit has dims \['rpm'\] besides 'param'.*fit.sel\(rpm=...\)"
+    ):
         gl.evaluate(fit, I)
     cmp = gl.compare_with_literature(fit.sel(rpm=63))
-    assert bool(cmp["within_ci"].sel(source="da_cruz_2005").any()) is False  # 0.30 vs 0.25, exact data
+    assert (
+        bool(cmp["within_ci"].sel(source="da_cruz_2005").any()) is False
+    )  # 0.30 vs 0.25, exact data
     with pytest.raises(ValueError, match=r"compare_with_literature: the fit has dims \['rpm'\]"):
         gl.compare_with_literature(fit)
     with pytest.raises(ValueError, match=r"by='speed' is not a dimension of ds"):
@@ -383,8 +416,12 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     ins = drum_run["inside"] & (drum_run["bead_count"] >= 10)
     th = m["coaxiality"].where(ins)
     # the derived field of granflow.open is this function's answer
-    np.testing.assert_array_equal(np.isnan(th.values), np.isnan(drum_run["coaxiality"].where(ins).values))
-    np.testing.assert_allclose(th.values, drum_run["coaxiality"].where(ins).values, atol=1e-9, equal_nan=True)
+    np.testing.assert_array_equal(
+        np.isnan(th.values), np.isnan(drum_run["coaxiality"].where(ins).values)
+    )
+    np.testing.assert_allclose(
+        th.values, drum_run["coaxiality"].where(ins).values, atol=1e-9, equal_nan=True
+    )
     # shear stress and strain rate of a sheared bed have opposite-signed in-plane values
     assert float(m["stress_uniqueness"].where(ins).median()) > 0.9
     assert float(m["strain_rate_uniqueness"].where(ins).median()) > 0.9
@@ -392,11 +429,17 @@ def test_whole_assessment_runs_on_the_real_drum(drum_run):
     tab = gl.comparison_table(drum_run, "friction", I_range=(1e-3, 1.0), samples="cluster")
     assert np.all(np.isfinite(tab["rmse"].values)), gl.format_comparison(tab)
     assert tab.attrs["samples"] == "cluster"
-    cmp = gl.compare_with_literature(gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster"))
+    cmp = gl.compare_with_literature(
+        gl.fit_friction(drum_run, "jop", I_range=(1e-3, 1.0), samples="cluster")
+    )
     assert np.isfinite(cmp["rmse_on_data"].sel(source="jop_2005"))
-    for ax in (gp.plot_friction(drum_run), gp.plot_packing(drum_run, xscale="linear"),
-               gp.plot_coaxiality_vs_inertial(drum_run), gp.plot_coaxiality_histograms([drum_run]),
-               gp.plot_colinearity(drum_run)):
+    for ax in (
+        gp.plot_friction(drum_run),
+        gp.plot_packing(drum_run, xscale="linear"),
+        gp.plot_coaxiality_vs_inertial(drum_run),
+        gp.plot_coaxiality_histograms([drum_run]),
+        gp.plot_colinearity(drum_run),
+    ):
         assert ax.figure is not None
     plt.close("all")
 
@@ -415,6 +458,8 @@ def test_non_convergence_is_reported(monkeypatch):
     rng = np.random.default_rng(0)
     I = 10 ** rng.uniform(-4, 0, 200)
     y = evaluate("power", I, PACKING_TRUE["power"], kind="packing") + 0.003 * rng.normal(size=200)
-    with pytest.raises(FitError, match=r"did not converge \(.*1 evaluations\).*restrict I_range") as e:
+    with pytest.raises(
+        FitError, match=r"did not converge \(.*1 evaluations\).*restrict I_range"
+    ) as e:
         fit_law("power", I, y, kind="packing")
     assert e.value.reason == "not_converged"

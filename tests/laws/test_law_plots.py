@@ -96,7 +96,9 @@ def test_colinearity_hexbin_counts_every_finite_bin(ds):
 
 
 def test_friction_plot_coloured_by_run(ds):
-    sweep = xr.concat([ds, law_dataset(2, nt=3, mu_noise=0.01)], dim="rpm").assign_coords(rpm=[7, 63])
+    sweep = xr.concat([ds, law_dataset(2, nt=3, mu_noise=0.01)], dim="rpm").assign_coords(
+        rpm=[7, 63]
+    )
     ax = gp.plot_friction(sweep, fits=None, color_by="rpm")
     sc = ax.collections[0]
     s = gl.select_samples(sweep, samples="bin")

@@ -22,10 +22,14 @@ def test_analytic_values():
     np.testing.assert_allclose(v, [t[0], t.mean(), t[1]], rtol=1e-10)
     assert evaluate("loglinear", [1.0], {"c": 0.5, "d": 0.02, "e": 1.0})[0] == pytest.approx(1.5)
     assert evaluate("loglinear", [np.e], [0.0, 1.0, 0.0])[0] == pytest.approx(1.0)
-    assert evaluate("power", [1.0], PACKING_TRUE["power"], kind="packing")[0] == pytest.approx(0.61 - 0.11)
+    assert evaluate("power", [1.0], PACKING_TRUE["power"], kind="packing")[0] == pytest.approx(
+        0.61 - 0.11
+    )
     assert evaluate("power", [0.0], PACKING_TRUE["power"], kind="packing")[0] == pytest.approx(0.61)
     e = PACKING_TRUE["exponential"]
-    assert evaluate("exponential", [1.0], e, kind="packing")[0] == pytest.approx(0.613 * np.exp(-0.191))
+    assert evaluate("exponential", [1.0], e, kind="packing")[0] == pytest.approx(
+        0.613 * np.exp(-0.191)
+    )
     assert evaluate("linear", [0.5], [0.6, 0.2], kind="packing")[0] == pytest.approx(0.5)
 
 
@@ -44,7 +48,9 @@ def test_dataarray_in_dataarray_out():
     assert "jop" in mu.attrs["long_name"]
 
 
-@pytest.mark.parametrize("law", [*FRICTION_LAWS.values(), *PACKING_LAWS.values()], ids=lambda l: f"{l.kind}-{l.name}")
+@pytest.mark.parametrize(
+    "law", [*FRICTION_LAWS.values(), *PACKING_LAWS.values()], ids=lambda l: f"{l.kind}-{l.name}"
+)
 def test_jacobian_against_central_differences(law):
     I = np.geomspace(1e-6, 1, 25)
     true = (FRICTION_TRUE if law.kind == "friction" else PACKING_TRUE)[law.name]
@@ -65,12 +71,15 @@ def test_evaluate_from_fit_result():
     fit = gl.fit_friction(ds, "jop")
     I = np.geomspace(1e-4, 1, 7)
     np.testing.assert_allclose(
-        evaluate(fit, I), evaluate("jop", I, {p: float(fit["value"].sel(param=p)) for p in ("mu1", "mu2", "I0")})
+        evaluate(fit, I),
+        evaluate("jop", I, {p: float(fit["value"].sel(param=p)) for p in ("mu1", "mu2", "I0")}),
     )
 
 
 def test_evaluate_errors():
-    with pytest.raises(ValueError, match=r"law 'jop' needs parameters \['mu1', 'mu2', 'I0'\].*missing \['I0'\]"):
+    with pytest.raises(
+        ValueError, match=r"law 'jop' needs parameters \['mu1', 'mu2', 'I0'\].*missing \['I0'\]"
+    ):
         evaluate("jop", [0.1], {"mu1": 0.3, "mu2": 0.6})
     with pytest.raises(ValueError, match=r"needs 2 parameters \['mu_min', 'b'\]; got 3"):
         evaluate("linear", [0.1], [1, 2, 3])
@@ -100,7 +109,9 @@ def test_literature_file_is_consistent():
 def test_literature_values_as_published():
     jop = gl.literature("jop")
     row = jop.sel(source="jop_2005")
-    np.testing.assert_allclose(row["value"].values, [np.tan(np.radians(20.9)), np.tan(np.radians(32.76)), 0.279])
+    np.testing.assert_allclose(
+        row["value"].values, [np.tan(np.radians(20.9)), np.tan(np.radians(32.76)), 0.279]
+    )
     # the reference's fit is printed in |tau| / p: in Jop's norm it is sqrt2 smaller, I0 unchanged
     ref_f = gl.literature("jop", norm="frobenius").sel(source="reference_2017")["value"].values
     ref_j = jop.sel(source="reference_2017")["value"].values
@@ -108,7 +119,9 @@ def test_literature_values_as_published():
     np.testing.assert_allclose(ref_j, ref_f * [2**-0.5, 2**-0.5, 1.0])
     hat = gl.literature("power", "packing").sel(source="hatano_2007")
     assert np.isnan(float(hat["value"].sel(param="phi_max")))
-    assert float(hat["value"].sel(param="c")) == 0.56 and float(hat["stderr"].sel(param="c")) == 0.02
+    assert (
+        float(hat["value"].sel(param="c")) == 0.56 and float(hat["stderr"].sel(param="c")) == 0.02
+    )
     tab = gl.literature("loglinear")
     assert float(tab["rmse"].sel(source="reference_2017")) == pytest.approx(0.0609 / np.sqrt(2))
 

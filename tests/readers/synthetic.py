@@ -14,8 +14,17 @@ import h5py
 import numpy as np
 
 
-def _series(group: h5py.Group, name: str, value: np.ndarray, step, time, unit: str | None,
-            *, link_from: h5py.Group | None = None, extra_rows: int = 0):
+def _series(
+    group: h5py.Group,
+    name: str,
+    value: np.ndarray,
+    step,
+    time,
+    unit: str | None,
+    *,
+    link_from: h5py.Group | None = None,
+    extra_rows: int = 0,
+):
     """An H5MD time-dependent element; ``extra_rows`` appends a partial (garbage) frame."""
     g = group.create_group(name)
     if link_from is not None:
@@ -36,10 +45,25 @@ def _series(group: h5py.Group, name: str, value: np.ndarray, step, time, unit: s
     return g
 
 
-def write_trajectory(path, position, velocity, radius, mass, *, time=None, step=None,
-                     force=None, contacts=None, wall_contacts=None, parameters=None,
-                     box_edges=None, boundary=("none", "periodic", "none"),
-                     observables=None, species=None, partial_frame=False):
+def write_trajectory(
+    path,
+    position,
+    velocity,
+    radius,
+    mass,
+    *,
+    time=None,
+    step=None,
+    force=None,
+    contacts=None,
+    wall_contacts=None,
+    parameters=None,
+    box_edges=None,
+    boundary=("none", "periodic", "none"),
+    observables=None,
+    species=None,
+    partial_frame=False,
+):
     """Write a trajectory in granflow's H5MD layout.
 
     Parameters
@@ -85,21 +109,44 @@ def write_trajectory(path, position, velocity, radius, mass, *, time=None, step=
             box_edges = ext
         box_edges = np.broadcast_to(np.asarray(box_edges, dtype=np.float64), (T, 3))
         _series(box, "edges", box_edges, None, None, "m", link_from=pos, extra_rows=extra)
-        beads.create_dataset("radius", data=np.asarray(radius, dtype=np.float64)).attrs["unit"] = "m"
+        beads.create_dataset("radius", data=np.asarray(radius, dtype=np.float64)).attrs["unit"] = (
+            "m"
+        )
         beads.create_dataset("mass", data=np.asarray(mass, dtype=np.float64)).attrs["unit"] = "kg"
         beads.create_dataset(
-            "species", data=np.zeros(N, np.int32) if species is None else np.asarray(species, np.int32)
+            "species",
+            data=np.zeros(N, np.int32) if species is None else np.asarray(species, np.int32),
         )
 
         if contacts is not None:
-            _ragged(f, "contacts/bead_bead", step, time, contacts,
-                    (("pairs", np.int32, None), ("force", np.float64, "N"),
-                     ("branch", np.float64, "m")), widths=(2, 3, 3))
+            _ragged(
+                f,
+                "contacts/bead_bead",
+                step,
+                time,
+                contacts,
+                (
+                    ("pairs", np.int32, None),
+                    ("force", np.float64, "N"),
+                    ("branch", np.float64, "m"),
+                ),
+                widths=(2, 3, 3),
+            )
         if wall_contacts is not None:
-            _ragged(f, "contacts/bead_wall", step, time, wall_contacts,
-                    (("bead", np.int32, None), ("wall", np.int32, None),
-                     ("force", np.float64, "N"), ("branch", np.float64, "m")),
-                    widths=(None, None, 3, 3))
+            _ragged(
+                f,
+                "contacts/bead_wall",
+                step,
+                time,
+                wall_contacts,
+                (
+                    ("bead", np.int32, None),
+                    ("wall", np.int32, None),
+                    ("force", np.float64, "N"),
+                    ("branch", np.float64, "m"),
+                ),
+                widths=(None, None, 3, 3),
+            )
 
         obs = f.create_group("observables")
         for name, val in (observables or {}).items():
@@ -165,8 +212,9 @@ def random_beads(rng, n, *, half_width=0.02, diameter=DIAMETER, density=DENSITY)
     return pos, radius, mass
 
 
-def linear_flow_trajectory(path, *, n_frames=3, n=400, gradient=None, drift=(0.0, 0.0, 0.0),
-                           seed=0, **kwargs):
+def linear_flow_trajectory(
+    path, *, n_frames=3, n=400, gradient=None, drift=(0.0, 0.0, 0.0), seed=0, **kwargs
+):
     """Beads with ``v = drift + gradient @ x`` exactly (uniform flow, shear, rotation).
 
     Returns the path; the analytic fields are: velocity gradient = ``gradient``, mean
@@ -181,7 +229,12 @@ def linear_flow_trajectory(path, *, n_frames=3, n=400, gradient=None, drift=(0.0
         positions.append(pos)
         velocities.append(np.asarray(drift) + pos @ grad.T)
     return write_trajectory(
-        path, np.array(positions), np.array(velocities), radius, mass,
-        parameters=drum_parameters(), box_edges=(2 * DRUM_RADIUS, PERIOD, 2 * DRUM_RADIUS),
+        path,
+        np.array(positions),
+        np.array(velocities),
+        radius,
+        mass,
+        parameters=drum_parameters(),
+        box_edges=(2 * DRUM_RADIUS, PERIOD, 2 * DRUM_RADIUS),
         **kwargs,
     )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import h5py
 import numpy as np
 import pytest
@@ -34,15 +33,23 @@ def _edit(path, fn):
 
 
 def test_hierarchy():
-    for cls in (NotHDF5Error, TruncatedFileError, MissingDataError, ShapeMismatchError,
-                NonFiniteError, UnitError):
+    for cls in (
+        NotHDF5Error,
+        TruncatedFileError,
+        MissingDataError,
+        ShapeMismatchError,
+        NonFiniteError,
+        UnitError,
+    ):
         assert issubclass(cls, TrajectoryError) and issubclass(cls, ValueError)
 
 
 def test_not_hdf5(tmp_path):
     p = tmp_path / "notes.h5"
     p.write_text("time,x\n0,1\n")
-    with pytest.raises(NotHDF5Error, match=r"notes\.h5: not an HDF5 file .*11 bytes.*Fix: pass the \.h5 file"):
+    with pytest.raises(
+        NotHDF5Error, match=r"notes\.h5: not an HDF5 file .*11 bytes.*Fix: pass the \.h5 file"
+    ):
         H5MDSource(p)
     with pytest.raises(NotHDF5Error, match="not an HDF5 file"):
         gr.universe(p)
@@ -57,7 +64,9 @@ def test_truncated(good, tmp_path):
     data = open(good, "rb").read()
     cut = tmp_path / "cut.h5"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(TruncatedFileError, match=r"cut\.h5: the HDF5 file is truncated .*Fix: copy it again"):
+    with pytest.raises(
+        TruncatedFileError, match=r"cut\.h5: the HDF5 file is truncated .*Fix: copy it again"
+    ):
         H5MDSource(cut)
 
 
@@ -65,13 +74,17 @@ def test_missing_particles_group(tmp_path):
     p = tmp_path / "empty.h5"
     with h5py.File(p, "w") as f:
         f.create_group("h5md")
-    with pytest.raises(MissingDataError, match=r"empty\.h5: no /particles group.*top-level groups: \['h5md'\]"):
+    with pytest.raises(
+        MissingDataError, match=r"empty\.h5: no /particles group.*top-level groups: \['h5md'\]"
+    ):
         H5MDSource(p)
 
 
 def test_missing_position(good):
     _edit(good, lambda f: f.move("particles/beads/position", "particles/beads/pos_old"))
-    with pytest.raises(MissingDataError, match=r"no /particles/<group>/position element \(groups: \['beads'\]\)"):
+    with pytest.raises(
+        MissingDataError, match=r"no /particles/<group>/position element \(groups: \['beads'\]\)"
+    ):
         H5MDSource(good)
 
 
@@ -88,7 +101,9 @@ def test_mismatched_particle_counts(good):
         f["particles/beads/radius"].attrs["unit"] = "m"
 
     _edit(good, shrink)
-    with pytest.raises(ShapeMismatchError, match=r"/particles/beads/radius has shape \(19,\); expected \(20,\)"):
+    with pytest.raises(
+        ShapeMismatchError, match=r"/particles/beads/radius has shape \(19,\); expected \(20,\)"
+    ):
         H5MDSource(good)
 
 
@@ -100,7 +115,10 @@ def test_mismatched_velocity_shape(good):
         v["value"].attrs["unit"] = "m s-1"
 
     _edit(good, bad)
-    with pytest.raises(ShapeMismatchError, match=r"velocity/value has shape \(3, 21, 3\), expected \(frames, 20, 3\)"):
+    with pytest.raises(
+        ShapeMismatchError,
+        match=r"velocity/value has shape \(3, 21, 3\), expected \(frames, 20, 3\)",
+    ):
         H5MDSource(good)
 
 
@@ -112,7 +130,9 @@ def test_value_shorter_than_step(good):
         v["value"].attrs["unit"] = "m s-1"
 
     _edit(good, bad)
-    with pytest.raises(ShapeMismatchError, match=r"velocity has 2 frames but /particles/beads/position/step has 3"):
+    with pytest.raises(
+        ShapeMismatchError, match=r"velocity has 2 frames but /particles/beads/position/step has 3"
+    ):
         H5MDSource(good)
 
 
@@ -124,7 +144,10 @@ def test_contacts_past_the_end(tmp_path):
     c = [(np.array([[0, 1]]), np.ones((1, 3)), np.ones((1, 3)))] * 2
     p = write_trajectory(tmp_path / "c.h5", pos, pos, np.full(3, 1e-3), np.ones(3), contacts=c)
     _edit(p, lambda f: f["contacts/bead_bead/count"].__setitem__(1, 5))
-    with pytest.raises(ShapeMismatchError, match=r"/contacts/bead_bead frame 1 claims records 1:6 but the record arrays hold 2 rows"):
+    with pytest.raises(
+        ShapeMismatchError,
+        match=r"/contacts/bead_bead frame 1 claims records 1:6 but the record arrays hold 2 rows",
+    ):
         H5MDSource(p)
 
 
@@ -135,7 +158,10 @@ def test_nan_positions(good):
     _edit(good, nan)
     src = H5MDSource(good)
     src.read_frame(0)  # frames before it are fine
-    with pytest.raises(NonFiniteError, match=r"position/value frame 1 \(step 100\) has 1 particles with NaN or infinite positions \(first: particle 7\).*frames=slice\(0, 1\)"):
+    with pytest.raises(
+        NonFiniteError,
+        match=r"position/value frame 1 \(step 100\) has 1 particles with NaN or infinite positions \(first: particle 7\).*frames=slice\(0, 1\)",
+    ):
         src.read_frame(1)
     u = gr.universe(good)
     with pytest.raises(NonFiniteError, match="NaN or infinite positions"):
@@ -144,7 +170,10 @@ def test_nan_positions(good):
 
 def test_unknown_unit(good):
     _edit(good, lambda f: f["particles/beads/position/value"].attrs.__setitem__("unit", "furlong"))
-    with pytest.raises(UnitError, match=r"position/value: unit 'furlong' has no known conversion to SI \(unknown unit symbol 'furlong'\).*pass units=\{'position': 'm'\}"):
+    with pytest.raises(
+        UnitError,
+        match=r"position/value: unit 'furlong' has no known conversion to SI \(unknown unit symbol 'furlong'\).*pass units=\{'position': 'm'\}",
+    ):
         H5MDSource(good)
     # the documented fix works
     assert H5MDSource(good, units={"position": "m"}).n_frames == 3
@@ -152,13 +181,19 @@ def test_unknown_unit(good):
 
 def test_wrong_dimension_unit(good):
     _edit(good, lambda f: f["particles/beads/velocity/value"].attrs.__setitem__("unit", "m"))
-    with pytest.raises(UnitError, match=r"velocity/value: unit 'm' is not a velocity unit \(its dimension is m, a velocity is m s-1\)"):
+    with pytest.raises(
+        UnitError,
+        match=r"velocity/value: unit 'm' is not a velocity unit \(its dimension is m, a velocity is m s-1\)",
+    ):
         H5MDSource(good)
 
 
 def test_missing_unit(good):
     _edit(good, lambda f: f["particles/beads/mass"].attrs.__delitem__("unit"))
-    with pytest.raises(UnitError, match=r"/particles/beads/mass has no 'unit' attribute.*units=\{'mass': '<unit>'\}"):
+    with pytest.raises(
+        UnitError,
+        match=r"/particles/beads/mass has no 'unit' attribute.*units=\{'mass': '<unit>'\}",
+    ):
         H5MDSource(good)
 
 
@@ -183,8 +218,9 @@ def test_damaged_chunk(tmp_path):
         g["step"] = np.arange(3)
         g["time"] = np.arange(3) * 0.1
         g["time"].attrs["unit"] = "s"
-        d = g.create_dataset("value", data=rng.normal(size=(3, 500, 3)), chunks=(1, 500, 3),
-                             compression="gzip")
+        d = g.create_dataset(
+            "value", data=rng.normal(size=(3, 500, 3)), chunks=(1, 500, 3), compression="gzip"
+        )
         d.attrs["unit"] = "m"
     with h5py.File(p) as f:
         info = f["particles/beads/position/value"].id.get_chunk_info(1)
@@ -193,7 +229,10 @@ def test_damaged_chunk(tmp_path):
         fh.write(b"\xff" * 64)
     src = H5MDSource(p)
     src.read_frame(0)
-    with pytest.raises(TruncatedFileError, match=r"/particles/beads/position/value frame 1 could not be read .*the file is damaged there"):
+    with pytest.raises(
+        TruncatedFileError,
+        match=r"/particles/beads/position/value frame 1 could not be read .*the file is damaged there",
+    ):
         src.read_frame(1)
 
 
@@ -203,9 +242,13 @@ def test_no_complete_frame(good):
             g = f[f"particles/beads/{name}"]
             if "step" in g:
                 g["step"].resize((0,))
+
     _edit(good, empty)
     assert H5MDSource(good).n_frames == 0
-    with pytest.raises(TrajectoryError, match=r"position has no complete frame \(a run killed before its first snapshot\)"):
+    with pytest.raises(
+        TrajectoryError,
+        match=r"position has no complete frame \(a run killed before its first snapshot\)",
+    ):
         gr.universe(good)
 
 
@@ -216,5 +259,8 @@ def test_nan_contact_force(tmp_path):
     pos[0, :, 0] = [0.0, 0.003, 0.006]
     c = [(np.array([[0, 1], [1, 2]]), np.array([[1.0, 0, 0], [np.nan, 0, 0]]), np.ones((2, 3)))]
     p = write_trajectory(tmp_path / "c.h5", pos, pos, np.full(3, 1e-3), np.ones(3), contacts=c)
-    with pytest.raises(NonFiniteError, match=r"/contacts/bead_bead/force frame 0 has 1 records with NaN or infinite values \(first: record 1"):
+    with pytest.raises(
+        NonFiniteError,
+        match=r"/contacts/bead_bead/force frame 0 has 1 records with NaN or infinite values \(first: record 1",
+    ):
         gr.contacts(p, 0)

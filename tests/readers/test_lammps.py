@@ -28,9 +28,12 @@ SI_ATOMS = os.path.join(DATA, "atoms.si.dump")
 SI_CONTACTS = os.path.join(DATA, "contacts.si.dump.gz")
 CGS_ATOMS = os.path.join(DATA, "atoms.cgs.dump.gz")
 CGS_CONTACTS = os.path.join(DATA, "contacts.cgs.dump.gz")
-CONTACTS = {"id1": "c_pid[1]", "id2": "c_pid[2]",
-            "normal_force": ("c_pl[2]", "c_pl[3]", "c_pl[4]"),
-            "tangential_force": ("c_pl[5]", "c_pl[6]", "c_pl[7]")}
+CONTACTS = {
+    "id1": "c_pid[1]",
+    "id2": "c_pid[2]",
+    "normal_force": ("c_pl[2]", "c_pl[3]", "c_pl[4]"),
+    "tangential_force": ("c_pl[5]", "c_pl[6]", "c_pl[7]"),
+}
 WALL = {"flag": "f_wall[1]", "force": ("f_wall[2]", "f_wall[3]", "f_wall[4]")}
 SI = dict(dt=5e-6, contact_columns=CONTACTS, wall_columns=WALL, drum_radius=0.018, gravity=9.81)
 CGS = dict(SI, units="cgs", drum_radius=1.8, gravity=981.0, particle_density=2.5)
@@ -64,7 +67,9 @@ def _frame(path, t):
         for kind in ("bead_bead", "bead_wall"):
             g = f["contacts"][kind]
             o, c = int(g["offset"][t]), int(g["count"][t])
-            out[kind] = {k: g[k][o:o + c] for k in g if k not in ("offset", "count", "step", "time")}
+            out[kind] = {
+                k: g[k][o : o + c] for k in g if k not in ("offset", "count", "step", "time")
+            }
         out["relative"] = f["observables/force_balance_relative/value"][:]
     return out
 
@@ -80,8 +85,9 @@ def _record_sum(fr):
 
 
 def _median_force(fr):
-    return np.median(np.linalg.norm(np.concatenate([fr["bead_bead"]["force"],
-                                                    fr["bead_wall"]["force"]]), axis=1))
+    return np.median(
+        np.linalg.norm(np.concatenate([fr["bead_bead"]["force"], fr["bead_wall"]["force"]]), axis=1)
+    )
 
 
 @pytest.mark.parametrize("which", ["si", "cgs"])
@@ -121,8 +127,10 @@ def test_total_contact_virial(si_file):
     total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
     for t in range(ds.sizes["time"]):
         fr = _frame(si_file, t)
-        virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-                     for k in ("bead_bead", "bead_wall"))
+        virial = sum(
+            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
+            for k in ("bead_bead", "bead_wall")
+        )
         np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
 
 
@@ -154,8 +162,9 @@ def test_cgs_twin_gives_the_same_si_fields(si_file, cgs_file):
         x, y = a[name].values, b[name].values
         frames = 2 if name == "stress_contact" else 3  # a contact starts in frame 2 of one twin
         scale = np.nanmax(np.abs(x))
-        np.testing.assert_allclose(y[:frames], x[:frames], rtol=0, atol=1e-4 * scale,
-                                   equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(
+            y[:frames], x[:frames], rtol=0, atol=1e-4 * scale, equal_nan=True, err_msg=name
+        )
 
 
 def test_wall_points_from_the_drum_match_lammps(tmp_path, si_file):
@@ -163,8 +172,12 @@ def test_wall_points_from_the_drum_match_lammps(tmp_path, si_file):
     wall = dict(WALL, point=("f_wall[5]", "f_wall[6]", "f_wall[7]"))
     out = _convert(SI_ATOMS, tmp_path / "p.h5", contacts=SI_CONTACTS, **dict(SI, wall_columns=wall))
     for t in range(3):
-        np.testing.assert_allclose(_frame(out, t)["bead_wall"]["branch"],
-                                   _frame(si_file, t)["bead_wall"]["branch"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            _frame(out, t)["bead_wall"]["branch"],
+            _frame(si_file, t)["bead_wall"]["branch"],
+            rtol=0,
+            atol=1e-12,
+        )
 
 
 def test_without_gravity_the_force_keeps_it(tmp_path, si_file):
@@ -173,9 +186,12 @@ def test_without_gravity_the_force_keeps_it(tmp_path, si_file):
         assert bool(f["parameters"].attrs["force_includes_gravity"])
         assert not bool(g["parameters"].attrs["force_includes_gravity"])
         weight = g["particles/beads/mass"][:][:, None] * np.array([0, 0, -9.81])
-        np.testing.assert_allclose(f["particles/beads/force/value"][0],
-                                   g["particles/beads/force/value"][0] + weight, rtol=1e-12,
-                                   atol=1e-18)
+        np.testing.assert_allclose(
+            f["particles/beads/force/value"][0],
+            g["particles/beads/force/value"][0] + weight,
+            rtol=1e-12,
+            atol=1e-18,
+        )
         assert "include fix gravity" in f["parameters"].attrs["import_notes"]
 
 
@@ -183,15 +199,25 @@ def test_wrong_mapping_warns(tmp_path):
     """Forgetting the tangential part breaks the balance even on the set-up frame."""
     cc = {k: v for k, v in CONTACTS.items() if k != "tangential_force"}
     with pytest.warns(ForceBalanceWarning, match=r"atoms\.si\.dump: the per-bead force balance"):
-        lammps.convert(SI_ATOMS, tmp_path / "w.h5", contacts=SI_CONTACTS,
-                       **dict(SI, contact_columns=cc))
+        lammps.convert(
+            SI_ATOMS, tmp_path / "w.h5", contacts=SI_CONTACTS, **dict(SI, contact_columns=cc)
+        )
 
 
 def test_preset_and_drum_axis(tmp_path, si_file):
-    out = _convert(SI_ATOMS, tmp_path / "p.h5", contacts=SI_CONTACTS, dt=5e-6,
-                   drum_radius=0.018, gravity=9.81, preset="lammps")
+    out = _convert(
+        SI_ATOMS,
+        tmp_path / "p.h5",
+        contacts=SI_CONTACTS,
+        dt=5e-6,
+        drum_radius=0.018,
+        gravity=9.81,
+        preset="lammps",
+    )
     with h5py.File(out) as f, h5py.File(si_file) as g:
-        np.testing.assert_array_equal(f["contacts/bead_bead/force"][:], g["contacts/bead_bead/force"][:])
+        np.testing.assert_array_equal(
+            f["contacts/bead_bead/force"][:], g["contacts/bead_bead/force"][:]
+        )
 
 
 # ------------------------------------------------------------------ bad input
@@ -214,7 +240,9 @@ def _assert_clean(tmp_path, out):
 
 
 def test_unsupported_units(tmp_path):
-    with pytest.raises(UnitError, match=r"atoms\.si\.dump: units='metal' is not supported.*'si', 'cgs'"):
+    with pytest.raises(
+        UnitError, match=r"atoms\.si\.dump: units='metal' is not supported.*'si', 'cgs'"
+    ):
         lammps.convert(SI_ATOMS, tmp_path / "o.h5", **dict(SI, units="metal"))
     _assert_clean(tmp_path, tmp_path / "o.h5")
 
@@ -222,8 +250,11 @@ def test_unsupported_units(tmp_path):
 def test_missing_mapped_column(tmp_path):
     cc = dict(CONTACTS, tangential_force=("c_pl[5]", "c_pl[6]", "c_pl[9]"))
     out = tmp_path / "o.h5"
-    with pytest.raises(MissingDataError, match=r"contacts\.si\.dump\.gz: frame 0 \(step 2000\) has no "
-                       r"column 'c_pl\[9\]' \(contact_columns force\).*Name the dump local's columns"):
+    with pytest.raises(
+        MissingDataError,
+        match=r"contacts\.si\.dump\.gz: frame 0 \(step 2000\) has no "
+        r"column 'c_pl\[9\]' \(contact_columns force\).*Name the dump local's columns",
+    ):
         lammps.convert(SI_ATOMS, out, contacts=SI_CONTACTS, **dict(SI, contact_columns=cc))
     _assert_clean(tmp_path, out)
     wc = dict(WALL, flag="f_wallx[1]")
@@ -239,8 +270,11 @@ def test_missing_atom_ids(tmp_path):
     frames[1] = "".join(lines)
     atoms = _write(tmp_path / "atoms.dump", frames)
     out = tmp_path / "o.h5"
-    with pytest.raises(DumpError, match=rf"atoms\.dump: frame 1 \(step 2200\): 1 atom id\(s\) of the "
-                       rf"first frame are missing \(first: {dropped}\).*thermo_modify lost error"):
+    with pytest.raises(
+        DumpError,
+        match=rf"atoms\.dump: frame 1 \(step 2200\): 1 atom id\(s\) of the "
+        rf"first frame are missing \(first: {dropped}\).*thermo_modify lost error",
+    ):
         lammps.convert(atoms, out, **SI)
     _assert_clean(tmp_path, out)
 
@@ -254,8 +288,11 @@ def test_contact_names_unknown_id(tmp_path):
     frames[0] = "".join(lines)
     contacts = _write(tmp_path / "contacts.dump", frames)
     out = tmp_path / "o.h5"
-    with pytest.raises(DumpError, match=r"contacts\.dump: frame 0 \(step 2000\): 1 contact\(s\) name "
-                       r"atom ids .* \(first: c_pid\[2\] = 9999\)"):
+    with pytest.raises(
+        DumpError,
+        match=r"contacts\.dump: frame 0 \(step 2000\): 1 contact\(s\) name "
+        r"atom ids .* \(first: c_pid\[2\] = 9999\)",
+    ):
         lammps.convert(SI_ATOMS, out, contacts=contacts, **SI)
     _assert_clean(tmp_path, out)
 
@@ -264,8 +301,11 @@ def test_steps_going_backwards(tmp_path):
     frames = _frames_text(SI_ATOMS)
     atoms = _write(tmp_path / "atoms.dump", [frames[1], frames[0]])
     out = tmp_path / "o.h5"
-    with pytest.raises(DumpError, match=r"atoms\.dump: frame 1 \(line 184\) is at step 2000, not "
-                       r"after the previous frame's step 2200.*two runs appended"):
+    with pytest.raises(
+        DumpError,
+        match=r"atoms\.dump: frame 1 \(line 184\) is at step 2000, not "
+        r"after the previous frame's step 2200.*two runs appended",
+    ):
         lammps.convert(atoms, out, **SI)
     _assert_clean(tmp_path, out)
 
@@ -273,15 +313,20 @@ def test_steps_going_backwards(tmp_path):
 def test_no_radius_column(tmp_path):
     frames = [f.replace(" radius ", " q ") for f in _frames_text(SI_ATOMS)]
     atoms = _write(tmp_path / "atoms.dump", frames)
-    with pytest.raises(MissingDataError, match=r"atoms\.dump: frame 0 \(step 2000\) has no 'radius' nor "
-                       r"'diameter' column.*add 'radius'"):
+    with pytest.raises(
+        MissingDataError,
+        match=r"atoms\.dump: frame 0 \(step 2000\) has no 'radius' nor "
+        r"'diameter' column.*add 'radius'",
+    ):
         lammps.convert(atoms, tmp_path / "o.h5", **SI)
 
 
 def test_no_mass_needs_density(tmp_path):
     frames = [f.replace(" mass ", " q ") for f in _frames_text(SI_ATOMS)]
     atoms = _write(tmp_path / "atoms.dump", frames)
-    with pytest.raises(MissingDataError, match=r"no 'mass' column and particle_density was not given"):
+    with pytest.raises(
+        MissingDataError, match=r"no 'mass' column and particle_density was not given"
+    ):
         lammps.convert(atoms, tmp_path / "o.h5", **SI)
 
 
@@ -298,8 +343,11 @@ def test_truncated_last_frame_is_dropped(tmp_path):
 def test_contacts_not_at_the_atoms_steps(tmp_path):
     frames = _frames_text(SI_CONTACTS)
     contacts = _write(tmp_path / "contacts.dump", [frames[0], frames[2]])
-    with pytest.raises(DumpError, match=r"contacts\.dump: has no frame at step 2200 .*the next is at "
-                       r"step 2400"):
+    with pytest.raises(
+        DumpError,
+        match=r"contacts\.dump: has no frame at step 2200 .*the next is at "
+        r"step 2400",
+    ):
         lammps.convert(SI_ATOMS, tmp_path / "o.h5", contacts=contacts, **SI)
 
 
@@ -317,12 +365,18 @@ def test_errors_are_trajectory_errors():
 
 # ------------------------------------------------------------------ LAMMPS itself
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (Debian package lammps) not installed")
+@pytest.mark.skipif(
+    shutil.which("lmp") is None, reason="LAMMPS (Debian package lammps) not installed"
+)
 def test_regenerated_fixtures_balance(tmp_path):
     script = os.path.join(DATA, "..", "make_lammps_fixtures.sh")
     subprocess.run(["bash", script, str(tmp_path)], check=True, capture_output=True)
-    out = _convert(str(tmp_path / "atoms.si.dump"), tmp_path / "si.h5",
-                   contacts=str(tmp_path / "contacts.si.dump.gz"), **SI)
+    out = _convert(
+        str(tmp_path / "atoms.si.dump"),
+        tmp_path / "si.h5",
+        contacts=str(tmp_path / "contacts.si.dump.gz"),
+        **SI,
+    )
     fr = _frame(out, 0)
     assert np.abs(fr["force"] - _record_sum(fr)).max() < ROUND_OFF * _median_force(fr)
 
@@ -332,15 +386,39 @@ def test_cli_convert_matches_the_function(tmp_path, cgs_file):
     from granflow.cli import main
 
     out = tmp_path / "cli.h5"
-    rc = main(["convert", "lammps", CGS_ATOMS, "--contacts", CGS_CONTACTS, "--dt", "5e-6",
-               "--units", "cgs", "--contact-columns",
-               "id1=c_pid[1],id2=c_pid[2],normal_force=c_pl[2:4],tangential_force=c_pl[5:7]",
-               "--wall-columns", "flag=f_wall[1],force=f_wall[2:4]", "--drum-radius", "1.8",
-               "--gravity", "981", "--particle-density", "2.5", "-q", "-o", str(out)])
+    rc = main(
+        [
+            "convert",
+            "lammps",
+            CGS_ATOMS,
+            "--contacts",
+            CGS_CONTACTS,
+            "--dt",
+            "5e-6",
+            "--units",
+            "cgs",
+            "--contact-columns",
+            "id1=c_pid[1],id2=c_pid[2],normal_force=c_pl[2:4],tangential_force=c_pl[5:7]",
+            "--wall-columns",
+            "flag=f_wall[1],force=f_wall[2:4]",
+            "--drum-radius",
+            "1.8",
+            "--gravity",
+            "981",
+            "--particle-density",
+            "2.5",
+            "-q",
+            "-o",
+            str(out),
+        ]
+    )
     assert rc == 0
     with h5py.File(out) as f, h5py.File(cgs_file) as g:
-        for name in ("particles/beads/force/value", "contacts/bead_bead/force",
-                     "contacts/bead_wall/branch"):
+        for name in (
+            "particles/beads/force/value",
+            "contacts/bead_bead/force",
+            "contacts/bead_wall/branch",
+        ):
             np.testing.assert_array_equal(f[name][:], g[name][:])
 
 
@@ -349,19 +427,48 @@ def test_cli_refusals_name_the_fix(tmp_path, capsys):
     from granflow.readers._convert_cli import parse_columns
 
     assert parse_columns("id1=a[1],force=c_pl[2:4]") == {
-        "id1": "a[1]", "force": ("c_pl[2]", "c_pl[3]", "c_pl[4]")}
-    assert main(["convert", "lammps", SI_ATOMS, "--dt", "5e-6", "--units", "real",
-                 "-o", str(tmp_path / "o.h5")]) == 1
+        "id1": "a[1]",
+        "force": ("c_pl[2]", "c_pl[3]", "c_pl[4]"),
+    }
+    assert (
+        main(
+            [
+                "convert",
+                "lammps",
+                SI_ATOMS,
+                "--dt",
+                "5e-6",
+                "--units",
+                "real",
+                "-o",
+                str(tmp_path / "o.h5"),
+            ]
+        )
+        == 1
+    )
     assert "units='real' is not supported" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["convert", "lammps", SI_ATOMS, "--dt", "1", "--wall-columns", "force=f_wall[2]",
-              "-o", str(tmp_path / "o.h5")])
+        main(
+            [
+                "convert",
+                "lammps",
+                SI_ATOMS,
+                "--dt",
+                "1",
+                "--wall-columns",
+                "force=f_wall[2]",
+                "-o",
+                str(tmp_path / "o.h5"),
+            ]
+        )
 
 
 # ------------------------------------------------------------------ LIGGGHTS
 LIG = os.path.join(DATA, "liggghts")
-LIG_FILES = dict(contacts=os.path.join(LIG, "pairs.liggghts.dump.gz"),
-                 wall_contacts=os.path.join(LIG, "walls.liggghts.dump.gz"))
+LIG_FILES = dict(
+    contacts=os.path.join(LIG, "pairs.liggghts.dump.gz"),
+    wall_contacts=os.path.join(LIG, "walls.liggghts.dump.gz"),
+)
 LIG_ATOMS = os.path.join(LIG, "atoms.liggghts.dump.gz")
 PRESET_WALL_LIG = lammps.PRESETS["liggghts"]["wall_columns"]
 
@@ -369,8 +476,9 @@ PRESET_WALL_LIG = lammps.PRESETS["liggghts"]["wall_columns"]
 @pytest.fixture(scope="module")
 def lig_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("liggghts") / "lig.h5"
-    return _convert(LIG_ATOMS, out, dt=5e-6, preset="liggghts", drum_radius=0.018,
-                    gravity=9.81, **LIG_FILES)
+    return _convert(
+        LIG_ATOMS, out, dt=5e-6, preset="liggghts", drum_radius=0.018, gravity=9.81, **LIG_FILES
+    )
 
 
 def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
@@ -386,8 +494,16 @@ def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
     pairs = dict(lammps.PRESETS["liggghts"]["contact_columns"], id1="c_pgl[8]", id2="c_pgl[7]")
     wall = dict(PRESET_WALL_LIG, force=PRESET_WALL_LIG["force"][::-1])
     for name, kw in (("p", {"contact_columns": pairs}), ("w", {"wall_columns": wall})):
-        other = _convert(LIG_ATOMS, tmp_path / f"{name}.h5", dt=5e-6, preset="liggghts",
-                         drum_radius=0.018, gravity=9.81, **kw, **LIG_FILES)
+        other = _convert(
+            LIG_ATOMS,
+            tmp_path / f"{name}.h5",
+            dt=5e-6,
+            preset="liggghts",
+            drum_radius=0.018,
+            gravity=9.81,
+            **kw,
+            **LIG_FILES,
+        )
         assert _frame(other, 0)["relative"][1] > 2.0, name
     with h5py.File(lig_file) as f:
         assert f["parameters"].attrs["source"] == "liggghts"
@@ -401,8 +517,10 @@ def test_liggghts_virial_and_open(lig_file):
     for t in range(2):
         fr = _frame(lig_file, t)
         assert fr["bead_wall"]["bead"].size > 20
-        virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-                     for k in ("bead_bead", "bead_wall"))
+        virial = sum(
+            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
+            for k in ("bead_bead", "bead_wall")
+        )
         np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
 
 
@@ -417,24 +535,46 @@ def test_drum_along_x_is_rotated_onto_y(tmp_path, si_file):
         lines[5:8] = [lines[6], lines[7], lines[5]]
         cols = lines[8].split()
         for k, c in enumerate(cols):
-            stem, axis = (c[:-1], c[-1]) if c[-1] in "xyz" and c[:-1] in ("", "v", "f", "omega") else (None, None)
+            stem, axis = (
+                (c[:-1], c[-1])
+                if c[-1] in "xyz" and c[:-1] in ("", "v", "f", "omega")
+                else (None, None)
+            )
             if stem is not None:
                 cols[k] = stem + rename[axis]
         lines[8] = " ".join(cols) + "\n"
         frames.append("".join(lines))
     atoms = _write(tmp_path / "atoms.x.dump", frames)
+
     def old_xyz(cols):  # the new frame's components, named by the old columns
         return (cols[1], cols[2], cols[0])
 
-    cc = dict(CONTACTS, normal_force=old_xyz(CONTACTS["normal_force"]),
-              tangential_force=old_xyz(CONTACTS["tangential_force"]))
+    cc = dict(
+        CONTACTS,
+        normal_force=old_xyz(CONTACTS["normal_force"]),
+        tangential_force=old_xyz(CONTACTS["tangential_force"]),
+    )
     wc = dict(WALL, force=old_xyz(WALL["force"]))
-    out = _convert(atoms, tmp_path / "x.h5", contacts=SI_CONTACTS, dt=5e-6, contact_columns=cc,
-                   wall_columns=wc, drum_radius=0.018, gravity=(0.0, -9.81, 0.0), drum_axis="x")
+    out = _convert(
+        atoms,
+        tmp_path / "x.h5",
+        contacts=SI_CONTACTS,
+        dt=5e-6,
+        contact_columns=cc,
+        wall_columns=wc,
+        drum_radius=0.018,
+        gravity=(0.0, -9.81, 0.0),
+        drum_axis="x",
+    )
     with h5py.File(out) as f, h5py.File(si_file) as g:
-        for name in ("particles/beads/position/value", "particles/beads/force/value",
-                     "particles/beads/angular_velocity/value", "contacts/bead_bead/branch",
-                     "contacts/bead_wall/force", "observables/force_balance_residual/value"):
+        for name in (
+            "particles/beads/position/value",
+            "particles/beads/force/value",
+            "particles/beads/angular_velocity/value",
+            "contacts/bead_bead/branch",
+            "contacts/bead_wall/force",
+            "observables/force_balance_residual/value",
+        ):
             np.testing.assert_array_equal(f[name][:], g[name][:], err_msg=name)
         assert f["parameters"].attrs["period"] == g["parameters"].attrs["period"]
 
@@ -459,8 +599,11 @@ def test_malformed_middle_frame_is_an_error(tmp_path):
     lines[12] = lines[12].replace(" ", " abc ", 1)
     frames[1] = "".join(lines)
     atoms = _write(tmp_path / "bad.dump", frames)
-    with pytest.raises(DumpError, match=r"bad\.dump: frame 1 \(line 184\): its block holds "
-                       r"non-numeric text, expected 174 rows of 23 numbers"):
+    with pytest.raises(
+        DumpError,
+        match=r"bad\.dump: frame 1 \(line 184\): its block holds "
+        r"non-numeric text, expected 174 rows of 23 numbers",
+    ):
         lammps.convert(atoms, tmp_path / "o.h5", **SI)
 
 

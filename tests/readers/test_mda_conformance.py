@@ -29,20 +29,39 @@ FORCE = -np.arange(3 * N_ATOMS, dtype=float).reshape(N_ATOMS, 3)  # [N]
 def _write(path):
     first = np.arange(3 * N_ATOMS, dtype=float).reshape(N_ATOMS, 3)
     with TrajectoryWriter(
-        path, radius=np.full(N_ATOMS, 0.1), mass=np.full(N_ATOMS, 1.0),
-        species=np.zeros(N_ATOMS, int), scene_json=json.dumps({"kind": "conformance"}),
-        parameters={"dt": 0.01}, period=None, box_edges=None, angular_velocity=False,
+        path,
+        radius=np.full(N_ATOMS, 0.1),
+        mass=np.full(N_ATOMS, 1.0),
+        species=np.zeros(N_ATOMS, int),
+        scene_json=json.dumps({"kind": "conformance"}),
+        parameters={"dt": 0.01},
+        period=None,
+        box_edges=None,
+        angular_velocity=False,
     ) as w:
         for i in range(N_FRAMES):
             pairs = np.array([[0, 1]]) if i % 2 else np.empty((0, 2), int)
             w.append(
-                100 * i, float(i), position=2**i * first, velocity=VELOCITY, force=FORCE,
-                pairs=pairs, pair_force=np.ones((len(pairs), 3)),
-                pair_branch=np.ones((len(pairs), 3)), wall_bead=[], wall_id=[],
-                wall_force=np.zeros((0, 3)), wall_branch=np.zeros((0, 3)),
-                observables=dict(kinetic_energy=1.0, contact_count=len(pairs),
-                                 wall_contact_count=0, head=0.0, shoulder=np.nan,
-                                 centre_of_mass=np.zeros(3)),
+                100 * i,
+                float(i),
+                position=2**i * first,
+                velocity=VELOCITY,
+                force=FORCE,
+                pairs=pairs,
+                pair_force=np.ones((len(pairs), 3)),
+                pair_branch=np.ones((len(pairs), 3)),
+                wall_bead=[],
+                wall_id=[],
+                wall_force=np.zeros((0, 3)),
+                wall_branch=np.zeros((0, 3)),
+                observables=dict(
+                    kinetic_energy=1.0,
+                    contact_count=len(pairs),
+                    wall_contact_count=0,
+                    head=0.0,
+                    shoulder=np.nan,
+                    centre_of_mass=np.zeros(3),
+                ),
             )
     return str(path)
 

@@ -84,8 +84,16 @@ def _contact_trajectory(path, n_frames=400, n=12, seed=0):
         force = 0.3 * branch + rng.normal(scale=1e-3, size=(3, 3))
         contacts.append((pairs, force, branch))
     vel = rng.normal(scale=0.1, size=pos.shape)
-    write_trajectory(path, pos, vel, radius, mass, contacts=contacts, parameters=drum_parameters(),
-                     box_edges=(2 * DRUM_RADIUS, PERIOD, 2 * DRUM_RADIUS))
+    write_trajectory(
+        path,
+        pos,
+        vel,
+        radius,
+        mass,
+        contacts=contacts,
+        parameters=drum_parameters(),
+        box_edges=(2 * DRUM_RADIUS, PERIOD, 2 * DRUM_RADIUS),
+    )
     return pos, vel, radius, mass, contacts
 
 
@@ -106,22 +114,25 @@ def test_open_is_lazy_and_reads_only_selected_frames(tmp_path):
     pick = [3, 50, 51, 120, 200, 201, 202, 300, 350, 399]
     sub = ds.isel(time=pick)
     assert fs.source.n_frame_reads == 0
-    sub["density"].values
+    _ = sub["density"].values  # reads the selected frames only
     assert fs.source.n_frame_reads == 10 and fs.n_binned == 10
     sub.load()  # every variable of those frames: still one binning per frame
     assert fs.source.n_frame_reads == 10 and fs.n_binned == 10
     np.testing.assert_array_equal(sub.frame.values, pick)
     # integer and outer indexing of non-time axes agree with the full arrays
     full = sub["stress_contact"].values
-    np.testing.assert_array_equal(ds["stress_contact"].isel(time=50, x=3, j=[0, 2]).values,
-                                  full[1, 3][:, :, [0, 2]])
+    np.testing.assert_array_equal(
+        ds["stress_contact"].isel(time=50, x=3, j=[0, 2]).values, full[1, 3][:, :, [0, 2]]
+    )
 
 
 SHEAR = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # v_x = 3 z: 3 s-1
 ROTATION = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [-2.0, 0.0, 0.0]])  # rigid, 2 rad s-1
 
 
-@pytest.mark.parametrize("G, shear_rate", [(SHEAR, 3.0), (ROTATION, 0.0)], ids=["shear", "rotation"])
+@pytest.mark.parametrize(
+    "G, shear_rate", [(SHEAR, 3.0), (ROTATION, 0.0)], ids=["shear", "rotation"]
+)
 def test_analytic_linear_flow(tmp_path, G, shear_rate):
     """v = drift + G x: L = G exactly, velocity, density and kinetic stress as binned naively.
 
@@ -131,8 +142,18 @@ def test_analytic_linear_flow(tmp_path, G, shear_rate):
     drift = np.array([0.2, 0.0, -0.1])
     path = linear_flow_trajectory(tmp_path / "shear.h5", n_frames=2, n=500, gradient=G, drift=drift)
     ds = granflow.open(path)
-    check_contract(ds, expect_absent=("stress_contact", "stress", "pressure", "shear_stress",
-                                      "inertial_number", "friction", "coaxiality"))
+    check_contract(
+        ds,
+        expect_absent=(
+            "stress_contact",
+            "stress",
+            "pressure",
+            "shear_stress",
+            "inertial_number",
+            "friction",
+            "coaxiality",
+        ),
+    )
     assert "no contacts were stored" in ds.attrs["notes"]
     with h5py.File(path) as f:
         pos = f["particles/beads/position/value"][1]
@@ -147,19 +168,26 @@ def test_analytic_linear_flow(tmp_path, G, shear_rate):
             sel = (ix == a) & (iz == b)
             k = sel.sum()
             assert f1["bead_count"].values[a, b] == k
-            np.testing.assert_allclose(f1.density.values[a, b], m[sel].sum() / vbin[a, b], rtol=1e-12)
+            np.testing.assert_allclose(
+                f1.density.values[a, b], m[sel].sum() / vbin[a, b], rtol=1e-12
+            )
             vbar = (m[sel, None] * vel[sel]).sum(0) / m[sel].sum()
             np.testing.assert_allclose(f1.velocity.values[a, b], vbar, rtol=1e-12, atol=1e-15)
             dv = vel[sel] - vbar
             sk = -(m[sel, None, None] * dv[:, :, None] * dv[:, None, :]).sum(0) / vbin[a, b]
             # from raw moments (sum m v v - M vbar vbar): cancellation is bounded by round-off
             # of the raw second moment, so the tolerance scales with it
-            raw = np.abs((m[sel, None, None] * vel[sel][:, :, None] * vel[sel][:, None, :]).sum(0)).max()
-            np.testing.assert_allclose(f1.stress_kinetic.values[a, b], sk, rtol=1e-9,
-                                       atol=1e-12 * raw / vbin[a, b])
+            raw = np.abs(
+                (m[sel, None, None] * vel[sel][:, :, None] * vel[sel][:, None, :]).sum(0)
+            ).max()
+            np.testing.assert_allclose(
+                f1.stress_kinetic.values[a, b], sk, rtol=1e-9, atol=1e-12 * raw / vbin[a, b]
+            )
             if k >= 5:  # full least squares recovers G to round-off
                 np.testing.assert_allclose(f1.velocity_gradient.values[a, b], G, atol=1e-9)
-                np.testing.assert_allclose(f1.shear_rate.values[a, b], shear_rate, rtol=1e-9, atol=1e-9)
+                np.testing.assert_allclose(
+                    f1.shear_rate.values[a, b], shear_rate, rtol=1e-9, atol=1e-9
+                )
                 np.testing.assert_allclose(f1.strain_rate.values[a, b], (G + G.T) / 2, atol=1e-9)
                 np.testing.assert_allclose(f1.divergence.values[a, b], 0.0, atol=1e-9)
                 nbins += 1
@@ -188,8 +216,15 @@ def test_analytic_contact_stress(tmp_path):
     branch[:, 1] -= PERIOD * np.round(branch[:, 1] / PERIOD)
     force = np.array([[1.0, 0.0, -2.0], [0.5, 0.1, 0.0], [0.0, 3.0, 0.0]])
     m = np.full(n, DENSITY * np.pi / 6 * DIAMETER**3)
-    path = write_trajectory(tmp_path / "c.h5", pos, np.zeros_like(pos), np.full(n, DIAMETER / 2), m,
-                            contacts=[(pairs, force, branch)], parameters=drum_parameters())
+    path = write_trajectory(
+        tmp_path / "c.h5",
+        pos,
+        np.zeros_like(pos),
+        np.full(n, DIAMETER / 2),
+        m,
+        contacts=[(pairs, force, branch)],
+        parameters=drum_parameters(),
+    )
     full = granflow.open(path)
     check_contract(full)
     ds = full.isel(time=0).load()
@@ -199,13 +234,17 @@ def test_analytic_contact_stress(tmp_path):
     c = np.searchsorted(ze, 0.5 * b) - 1
     assert xe[a] <= pos[0, 0, 0] < xe[a + 1] and xe[a] <= pos[0, 1, 0] < xe[a + 1]
     assert ze[c] <= pos[0, 0, 2] < ze[c + 1] and ze[c] <= pos[0, 1, 2] < ze[c + 1]
-    np.testing.assert_allclose(ds.stress_contact.values[a, c], -np.outer(force[0], branch[0]) / V[a, c],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        ds.stress_contact.values[a, c], -np.outer(force[0], branch[0]) / V[a, c], rtol=1e-12
+    )
     total = (ds.stress_contact * ds.bin_volume).sum(["x", "z"]).values
-    np.testing.assert_allclose(total, -np.einsum("mi,mj->ij", force, branch), rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(
+        total, -np.einsum("mi,mj->ij", force, branch), rtol=1e-12, atol=1e-18
+    )
     # static beads: stress = contact stress, pressure = -tr/3
-    np.testing.assert_allclose(ds.pressure.values[a, c], np.trace(np.outer(force[0], branch[0])) / 3 / V[a, c],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        ds.pressure.values[a, c], np.trace(np.outer(force[0], branch[0])) / 3 / V[a, c], rtol=1e-12
+    )
 
 
 def test_scene_parameters_and_frames(tmp_path):
@@ -237,28 +276,41 @@ def test_dask_distributed_equals_serial(tmp_path):
 
     assert isinstance(lazy["pressure"].data, da.Array)
     assert lazy["pressure"].data.chunks[0] == (2, 2, 2)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                      dashboard_address=None) as cluster, Client(cluster):
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster),
+    ):
         computed = lazy.compute()
         window_mean = lazy["moment_virial"].sum("time").compute()
     xr.testing.assert_identical(computed, serial)
     # a sum over chunks adds in another order than numpy's pairwise sum: round-off only
-    np.testing.assert_allclose(window_mean.values, serial["moment_virial"].sum("time").values,
-                               rtol=1e-13, atol=1e-13 * np.abs(serial["moment_virial"]).max().item())
+    np.testing.assert_allclose(
+        window_mean.values,
+        serial["moment_virial"].sum("time").values,
+        rtol=1e-13,
+        atol=1e-13 * np.abs(serial["moment_virial"]).max().item(),
+    )
 
 
 def test_missing_parameters_and_bad_options(tmp_path):
     rng = np.random.default_rng(2)
     pos, radius, mass = random_beads(rng, 10)
-    path = write_trajectory(tmp_path / "bare.h5", pos[None], np.zeros((1, 10, 3)), radius, mass,
-                            parameters={})
-    with pytest.raises(MissingParameterError,
-                       match=r"bare\.h5: the file has no /parameters attribute 'bead_diameter' and "
-                             r"none was given.*Fix: granflow\.open\('bare\.h5', bead_diameter=\.\.\.\) in m"):
+    path = write_trajectory(
+        tmp_path / "bare.h5", pos[None], np.zeros((1, 10, 3)), radius, mass, parameters={}
+    )
+    with pytest.raises(
+        MissingParameterError,
+        match=r"bare\.h5: the file has no /parameters attribute 'bead_diameter' and "
+        r"none was given.*Fix: granflow\.open\('bare\.h5', bead_diameter=\.\.\.\) in m",
+    ):
         granflow.open(path)
     with pytest.raises(MissingParameterError, match=r"'particle_density' and none was given"):
         granflow.open(path, bead_diameter=DIAMETER)
-    with pytest.raises(MissingParameterError, match=r"bead_diameter = -1.0; expected a positive number in m"):
+    with pytest.raises(
+        MissingParameterError, match=r"bead_diameter = -1.0; expected a positive number in m"
+    ):
         granflow.open(path, bead_diameter=-1.0, particle_density=DENSITY)
     with pytest.raises(ValueError, match=r"method='lsq'; expected 'full'"):
         granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY, method="lsq")
@@ -266,8 +318,9 @@ def test_missing_parameters_and_bad_options(tmp_path):
     ds = granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY)
     assert "no drum in /parameters" in ds.attrs["notes"]
     assert int(ds["bead_count"].sum()) == 10
-    np.testing.assert_allclose((ds.packing_fraction * ds.bin_volume).sum().item(),
-                               10 * np.pi / 6 * DIAMETER**3, rtol=1e-10)
+    np.testing.assert_allclose(
+        (ds.packing_fraction * ds.bin_volume).sum().item(), 10 * np.pi / 6 * DIAMETER**3, rtol=1e-10
+    )
 
 
 def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
@@ -278,8 +331,12 @@ def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
     n, T = 300, 2
     u0 = mda.Universe.empty(n, trajectory=True, velocities=True, forces=True)
     path = tmp_path / "mda.h5md"
-    units = dict(timeunit="ps", lengthunit="Angstrom", velocityunit="Angstrom/ps",
-                 forceunit="kJ/(mol*Angstrom)")
+    units = dict(
+        timeunit="ps",
+        lengthunit="Angstrom",
+        velocityunit="Angstrom/ps",
+        forceunit="kJ/(mol*Angstrom)",
+    )
     pos_A = []
     with H5MDWriter(str(path), n, velocities=True, forces=True, **units) as w:
         for t in range(T):
@@ -295,21 +352,35 @@ def test_foreign_mdanalysis_file_opens_with_notes(tmp_path):
         granflow.open(path)
     d = 4e-10  # an "atomic" bead, 4 Angstrom
     ds = granflow.open(path, bead_diameter=d, particle_density=DENSITY)
-    check_contract(ds, expect_absent=("stress_contact", "stress", "pressure", "shear_stress",
-                                      "inertial_number", "friction", "coaxiality"))
+    check_contract(
+        ds,
+        expect_absent=(
+            "stress_contact",
+            "stress",
+            "pressure",
+            "shear_stress",
+            "inertial_number",
+            "friction",
+            "coaxiality",
+        ),
+    )
     notes = ds.attrs["notes"]
     assert "no contacts were stored" in notes and "no particle radii" not in notes
     # the given diameter is every bead's diameter: packing fraction from it, and said so
     assert "radii: the file has none; every bead has the given bead_diameter" in notes
     f0 = ds.isel(time=0).load()
-    np.testing.assert_allclose((f0.packing_fraction * f0.bin_volume).sum().item(),
-                               n * np.pi / 6 * d**3, rtol=1e-6)
+    np.testing.assert_allclose(
+        (f0.packing_fraction * f0.bin_volume).sum().item(), n * np.pi / 6 * d**3, rtol=1e-6
+    )
     assert "masses: the file has none" in notes
     np.testing.assert_allclose(ds.time.values, [0.0, 2e-12])
     f = ds.isel(time=1).load()
     occupied = f["bead_count"].values > 0
-    np.testing.assert_allclose(f.velocity.values[occupied], np.broadcast_to([300.0, 0.0, -100.0], (occupied.sum(), 3)),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        f.velocity.values[occupied],
+        np.broadcast_to([300.0, 0.0, -100.0], (occupied.sum(), 3)),
+        rtol=1e-6,
+    )
     m = DENSITY * np.pi / 6 * d**3
     np.testing.assert_allclose((f.density * f.bin_volume).sum().item(), n * m, rtol=1e-10)
     np.testing.assert_allclose(f.attrs["grid_length_y"], 100e-10, rtol=1e-6)
@@ -331,7 +402,10 @@ def test_small_cache_warns_and_stays_correct(tmp_path):
     ref = granflow.open(path).load()
     ds = granflow.open(path, cache_bytes=1)  # holds no frame
     fs = _fs(ds)
-    with pytest.warns(gr.FieldCacheWarning, match=r"frames are being binned again because the field cache .*Fix: open with chunks=\{'time': 10\}"):
+    with pytest.warns(
+        gr.FieldCacheWarning,
+        match=r"frames are being binned again because the field cache .*Fix: open with chunks=\{'time': 10\}",
+    ):
         small = ds.load()
     xr.testing.assert_identical(small, ref)
     assert fs.n_binned > 40  # the price the warning names
@@ -351,8 +425,12 @@ def test_dask_distributed_processes_equal_serial(tmp_path):
     path = tmp_path / "d.h5"
     _contact_trajectory(path, n_frames=6, n=40)
     serial = granflow.open(path).load()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster):
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster),
+    ):
         computed = granflow.open(path, chunks={"time": 1}).compute()
     xr.testing.assert_identical(computed, serial)
 
@@ -362,8 +440,15 @@ def test_drum_without_period_and_explicit_extent(tmp_path):
     pos, radius, mass = random_beads(rng, 50)
     params = drum_parameters()
     del params["period"]
-    path = write_trajectory(tmp_path / "closed.h5", pos[None], np.zeros((1, 50, 3)), radius, mass,
-                            parameters=params, boundary=("none", "none", "none"))
+    path = write_trajectory(
+        tmp_path / "closed.h5",
+        pos[None],
+        np.zeros((1, 50, 3)),
+        radius,
+        mass,
+        parameters=params,
+        boundary=("none", "none", "none"),
+    )
     ds = granflow.open(path)
     ly = pos[:, 1].max() - pos[:, 1].min() + DIAMETER
     np.testing.assert_allclose(ds.attrs["grid_length_y"], ly, rtol=1e-12)
@@ -373,7 +458,9 @@ def test_drum_without_period_and_explicit_extent(tmp_path):
     assert ds.attrs["grid_x_edges"][0] == -0.03 and ds.attrs["grid_z_edges"][0] == -0.02
     assert ds.attrs["grid_x_edges"][-1] >= 0.03 and ds.attrs["grid_z_edges"][-1] >= 0.025
     assert int(ds["bead_count"].sum()) == 50
-    with pytest.raises(ValueError, match=r"extent=3; expected \(\(xmin, xmax\), \(zmin, zmax\)\) in m"):
+    with pytest.raises(
+        ValueError, match=r"extent=3; expected \(\(xmin, xmax\), \(zmin, zmax\)\) in m"
+    ):
         granflow.open(path, extent=3)
 
 

@@ -28,11 +28,27 @@ def _traj(path, n_frames=4, n=50, seed=1, **kw):
         force = np.full((m, 3), float(t)) + np.arange(m)[:, None]
         branch = pos[t, pairs[:, 0]] - pos[t, pairs[:, 1]]
         contacts.append((pairs, force, branch))
-        walls.append((np.array([t]), np.array([-1]), np.array([[0.0, 0.0, t + 0.5]]),
-                      np.array([[0.0, 0.0, -DIAMETER / 2]])))
-    write_trajectory(path, pos, vel, radius, mass, contacts=contacts, wall_contacts=walls,
-                     force=vel * 2.0, parameters=drum_parameters(),
-                     observables={"kinetic_energy": np.arange(n_frames) * 1.5}, **kw)
+        walls.append(
+            (
+                np.array([t]),
+                np.array([-1]),
+                np.array([[0.0, 0.0, t + 0.5]]),
+                np.array([[0.0, 0.0, -DIAMETER / 2]]),
+            )
+        )
+    write_trajectory(
+        path,
+        pos,
+        vel,
+        radius,
+        mass,
+        contacts=contacts,
+        wall_contacts=walls,
+        force=vel * 2.0,
+        parameters=drum_parameters(),
+        observables={"kinetic_energy": np.arange(n_frames) * 1.5},
+        **kw,
+    )
     return pos, vel, radius, mass, contacts
 
 
@@ -49,7 +65,9 @@ def test_universe_matches_h5py_and_streams_frames(tmp_path):
     with h5py.File(path) as f:
         for t, ts in enumerate(u.trajectory):
             # float32 inside MDAnalysis: equal to h5py's values rounded to float32
-            np.testing.assert_array_equal(ts.positions, f["particles/beads/position/value"][t].astype(np.float32))
+            np.testing.assert_array_equal(
+                ts.positions, f["particles/beads/position/value"][t].astype(np.float32)
+            )
             np.testing.assert_array_equal(ts.velocities, vel[t].astype(np.float32))
             np.testing.assert_array_equal(ts.forces, (2 * vel[t]).astype(np.float32))
             assert ts.time == pytest.approx(0.01 * t)
@@ -96,8 +114,15 @@ def test_mdanalysis_format_strings_and_analyses_run_unchanged(tmp_path):
     w = np.array([1e-3, 0.0, 2e-3])
     pos = np.array([pos0 + w * 0.01 * t for t in range(T)])
     pos[:, :, 1] %= PERIOD
-    write_trajectory(path, pos, np.broadcast_to(w, pos.shape), radius, mass,
-                     parameters=drum_parameters(), box_edges=(0.1, PERIOD, 0.1))
+    write_trajectory(
+        path,
+        pos,
+        np.broadcast_to(w, pos.shape),
+        radius,
+        mass,
+        parameters=drum_parameters(),
+        box_edges=(0.1, PERIOD, 0.1),
+    )
     u = mda.Universe(str(path), str(path), format="GRANFLOW", topology_format="GRANFLOW")
     assert isinstance(u.trajectory, GranflowReader)
     msd = EinsteinMSD(u, select="all", msd_type="xz", fft=False).run()
@@ -139,8 +164,12 @@ def test_foreign_mdanalysis_written_file_in_si(tmp_path):
     u0 = mda.Universe.empty(n, trajectory=True, velocities=True, forces=True)
     path = tmp_path / "mda.h5md"
     pos_A = []
-    units = dict(timeunit="ps", lengthunit="Angstrom", velocityunit="Angstrom/ps",
-                 forceunit="kJ/(mol*Angstrom)")
+    units = dict(
+        timeunit="ps",
+        lengthunit="Angstrom",
+        velocityunit="Angstrom/ps",
+        forceunit="kJ/(mol*Angstrom)",
+    )
     with H5MDWriter(str(path), n, velocities=True, forces=True, **units) as w:
         for t in range(T):
             u0.trajectory.ts.positions = rng.uniform(0, 50, (n, 3))
@@ -156,7 +185,7 @@ def test_foreign_mdanalysis_written_file_in_si(tmp_path):
         assert f["particles/trajectory/position/value"].attrs["unit"] == "Angstrom"
     u = gr.universe(path)
     with pytest.raises(mda.exceptions.NoDataError):
-        u.atoms.radii  # the file has no radii: absent, not invented
+        _ = u.atoms.radii  # the file has no radii: absent, not invented
     for t, ts in enumerate(u.trajectory):
         np.testing.assert_allclose(ts.positions, pos_A[t] * 1e-10, rtol=1e-6)
         np.testing.assert_allclose(ts.velocities, 3.0 * 1e-10 / 1e-12, rtol=1e-6)
@@ -190,7 +219,8 @@ def test_mdanalysis_parallel_backend(tmp_path):
     u = gr.universe(path, contacts=False)
     serial = InterRDF(u.atoms, u.atoms, nbins=8, range=(0.0, 0.02), exclusion_block=(1, 1)).run()
     par = InterRDF(u.atoms, u.atoms, nbins=8, range=(0.0, 0.02), exclusion_block=(1, 1)).run(
-        backend="multiprocessing", n_workers=2)
+        backend="multiprocessing", n_workers=2
+    )
     np.testing.assert_array_equal(par.results.count, serial.results.count)
     np.testing.assert_allclose(par.results.rdf, serial.results.rdf, rtol=1e-12)
 
@@ -203,14 +233,23 @@ def test_file_held_open_for_writing_by_another_process(tmp_path):
     path = tmp_path / "t.h5"
     pos, *_ = _traj(path)
     holder = subprocess.Popen(
-        [sys.executable, "-c",
-         "import h5py, sys, time\nf = h5py.File(sys.argv[1], 'r+')\nprint('open', flush=True)\n"
-         "sys.stdin.read()\n", str(path)],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-c",
+            "import h5py, sys, time\nf = h5py.File(sys.argv[1], 'r+')\nprint('open', flush=True)\n"
+            "sys.stdin.read()\n",
+            str(path),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
     )
     try:
         assert holder.stdout.readline().strip() == "open"
-        with pytest.warns(gr.ConcurrentWriteWarning, match=r"t\.h5: the file is open for writing by another process"):
+        with pytest.warns(
+            gr.ConcurrentWriteWarning,
+            match=r"t\.h5: the file is open for writing by another process",
+        ):
             src = H5MDSource(path)
         np.testing.assert_array_equal(src.read_frame(1)["position"], pos[1])
         src.close()
@@ -244,5 +283,7 @@ def test_foreign_h5md_fixed_step_and_box(tmp_path):
     np.testing.assert_allclose(src.box(2), [5e-9] * 3)
     np.testing.assert_allclose(src.read_frame(1)["position"], pos_nm[1] * 1e-9, rtol=1e-15)
     u = gr.universe(path)
-    np.testing.assert_allclose(u.trajectory[2].dimensions, [5e-9, 5e-9, 5e-9, 90, 90, 90], rtol=1e-6)
+    np.testing.assert_allclose(
+        u.trajectory[2].dimensions, [5e-9, 5e-9, 5e-9, 90, 90, 90], rtol=1e-6
+    )
     assert u.trajectory.ts.data["step"] == 120

@@ -35,13 +35,17 @@ def yade_file(tmp_path_factory):
 
 def _frame(path, t):
     with h5py.File(path, "r") as f:
-        out = {"force": f["particles/beads/force/value"][t],
-               "radius": f["particles/beads/radius"][:],
-               "position": f["particles/beads/position/value"][t]}
+        out = {
+            "force": f["particles/beads/force/value"][t],
+            "radius": f["particles/beads/radius"][:],
+            "position": f["particles/beads/position/value"][t],
+        }
         for kind in ("bead_bead", "bead_wall"):
             g = f["contacts"][kind]
             o, c = int(g["offset"][t]), int(g["count"][t])
-            out[kind] = {k: g[k][o:o + c] for k in g if k not in ("offset", "count", "step", "time")}
+            out[kind] = {
+                k: g[k][o : o + c] for k in g if k not in ("offset", "count", "step", "time")
+            }
         out["relative"] = f["observables/force_balance_relative/value"][:]
     return out
 
@@ -56,8 +60,9 @@ def _record_sum(fr):
 
 
 def _median_force(fr):
-    return np.median(np.linalg.norm(np.concatenate([fr["bead_bead"]["force"],
-                                                    fr["bead_wall"]["force"]]), axis=1))
+    return np.median(
+        np.linalg.norm(np.concatenate([fr["bead_bead"]["force"], fr["bead_wall"]["force"]]), axis=1)
+    )
 
 
 @pytest.mark.parametrize("t", [0, 1, 2])
@@ -95,8 +100,10 @@ def test_total_contact_virial(yade_file):
     total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
     for t in range(ds.sizes["time"]):
         fr = _frame(yade_file, t)
-        virial = sum(np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-                     for k in ("bead_bead", "bead_wall"))
+        virial = sum(
+            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
+            for k in ("bead_bead", "bead_wall")
+        )
         np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
 
 
@@ -143,15 +150,21 @@ def test_wrong_force_convention_warns(tmp_path):
     frames = _copy(tmp_path)
     for p in sorted(frames.glob("frame_*.npz")):
         _edit(p, shear_force=np.zeros_like)
-    with pytest.warns(ForceBalanceWarning, match=r"frames: the per-bead force balance is off "
-                      r"by more than 1e-06 .* in 3 of 3 frame\(s\).*-\(normalForce \+ shearForce\)"):
+    with pytest.warns(
+        ForceBalanceWarning,
+        match=r"frames: the per-bead force balance is off "
+        r"by more than 1e-06 .* in 3 of 3 frame\(s\).*-\(normalForce \+ shearForce\)",
+    ):
         yade.convert(frames, tmp_path / "o.h5")
 
 
 def test_not_an_exporter_folder(tmp_path):
     (tmp_path / "empty").mkdir()
-    with pytest.raises(MissingDataError, match=r"empty: no meta\.json; this is not a folder "
-                       r"written by granflow's YADE exporter.*yade_export\.py"):
+    with pytest.raises(
+        MissingDataError,
+        match=r"empty: no meta\.json; this is not a folder "
+        r"written by granflow's YADE exporter.*yade_export\.py",
+    ):
         yade.convert(tmp_path / "empty", tmp_path / "o.h5")
     assert not (tmp_path / "o.h5").exists()
 
@@ -161,8 +174,11 @@ def test_spheres_changing_are_refused_and_nothing_is_written(tmp_path):
     second = sorted(frames.glob("frame_*.npz"))[1]
     _edit(second, ids=lambda a: np.where(a == a.max(), a.max() + 1000, a))
     out = tmp_path / "o.h5"
-    with pytest.raises(YadeError, match=r"frame_0000033200\.npz: step 33200: the spheres differ "
-                       r"from the first frame's \(1 missing.*1 new"):
+    with pytest.raises(
+        YadeError,
+        match=r"frame_0000033200\.npz: step 33200: the spheres differ "
+        r"from the first frame's \(1 missing.*1 new",
+    ):
         yade.convert(frames, out)
     assert not out.exists() and not list(tmp_path.glob("*.partial"))
 
@@ -195,8 +211,11 @@ def test_cli_convert_yade(tmp_path, yade_file):
     out = tmp_path / "cli.h5"
     assert main(["convert", "yade", FRAMES, "--drum-radius", str(R), "-q", "-o", str(out)]) == 0
     with h5py.File(out) as f, h5py.File(yade_file) as g:
-        for name in ("particles/beads/force/value", "contacts/bead_bead/force",
-                     "contacts/bead_wall/branch"):
+        for name in (
+            "particles/beads/force/value",
+            "contacts/bead_bead/force",
+            "contacts/bead_wall/branch",
+        ):
             np.testing.assert_array_equal(f[name][:], g[name][:])
 
 
@@ -207,10 +226,12 @@ def test_exporter_path_is_the_standalone_file():
         tree = ast.parse(f.read())
     assert any(isinstance(n, ast.ClassDef) and n.name == "GranflowExporter" for n in tree.body)
     # it must run in YADE's Python, which has numpy but neither granflow nor h5py
-    imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
-                for a in n.names}
-    imported |= {n.module.split(".")[0] for n in ast.walk(tree)
-                 if isinstance(n, ast.ImportFrom) and n.module}
+    imported = {
+        a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+    }
+    imported |= {
+        n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+    }
     assert imported <= {"__future__", "json", "os", "numpy", "yade"}, imported
 
 
@@ -219,8 +240,13 @@ def test_exporter_path_is_the_standalone_file():
 @pytest.mark.skipif(shutil.which("yade") is None, reason="YADE (Debian package yade) not installed")
 def test_yade_rerun_balances(tmp_path):
     out_dir = tmp_path / "frames"
-    subprocess.run(["yade", "-j1", "-n", "-x", os.path.join(DATA, "drum.py"), str(out_dir)],
-                   check=True, capture_output=True, cwd=tmp_path, timeout=600)
+    subprocess.run(
+        ["yade", "-j1", "-n", "-x", os.path.join(DATA, "drum.py"), str(out_dir)],
+        check=True,
+        capture_output=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error", ForceBalanceWarning)
         out = yade.convert(out_dir, tmp_path / "y.h5", drum_radius=R)

@@ -47,10 +47,35 @@ def seed(path) -> None:
 
 
 # ----------------------------------------------------------------------------- mutations
-GARBAGE_ATTRS = [b"\xff\xfe\x80 m", "0 m", "-1 m s-1", "", "m^^2", "nan m", "1e400 m",
-                 "furlong", 3, -1.5, [1, 2], "m s-1", "kg", "1e-30 m"]
-SPECIAL_VALUES = [float("nan"), float("inf"), -float("inf"), 0.0, -1.0, 1e308, 1e-300,
-                  2**62, -(2**62), 2**31, 1e30]
+GARBAGE_ATTRS = [
+    b"\xff\xfe\x80 m",
+    "0 m",
+    "-1 m s-1",
+    "",
+    "m^^2",
+    "nan m",
+    "1e400 m",
+    "furlong",
+    3,
+    -1.5,
+    [1, 2],
+    "m s-1",
+    "kg",
+    "1e-30 m",
+]
+SPECIAL_VALUES = [
+    float("nan"),
+    float("inf"),
+    -float("inf"),
+    0.0,
+    -1.0,
+    1e308,
+    1e-300,
+    2**62,
+    -(2**62),
+    2**31,
+    1e30,
+]
 
 
 def _objects(f):
@@ -63,8 +88,11 @@ def _objects(f):
         out.append((name, obj))
 
     f.visititems(visit)
-    return [(n, o) for n, o in sorted(out, key=lambda x: x[0])
-            if isinstance(o, (h5py.Group, h5py.Dataset))]
+    return [
+        (n, o)
+        for n, o in sorted(out, key=lambda x: x[0])
+        if isinstance(o, (h5py.Group, h5py.Dataset))
+    ]
 
 
 def apply(path, mutation: dict) -> str:
@@ -141,7 +169,11 @@ def apply(path, mutation: dict) -> str:
             del f[dname]
             choice = mutation["value"] % 4
             if choice == 0:
-                f[dname] = np.asarray(data).astype(np.complex128) if np.asarray(data).dtype.kind in "biuf" else np.zeros(3, complex)
+                f[dname] = (
+                    np.asarray(data).astype(np.complex128)
+                    if np.asarray(data).dtype.kind in "biuf"
+                    else np.zeros(3, complex)
+                )
             elif choice == 1:
                 f[dname] = "not numbers"
             elif choice == 2:
@@ -164,22 +196,36 @@ def apply(path, mutation: dict) -> str:
     raise ValueError(f"unknown mutation {mutation!r}")
 
 
-MUTATIONS = ("value", "bitflip", "attr_garbage", "attr_delete", "delete", "resize",
-             "retype", "link", "raw_bytes")
+MUTATIONS = (
+    "value",
+    "bitflip",
+    "attr_garbage",
+    "attr_delete",
+    "delete",
+    "resize",
+    "retype",
+    "link",
+    "raw_bytes",
+)
 
 
 def mutation_strategy():
     """A hypothesis strategy of mutation dicts (1 to 3 operations per case)."""
     from hypothesis import strategies as st
 
-    one = st.fixed_dictionaries({
-        "kind": st.sampled_from(MUTATIONS),
-        "target": st.integers(0, 10_000),
-        "index": st.integers(0, 10_000),
-        "value": st.integers(0, 10_000),
-        "flips": st.lists(st.tuples(st.floats(0, 1, allow_nan=False), st.integers(0, 255)),
-                          min_size=1, max_size=8),
-    })
+    one = st.fixed_dictionaries(
+        {
+            "kind": st.sampled_from(MUTATIONS),
+            "target": st.integers(0, 10_000),
+            "index": st.integers(0, 10_000),
+            "value": st.integers(0, 10_000),
+            "flips": st.lists(
+                st.tuples(st.floats(0, 1, allow_nan=False), st.integers(0, 255)),
+                min_size=1,
+                max_size=8,
+            ),
+        }
+    )
     return st.lists(one, min_size=1, max_size=3)
 
 
@@ -208,7 +254,7 @@ def check(path, out_dir=None, with_report: bool = False) -> str:
             src.box(t)
     with gf.open(path) as ds:
         ds.load()
-        for name, var in ds.data_vars.items():
+        for _name, var in ds.data_vars.items():
             np.asarray(var.values)
     u = universe(path)
     for _ in u.trajectory:
@@ -304,11 +350,19 @@ class Worker:
     def __init__(self):
         here = os.path.dirname(os.path.abspath(__file__))
         root = os.path.dirname(os.path.dirname(here))
-        env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""),
-                   NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
-        self.proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--worker"],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                     env=env)
+        env = dict(
+            os.environ,
+            PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""),
+            NUMBA_NUM_THREADS="1",
+            OMP_NUM_THREADS="1",
+        )
+        self.proc = subprocess.Popen(
+            [sys.executable, os.path.abspath(__file__), "--worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         ready = self.proc.stdout.readline()
         if not ready.strip():
             raise RuntimeError("the fuzz worker did not start")
@@ -340,11 +394,16 @@ def fuzz(n_cases: int, seed_value: int = 0) -> dict:
             os.makedirs(case)
             path = os.path.join(case, "run.h5")
             shutil.copy(base, path)
-            muts = [{"kind": rng.choice(MUTATIONS), "target": rng.randrange(10_000),
-                     "index": rng.randrange(10_000), "value": rng.randrange(10_000),
-                     "flips": [(rng.random(), rng.randrange(256))
-                               for _ in range(rng.randint(1, 8))]}
-                    for _ in range(rng.randint(1, 3))]
+            muts = [
+                {
+                    "kind": rng.choice(MUTATIONS),
+                    "target": rng.randrange(10_000),
+                    "index": rng.randrange(10_000),
+                    "value": rng.randrange(10_000),
+                    "flips": [(rng.random(), rng.randrange(256)) for _ in range(rng.randint(1, 8))],
+                }
+                for _ in range(rng.randint(1, 3))
+            ]
             try:
                 what = "; ".join(apply(path, m) for m in muts)
             except Exception as exc:  # noqa: BLE001 - h5py refused the mutation itself
@@ -362,8 +421,10 @@ if __name__ == "__main__":
     if sys.argv[1:] == ["--worker"]:
         worker_main()
     else:
-        out = fuzz(int(sys.argv[1]) if len(sys.argv) > 1 else 50,
-                   int(sys.argv[2]) if len(sys.argv) > 2 else 0)
+        out = fuzz(
+            int(sys.argv[1]) if len(sys.argv) > 1 else 50,
+            int(sys.argv[2]) if len(sys.argv) > 2 else 0,
+        )
         print(json.dumps(out["counts"]))
         for f in out["findings"]:
             print(json.dumps(f)[:1500])

@@ -17,13 +17,24 @@ def frame(k: int, n: int = N) -> dict:
     rng = np.random.default_rng(k)
     x = rng.uniform(-0.005, 0.005, size=(n, 3))
     return dict(
-        position=x, velocity=rng.normal(size=(n, 3)), force=rng.normal(size=(n, 3)),
-        pairs=np.array([[0, 1]]), pair_force=rng.normal(size=(1, 3)),
-        pair_branch=rng.normal(size=(1, 3)), wall_bead=np.array([n - 1]),
-        wall_id=np.array([-1]), wall_force=rng.normal(size=(1, 3)),
+        position=x,
+        velocity=rng.normal(size=(n, 3)),
+        force=rng.normal(size=(n, 3)),
+        pairs=np.array([[0, 1]]),
+        pair_force=rng.normal(size=(1, 3)),
+        pair_branch=rng.normal(size=(1, 3)),
+        wall_bead=np.array([n - 1]),
+        wall_id=np.array([-1]),
+        wall_force=rng.normal(size=(1, 3)),
         wall_branch=rng.normal(size=(1, 3)),
-        observables=dict(kinetic_energy=float(k), contact_count=1, wall_contact_count=1,
-                         head=0.0, shoulder=np.nan, centre_of_mass=x.mean(0)),
+        observables=dict(
+            kinetic_energy=float(k),
+            contact_count=1,
+            wall_contact_count=1,
+            head=0.0,
+            shoulder=np.nan,
+            centre_of_mass=x.mean(0),
+        ),
     )
 
 
@@ -31,10 +42,17 @@ def writer(path, n: int = N, **kw):
     from granflow.h5md import TrajectoryWriter
 
     return TrajectoryWriter(
-        path, radius=np.full(n, 1e-3), mass=np.full(n, 1e-5), species=np.zeros(n, int),
-        scene_json="{}", parameters={"dt": 1e-6, "bead_diameter": 2e-3,
-                                     "particle_density": 2500.0},
-        period=None, box_edges=[0.02, 0.02, 0.02], angular_velocity=False, **kw)
+        path,
+        radius=np.full(n, 1e-3),
+        mass=np.full(n, 1e-5),
+        species=np.zeros(n, int),
+        scene_json="{}",
+        parameters={"dt": 1e-6, "bead_diameter": 2e-3, "particle_density": 2500.0},
+        period=None,
+        box_edges=[0.02, 0.02, 0.02],
+        angular_velocity=False,
+        **kw,
+    )
 
 
 def write_file(path, frames: int = 3, n: int = N) -> None:
@@ -75,10 +93,13 @@ def start_live_writer(path, frames: int = 1, pause: float = 0.0) -> subprocess.P
     """A process that writes ``path`` (holding HDF5's lock); returns once it has a frame."""
     here = os.path.dirname(os.path.abspath(__file__))
     proc = subprocess.Popen(
-        [sys.executable, "-c", LIVE_WRITER.format(here=here), str(path), str(frames),
-         str(pause)],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=env())
+        [sys.executable, "-c", LIVE_WRITER.format(here=here), str(path), str(frames), str(pause)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env(),
+    )
     line = proc.stdout.readline()
     assert line.strip() == "ready", proc.stderr.read()
     return proc

@@ -14,9 +14,8 @@ import warnings
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import numpy as np  # noqa: E402
-
-from helpers import frame  # noqa: E402
+import numpy as np
+from helpers import frame
 
 
 def main(path: str, seconds: float, n: int) -> None:
@@ -37,8 +36,9 @@ def main(path: str, seconds: float, n: int) -> None:
                     x = src.read("position", t)
                     v = src.read("velocity", t)
                     want = frame(step // 10, n)
-                    if not (np.array_equal(x, want["position"])
-                            and np.array_equal(v, want["velocity"])):
+                    if not (
+                        np.array_equal(x, want["position"]) and np.array_equal(v, want["velocity"])
+                    ):
                         wrong.append([t, step, float(np.abs(x).max())])
                     else:
                         good += 1
@@ -48,8 +48,17 @@ def main(path: str, seconds: float, n: int) -> None:
         except Exception as exc:  # noqa: BLE001 - counted, and the test fails on it
             key = "UNDOCUMENTED " + type(exc).__name__ + ": " + str(exc)[:80]
             errors[key] = errors.get(key, 0) + 1
-    print(json.dumps({"good": good, "opens": opens, "errors": errors, "wrong": wrong[:20],
-                      "n_wrong": len(wrong)}))
+    print(
+        json.dumps(
+            {
+                "good": good,
+                "opens": opens,
+                "errors": errors,
+                "wrong": wrong[:20],
+                "n_wrong": len(wrong),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ def _set(name, index, value):
         data = f[name][()]
         data[index] = value
         f[name][...] = data
+
     return edit
 
 
@@ -51,6 +52,7 @@ def _replace(name, value):
         f[name] = value
         if isinstance(value, np.ndarray):
             f[name].attrs.update(attrs)
+
     return edit
 
 
@@ -61,34 +63,67 @@ ROW9 = {
     # two frames claiming the same contact rows: pressure counted twice
     "overlapping offsets": (_set(f"{BB}/offset", 1, 0), ShapeMismatchError, "must not overlap"),
     # 2**62 + 2**62 overflowed int64 and passed the range check
-    "offset overflow": (lambda f: (_set(f"{BB}/offset", 2, 2**62)(f), _set(f"{BB}/count", 2, 2**62)(f)),
-                        ShapeMismatchError, "claims records"),
-    "unit 0 m": (lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", "0 m"), UnitError,
-                 "finite and > 0"),
-    "unit -1 m s-1": (lambda f: f["particles/beads/velocity/value"].attrs.__setitem__("unit", "-1 m s-1"),
-                      UnitError, "finite and > 0"),
+    "offset overflow": (
+        lambda f: (_set(f"{BB}/offset", 2, 2**62)(f), _set(f"{BB}/count", 2, 2**62)(f)),
+        ShapeMismatchError,
+        "claims records",
+    ),
+    "unit 0 m": (
+        lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", "0 m"),
+        UnitError,
+        "finite and > 0",
+    ),
+    "unit -1 m s-1": (
+        lambda f: f["particles/beads/velocity/value"].attrs.__setitem__("unit", "-1 m s-1"),
+        UnitError,
+        "finite and > 0",
+    ),
     "NaN time": (_set(f"{POS}/time", 1, np.nan), NonFiniteError, "time"),
     "inf time": (_set(f"{POS}/time", 2, np.inf), NonFiniteError, "time"),
     "time backwards": (_set(f"{POS}/time", 2, -1.0), ShapeMismatchError, "time order"),
-    "complex positions": (_replace(f"{POS}/value", np.zeros((3, N, 3), complex)),
-                          ShapeMismatchError, "dtype complex"),
-    "NaN forces": (_set("particles/beads/force/value", (1, 2, 0), np.nan), NonFiniteError,
-                   "forces"),
+    "complex positions": (
+        _replace(f"{POS}/value", np.zeros((3, N, 3), complex)),
+        ShapeMismatchError,
+        "dtype complex",
+    ),
+    "NaN forces": (
+        _set("particles/beads/force/value", (1, 2, 0), np.nan),
+        NonFiniteError,
+        "forces",
+    ),
 }
 
 ROW10 = {
-    "soft-link loop": (_replace(f"{POS}/value", h5py.SoftLink(f"/{POS}/value")), CorruptFileError,
-                       "damaged"),
-    "dangling link": (_replace(f"{BB}/offset", h5py.SoftLink("/no/such")), CorruptFileError,
-                      "damaged"),
-    "external link": (_replace("particles/beads/radius", h5py.ExternalLink("gone.h5", "/r")),
-                      CorruptFileError, "damaged"),
-    "non-UTF-8 unit": (lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", np.bytes_(b"\xff m")),
-                       UnitError, "UTF-8"),
-    "unit a number": (lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", 3), UnitError,
-                      "not text"),
-    "group for a dataset": (lambda f: (f.__delitem__(f"{BB}/count"), f.create_group(f"{BB}/count")),
-                            CorruptFileError, "damaged"),
+    "soft-link loop": (
+        _replace(f"{POS}/value", h5py.SoftLink(f"/{POS}/value")),
+        CorruptFileError,
+        "damaged",
+    ),
+    "dangling link": (
+        _replace(f"{BB}/offset", h5py.SoftLink("/no/such")),
+        CorruptFileError,
+        "damaged",
+    ),
+    "external link": (
+        _replace("particles/beads/radius", h5py.ExternalLink("gone.h5", "/r")),
+        CorruptFileError,
+        "damaged",
+    ),
+    "non-UTF-8 unit": (
+        lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", np.bytes_(b"\xff m")),
+        UnitError,
+        "UTF-8",
+    ),
+    "unit a number": (
+        lambda f: f[f"{POS}/value"].attrs.__setitem__("unit", 3),
+        UnitError,
+        "not text",
+    ),
+    "group for a dataset": (
+        lambda f: (f.__delitem__(f"{BB}/count"), f.create_group(f"{BB}/count")),
+        CorruptFileError,
+        "damaged",
+    ),
     "text for numbers": (_replace(f"{BB}/count", "not numbers"), CorruptFileError, "damaged"),
     "scalar box": (_replace("particles/beads/box/edges/value", "x"), TrajectoryError, ""),
 }

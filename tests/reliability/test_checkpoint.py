@@ -42,8 +42,11 @@ DAMAGE = {
     "negative nbr": ("nbr", lambda a: a - 10**6, "outside"),
     "truncated v": ("v", lambda a: a[:-3], "shape"),
     "truncated touch": ("touch", lambda a: a[:-1], "shape"),
-    "NaN in x": ("x", lambda a: np.where(np.arange(a.size).reshape(a.shape) == 4, np.nan, a),
-                 "NaN"),
+    "NaN in x": (
+        "x",
+        lambda a: np.where(np.arange(a.size).reshape(a.shape) == 4, np.nan, a),
+        "NaN",
+    ),
     "start past nbr": ("start", lambda a: a * 2 + 1, "offsets|ends at"),
     "float nbr": ("nbr", lambda a: a.astype(float), "integers"),
 }
@@ -54,15 +57,23 @@ def test_damaged_checkpoint_is_refused_and_the_previous_slot_offered(run, tmp_pa
     key, damage, words = DAMAGE[case]
     path = _damaged(run, tmp_path, key, damage)
     # a child process: without the check these were SIGSEGV / SIGABRT
-    code = ("import sys, granflow as gf\n"
-            "gf.simulate(None, sys.argv[1], duration=0.003, resume=True, progress=False)")
-    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                          text=True, env=env(), timeout=300)
+    code = (
+        "import sys, granflow as gf\n"
+        "gf.simulate(None, sys.argv[1], duration=0.003, resume=True, progress=False)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(path)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
     assert done.returncode == 1, done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("granflow.errors.CheckpointError"), last
     assert repr(key) in last and "--previous-checkpoint" in last
     import re
+
     assert re.search(words, last), last
     with pytest.raises(CheckpointError):
         read_checkpoint(path)
@@ -70,13 +81,23 @@ def test_damaged_checkpoint_is_refused_and_the_previous_slot_offered(run, tmp_pa
 
 def test_cli_resumes_from_the_previous_slot(run, tmp_path):
     path = _damaged(run, tmp_path, "nbr", lambda a: a + 10**6)
-    cmd = [sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path),
-           "--duration", "0.0025", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "granflow.cli",
+        "simulate",
+        "--resume",
+        str(path),
+        "--duration",
+        "0.0025",
+        "--no-progress",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert "--previous-checkpoint" in done.stderr
-    done = subprocess.run(cmd + ["--previous-checkpoint"], capture_output=True, text=True,
-                          env=env(), timeout=300)
+    done = subprocess.run(
+        cmd + ["--previous-checkpoint"], capture_output=True, text=True, env=env(), timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert n_frames(path) == 4  # frames 0, 500, 1000 (recomputed), 1250
     from granflow.h5md import H5MDSource

@@ -30,8 +30,11 @@ RUN = textwrap.dedent("""
 def small_disk(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=350k", "tmpfs", str(mnt)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=350k", "tmpfs", str(mnt)],
+        capture_output=True,
+        text=True,
+    )
     if done.returncode:
         pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
     try:
@@ -45,8 +48,13 @@ def test_disk_full_is_one_error_and_the_run_resumes(small_disk):
     from granflow.h5md import has_checkpoint, n_frames
 
     path = small_disk / "run.h5"
-    done = subprocess.run([sys.executable, "-c", RUN, str(path)], capture_output=True,
-                          text=True, env=env(), timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", RUN, str(path)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
     assert done.returncode == 1, done.stderr  # an exception, not a signal
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("granflow.errors.DiskFullError: ") and "no space left" in last
@@ -56,16 +64,24 @@ def test_disk_full_is_one_error_and_the_run_resumes(small_disk):
     with gf.open(path) as ds:
         assert ds.sizes["time"] == frames
     # the CLI says it in one line on stderr, exit status 2
-    cli = subprocess.run([sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path),
-                          "--no-progress"], capture_output=True, text=True, env=env(),
-                         timeout=300)
+    cli = subprocess.run(
+        [sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
     assert cli.returncode == 2, cli.stderr
     assert cli.stderr.count("\n") == 1 and "no space left on device" in cli.stderr
     # with room again, the run continues from its checkpoint
     subprocess.run(["mount", "-o", "remount,size=4m", str(small_disk)], check=True)
-    cli = subprocess.run([sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path),
-                          "--no-progress"], capture_output=True, text=True, env=env(),
-                         timeout=300)
+    cli = subprocess.run(
+        [sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
     assert cli.returncode == 0, cli.stderr
     assert n_frames(path) > frames
     with gf.open(path) as ds:
@@ -73,10 +89,17 @@ def test_disk_full_is_one_error_and_the_run_resumes(small_disk):
 
 
 def _unforeseen(path):
-    code = ("import granflow.h5md.writer as w\n"
-            "w.TrajectoryWriter._require_space = lambda *a, **k: None\n" + RUN)
-    return subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                          text=True, env=env(), timeout=300)
+    code = (
+        "import granflow.h5md.writer as w\n"
+        "w.TrajectoryWriter._require_space = lambda *a, **k: None\n" + RUN
+    )
+    return subprocess.run(
+        [sys.executable, "-c", code, str(path)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
 
 
 def test_an_unforeseen_enospc_keeps_the_committed_frames(small_disk):
@@ -94,9 +117,12 @@ def test_an_unforeseen_enospc_keeps_the_committed_frames(small_disk):
     assert has_checkpoint(path)
 
 
-@pytest.mark.xfail(strict=True, reason="HDF5 2.0 crashes (SIGSEGV) when a file whose flush "
-                   "failed with ENOSPC is closed, even at interpreter exit; granflow can "
-                   "only keep the committed frames safe")
+@pytest.mark.xfail(
+    strict=True,
+    reason="HDF5 2.0 crashes (SIGSEGV) when a file whose flush "
+    "failed with ENOSPC is closed, even at interpreter exit; granflow can "
+    "only keep the committed frames safe",
+)
 def test_an_unforeseen_enospc_exits_without_a_signal(small_disk):
     done = _unforeseen(small_disk / "run.h5")
     assert done.returncode == 1

@@ -12,12 +12,10 @@ import shutil
 import sys
 
 import pytest
-
-hypothesis = pytest.importorskip("hypothesis", reason="hypothesis (the `test` extra) is not installed")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, given, settings
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import fuzz  # noqa: E402
+import fuzz
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +45,12 @@ def _case(worker, seed_file, tmp_path_factory, mutations, report=False):
     assert result["outcome"] in ("ok", "documented"), f"{what}\n{result['detail']}"
 
 
-_SETTINGS = dict(deadline=None, derandomize=True, database=None,
-                 suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                        HealthCheck.too_slow])
+_SETTINGS = dict(
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 
 @settings(max_examples=40, **_SETTINGS)
@@ -62,8 +63,7 @@ def test_fuzz_quick(worker, seed_file, tmp_path_factory, mutations):
 @settings(max_examples=300, **_SETTINGS)
 @given(mutations=fuzz.mutation_strategy())
 def test_fuzz_many(worker, seed_file, tmp_path_factory, mutations):
-    _case(worker, seed_file, tmp_path_factory, mutations,
-          report=mutations[0]["index"] % 10 == 0)
+    _case(worker, seed_file, tmp_path_factory, mutations, report=mutations[0]["index"] % 10 == 0)
 
 
 def test_the_seed_reads_correctly(worker, seed_file):
@@ -84,6 +84,10 @@ def test_the_worker_reports_crashes_and_hangs(worker, tmp_path):
         "b = fuzz._one_case('x', False)\n"
         "print(json.dumps([a['outcome'], b['outcome']]))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code, os.path.dirname(fuzz.__file__)],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code, os.path.dirname(fuzz.__file__)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert json.loads(out.stdout) == ["crash", "hang"], out.stderr

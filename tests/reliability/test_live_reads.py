@@ -21,9 +21,15 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def _readers(path, n: int, seconds: float) -> list[dict]:
-    procs = [subprocess.Popen([sys.executable, os.path.join(HERE, "live_reader.py"), str(path),
-                               str(seconds), str(N)], stdout=subprocess.PIPE, text=True,
-                              env=env()) for _ in range(n)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, os.path.join(HERE, "live_reader.py"), str(path), str(seconds), str(N)],
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env(),
+        )
+        for _ in range(n)
+    ]
     return [json.loads(p.communicate(timeout=120)[0]) for p in procs]
 
 

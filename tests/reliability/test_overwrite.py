@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 
-import h5py
 import numpy as np
 import pytest
 
@@ -94,8 +93,13 @@ def _cli(*args):
 
     from .helpers import env
 
-    return subprocess.run([sys.executable, "-m", "granflow.cli", "simulate", *map(str, args)],
-                          capture_output=True, text=True, env=env(), timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "granflow.cli", "simulate", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=120,
+    )
 
 
 def test_cli_refuses_overwrite_and_resume_of_a_live_run_in_one_line(tmp_path):

@@ -15,8 +15,13 @@ from .helpers import env, write_file, writer
 
 
 def _report(*args):
-    return subprocess.run([sys.executable, "-m", "granflow.cli", "report", *map(str, args),
-                           "-q"], capture_output=True, text=True, env=env(), timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "granflow.cli", "report", *map(str, args), "-q"],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
 
 
 def test_report_of_a_zero_frame_file(tmp_path):
@@ -35,8 +40,10 @@ def test_report_of_a_zero_frame_file(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.skipif(os.geteuid() == 0 if hasattr(os, "geteuid") else True,
-                    reason="root writes into read-only folders")
+@pytest.mark.skipif(
+    os.geteuid() == 0 if hasattr(os, "geteuid") else True,
+    reason="root writes into read-only folders",
+)
 def test_report_into_a_read_only_folder(tmp_path):
     path = tmp_path / "run.h5"
     write_file(path, frames=3)
@@ -52,8 +59,9 @@ def test_report_into_a_read_only_folder(tmp_path):
     assert not (ro / "rep").exists()
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
-                    reason="mounting a full tmpfs needs root")
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() != 0, reason="mounting a full tmpfs needs root"
+)
 def test_report_into_a_full_folder(tmp_path):
     path = tmp_path / "run.h5"
     write_file(path, frames=3)

@@ -23,16 +23,18 @@ def test_a_long_plan_is_announced(tmp_path, monkeypatch):
     monkeypatch.setattr(_simulate, "MANY_STEPS", 100)
     scene = gf.Scene.drum(**SMALL)
     with pytest.warns(LongRunWarning, match=r"plans .* steps .* h at"):
-        gf.simulate(scene, tmp_path / "run.h5", duration=0.0005, snapshot_every=10_000,
-                    progress=False)
+        gf.simulate(
+            scene, tmp_path / "run.h5", duration=0.0005, snapshot_every=10_000, progress=False
+        )
 
 
 def test_beads_outside_the_drum_are_detected(tmp_path):
     scene = gf.Scene.drum(**SMALL, gravity=(0.0, 0.0, -1e6), speed=1e3)
     with pytest.warns(EscapedBeadsWarning, match="outside the drum"):
         try:
-            gf.simulate(scene, tmp_path / "run.h5", duration=0.001, snapshot_every=50,
-                        progress=False)
+            gf.simulate(
+                scene, tmp_path / "run.h5", duration=0.001, snapshot_every=50, progress=False
+            )
         except (FloatingPointError, ValueError):
             pass  # blowing up is allowed too; leaving silently is not
 
@@ -42,10 +44,34 @@ def test_a_blow_up_is_one_line_in_the_cli_and_the_file_stays_valid(tmp_path):
     limit = _simulate.stability_limit(scene)
     out = tmp_path / "run.h5"
     done = subprocess.run(
-        [sys.executable, "-m", "granflow.cli", "simulate", "--rpm", "35", "--drum-diameter",
-         "0.03", "--drum-length", "0.012", "--fill", "0.3", "--dt", repr(float(0.999 * limit)),
-         "--duration", "0.05", "--snapshot-every", "20", "--no-progress", "-o", str(out)],
-        capture_output=True, text=True, env=env(), timeout=300)
+        [
+            sys.executable,
+            "-m",
+            "granflow.cli",
+            "simulate",
+            "--rpm",
+            "35",
+            "--drum-diameter",
+            "0.03",
+            "--drum-length",
+            "0.012",
+            "--fill",
+            "0.3",
+            "--dt",
+            repr(float(0.999 * limit)),
+            "--duration",
+            "0.05",
+            "--snapshot-every",
+            "20",
+            "--no-progress",
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
     errors = [ln for ln in done.stderr.splitlines() if "error:" in ln]
     assert "Traceback" not in done.stderr, done.stderr
     if done.returncode:

@@ -11,7 +11,18 @@ from decimal import Decimal
 L = Decimal(100)  # cm per m
 M = Decimal(1000)  # g per kg
 # scale factors of the columns of each section (None: copy the column unchanged)
-ATOMS = (None, None, L, M / L**3, L, L, L, None, None, None)  # id type diameter density x y z ix iy iz
+ATOMS = (
+    None,
+    None,
+    L,
+    M / L**3,
+    L,
+    L,
+    L,
+    None,
+    None,
+    None,
+)  # id type diameter density x y z ix iy iz
 VELOCITIES = (None, L, L, L, None, None, None)  # id vx vy vz omegax omegay omegaz (rad s-1)
 
 
