@@ -230,8 +230,9 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
         vectors("wall_hist", (wall_touch.shape[0], 0))
     for name in _FLAGS:
         a = arr(name)
-        if a is not None and a.size and not np.isin(a, (0, 1)).all():
-            bad(name, "holds values other than 0 and 1 (contact flags)")
+        # 0 apart, 1 in contact, 2 the step in which a contact ended (its dashpot's last share)
+        if a is not None and a.size and not np.isin(a, (0, 1, 2)).all():
+            bad(name, "holds values other than 0, 1 and 2 (contact flags)")
     order = arr("order")
     if order is not None and (
         order.shape != (n,)

@@ -1,5 +1,7 @@
 """simulate(): the file it writes, resume, thread-count independence, seeds, scene files."""
 
+import dataclasses
+
 import h5py
 import numpy as np
 import pytest
@@ -195,3 +197,25 @@ def test_bead_sorting_is_invisible_in_the_file(tmp_path):
                 fb[f"contacts/bead_bead/{name}"][()],
                 atol=1e-9,
             )
+
+
+def test_resume_from_a_checkpoint_holding_ended_contacts(tmp_path):
+    """Contact flags are 0, 1 or 2 (the step a contact ended): a checkpoint written at such
+    a step resumes, and the resumed run equals the uninterrupted one."""
+    soft = {"contact_duration": 8e-4}
+    scene = gf.Scene.drum(
+        rpm=35,
+        drum_diameter=0.045,
+        drum_length=0.0072,
+        seed=1,
+        material=dataclasses.replace(gf.dem.GLASS, **soft),
+        drum_material=dataclasses.replace(gf.dem.STEEL, **soft),
+    )
+    full, part = tmp_path / "full.h5", tmp_path / "part.h5"
+    gf.simulate(scene, full, duration=0.06, dt=4e-5, snapshot_every=125, progress=False)
+    gf.simulate(scene, part, duration=0.04, dt=4e-5, snapshot_every=125, progress=False)
+    state = gf.dem.read_checkpoint(part)
+    flags = np.concatenate([np.ravel(state[k]) for k in ("touch", "drum_touch") if k in state])
+    assert (flags == 2).any(), "the checkpoint should hold a contact that just ended"
+    gf.simulate(None, part, duration=0.06, resume=True, progress=False)
+    np.testing.assert_array_equal(_frames(part), _frames(full))
