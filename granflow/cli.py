@@ -18,6 +18,7 @@ _COMMANDS = {
     "sweep": "granflow.sweep",
     "bench": "granflow._bench",
     "convert": "granflow.readers._convert_cli",
+    "study": "granflow.study",
 }
 
 
