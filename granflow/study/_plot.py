@@ -61,6 +61,8 @@ def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None =
                 if np.isfinite(a) and np.isfinite(b):
                     ax.annotate(f"{t * 1e4:g}", (a, b), textcoords="offset points",
                                 xytext=(3, 3), fontsize="x-small")
+        finite = z.values[np.isfinite(z.values)]
+        ax.set_xlim(0, max(1.5 * threshold, 1.1 * finite.max() if finite.size else 0.0))
         ax.set_yscale("log")
         ax.set_xlabel(f"|error| / seed noise ({name})")
         ax.set_ylabel("CPU s per simulated s")

@@ -154,3 +154,19 @@ def test_cli_runs_the_study(study, cluster, capsys):
     assert "4 runs, 4 already in" in text and "D/d = 15" in text and "noise σ" in text
     assert main(["study", "accuracy", "-o", str(out), "--seeds", "0"]) == 1
     assert "at least 2 are needed" in capsys.readouterr().out
+
+
+def test_pareto_plot_and_table(study):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from granflow.study import format_table, plot_pareto
+
+    _, ds = study
+    fig = plot_pareto(ds, ["repose_ellipse", "coordination"])
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 2
+    # one line per dt_ratio, one point per tc on it
+    assert len(visible[0].lines) == 1 and len(visible[0].lines[0].get_xdata()) == 2
+    text = format_table(ds)
+    assert text.count("tc/20") == 2 and "(+0.0)" in text  # the reference is its own zero
