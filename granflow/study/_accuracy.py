@@ -173,9 +173,12 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
         return cost["cpu"], cost["simulated"]
     every = max(1, int(round(run.frame_interval / run.dt)))
     start = 0.0
-    # process time, not wall time: the cost of the physics, whatever else shares the CPUs
-    # (the workers run one simulation each, so the process's CPU is the simulation's)
-    t0 = _time.process_time()
+    # CPU time, not wall time: the cost of the physics, whatever else shares the CPUs. With
+    # one numba thread the engine runs in the calling thread, so the thread's clock is the
+    # run's even when a worker runs several tasks at once; with more threads only the
+    # process clock sees them all (then the worker must run one task at a time)
+    clock = _time.thread_time if threads == 1 else _time.process_time
+    t0 = clock()
     if path.exists() and has_checkpoint(path):
         with H5MDSource(path) as src:
             start = float(src.time[-1])
@@ -183,7 +186,7 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
     else:
         gf.simulate(_scene(run), path, duration=run.total, dt=run.dt, snapshot_every=every,
                     progress=False, threads=threads, overwrite=True)
-    cost = {"cpu": cost["cpu"] + _time.process_time() - t0,
+    cost = {"cpu": cost["cpu"] + clock() - t0,
             "simulated": cost["simulated"] + run.total - start}
     cost_file.write_text(json.dumps(cost))
     return cost["cpu"], cost["simulated"]
@@ -226,13 +229,19 @@ def _variables() -> list[str]:
     return names
 
 
-def _empty(runs: list[AccuracyRun], attrs: dict) -> xr.Dataset:
+_DIMS = ("tc", "dt_ratio", "seed", "diameter_ratio")
+
+
+def _grid(runs: list[AccuracyRun]) -> dict[str, list]:
+    return {d: sorted({getattr(r, d) for r in runs}) for d in _DIMS}
+
+
+def _empty(grid: dict[str, list], attrs: dict) -> xr.Dataset:
     coords = {
-        "tc": ("tc", sorted({r.tc for r in runs}), {"units": "s", "long_name": "contact duration"}),
-        "dt_ratio": ("dt_ratio", sorted({r.dt_ratio for r in runs}),
-                     {"units": "1", "long_name": "tc / dt"}),
-        "seed": ("seed", sorted({r.seed for r in runs}), {"units": "1", "long_name": "seed"}),
-        "diameter_ratio": ("diameter_ratio", sorted({r.diameter_ratio for r in runs}),
+        "tc": ("tc", grid["tc"], {"units": "s", "long_name": "contact duration"}),
+        "dt_ratio": ("dt_ratio", grid["dt_ratio"], {"units": "1", "long_name": "tc / dt"}),
+        "seed": ("seed", [int(s) for s in grid["seed"]], {"units": "1", "long_name": "seed"}),
+        "diameter_ratio": ("diameter_ratio", grid["diameter_ratio"],
                            {"units": "1", "long_name": "drum diameter / bead diameter D/d"}),
     }
     dims = ("tc", "dt_ratio", "seed", "diameter_ratio")
@@ -342,7 +351,9 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
     workers : int, optional
         LocalCluster worker processes (default: the CPU count, at most the run count).
     threads : int, optional
-        numba threads per simulation (default 1 on a LocalCluster: one run per core).
+        numba threads per simulation (default 1: one run per core, and its CPU time is
+        its thread's; with more, run one task per worker so that the process's CPU time
+        is the run's).
     progress : bool
         Print a line as each run finishes.
 
@@ -384,12 +395,16 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
     attrs = {k: v for k, v in manifest.items() if k not in ("bin_size",)}
     attrs["format"] = "granflow.study.accuracy"
     attrs["reference"] = "stiffest tc, largest dt_ratio"
-    ds = _empty(runs, attrs)
+    grid = _grid(runs)
     old = _load(out / RESULTS)
-    if old is not None:
-        # the store may hold other cells (a smaller or larger matrix before): keep them
-        ds = _adopt(ds, old)
-    todo = [r for r in runs if not bool(ds["done"].sel(tc=r.tc, dt_ratio=r.dt_ratio,
+    if old is None:
+        store = _empty(grid, attrs)
+    else:
+        # the store may hold other cells (a smaller or another matrix before): it grows to
+        # the union of both grids, so that nothing measured is ever dropped from it
+        union = {d: sorted(set(grid[d]) | set(old[d].values.tolist())) for d in _DIMS}
+        store = _adopt(_empty(union, attrs), old)
+    todo = [r for r in runs if not bool(store["done"].sel(tc=r.tc, dt_ratio=r.dt_ratio,
                                                        seed=r.seed,
                                                        diameter_ratio=r.diameter_ratio))]
     t0 = _time.perf_counter()
@@ -398,16 +413,15 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
         print(f"accuracy: {n_all} runs, {n_all - len(todo)} already in {out / RESULTS}",
               flush=True)
     if todo:
-        _execute(ds, todo, out / RESULTS, scheduler=scheduler, workers=workers,
+        _execute(store, todo, out / RESULTS, scheduler=scheduler, workers=workers,
                  threads=threads, progress=progress, t0=t0, done=n_all - len(todo), n_all=n_all)
-    _save(ds, out / RESULTS)
-    return ds
+    _save(store, out / RESULTS)
+    return store.sel(grid)
 
 
 def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
     """Copy the cells of ``old`` that lie on ``ds``'s grid into ``ds``."""
-    common = {d: np.intersect1d(ds[d].values, old[d].values) for d in
-              ("tc", "dt_ratio", "seed", "diameter_ratio")}
+    common = {d: np.intersect1d(ds[d].values, old[d].values) for d in _DIMS}
     if any(v.size == 0 for v in common.values()):
         return ds
     part = old.sel(common)
@@ -419,15 +433,16 @@ def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
 
 def _execute(ds, todo, results_path, *, scheduler, workers, threads, progress, t0, done,
              n_all) -> None:
-    from distributed import Client, LocalCluster, as_completed
     import logging
 
+    from distributed import Client, LocalCluster, as_completed
+
     cluster = None
+    threads = threads or 1
     if scheduler is None:
         n = workers or max(1, min(os.cpu_count() or 1, len(todo)))
-        threads = threads or 1
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         client = Client(scheduler)

@@ -75,7 +75,7 @@ def add_parser(subparsers) -> None:
                      help="address of an existing dask scheduler (default: a LocalCluster)")
     acc.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: CPUs)")
     acc.add_argument("--threads", type=int, default=None,
-                     help="numba threads per run (default 1 on a LocalCluster)")
+                     help="numba threads per run (default 1)")
     acc.add_argument("--plot", default=None, help="write the Pareto plot to this file (png, pdf)")
     acc.set_defaults(func=_accuracy_command)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])

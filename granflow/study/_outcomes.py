@@ -84,8 +84,8 @@ def _surfaces(pooled) -> dict[str, float]:
     out["repose_linear"] = abs(math.degrees(math.atan(slope)))
     sl = features.slices(pooled, s=10, n=21, normal_to="free", free=free, equilibrium=eq)
     x0 = np.asarray(sl["x0"], float)
-    centre_x = float(pooled.attrs.get("grid_centre", [0.0, 0.0])[0]) if np.ndim(
-        pooled.attrs.get("grid_centre", 0.0)) else 0.0
+    # granflow's fields put the drum axis at x = 0 (attrs grid_centre)
+    centre_x = float(np.atleast_1d(pooled.attrs.get("grid_centre", 0.0))[0])
     k = int(np.nanargmin(np.abs(x0 - centre_x)))
     out["thickness"] = float(sl["thickness"][k])
     # half a bin below the free surface along the slice: the top bin of the layer

@@ -170,3 +170,15 @@ def test_pareto_plot_and_table(study):
     assert len(visible[0].lines) == 1 and len(visible[0].lines[0].get_xdata()) == 2
     text = format_table(ds)
     assert text.count("tc/20") == 2 and "(+0.0)" in text  # the reference is its own zero
+
+
+def test_a_smaller_matrix_reads_the_store_and_keeps_the_rest(study, cluster, counted):
+    out, first = study
+    sub = accuracy(out, scheduler=cluster, **{**TINY, "tc": [8e-4]})
+    assert counted == []
+    assert sub.sizes["tc"] == 1
+    np.testing.assert_array_equal(sub["coordination"].values,
+                                  first["coordination"].sel(tc=[8e-4]).values)
+    # the cells not asked for stay in the store
+    stored = xr.open_dataset(pathlib.Path(out) / RESULTS)
+    assert stored.sizes["tc"] == 2 and bool(stored["done"].all())
