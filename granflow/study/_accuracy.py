@@ -25,8 +25,9 @@ dt, so every cell is averaged over the same frames.
 
 Running again **resumes**: a cell whose outcomes are in ``accuracy.nc`` is not
 recomputed, a complete run file is analysed without simulating, and a partial one is
-continued from its last checkpoint (:func:`granflow.simulate` ``resume=True``). The
-parameters are kept in ``accuracy.json``; another matrix in the same folder is refused.
+continued from its last checkpoint (:func:`granflow.simulate` ``resume=True``), or
+started again when the engine refuses that checkpoint (:class:`~granflow.errors.CheckpointError`:
+the engine is deterministic, so the outcome is the same). The parameters are kept in ``accuracy.json``; another matrix in the same folder is refused.
 """
 
 from __future__ import annotations
@@ -162,6 +163,7 @@ def _cost_path(run: AccuracyRun) -> pathlib.Path:
 def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
     """Make the run file complete; (CPU s, simulated s) spent on it, summed over resumes."""
     import granflow as gf
+    from granflow.errors import CheckpointError
     from granflow.h5md import H5MDSource, has_checkpoint
     from granflow.sweep import run_complete
 
@@ -179,11 +181,20 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
     # process clock sees them all (then the worker must run one task at a time)
     clock = _time.thread_time if threads == 1 else _time.process_time
     t0 = clock()
+    resumed = False
     if path.exists() and has_checkpoint(path):
         with H5MDSource(path) as src:
             start = float(src.time[-1])
-        gf.simulate(None, path, duration=run.total, resume=True, progress=False, threads=threads)
-    else:
+        try:
+            gf.simulate(None, path, duration=run.total, resume=True, progress=False,
+                        threads=threads)
+            resumed = True
+        except CheckpointError:
+            # a checkpoint the engine refuses cannot be continued: start the run again (the
+            # engine is deterministic, so the result is the uninterrupted run's)
+            start, cost = 0.0, {"cpu": 0.0, "simulated": 0.0}
+            t0 = clock()
+    if not resumed:
         gf.simulate(_scene(run), path, duration=run.total, dt=run.dt, snapshot_every=every,
                     progress=False, threads=threads, overwrite=True)
     cost = {"cpu": cost["cpu"] + clock() - t0,

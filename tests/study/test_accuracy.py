@@ -38,7 +38,7 @@ def counted(monkeypatch):
     real = gf.simulate
 
     def simulate(*args, **kwargs):
-        calls.append(args[1])
+        calls.append(str(args[1]) if not kwargs.get("resume") else ("resume", str(args[1])))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(gf, "simulate", simulate)
@@ -182,3 +182,45 @@ def test_a_smaller_matrix_reads_the_store_and_keeps_the_rest(study, cluster, cou
     # the cells not asked for stay in the store
     stored = xr.open_dataset(pathlib.Path(out) / RESULTS)
     assert stored.sizes["tc"] == 2 and bool(stored["done"].all())
+
+
+def _half_run(run):
+    """What a kill half-way through ``run`` leaves: the first half, with its checkpoint."""
+    from granflow.study._accuracy import _scene
+
+    pathlib.Path(run.path).parent.mkdir(parents=True, exist_ok=True)
+    gf.dem.simulate(_scene(run), run.path, duration=run.total / 2, dt=run.dt,
+                    snapshot_every=round(run.frame_interval / run.dt), progress=False,
+                    threads=1)
+
+
+def test_a_killed_run_is_continued_from_its_checkpoint(study, cluster, counted, tmp_path):
+    out, first = study
+    cell = {**TINY, "tc": [8e-4]}
+    runs = plan_accuracy(tmp_path, **{k: v for k, v in cell.items() if k != "progress"})
+    _half_run(runs[0])
+    ds = accuracy(tmp_path, scheduler=cluster, **cell)
+    assert sorted(counted, key=str) == sorted([("resume", runs[0].path), runs[1].path], key=str)
+    # the engine resumes bit for bit: the outcomes equal the uninterrupted runs'
+    for name in ("coordination", "overlap_max", "repose_ellipse"):
+        np.testing.assert_array_equal(ds[name].values, first[name].sel(tc=[8e-4]).values)
+    assert np.isfinite(ds["cpu_per_second"]).all()
+
+
+def test_a_refused_checkpoint_starts_the_run_again(study, cluster, counted, tmp_path):
+    import h5py
+
+    out, first = study
+    cell = {**TINY, "tc": [8e-4]}
+    runs = plan_accuracy(tmp_path, **{k: v for k, v in cell.items() if k != "progress"})
+    for run in runs:
+        _half_run(run)
+    with h5py.File(runs[0].path, "r+") as f:
+        for slot in ("checkpoint_a", "checkpoint_b"):
+            if slot in f["granflow"]:
+                f["granflow"][slot]["touch"][...] = 7  # not a contact flag: refused
+    ds = accuracy(tmp_path, scheduler=cluster, **cell)
+    assert ("resume", runs[0].path) in counted and runs[0].path in counted
+    np.testing.assert_array_equal(ds["coordination"].values,
+                                  first["coordination"].sel(tc=[8e-4]).values)
+    assert (ds["reason_coordination"] == "").all()
