@@ -157,9 +157,6 @@ def test_cli_runs_the_study(study, cluster, capsys):
 
 
 def test_pareto_plot_and_table(study):
-    import matplotlib
-
-    matplotlib.use("Agg")
     from granflow.study import format_table, plot_pareto
 
     _, ds = study
