@@ -10,8 +10,16 @@ reference (stiffest tc, smallest dt) in units of the seed-to-seed noise;
 See :doc:`/accuracy`.
 """
 
-from ._accuracy import (DEFAULT_DT_RATIO, DEFAULT_TC, MANIFEST, RESULTS, AccuracyRun, StudyError,
-                        accuracy, plan_accuracy)
+from ._accuracy import (
+    DEFAULT_DT_RATIO,
+    DEFAULT_TC,
+    MANIFEST,
+    RESULTS,
+    AccuracyRun,
+    StudyError,
+    accuracy,
+    plan_accuracy,
+)
 from ._cli import add_parser
 from ._error import error_in_noise, speedup
 from ._outcomes import INTERVALS, OUTCOMES, analyse_run

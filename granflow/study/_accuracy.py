@@ -37,8 +37,8 @@ import math
 import os
 import pathlib
 import time as _time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import numpy as np
 import xarray as xr
@@ -47,8 +47,16 @@ from granflow.errors import GranflowError
 
 from ._outcomes import INTERVALS, OUTCOMES
 
-__all__ = ["StudyError", "AccuracyRun", "plan_accuracy", "accuracy", "RESULTS", "MANIFEST",
-           "DEFAULT_TC", "DEFAULT_DT_RATIO"]
+__all__ = [
+    "StudyError",
+    "AccuracyRun",
+    "plan_accuracy",
+    "accuracy",
+    "RESULTS",
+    "MANIFEST",
+    "DEFAULT_TC",
+    "DEFAULT_DT_RATIO",
+]
 
 #: the contact durations of the matrix (s)
 DEFAULT_TC = (1e-4, 2e-4, 4e-4, 8e-4)
@@ -99,12 +107,21 @@ def _tag(x: float) -> str:
     return f"{x:g}".replace("+", "").replace(".", "p")
 
 
-def plan_accuracy(out_dir, *, tc: Sequence[float] = DEFAULT_TC,
-                  dt_ratio: Sequence[float] = DEFAULT_DT_RATIO, seeds: Sequence[int] = (0, 1),
-                  diameter_ratio: Sequence[float] = (50,), rpm: float = 35.0,
-                  bead_diameter: float = 0.003, fill: float = 0.4, settle: float = 1.0,
-                  duration: float = 2.0, frame_interval: float = 0.02,
-                  bin_size: float | None = None) -> list[AccuracyRun]:
+def plan_accuracy(
+    out_dir,
+    *,
+    tc: Sequence[float] = DEFAULT_TC,
+    dt_ratio: Sequence[float] = DEFAULT_DT_RATIO,
+    seeds: Sequence[int] = (0, 1),
+    diameter_ratio: Sequence[float] = (50,),
+    rpm: float = 35.0,
+    bead_diameter: float = 0.003,
+    fill: float = 0.4,
+    settle: float = 1.0,
+    duration: float = 2.0,
+    frame_interval: float = 0.02,
+    bin_size: float | None = None,
+) -> list[AccuracyRun]:
     """The runs of an accuracy matrix (no simulation); see :func:`accuracy`."""
     tc, dt_ratio = sorted(float(t) for t in tc), sorted(float(r) for r in dt_ratio)
     seeds, dr = sorted(int(s) for s in seeds), sorted(float(r) for r in diameter_ratio)
@@ -114,14 +131,18 @@ def plan_accuracy(out_dir, *, tc: Sequence[float] = DEFAULT_TC,
         if len(set(vals)) != len(vals):
             raise StudyError(f"{name}: values repeat ({vals}); give each once")
     if len(seeds) < 2:
-        raise StudyError(f"seeds: got {seeds}; at least 2 are needed, their spread is the "
-                         "noise against which every error is measured")
+        raise StudyError(
+            f"seeds: got {seeds}; at least 2 are needed, their spread is the "
+            "noise against which every error is measured"
+        )
     if len(set(seeds)) != len(seeds):
         raise StudyError(f"seeds: values repeat ({seeds})")
     if settle < 0 or duration <= 0 or frame_interval <= 0 or frame_interval > duration:
-        raise StudyError(f"expected settle >= 0 s, duration > 0 s and 0 < frame_interval <= "
-                         f"duration; got settle={settle}, duration={duration}, "
-                         f"frame_interval={frame_interval}")
+        raise StudyError(
+            f"expected settle >= 0 s, duration > 0 s and 0 < frame_interval <= "
+            f"duration; got settle={settle}, duration={duration}, "
+            f"frame_interval={frame_interval}"
+        )
     out = pathlib.Path(out_dir)
     runs = []
     for r in dr:
@@ -129,12 +150,22 @@ def plan_accuracy(out_dir, *, tc: Sequence[float] = DEFAULT_TC,
             for q in dt_ratio:
                 for s in seeds:
                     path = out / f"D{_tag(r)}" / f"tc{_tag(t)}-dt{_tag(q)}-seed{s}.h5"
-                    runs.append(AccuracyRun(
-                        tc=t, dt_ratio=q, seed=s, diameter_ratio=r, path=str(path),
-                        rpm=float(rpm), bead_diameter=float(bead_diameter), fill=float(fill),
-                        settle=float(settle), duration=float(duration),
-                        frame_interval=float(frame_interval),
-                        bin_size=float(bin_size) if bin_size else 2.5 * r / 50.0))
+                    runs.append(
+                        AccuracyRun(
+                            tc=t,
+                            dt_ratio=q,
+                            seed=s,
+                            diameter_ratio=r,
+                            path=str(path),
+                            rpm=float(rpm),
+                            bead_diameter=float(bead_diameter),
+                            fill=float(fill),
+                            settle=float(settle),
+                            duration=float(duration),
+                            frame_interval=float(frame_interval),
+                            bin_size=float(bin_size) if bin_size else 2.5 * r / 50.0,
+                        )
+                    )
     return runs
 
 
@@ -150,10 +181,15 @@ def _scene(run: AccuracyRun):
 
     D = run.diameter_ratio * run.bead_diameter
     return gf.Scene.drum(
-        rpm=run.rpm, drum_diameter=D, drum_length=0.16 * D, bead_diameter=run.bead_diameter,
-        fill=run.fill, seed=run.seed,
+        rpm=run.rpm,
+        drum_diameter=D,
+        drum_length=0.16 * D,
+        bead_diameter=run.bead_diameter,
+        fill=run.fill,
+        seed=run.seed,
         material=dataclasses.replace(GLASS, contact_duration=run.tc),
-        drum_material=dataclasses.replace(STEEL, contact_duration=run.tc))
+        drum_material=dataclasses.replace(STEEL, contact_duration=run.tc),
+    )
 
 
 def _cost_path(run: AccuracyRun) -> pathlib.Path:
@@ -170,7 +206,9 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
     path = pathlib.Path(run.path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cost_file = _cost_path(run)
-    cost = json.loads(cost_file.read_text()) if cost_file.is_file() else {"cpu": 0.0, "simulated": 0.0}
+    cost = (
+        json.loads(cost_file.read_text()) if cost_file.is_file() else {"cpu": 0.0, "simulated": 0.0}
+    )
     if run_complete(path, run.total):
         return cost["cpu"], cost["simulated"]
     every = max(1, int(round(run.frame_interval / run.dt)))
@@ -186,8 +224,9 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
         with H5MDSource(path) as src:
             start = float(src.time[-1])
         try:
-            gf.simulate(None, path, duration=run.total, resume=True, progress=False,
-                        threads=threads)
+            gf.simulate(
+                None, path, duration=run.total, resume=True, progress=False, threads=threads
+            )
             resumed = True
         except CheckpointError:
             # a checkpoint the engine refuses cannot be continued: start the run again (the
@@ -195,10 +234,17 @@ def _simulate_run(run: AccuracyRun, threads: int | None) -> tuple[float, float]:
             start, cost = 0.0, {"cpu": 0.0, "simulated": 0.0}
             t0 = clock()
     if not resumed:
-        gf.simulate(_scene(run), path, duration=run.total, dt=run.dt, snapshot_every=every,
-                    progress=False, threads=threads, overwrite=True)
-    cost = {"cpu": cost["cpu"] + clock() - t0,
-            "simulated": cost["simulated"] + run.total - start}
+        gf.simulate(
+            _scene(run),
+            path,
+            duration=run.total,
+            dt=run.dt,
+            snapshot_every=every,
+            progress=False,
+            threads=threads,
+            overwrite=True,
+        )
+    cost = {"cpu": cost["cpu"] + clock() - t0, "simulated": cost["simulated"] + run.total - start}
     cost_file.write_text(json.dumps(cost))
     return cost["cpu"], cost["simulated"]
 
@@ -252,8 +298,11 @@ def _empty(grid: dict[str, list], attrs: dict) -> xr.Dataset:
         "tc": ("tc", grid["tc"], {"units": "s", "long_name": "contact duration"}),
         "dt_ratio": ("dt_ratio", grid["dt_ratio"], {"units": "1", "long_name": "tc / dt"}),
         "seed": ("seed", [int(s) for s in grid["seed"]], {"units": "1", "long_name": "seed"}),
-        "diameter_ratio": ("diameter_ratio", grid["diameter_ratio"],
-                           {"units": "1", "long_name": "drum diameter / bead diameter D/d"}),
+        "diameter_ratio": (
+            "diameter_ratio",
+            grid["diameter_ratio"],
+            {"units": "1", "long_name": "drum diameter / bead diameter D/d"},
+        ),
     }
     dims = ("tc", "dt_ratio", "seed", "diameter_ratio")
     shape = tuple(len(coords[d][1]) for d in dims)
@@ -265,10 +314,12 @@ def _empty(grid: dict[str, list], attrs: dict) -> xr.Dataset:
             long_name = f"{long_name}, {'lower' if name.endswith('_low') else 'upper'} bound of the 95 % interval"
         ds[name] = (dims, np.full(shape, np.nan), {"units": units, "long_name": long_name})
         if base == name:
-            ds["reason_" + name] = (dims, np.full(shape, "", dtype=object),
-                                    {"units": "1", "long_name": f"why {name} is NaN"})
-    ds["done"] = (dims, np.zeros(shape, bool), {"units": "1",
-                                                "long_name": "outcomes measured"})
+            ds["reason_" + name] = (
+                dims,
+                np.full(shape, "", dtype=object),
+                {"units": "1", "long_name": f"why {name} is NaN"},
+            )
+    ds["done"] = (dims, np.zeros(shape, bool), {"units": "1", "long_name": "outcomes measured"})
     return ds
 
 
@@ -296,8 +347,7 @@ def _save(ds: xr.Dataset, path: pathlib.Path) -> None:
 
 
 def _store(ds: xr.Dataset, run: AccuracyRun, result: dict) -> None:
-    where = dict(tc=run.tc, dt_ratio=run.dt_ratio, seed=run.seed,
-                 diameter_ratio=run.diameter_ratio)
+    where = dict(tc=run.tc, dt_ratio=run.dt_ratio, seed=run.seed, diameter_ratio=run.diameter_ratio)
     for name, value in result["values"].items():
         if name in ds:
             ds[name].loc[where] = value
@@ -314,19 +364,33 @@ def _store(ds: xr.Dataset, run: AccuracyRun, result: dict) -> None:
 def _manifest(runs: list[AccuracyRun]) -> dict:
     keep = ("rpm", "bead_diameter", "fill", "settle", "duration", "frame_interval")
     first = asdict(runs[0])
-    return {"format": "granflow.study.accuracy", "version": 1,
-            **{k: first[k] for k in keep},
-            "bin_size": sorted({(r.diameter_ratio, r.bin_size) for r in runs})}
+    return {
+        "format": "granflow.study.accuracy",
+        "version": 1,
+        **{k: first[k] for k in keep},
+        "bin_size": sorted({(r.diameter_ratio, r.bin_size) for r in runs}),
+    }
 
 
-def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = DEFAULT_TC,
-             dt_ratio: Sequence[float] = DEFAULT_DT_RATIO, seeds: Sequence[int] = (0, 1),
-             diameter_ratio: Sequence[float] = (50,), rpm: float = 35.0,
-             bead_diameter: float = 0.003, fill: float = 0.4, settle: float = 1.0,
-             duration: float = 2.0, frame_interval: float = 0.02,
-             bin_size: float | None = None, scheduler: str | None = None,
-             workers: int | None = None, threads: int | None = None,
-             progress: bool = True) -> xr.Dataset:
+def accuracy(
+    out_dir: str | os.PathLike = "accuracy",
+    *,
+    tc: Sequence[float] = DEFAULT_TC,
+    dt_ratio: Sequence[float] = DEFAULT_DT_RATIO,
+    seeds: Sequence[int] = (0, 1),
+    diameter_ratio: Sequence[float] = (50,),
+    rpm: float = 35.0,
+    bead_diameter: float = 0.003,
+    fill: float = 0.4,
+    settle: float = 1.0,
+    duration: float = 2.0,
+    frame_interval: float = 0.02,
+    bin_size: float | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    threads: int | None = None,
+    progress: bool = True,
+) -> xr.Dataset:
     """Run the speed-accuracy matrix on the drum and return its outcomes.
 
     Parameters
@@ -386,10 +450,20 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
     >>> ds = accuracy("acc", diameter_ratio=[25], settle=0.4, duration=1.6)  # doctest: +SKIP
     >>> error_in_noise(ds)["error_noise"].sel(dt_ratio=20)                    # doctest: +SKIP
     """
-    runs = plan_accuracy(out_dir, tc=tc, dt_ratio=dt_ratio, seeds=seeds,
-                         diameter_ratio=diameter_ratio, rpm=rpm, bead_diameter=bead_diameter,
-                         fill=fill, settle=settle, duration=duration,
-                         frame_interval=frame_interval, bin_size=bin_size)
+    runs = plan_accuracy(
+        out_dir,
+        tc=tc,
+        dt_ratio=dt_ratio,
+        seeds=seeds,
+        diameter_ratio=diameter_ratio,
+        rpm=rpm,
+        bead_diameter=bead_diameter,
+        fill=fill,
+        settle=settle,
+        duration=duration,
+        frame_interval=frame_interval,
+        bin_size=bin_size,
+    )
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = _manifest(runs)
@@ -399,8 +473,10 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
         diff = [k for k in manifest if k != "bin_size" and old.get(k) != manifest[k]]
         if diff:
             detail = ", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} now" for k in diff)
-            raise StudyError(f"{out} holds an accuracy study with other parameters ({detail}); "
-                             "resume it with the same ones or use another folder (-o)")
+            raise StudyError(
+                f"{out} holds an accuracy study with other parameters ({detail}); "
+                "resume it with the same ones or use another folder (-o)"
+            )
     mpath.write_text(json.dumps(manifest, indent=2))
 
     attrs = {k: v for k, v in manifest.items() if k not in ("bin_size",)}
@@ -415,17 +491,32 @@ def accuracy(out_dir: str | os.PathLike = "accuracy", *, tc: Sequence[float] = D
         # the union of both grids, so that nothing measured is ever dropped from it
         union = {d: sorted(set(grid[d]) | set(old[d].values.tolist())) for d in _DIMS}
         store = _adopt(_empty(union, attrs), old)
-    todo = [r for r in runs if not bool(store["done"].sel(tc=r.tc, dt_ratio=r.dt_ratio,
-                                                       seed=r.seed,
-                                                       diameter_ratio=r.diameter_ratio))]
+    todo = [
+        r
+        for r in runs
+        if not bool(
+            store["done"].sel(
+                tc=r.tc, dt_ratio=r.dt_ratio, seed=r.seed, diameter_ratio=r.diameter_ratio
+            )
+        )
+    ]
     t0 = _time.perf_counter()
     n_all = len(runs)
     if progress:
-        print(f"accuracy: {n_all} runs, {n_all - len(todo)} already in {out / RESULTS}",
-              flush=True)
+        print(f"accuracy: {n_all} runs, {n_all - len(todo)} already in {out / RESULTS}", flush=True)
     if todo:
-        _execute(store, todo, out / RESULTS, scheduler=scheduler, workers=workers,
-                 threads=threads, progress=progress, t0=t0, done=n_all - len(todo), n_all=n_all)
+        _execute(
+            store,
+            todo,
+            out / RESULTS,
+            scheduler=scheduler,
+            workers=workers,
+            threads=threads,
+            progress=progress,
+            t0=t0,
+            done=n_all - len(todo),
+            n_all=n_all,
+        )
     _save(store, out / RESULTS)
     return store.sel(grid)
 
@@ -442,8 +533,9 @@ def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def _execute(ds, todo, results_path, *, scheduler, workers, threads, progress, t0, done,
-             n_all) -> None:
+def _execute(
+    ds, todo, results_path, *, scheduler, workers, threads, progress, t0, done, n_all
+) -> None:
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -452,17 +544,30 @@ def _execute(ds, todo, results_path, *, scheduler, workers, threads, progress, t
     threads = threads or 1
     if scheduler is None:
         n = workers or max(1, min(os.cpu_count() or 1, len(todo)))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.CRITICAL,
+        )
         client = Client(cluster)
     else:
         client = Client(scheduler)
     try:
         # the costliest runs first, so that the last ones to finish are short
-        order = sorted(todo, key=lambda r: -r.dt_ratio / r.tc * r.diameter_ratio ** 2)
-        futures = {client.submit(_run_task, r, threads, pure=False,
-                                 key=f"accuracy-D{_tag(r.diameter_ratio)}-tc{_tag(r.tc)}-"
-                                     f"dt{_tag(r.dt_ratio)}-seed{r.seed}"): r for r in order}
+        order = sorted(todo, key=lambda r: -r.dt_ratio / r.tc * r.diameter_ratio**2)
+        futures = {
+            client.submit(
+                _run_task,
+                r,
+                threads,
+                pure=False,
+                key=f"accuracy-D{_tag(r.diameter_ratio)}-tc{_tag(r.tc)}-"
+                f"dt{_tag(r.dt_ratio)}-seed{r.seed}",
+            ): r
+            for r in order
+        }
         for fut in as_completed(list(futures)):
             r = futures[fut]
             try:
@@ -478,9 +583,12 @@ def _execute(ds, todo, results_path, *, scheduler, workers, threads, progress, t
                 note = f"; NaN: {', '.join(failed)}" if failed else ""
                 rep = result["values"].get("repose_ellipse", math.nan)
                 cost = result["values"].get("cpu_per_second", math.nan)
-                print(f"[{_time.perf_counter() - t0:7.1f} s] {done}/{n_all} D/d={r.diameter_ratio:g} "
-                      f"tc={r.tc:g} s dt=tc/{r.dt_ratio:g} seed {r.seed}: repose "
-                      f"{rep:.2f}°, {cost:.1f} CPU s per s{note}", flush=True)
+                print(
+                    f"[{_time.perf_counter() - t0:7.1f} s] {done}/{n_all} D/d={r.diameter_ratio:g} "
+                    f"tc={r.tc:g} s dt=tc/{r.dt_ratio:g} seed {r.seed}: repose "
+                    f"{rep:.2f}°, {cost:.1f} CPU s per s{note}",
+                    flush=True,
+                )
     finally:
         client.close()
         if cluster is not None:

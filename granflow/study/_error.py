@@ -71,21 +71,29 @@ def error_in_noise(ds: xr.Dataset, outcomes=None, *, threshold: float = 2.0) -> 
         free.append(np.abs(err) <= threshold * se)
         noises.append(sigma)
     dim = xr.DataArray(list(outcomes), dims="outcome", name="outcome")
-    out = xr.Dataset({
-        "mean": xr.concat(means, dim),
-        "error": xr.concat(errors, dim),
-        "error_noise": xr.concat(znoise, dim),
-        "free": xr.concat(free, dim),
-        "noise": xr.concat(noises, dim),
-        "units": ("outcome", [OUTCOMES.get(o, ("1", ""))[0] for o in outcomes]),
-    })
-    out["error"].attrs = {"long_name": "cell mean minus reference mean",
-                          "units": "see the units variable"}
+    out = xr.Dataset(
+        {
+            "mean": xr.concat(means, dim),
+            "error": xr.concat(errors, dim),
+            "error_noise": xr.concat(znoise, dim),
+            "free": xr.concat(free, dim),
+            "noise": xr.concat(noises, dim),
+            "units": ("outcome", [OUTCOMES.get(o, ("1", ""))[0] for o in outcomes]),
+        }
+    )
+    out["error"].attrs = {
+        "long_name": "cell mean minus reference mean",
+        "units": "see the units variable",
+    }
     out["error_noise"].attrs = {"long_name": "error / seed noise", "units": "1"}
-    out["free"].attrs = {"long_name": f"|error| within {threshold:g} standard errors of "
-                                      "the difference (seed noise)", "units": "1"}
-    out["noise"].attrs = {"long_name": "pooled seed-to-seed standard deviation",
-                          "units": "see the units variable"}
+    out["free"].attrs = {
+        "long_name": f"|error| within {threshold:g} standard errors of the difference (seed noise)",
+        "units": "1",
+    }
+    out["noise"].attrs = {
+        "long_name": "pooled seed-to-seed standard deviation",
+        "units": "see the units variable",
+    }
     out.attrs["threshold"] = threshold
     return out
 

@@ -78,8 +78,10 @@ def _surfaces(pooled) -> dict[str, float]:
     lo, hi = np.quantile(x, [0.1, 0.9])
     mid = (x >= lo) & (x <= hi)
     if mid.sum() < 3:
-        raise ValueError(f"linear repose fit: {int(mid.sum())} equilibrium-surface points in "
-                         "the middle 80 %, need at least 3")
+        raise ValueError(
+            f"linear repose fit: {int(mid.sum())} equilibrium-surface points in "
+            "the middle 80 %, need at least 3"
+        )
     slope = np.polyfit(x[mid], z[mid], 1)[0]
     out["repose_linear"] = abs(math.degrees(math.atan(slope)))
     sl = features.slices(pooled, s=10, n=21, normal_to="free", free=free, equilibrium=eq)
@@ -139,8 +141,11 @@ def _contacts(path, first_frame: int) -> dict[str, float]:
         raise ValueError(f"no frames at or after frame {first_frame} (the file has {n_frames})")
     if count == 0:
         raise ValueError("no bead-bead contacts in the production frames")
-    return {"coordination": float(np.mean(coord)), "overlap_mean": total / count,
-            "overlap_max": largest}
+    return {
+        "coordination": float(np.mean(coord)),
+        "overlap_mean": total / count,
+        "overlap_max": largest,
+    }
 
 
 def _settling(path) -> dict[str, float]:
@@ -149,8 +154,9 @@ def _settling(path) -> dict[str, float]:
     return {"settling_time": float(features.steady_state(features.settling(path))["first_time"])}
 
 
-def analyse_run(path: str | os.PathLike, settle: float, *, bin_size: float = 2.5,
-                window: int = 10) -> tuple[dict[str, float], dict[str, str]]:
+def analyse_run(
+    path: str | os.PathLike, settle: float, *, bin_size: float = 2.5, window: int = 10
+) -> tuple[dict[str, float], dict[str, str]]:
     """Measure the outcomes of one run file (see the module docstring).
 
     Parameters
@@ -193,8 +199,9 @@ def analyse_run(path: str | os.PathLike, settle: float, *, bin_size: float = 2.5
             times = np.asarray(src.time, float)
         first = int(np.searchsorted(times, settle - 1e-9))
         if first >= len(times):
-            raise ValueError(f"no frame at or after settle = {settle} s (last frame at "
-                             f"{times[-1]:.4g} s)")
+            raise ValueError(
+                f"no frame at or after settle = {settle} s (last frame at {times[-1]:.4g} s)"
+            )
         ds = gf.open(path, bin_size=bin_size, frames=slice(first, None))
     except Exception as exc:  # noqa: BLE001
         why = f"{type(exc).__name__}: {exc}"

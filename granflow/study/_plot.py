@@ -8,8 +8,14 @@ import xarray as xr
 __all__ = ["plot_pareto"]
 
 
-def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None = None,
-                axes=None, threshold: float = 2.0):
+def plot_pareto(
+    ds: xr.Dataset,
+    outcomes=None,
+    *,
+    diameter_ratio: float | None = None,
+    axes=None,
+    threshold: float = 2.0,
+):
     """Draw CPU seconds per simulated second against |error| / noise for each outcome.
 
     Each cell (tc, dt_ratio) is one point, labelled ``tc/dt``; the band
@@ -36,8 +42,10 @@ def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None =
 
     from ._error import error_in_noise
 
-    outcomes = list(outcomes or ["repose_ellipse", "repose_linear", "thickness",
-                                 "surface_velocity", "mu1", "phi_max"])
+    outcomes = list(
+        outcomes
+        or ["repose_ellipse", "repose_linear", "thickness", "surface_velocity", "mu1", "phi_max"]
+    )
     r = float(ds["diameter_ratio"][0]) if diameter_ratio is None else float(diameter_ratio)
     sub = ds.sel(diameter_ratio=[r])
     err = error_in_noise(sub, outcomes, threshold=threshold).sel(diameter_ratio=r)
@@ -45,8 +53,9 @@ def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None =
     if axes is None:
         ncol = min(3, len(outcomes))
         nrow = -(-len(outcomes) // ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(4.0 * ncol, 3.3 * nrow),
-                                 layout="constrained", squeeze=False)
+        fig, axes = plt.subplots(
+            nrow, ncol, figsize=(4.0 * ncol, 3.3 * nrow), layout="constrained", squeeze=False
+        )
         axes = axes.ravel()
     else:
         fig = axes[0].figure
@@ -59,8 +68,13 @@ def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None =
             ax.plot(zz, cc, marker=marker, ls="-", label=f"dt = tc/{q:g}")
             for t, a, b in zip(sub["tc"].values, zz, cc):
                 if np.isfinite(a) and np.isfinite(b):
-                    ax.annotate(f"{t * 1e4:g}", (a, b), textcoords="offset points",
-                                xytext=(3, 3), fontsize="x-small")
+                    ax.annotate(
+                        f"{t * 1e4:g}",
+                        (a, b),
+                        textcoords="offset points",
+                        xytext=(3, 3),
+                        fontsize="x-small",
+                    )
         finite = z.values[np.isfinite(z.values)]
         ax.set_xlim(0, max(1.5 * threshold, 1.1 * finite.max() if finite.size else 0.0))
         ax.set_yscale("log")
@@ -68,6 +82,6 @@ def plot_pareto(ds: xr.Dataset, outcomes=None, *, diameter_ratio: float | None =
         ax.set_ylabel("CPU s per simulated s")
         ax.set_title(f"{name} (D/d = {r:g}); labels: tc / 1e-4 s", fontsize="small")
     axes[0].legend(fontsize="x-small")
-    for ax in axes[len(outcomes):]:
+    for ax in axes[len(outcomes) :]:
         ax.set_visible(False)
     return fig

@@ -63,12 +63,17 @@ def format_table(ds: xr.Dataset, diameter_ratio: float | None = None) -> str:
                 row = [f"{t:.0e}", f"tc/{q:g}"]
                 for name, _, scale, fmt in _COLUMNS:
                     e = err.sel(outcome=name, tc=t, dt_ratio=q, diameter_ratio=r)
-                    row.append(_cell(float(e["mean"]), float(e["error_noise"]),
-                                     bool(e["free"]), fmt, scale))
+                    row.append(
+                        _cell(
+                            float(e["mean"]), float(e["error_noise"]), bool(e["free"]), fmt, scale
+                        )
+                    )
                 c = float(cost.sel(tc=t, dt_ratio=q, diameter_ratio=r))
                 s = float(up.sel(tc=t, dt_ratio=q, diameter_ratio=r))
-                row += [f"{c:.0f}" if np.isfinite(c) else "n/a",
-                        f"{s:.1f}×" if np.isfinite(s) else "n/a"]
+                row += [
+                    f"{c:.0f}" if np.isfinite(c) else "n/a",
+                    f"{s:.1f}×" if np.isfinite(s) else "n/a",
+                ]
                 rows.append(row)
         noise = ["noise σ", ""]
         for name, _, scale, fmt in _COLUMNS:
@@ -79,7 +84,7 @@ def format_table(ds: xr.Dataset, diameter_ratio: float | None = None) -> str:
         line = "+" + "+".join("-" * (w + 2) for w in widths) + "+"
         head = "+" + "+".join("=" * (w + 2) for w in widths) + "+"
 
-        def fmt_row(cells):
+        def fmt_row(cells, widths=widths):
             return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"
 
         text = [f"D/d = {r:g}", "", line, fmt_row(header), head]

@@ -8,7 +8,6 @@ outcomes are not physics here, only their bookkeeping is tested.
 from __future__ import annotations
 
 import math
-import os
 import pathlib
 
 import numpy as np
@@ -18,16 +17,25 @@ import xarray as xr
 import granflow as gf
 from granflow.study import OUTCOMES, RESULTS, StudyError, accuracy, analyse_run, plan_accuracy
 
-TINY = dict(tc=[4e-4, 8e-4], dt_ratio=[20], seeds=[0, 1], diameter_ratio=[15],
-            settle=0.02, duration=0.06, frame_interval=0.005, progress=False)
+TINY = dict(
+    tc=[4e-4, 8e-4],
+    dt_ratio=[20],
+    seeds=[0, 1],
+    diameter_ratio=[15],
+    settle=0.02,
+    duration=0.06,
+    frame_interval=0.005,
+    progress=False,
+)
 
 
 @pytest.fixture(scope="module")
 def cluster():
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                      dashboard_address=":0") as c:
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
+    ) as c:
         yield c.scheduler_address
 
 
@@ -146,9 +154,26 @@ def test_cli_runs_the_study(study, cluster, capsys):
     from granflow.cli import main
 
     out, _ = study
-    argv = ["study", "accuracy", "-o", str(out), "--tc", "4e-4,8e-4", "--dt-ratio", "20",
-            "--diameter-ratio", "15", "--settle", "0.02", "--duration", "0.06",
-            "--frame-interval", "0.005", "--scheduler", cluster]
+    argv = [
+        "study",
+        "accuracy",
+        "-o",
+        str(out),
+        "--tc",
+        "4e-4,8e-4",
+        "--dt-ratio",
+        "20",
+        "--diameter-ratio",
+        "15",
+        "--settle",
+        "0.02",
+        "--duration",
+        "0.06",
+        "--frame-interval",
+        "0.005",
+        "--scheduler",
+        cluster,
+    ]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "4 runs, 4 already in" in text and "D/d = 15" in text and "noise σ" in text
@@ -174,8 +199,9 @@ def test_a_smaller_matrix_reads_the_store_and_keeps_the_rest(study, cluster, cou
     sub = accuracy(out, scheduler=cluster, **{**TINY, "tc": [8e-4]})
     assert counted == []
     assert sub.sizes["tc"] == 1
-    np.testing.assert_array_equal(sub["coordination"].values,
-                                  first["coordination"].sel(tc=[8e-4]).values)
+    np.testing.assert_array_equal(
+        sub["coordination"].values, first["coordination"].sel(tc=[8e-4]).values
+    )
     # the cells not asked for stay in the store
     stored = xr.open_dataset(pathlib.Path(out) / RESULTS)
     assert stored.sizes["tc"] == 2 and bool(stored["done"].all())
@@ -186,9 +212,15 @@ def _half_run(run):
     from granflow.study._accuracy import _scene
 
     pathlib.Path(run.path).parent.mkdir(parents=True, exist_ok=True)
-    gf.dem.simulate(_scene(run), run.path, duration=run.total / 2, dt=run.dt,
-                    snapshot_every=round(run.frame_interval / run.dt), progress=False,
-                    threads=1)
+    gf.dem.simulate(
+        _scene(run),
+        run.path,
+        duration=run.total / 2,
+        dt=run.dt,
+        snapshot_every=round(run.frame_interval / run.dt),
+        progress=False,
+        threads=1,
+    )
 
 
 def test_a_killed_run_is_continued_from_its_checkpoint(study, cluster, counted, tmp_path):
@@ -218,6 +250,7 @@ def test_a_refused_checkpoint_starts_the_run_again(study, cluster, counted, tmp_
                 f["granflow"][slot]["touch"][...] = 7  # not a contact flag: refused
     ds = accuracy(tmp_path, scheduler=cluster, **cell)
     assert ("resume", runs[0].path) in counted and runs[0].path in counted
-    np.testing.assert_array_equal(ds["coordination"].values,
-                                  first["coordination"].sel(tc=[8e-4]).values)
+    np.testing.assert_array_equal(
+        ds["coordination"].values, first["coordination"].sel(tc=[8e-4]).values
+    )
     assert (ds["reason_coordination"] == "").all()
