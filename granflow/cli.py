@@ -1,4 +1,4 @@
-"""The ``granflow`` command: ``simulate``, ``demo``, ``report``, ``sweep``, ``bench``, ``convert``.
+"""The ``granflow`` command: ``simulate``, ``demo``, ``report``, ``sweep``, ``study``, ``bench``, ``convert``.
 
 Each subcommand lives beside the code it drives, in a module with an
 ``add_parser(subparsers)`` function that registers it and sets ``func``.
