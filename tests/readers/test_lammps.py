@@ -23,6 +23,8 @@ from granflow.errors import MissingDataError, TrajectoryError, UnitError
 from granflow.readers import lammps
 from granflow.readers.lammps import DumpError, ForceBalanceWarning
 
+from .converted import assert_contact_virial, converted_frame
+
 DATA = os.path.join(os.path.dirname(__file__), "..", "data", "lammps")
 SI_ATOMS = os.path.join(DATA, "atoms.si.dump")
 SI_CONTACTS = os.path.join(DATA, "contacts.si.dump.gz")
@@ -58,22 +60,6 @@ def cgs_file(tmp_path_factory):
     return _convert(CGS_ATOMS, out, contacts=CGS_CONTACTS, **CGS)
 
 
-def _frame(path, t):
-    """Per-bead force and the contact records of frame t of a converted file."""
-    with h5py.File(path, "r") as f:
-        force = f["particles/beads/force/value"][t]
-        mass = f["particles/beads/mass"][:]
-        out = {"force": force, "mass": mass}
-        for kind in ("bead_bead", "bead_wall"):
-            g = f["contacts"][kind]
-            o, c = int(g["offset"][t]), int(g["count"][t])
-            out[kind] = {
-                k: g[k][o : o + c] for k in g if k not in ("offset", "count", "step", "time")
-            }
-        out["relative"] = f["observables/force_balance_relative/value"][:]
-    return out
-
-
 def _record_sum(fr):
     n = fr["force"].shape[0]
     total = np.zeros((n, 3))
@@ -93,7 +79,7 @@ def _median_force(fr):
 @pytest.mark.parametrize("which", ["si", "cgs"])
 def test_setup_frame_forces_balance_to_round_off(which, si_file, cgs_file):
     """Newton's third law and the wall: on the set-up frame, stored force = sum of records."""
-    fr = _frame(si_file if which == "si" else cgs_file, 0)
+    fr = converted_frame(si_file if which == "si" else cgs_file, 0)
     residual = np.abs(fr["force"] - _record_sum(fr)).max()
     assert residual < ROUND_OFF * _median_force(fr)
     assert fr["relative"][0] < ROUND_OFF
@@ -103,7 +89,7 @@ def test_setup_frame_forces_balance_to_round_off(which, si_file, cgs_file):
 
 
 def test_records_follow_the_layout(si_file):
-    fr = _frame(si_file, 0)
+    fr = converted_frame(si_file, 0)
     pairs, force, branch = (fr["bead_bead"][k] for k in ("pairs", "force", "branch"))
     assert np.all(pairs[:, 0] < pairs[:, 1])
     # repulsive normal part dominates: force on alpha points along x_alpha - x_beta
@@ -122,16 +108,8 @@ def test_records_follow_the_layout(si_file):
 
 def test_total_contact_virial(si_file):
     """sum over bins of sigma_c V = -sum of f (x) b over pair and wall records, each frame."""
-    ds = granflow.open(si_file)
+    ds = assert_contact_virial(si_file)
     assert ds.attrs["wall_contacts_in_stress"] == 1
-    total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
-    for t in range(ds.sizes["time"]):
-        fr = _frame(si_file, t)
-        virial = sum(
-            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-            for k in ("bead_bead", "bead_wall")
-        )
-        np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
 
 
 def test_open_gives_the_beads_and_scene(si_file):
@@ -173,8 +151,8 @@ def test_wall_points_from_the_drum_match_lammps(tmp_path, si_file):
     out = _convert(SI_ATOMS, tmp_path / "p.h5", contacts=SI_CONTACTS, **dict(SI, wall_columns=wall))
     for t in range(3):
         np.testing.assert_allclose(
-            _frame(out, t)["bead_wall"]["branch"],
-            _frame(si_file, t)["bead_wall"]["branch"],
+            converted_frame(out, t)["bead_wall"]["branch"],
+            converted_frame(si_file, t)["bead_wall"]["branch"],
             rtol=0,
             atol=1e-12,
         )
@@ -377,7 +355,7 @@ def test_regenerated_fixtures_balance(tmp_path):
         contacts=str(tmp_path / "contacts.si.dump.gz"),
         **SI,
     )
-    fr = _frame(out, 0)
+    fr = converted_frame(out, 0)
     assert np.abs(fr["force"] - _record_sum(fr)).max() < ROUND_OFF * _median_force(fr)
 
 
@@ -488,7 +466,7 @@ def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
     (test_liggghts_setup_frame_wall_records_break_coulomb); the next frame closes to the
     O(dt) level of LAMMPS's.
     """
-    rel = _frame(lig_file, 0)["relative"]
+    rel = converted_frame(lig_file, 0)["relative"]
     assert rel[1] < 0.5
     # the force taken as on id2 instead (ids swapped), or wall components in the wrong order
     pairs = dict(lammps.PRESETS["liggghts"]["contact_columns"], id1="c_pgl[8]", id2="c_pgl[7]")
@@ -504,24 +482,17 @@ def test_liggghts_preset_conventions_balance(lig_file, tmp_path):
             **kw,
             **LIG_FILES,
         )
-        assert _frame(other, 0)["relative"][1] > 2.0, name
+        assert converted_frame(other, 0)["relative"][1] > 2.0, name
     with h5py.File(lig_file) as f:
         assert f["parameters"].attrs["source"] == "liggghts"
         assert f["particles/beads/position/step"][:].tolist() == [40000, 40200]
 
 
 def test_liggghts_virial_and_open(lig_file):
-    ds = granflow.open(lig_file)
+    ds = assert_contact_virial(lig_file, frames=range(2))
     assert (ds["bead_count"].sum(("x", "z")) == 174).all()
-    total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
     for t in range(2):
-        fr = _frame(lig_file, t)
-        assert fr["bead_wall"]["bead"].size > 20
-        virial = sum(
-            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-            for k in ("bead_bead", "bead_wall")
-        )
-        np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
+        assert converted_frame(lig_file, t)["bead_wall"]["bead"].size > 20
 
 
 def test_drum_along_x_is_rotated_onto_y(tmp_path, si_file):
@@ -618,7 +589,7 @@ def test_liggghts_setup_frame_wall_records_break_coulomb(lig_file):
     mu = 0.5
     ratios = []
     for t in range(2):
-        fr = _frame(lig_file, t)
+        fr = converted_frame(lig_file, t)
         bw = fr["bead_wall"]
         n_hat = bw["branch"] / np.linalg.norm(bw["branch"], axis=1)[:, None]
         fn = np.einsum("ij,ij->i", bw["force"], n_hat)

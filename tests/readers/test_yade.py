@@ -22,6 +22,8 @@ from granflow.readers import yade
 from granflow.readers.lammps import ForceBalanceWarning
 from granflow.readers.yade import YadeError
 
+from .converted import assert_contact_virial, converted_frame
+
 DATA = os.path.join(os.path.dirname(__file__), "..", "data", "yade")
 FRAMES = os.path.join(DATA, "frames")
 R = 0.03
@@ -31,23 +33,6 @@ ROUND_OFF = 1e-12  # relative to the median contact force; float64 frames
 @pytest.fixture(scope="module")
 def yade_file(tmp_path_factory):
     return yade.convert(FRAMES, tmp_path_factory.mktemp("yade") / "yade.h5", drum_radius=R)
-
-
-def _frame(path, t):
-    with h5py.File(path, "r") as f:
-        out = {
-            "force": f["particles/beads/force/value"][t],
-            "radius": f["particles/beads/radius"][:],
-            "position": f["particles/beads/position/value"][t],
-        }
-        for kind in ("bead_bead", "bead_wall"):
-            g = f["contacts"][kind]
-            o, c = int(g["offset"][t]), int(g["count"][t])
-            out[kind] = {
-                k: g[k][o : o + c] for k in g if k not in ("offset", "count", "step", "time")
-            }
-        out["relative"] = f["observables/force_balance_relative/value"][:]
-    return out
 
 
 def _record_sum(fr):
@@ -68,7 +53,7 @@ def _median_force(fr):
 @pytest.mark.parametrize("t", [0, 1, 2])
 def test_every_frame_balances_to_round_off(yade_file, t):
     """O.forces.f = sum of the interaction records, bead by bead (one state, one evaluation)."""
-    fr = _frame(yade_file, t)
+    fr = converted_frame(yade_file, t)
     assert fr["bead_bead"]["pairs"].shape[0] > 100 and fr["bead_wall"]["bead"].size > 20
     residual = np.abs(fr["force"] - _record_sum(fr)).max()
     assert residual < ROUND_OFF * _median_force(fr)
@@ -78,7 +63,7 @@ def test_every_frame_balances_to_round_off(yade_file, t):
 
 
 def test_records_follow_the_layout(yade_file):
-    fr = _frame(yade_file, 0)
+    fr = converted_frame(yade_file, 0)
     pairs, force, branch = (fr["bead_bead"][k] for k in ("pairs", "force", "branch"))
     r = fr["radius"]
     assert np.all(pairs[:, 0] < pairs[:, 1])
@@ -95,16 +80,8 @@ def test_records_follow_the_layout(yade_file):
 
 def test_total_contact_virial(yade_file):
     """sum over bins of sigma_c V = -sum of f (x) b over pair and wall records, each frame."""
-    ds = granflow.open(yade_file)
+    ds = assert_contact_virial(yade_file)
     assert ds.attrs["wall_contacts_in_stress"] == 1
-    total = (ds.stress_contact * ds.bin_volume).sum(("x", "z")).values
-    for t in range(ds.sizes["time"]):
-        fr = _frame(yade_file, t)
-        virial = sum(
-            np.einsum("mi,mj->ij", fr[k]["force"], fr[k]["branch"])
-            for k in ("bead_bead", "bead_wall")
-        )
-        np.testing.assert_allclose(total[t], -virial, rtol=1e-9, atol=1e-12 * np.abs(virial).max())
 
 
 def test_open_gives_the_beads_and_the_scene(yade_file):
@@ -251,5 +228,5 @@ def test_yade_rerun_balances(tmp_path):
         warnings.simplefilter("error", ForceBalanceWarning)
         out = yade.convert(out_dir, tmp_path / "y.h5", drum_radius=R)
     for t in range(3):
-        fr = _frame(out, t)
+        fr = converted_frame(out, t)
         assert np.abs(fr["force"] - _record_sum(fr)).max() < ROUND_OFF * _median_force(fr)
