@@ -12,14 +12,17 @@ field                  from the moments
 ``packing_fraction``   :math:`\phi = \sum V(\text{sphere} \cap \text{bin}) / V`
 ``velocity``           :math:`\bar v = \sum m v / \sum m`
 ``stress_kinetic``     :math:`\sigma^k = -(\sum m v \otimes v - \sum m\, \bar v \otimes \bar v) / V`
+                       (``kinetic_stress="mean"``, default); ``"regression"``:
+                       :math:`\sigma^k + (\sum m / N)\, G / V`, see below
 ``stress_contact``     :math:`\sigma^c = -\sum w\, f \otimes x_{\alpha\beta} / V`
 ``stress``             :math:`\sigma = \sigma^k + \sigma^c` (tension positive)
 ``pressure``           :math:`p = -\operatorname{tr}\sigma / 3`
 ``shear_stress``       :math:`\tau = \sigma + p I`
 ``velocity_gradient``  :math:`L` by regression of :math:`v_\alpha = v_0 + L (x_\alpha - x_0)`
 ``strain_rate``        :math:`D = (L + L^T)/2`; ``divergence`` :math:`\operatorname{tr} D`
-``shear_rate``         :math:`|\dot\gamma| = \sqrt2 |D|` (Frobenius norm)
-``inertial_number``    :math:`I = \sqrt2 |D| d \sqrt{\rho_p / p}`, NaN where p <= 0
+``shear_rate``         :math:`|\dot\gamma| = \sqrt2 |D_{xz}|`, the Frobenius norm of the (x, z)
+                       block of D (``shear_rate="in_plane"``, default; ``"full"``: all of D)
+``inertial_number``    :math:`I = \sqrt2 |D_{xz}| d \sqrt{\rho_p / p}`, NaN where p <= 0
 ``friction``           :math:`\mu = |\tau|_J / p`, :math:`|\tau|_J = \sqrt{\tau_{ij}\tau_{ij}/2}`, NaN where p <= 0
 ``coaxiality``         θ between the principal directions of τ and D in (x, z)
                        (:func:`granflow.fields._tensors.coaxiality`), folded into [0°, 45°]
@@ -76,7 +79,7 @@ FIELD_ATTRS: dict[str, tuple[str, str]] = {
     "density": ("kg m-3", "bulk density"),
     "packing_fraction": ("1", "packing fraction (exact sphere-bin overlap)"),
     "velocity": ("m s-1", "density-weighted mean velocity"),
-    "stress_kinetic": ("Pa", "kinetic stress (tension positive)"),
+    "stress_kinetic": ("Pa", "kinetic stress about the bin mean velocity (tension positive)"),
     "stress_contact": ("Pa", "contact stress (tension positive)"),
     "stress": ("Pa", "total stress (tension positive)"),
     "pressure": ("Pa", "pressure -tr(stress)/3"),
@@ -85,13 +88,23 @@ FIELD_ATTRS: dict[str, tuple[str, str]] = {
     "velocity_gradient_stderr": ("s-1", "standard error of the regression velocity gradient"),
     "strain_rate": ("s-1", "strain rate D = (L + L^T)/2"),
     "divergence": ("s-1", "velocity divergence tr D"),
-    "shear_rate": ("s-1", "shear rate sqrt(2)|D|"),
-    "inertial_number": ("1", "inertial number sqrt(2)|D| d sqrt(rho_p/p)"),
+    "shear_rate": ("s-1", "shear rate sqrt(2)|D_xz|, the in-plane (x, z) block of D"),
+    "inertial_number": ("1", "inertial number sqrt(2)|D_xz| d sqrt(rho_p/p)"),
     "friction": ("1", "effective friction |tau|_J / p (Jop norm)"),
     "coaxiality": ("degree", "angle between principal directions of tau and D in (x, z)"),
     "alignment": ("1", "alignment cosine tau:D / (|tau| |D|)"),
 }
 FIELD_NAMES = tuple(FIELD_ATTRS)
+#: long_name of the fields whose definition the non-default options change
+_OPTION_LONG_NAMES = {
+    ("kinetic_stress", "regression"): {
+        "stress_kinetic": "kinetic stress about the bin's velocity regression (tension positive)"
+    },
+    ("shear_rate", "full"): {
+        "shear_rate": "shear rate sqrt(2)|D|, the full tensor",
+        "inertial_number": "inertial number sqrt(2)|D| d sqrt(rho_p/p), the full tensor",
+    },
+}
 
 _COMPONENTS = ["x", "y", "z"]
 _DET_TOL = 1e-10  # relative det(Sxx) below which positions are taken as coplanar
@@ -173,7 +186,44 @@ _TEN = {
 _FIELD_CORE = {n: (("i",) if n in _VEC else ("i", "j") if n in _TEN else ()) for n in FIELD_ATTRS}
 
 
-def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
+def _in_plane_norm(dd):
+    """Frobenius norm of the (x, z) block of D (..., 3, 3): sqrt(D_xx² + 2 D_xz² + D_zz²).
+
+    The y row and column are left out on purpose: bins span the whole periodic y, so the
+    regression's y column of L is fitted to noise, and the mean flow of the drum has no
+    y velocity; see the module notes (shear rate).
+    """
+    return np.sqrt(
+        dd[..., 0, 0] ** 2 + dd[..., 2, 2] ** 2 + dd[..., 0, 2] ** 2 + dd[..., 2, 0] ** 2
+    )
+
+
+def mean_shear_flux(n, s1, s2, u1, cvx, lg):
+    r"""The part of the velocity second moment that the regression explains, G (..., 3, 3).
+
+    With the centred unweighted sums :math:`S_{xx}`, :math:`S_{vx}` (see the module notes)
+    and any gradient ``lg`` = L, the residuals :math:`r = \hat v - L\hat x` have
+    :math:`\sum r r^T = S_{vv} - G` with
+    :math:`G = L S_{vx}^T + S_{vx} L^T - L S_{xx} L^T` (= :math:`L S_{xx} L^T` for the
+    least-squares L). Units m2 s-2. NaN where L is NaN, except that the NaN column of an
+    axis with no spread (whose :math:`\hat x` is zero for every point) counts as zero.
+    """
+    n = np.asarray(n, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nn = np.where(n > 0, n, np.nan)[..., None, None]
+        sxx = s2 - s1[..., :, None] * s1[..., None, :] / nn
+        svx = cvx - u1[..., :, None] * s1[..., None, :] / nn
+    nan = np.isnan(lg)
+    # a dead axis makes a whole NaN column in a bin whose other columns are finite
+    dead = nan.all(axis=-2, keepdims=True) & ~nan.all(axis=(-1, -2), keepdims=True)
+    lz = np.where(dead, 0.0, lg)
+    svx = np.where(dead, 0.0, svx)
+    sxx = np.where(dead | np.swapaxes(dead, -1, -2), 0.0, sxx)
+    lsx = np.einsum("...ik,...jk->...ij", lz, svx)  # L S_vx^T
+    return lsx + np.swapaxes(lsx, -1, -2) - np.einsum("...ik,...kl,...jl->...ij", lz, sxx, lz)
+
+
+def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p, kinetic_stress, shear_rate):
     """All fields from the moment arrays (core dims last), in plain numpy."""
     mo = dict(zip(names, arrays[:-1]))
     vol = np.asarray(arrays[-1], dtype=np.float64)
@@ -183,27 +233,6 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
             res["density"] = mo["mass"] / vol
         if "packing_fraction" in outputs:
             res["packing_fraction"] = mo["volume"] / vol
-        if "velocity" in outputs:
-            mass = mo["mass"]
-            pm = np.where(mass > 0, mass, np.nan)
-            res["velocity"] = mo["momentum"] / pm[..., None]
-            p_ = mo["momentum"]
-            mean_flux = np.where(
-                (mass > 0)[..., None, None],
-                p_[..., :, None] * p_[..., None, :] / pm[..., None, None],
-                0.0,
-            )
-            res["stress_kinetic"] = -(mo["momentum_flux"] - mean_flux) / vol[..., None, None]
-        if "stress_contact" in outputs:
-            res["stress_contact"] = -mo["virial"] / vol[..., None, None]
-        if "stress" in outputs:
-            s = res["stress_kinetic"] + res["stress_contact"]
-            p = -(s[..., 0, 0] + s[..., 1, 1] + s[..., 2, 2]) / 3.0
-            tau = s + p[..., None, None] * np.eye(3)
-            pos = p > 0
-            pp = np.where(pos, p, np.nan)
-            res["stress"], res["pressure"], res["shear_stress"] = s, p, tau
-            res["friction"] = np.sqrt((tau**2).sum((-1, -2)) / 2.0) / pp
         if "velocity_gradient" in outputs:
             lg, se = regression(
                 mo["count"],
@@ -222,7 +251,49 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p):
                 dd,
             )
             res["divergence"] = dd[..., 0, 0] + dd[..., 1, 1] + dd[..., 2, 2]
-            res["shear_rate"] = np.sqrt(2.0 * (dd**2).sum((-1, -2)))
+            norm = (
+                _in_plane_norm(dd) if shear_rate == "in_plane" else np.sqrt((dd**2).sum((-1, -2)))
+            )
+            res["shear_rate"] = np.sqrt(2.0) * norm
+        if "velocity" in outputs:
+            mass = mo["mass"]
+            pm = np.where(mass > 0, mass, np.nan)
+            res["velocity"] = mo["momentum"] / pm[..., None]
+            p_ = mo["momentum"]
+            mean_flux = np.where(
+                (mass > 0)[..., None, None],
+                p_[..., :, None] * p_[..., None, :] / pm[..., None, None],
+                0.0,
+            )
+            flux = mo["momentum_flux"] - mean_flux
+            if kinetic_stress == "regression":
+                # the fluctuation about the regression, not about the bin mean: take away
+                # the mean shear across the bin, G, weighted by the mean bead mass M/N (exact
+                # for equal masses, see the module notes); an empty bin keeps zero flux
+                g = mean_shear_flux(
+                    mo["count"],
+                    mo["position"],
+                    mo["position_position"],
+                    mo["velocity"],
+                    mo["velocity_position"],
+                    res["velocity_gradient"],
+                )
+                cnt = np.where(mo["count"] > 0, mo["count"], np.nan)
+                shear = np.where(
+                    (mass > 0)[..., None, None], (mass / cnt)[..., None, None] * g, 0.0
+                )
+                flux = flux - shear
+            res["stress_kinetic"] = -flux / vol[..., None, None]
+        if "stress_contact" in outputs:
+            res["stress_contact"] = -mo["virial"] / vol[..., None, None]
+        if "stress" in outputs:
+            s = res["stress_kinetic"] + res["stress_contact"]
+            p = -(s[..., 0, 0] + s[..., 1, 1] + s[..., 2, 2]) / 3.0
+            tau = s + p[..., None, None] * np.eye(3)
+            pos = p > 0
+            pp = np.where(pos, p, np.nan)
+            res["stress"], res["pressure"], res["shear_stress"] = s, p, tau
+            res["friction"] = np.sqrt((tau**2).sum((-1, -2)) / 2.0) / pp
         if "inertial_number" in outputs:
             p = res["pressure"]
             res["inertial_number"] = (
@@ -262,8 +333,10 @@ def derive(
     particle_density: float | None = None,
     method: Literal["full", "componentwise"] = "full",
     min_count: int = 4,
+    kinetic_stress: Literal["mean", "regression"] = "mean",
+    shear_rate: Literal["in_plane", "full"] = "in_plane",
 ) -> xr.Dataset:
-    """Continuum fields from the ``moment_*`` variables of a Dataset.
+    r"""Continuum fields from the ``moment_*`` variables of a Dataset.
 
     Parameters
     ----------
@@ -281,14 +354,27 @@ def derive(
     min_count : int
         Fewest particle samples (summed over pooled snapshots) for the regression fields;
         fewer give NaN. At least 4 are needed by the full method in any case.
+    kinetic_stress : {"mean", "regression"}
+        ``stress_kinetic`` from the velocity fluctuation about the bin's mean velocity
+        (default, the reference's definition) or about the bin's regression
+        :math:`\bar v + L(x - \bar x)`, which leaves out the mean shear across the bin
+        (:math:`\rho\dot\gamma^2 h^2/12` for a uniform bin of height h). "regression" makes
+        ``stress_kinetic`` (and the stress fields) NaN where ``velocity_gradient`` is NaN
+        in an occupied bin; see the module notes.
+    shear_rate : {"in_plane", "full"}
+        ``shear_rate`` and ``inertial_number`` from the (x, z) block of D (default: the
+        y row and column of the periodic axis are regression noise) or from the whole
+        tensor (the reference's, biased upward where the shear is low). ``strain_rate``
+        is the full D either way.
 
     Returns
     -------
     xarray.Dataset
         The fields of the contract (:doc:`/dataset`) (units and long_name on each), plus the
         ``moment_*`` variables (so :func:`pool` stays exact). ``attrs["notes"]`` says why
-        any field is absent; ``attrs["fields_method"]`` and ``attrs["fields_min_count"]``
-        record the choices.
+        any field is absent; ``attrs["fields_method"]``, ``attrs["fields_min_count"]``,
+        ``attrs["fields_kinetic_stress"]`` and ``attrs["fields_shear_rate"]`` record the
+        choices.
 
     Examples
     --------
@@ -308,6 +394,16 @@ def derive(
         )
     if method not in ("full", "componentwise"):
         raise ValueError(f"derive: method must be 'full' or 'componentwise'; received {method!r}.")
+    if kinetic_stress not in ("mean", "regression"):
+        raise ValueError(
+            f"derive: kinetic_stress must be 'mean' (fluctuation about the bin's mean velocity) "
+            f"or 'regression' (about the bin's velocity regression); received {kinetic_stress!r}."
+        )
+    if shear_rate not in ("in_plane", "full"):
+        raise ValueError(
+            f"derive: shear_rate must be 'in_plane' (the (x, z) block of D) or 'full' (the "
+            f"whole tensor); received {shear_rate!r}."
+        )
     min_count = int(min_count)
     have = {v[len("moment_") :] for v in ds.data_vars if v.startswith("moment_")}
     for need in ("count", "snapshots"):
@@ -378,6 +474,13 @@ def derive(
             "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
             "coaxiality, alignment: absent, the file gives no velocities.",
         )
+    if kinetic and kinetic_stress == "regression" and not regress:
+        raise ValueError(
+            "derive: kinetic_stress='regression' needs the regression moments "
+            "(moment_velocity, moment_velocity_position, moment_velocity_velocity), which "
+            "this Dataset lacks; use kinetic_stress='mean' or bin the particles again with "
+            "granflow.fields.frame_moments."
+        )
     inertial = stress and regress and d is not None and rho_p is not None
     if inertial:
         outputs.append("inertial_number")
@@ -394,6 +497,8 @@ def derive(
         "min_count": min_count,
         "d": d,
         "rho_p": rho_p,
+        "kinetic_stress": kinetic_stress,
+        "shear_rate": shear_rate,
     }
     results: tuple = ()
     if outputs:
@@ -425,9 +530,13 @@ def derive(
             f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
             f["alignment"] = alignment(f["shear_stress"], f["strain_rate"])
 
+    renamed: dict[str, str] = {}
+    for option in (("kinetic_stress", kinetic_stress), ("shear_rate", shear_rate)):
+        renamed.update(_OPTION_LONG_NAMES.get(option, {}))
     new = {}
     for name, arr in f.items():
         units, long_name = FIELD_ATTRS[name]
+        long_name = renamed.get(name, long_name)
         arr = arr.copy(deep=False)  # never alias the attrs of an input variable
         arr.attrs = {"units": units, "long_name": long_name}
         new[name] = arr
@@ -438,6 +547,8 @@ def derive(
     out = out[order]
     attrs["fields_method"] = method
     attrs["fields_min_count"] = min_count
+    attrs["fields_kinetic_stress"] = kinetic_stress
+    attrs["fields_shear_rate"] = shear_rate
     if d is not None:
         attrs["bead_diameter"] = d
     if rho_p is not None:
