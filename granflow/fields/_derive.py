@@ -50,11 +50,48 @@ Regression (positions relative to the bin centre, sums centred by the bin means,
   bin (the regressors are not orthogonal); NaN where :math:`(S_{xx})_{jj}` vanishes, stderr
   needs N >= 3.
 
+Kinetic stress about the regression (``kinetic_stress="regression"``). The default
+:math:`\sigma^k` is the fluctuation about the bin's *mean* velocity, so it also holds the
+mean shear across the bin: for :math:`v = \dot\gamma z\,\hat x` in a uniform bin of
+height h, :math:`-\sigma^k_{xx}` exceeds :math:`\rho T` by :math:`\rho\dot\gamma^2 h^2/12`
+(~3 Pa at :math:`\dot\gamma` = 20 s-1, h = 2.5 d = 7.5 mm, ρ = 1500 kg m-3). The option
+takes the fluctuation about the regression :math:`\bar v + L\hat x` instead. With the
+centred unweighted sums above and any L, the residuals :math:`r = \hat v - L\hat x` have
+
+.. math::
+
+   \sum r r^T = S_{vv} - G, \qquad G = L S_{vx}^T + S_{vx} L^T - L S_{xx} L^T
+
+(:math:`G = L S_{xx} L^T` for the least-squares L: the residuals are orthogonal to
+:math:`\hat x`). granflow stores the regression sums unweighted and the momentum sums
+mass-weighted, so the option subtracts G weighted by the bin's mean bead mass,
+:math:`\sigma^k_\mathrm{reg} = \sigma^k + (\sum m / N)\, G / V`: exactly
+:math:`-\sum m\, r r^T / V` when the beads of a bin have equal masses (the default scene),
+and for unequal masses the mean-mass approximation of it (exact only if the mass is
+uncorrelated with position within the bin). It pools exactly: from pooled moments it is the
+fluctuation about the pooled regression. Its residuals have :math:`N - 4` degrees of
+freedom against the mean's :math:`N - 1`; with hundreds of pooled samples per bin the
+difference (3/N of ρT) is far below the shear term it removes. An axis without spread (a
+2-D set) has a NaN column of L that contributes nothing (its :math:`\hat x` is zero).
+
+Shear rate (``shear_rate="in_plane"``, the default). Bins span the whole periodic y and the
+drum's mean flow is in the (x, z) plane, so the y column of L (the gradient along the
+periodic axis) and its y row (the gradient of the mean axial velocity, which is zero) are
+fitted to noise of standard error :math:`\sqrt{T (S_{xx}^{-1})_{jj}}`. That noise adds in
+quadrature to :math:`|D|`: it biases :math:`\dot\gamma` and I upward where the shear is
+low. ``shear_rate`` and ``inertial_number`` therefore use the (x, z) block,
+:math:`|D_{xz}| = \sqrt{D_{xx}^2 + 2D_{xz}^2 + D_{zz}^2}`; ``shear_rate="full"`` gives the
+reference's :math:`\sqrt2|D|` of the whole tensor. ``strain_rate``, ``velocity_gradient``,
+``divergence`` and ``alignment`` keep the full tensor.
+
 NaN rules: ``velocity`` is NaN in empty bins; the regression fields are NaN where
 ``count < min_count`` (default 4) or the positions are degenerate; ``inertial_number`` is
 NaN where p <= 0 or D is NaN, ``friction`` where p <= 0. An empty bin has zero density, packing
 fraction and kinetic stress (no matter, no momentum flux); its contact stress is whatever
-branch segments cross it. Residual sums of squares below zero by round-off are set to 0.
+branch segments cross it. With ``kinetic_stress="regression"`` an occupied bin whose
+regression is NaN has a NaN ``stress_kinetic`` (and stress, pressure, friction, I): it is
+not replaced by the mean-velocity value. ``shear_rate="in_plane"`` needs only the x and z
+columns of L, so a 2-D set (no spread in y) has a finite shear rate. Residual sums of squares below zero by round-off are set to 0.
 
 Absent moments make absent fields, with a sentence in ``ds.attrs["notes"]``: no
 ``moment_virial`` (no contacts stored) → no ``stress_contact`` and, because a kinetic-only

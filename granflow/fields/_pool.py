@@ -32,6 +32,8 @@ def pool(
     boundary: Literal["trim", "exact"] = "trim",
     method: str | None = None,
     min_count: int | None = None,
+    kinetic_stress: str | None = None,
+    shear_rate: str | None = None,
     bead_diameter: float | None = None,
     particle_density: float | None = None,
     **windows: int,
@@ -52,7 +54,7 @@ def pool(
     boundary : {"trim", "exact"}
         "trim" drops an incomplete last window (and says so in ``attrs["notes"]``);
         "exact" raises unless the windows tile the dim.
-    method, min_count, bead_diameter, particle_density
+    method, min_count, kinetic_stress, shear_rate, bead_diameter, particle_density
         Passed to :func:`derive`; by default those recorded in ``ds.attrs`` by a previous
         :func:`derive` (else derive's defaults).
 
@@ -160,6 +162,12 @@ def pool(
     kwargs = {
         "method": method if method is not None else ds.attrs.get("fields_method", "full"),
         "min_count": min_count if min_count is not None else ds.attrs.get("fields_min_count", 4),
+        "kinetic_stress": kinetic_stress
+        if kinetic_stress is not None
+        else ds.attrs.get("fields_kinetic_stress", "mean"),
+        "shear_rate": shear_rate
+        if shear_rate is not None
+        else ds.attrs.get("fields_shear_rate", "in_plane"),
         "bead_diameter": bead_diameter,
         "particle_density": particle_density,
     }

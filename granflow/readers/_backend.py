@@ -160,6 +160,8 @@ class FieldSource:
         frames=None,
         method: str = "full",
         min_count: int = 4,
+        kinetic_stress: str = "mean",
+        shear_rate: str = "in_plane",
         units: dict | None = None,
         particle_group: str | None = None,
         extent=None,
@@ -176,6 +178,8 @@ class FieldSource:
             frames=frames if not isinstance(frames, np.ndarray) else frames.tolist(),
             method=method,
             min_count=min_count,
+            kinetic_stress=kinetic_stress,
+            shear_rate=shear_rate,
             units=units,
             particle_group=particle_group,
             extent=extent,
@@ -189,8 +193,20 @@ class FieldSource:
                 f"{self.path}: method={method!r}; expected 'full' (multivariate least "
                 "squares, unbiased) or 'componentwise' (the reference's 1-D regressions)."
             )
+        if kinetic_stress not in ("mean", "regression"):
+            raise ValueError(
+                f"{self.path}: kinetic_stress={kinetic_stress!r}; expected 'mean' (about the "
+                "bin's mean velocity) or 'regression' (about its velocity regression)."
+            )
+        if shear_rate not in ("in_plane", "full"):
+            raise ValueError(
+                f"{self.path}: shear_rate={shear_rate!r}; expected 'in_plane' (the (x, z) "
+                "block of D) or 'full' (the whole tensor)."
+            )
         self.method = method
         self.min_count = int(min_count)
+        self.kinetic_stress = kinetic_stress
+        self.shear_rate = shear_rate
         self.wall_contacts = bool(wall_contacts)
         self.source = (
             source
@@ -470,6 +486,8 @@ class FieldSource:
             particle_density=self.particle_density,
             method=self.method,
             min_count=self.min_count,
+            kinetic_stress=self.kinetic_stress,
+            shear_rate=self.shear_rate,
         )
 
     @property
@@ -631,7 +649,8 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
     """``xr.open_dataset(path, engine="granflow", bin_size=2.5, ...)``: lazy fields.
 
     Keywords are those of :func:`granflow.open` (bin_size in bead diameters,
-    bead_diameter, particle_density, frames, method, min_count, units, particle_group,
+    bead_diameter, particle_density, frames, method, min_count, kinetic_stress, shear_rate,
+    units, particle_group,
     extent, wall_contacts, cache_bytes).
     """
 
@@ -646,6 +665,8 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
         "frames",
         "method",
         "min_count",
+        "kinetic_stress",
+        "shear_rate",
         "units",
         "particle_group",
         "extent",
@@ -664,6 +685,8 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
         frames=None,
         method="full",
         min_count=4,
+        kinetic_stress="mean",
+        shear_rate="in_plane",
         units=None,
         particle_group=None,
         extent=None,
@@ -683,6 +706,8 @@ class GranflowBackendEntrypoint(BackendEntrypoint):
             frames=frames.tolist() if isinstance(frames, np.ndarray) else frames,
             method=method,
             min_count=min_count,
+            kinetic_stress=kinetic_stress,
+            shear_rate=shear_rate,
             units=units,
             particle_group=particle_group,
             extent=extent,

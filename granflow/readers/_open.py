@@ -42,6 +42,8 @@ def open(
     chunks=None,
     method: str = "full",
     min_count: int = 4,
+    kinetic_stress: str = "mean",
+    shear_rate: str = "in_plane",
     units: dict | None = None,
     particle_group: str | None = None,
     extent=None,
@@ -88,6 +90,12 @@ def open(
         Velocity-gradient regression (see :func:`granflow.fields.derive`).
     min_count : int
         Fewest particles in a bin for the regression fields (NaN below).
+    kinetic_stress : {"mean", "regression"}
+        Kinetic stress about the bin's mean velocity (default) or about its velocity
+        regression (see :func:`granflow.fields.derive`).
+    shear_rate : {"in_plane", "full"}
+        Shear rate and inertial number from the (x, z) block of D (default) or the whole
+        tensor (see :func:`granflow.fields.derive`).
     units : dict, optional
         Units for datasets whose ``unit`` attribute is missing or wrong, by element name.
     particle_group : str, optional
@@ -136,6 +144,8 @@ def open(
             particle_density=particle_density,
             method=method,
             min_count=min_count,
+            kinetic_stress=kinetic_stress,
+            shear_rate=shear_rate,
             units=units,
             particle_group=particle_group,
             extent=extent,
@@ -149,6 +159,8 @@ def open(
         frames=frames,
         method=method,
         min_count=min_count,
+        kinetic_stress=kinetic_stress,
+        shear_rate=shear_rate,
         units=units,
         particle_group=particle_group,
         extent=extent,

@@ -115,8 +115,10 @@ def virial(grid, pos, pairs, force, branch):
 def bin_fields(grid, pos, vel, mass, snapshots=1):
     """dict of per-bin fields computed from the particles of each bin directly.
 
-    Returns arrays: density, velocity, stress_kinetic, L_full, L_full_stderr, L_cw,
-    L_cw_stderr (NaN where undefined: empty bins, < 5 points for the full stderr...).
+    Returns arrays: density, velocity, stress_kinetic, stress_kinetic_regression (about the
+    least-squares fit v0 + L x of the bin: -sum m r r^T / V with the residuals r of numpy's
+    lstsq), L_full, L_full_stderr, L_cw, L_cw_stderr (NaN where undefined: empty bins, < 5
+    points for the full stderr...).
     """
     nx, nz = grid.shape
     vol = grid.bin_volume * snapshots
@@ -125,6 +127,7 @@ def bin_fields(grid, pos, vel, mass, snapshots=1):
         "density": np.zeros((nx, nz)),
         "velocity": np.full((nx, nz, 3), np.nan),
         "stress_kinetic": np.zeros((nx, nz, 3, 3)),
+        "stress_kinetic_regression": np.zeros((nx, nz, 3, 3)),
         "L_full": np.full((nx, nz, 3, 3), np.nan),
         "L_full_stderr": np.full((nx, nz, 3, 3), np.nan),
         "L_cw": np.full((nx, nz, 3, 3), np.nan),
@@ -139,10 +142,13 @@ def bin_fields(grid, pos, vel, mass, snapshots=1):
         res["velocity"][i, j] = vbar
         dv = v - vbar
         res["stress_kinetic"][i, j] = -np.einsum("k,ka,kb->ab", m, dv, dv) / vol[i, j]
+        res["stress_kinetic_regression"][i, j] = np.nan
         if n >= 4:
             X = np.c_[np.ones(n), x]
             coef, *_ = np.linalg.lstsq(X, v, rcond=None)
             res["L_full"][i, j] = coef[1:].T
+            r = v - X @ coef
+            res["stress_kinetic_regression"][i, j] = -np.einsum("k,ka,kb->ab", m, r, r) / vol[i, j]
             if n >= 5:
                 resid = v - X @ coef
                 s2 = (resid**2).sum(0) / (n - 4)
