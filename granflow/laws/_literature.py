@@ -1,8 +1,11 @@
 """Published constants of the μ(I) and φ(I) laws, and the comparison of a fit with them.
 
 The constants live in ``granflow/laws/literature.json`` (package data) with their
-citations, as collected in :doc:`/science` from the reference thesis (§2.4, §6.5, §6.6).
-Frictions quoted as ``tan(angle)`` are stored as the published angle. Each friction entry
+citations, as collected in :doc:`/science` from the reference thesis (§2.5, §6.5, §6.6);
+each entry's ``checked`` field names where in the thesis's text its constants were read.
+Frictions quoted as ``tan(angle)`` are stored as the published angle; an error quoted as
+``± tan(δ)`` is read as an error in μ of tan(δ), not as δ in the angle (the entry's
+``stderr_reading`` gives both). Each friction entry
 records its stress norm: ``"jop"`` (μ = |τ|_J / p, the stress ratio of simple shear used by
 da Cruz et al. and Jop et al.) or ``"frobenius"`` (μ = |τ| / p, the reference's eq 6.12).
 :func:`literature` converts to the norm you ask for: every μ-proportional parameter scales

@@ -101,6 +101,10 @@ def test_literature_file_is_consistent():
                 assert set(e["params"]) == set(law.params), (name, e["params"])
                 if kind == "friction":
                     assert e["norm"] in ("jop", "frobenius")
+                # every constant was read in the reference's text, and the entry says where
+                assert e.get("checked"), (name, e["source"])
+                if any(isinstance(v, dict) for v in e.get("stderr", {}).values()):
+                    assert "error in mu" in e["stderr_reading"], (name, e["source"])
     for key, src in raw["sources"].items():
         assert src["citation"] and src["short"], key
     assert set(gl.citations()) == set(raw["sources"])
@@ -122,6 +126,9 @@ def test_literature_values_as_published():
     assert (
         float(hat["value"].sel(param="c")) == 0.56 and float(hat["stderr"].sel(param="c")) == 0.02
     )
+    # '± tan(1.8°)' is read as an error in μ of tan(1.8°), not as 1.8° in the angle
+    ref_se = gl.literature("jop", norm="frobenius").sel(source="reference_2017")["stderr"]
+    assert float(ref_se.sel(param="mu2")) == pytest.approx(np.tan(np.radians(1.8)), rel=1e-12)
     tab = gl.literature("loglinear")
     assert float(tab["rmse"].sel(source="reference_2017")) == pytest.approx(0.0609 / np.sqrt(2))
 
