@@ -199,6 +199,23 @@ def test_analytic_linear_flow(tmp_path, G, shear_rate):
     np.testing.assert_allclose((f1.packing_fraction * f1.bin_volume).sum().item(), vol, rtol=1e-10)
 
 
+def test_regression_kinetic_stress_of_an_exactly_linear_flow_is_zero(tmp_path):
+    """granflow.open(kinetic_stress="regression"): v = drift + G x has no fluctuation about
+    the regression, while the mean-velocity kinetic stress holds the shear across the bin."""
+    path = linear_flow_trajectory(tmp_path / "shear.h5", n_frames=2, n=500, gradient=SHEAR)
+    reg = granflow.open(path, kinetic_stress="regression", shear_rate="full")
+    assert reg.attrs["fields_kinetic_stress"] == "regression"
+    assert reg.attrs["fields_shear_rate"] == "full"
+    reg, mean = reg.isel(time=1).load(), granflow.open(path).isel(time=1).load()
+    fitted = np.isfinite(reg.velocity_gradient.values).all(axis=(-1, -2))
+    assert fitted.sum() > 20
+    scale = np.abs(mean.stress_kinetic.values[fitted]).max()
+    assert scale > 0
+    np.testing.assert_allclose(reg.stress_kinetic.values[fitted], 0.0, atol=1e-9 * scale)
+    # no y velocity and no noise: the full and in-plane shear rates agree
+    np.testing.assert_allclose(reg.shear_rate.values, mean.shear_rate.values, rtol=1e-9)
+
+
 def test_analytic_contact_stress(tmp_path):
     """One contact inside a bin: sigma_c = -f b^T / V; over the partition the total virial."""
     n = 6
@@ -314,6 +331,10 @@ def test_missing_parameters_and_bad_options(tmp_path):
         granflow.open(path, bead_diameter=-1.0, particle_density=DENSITY)
     with pytest.raises(ValueError, match=r"method='lsq'; expected 'full'"):
         granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY, method="lsq")
+    with pytest.raises(ValueError, match=r"kinetic_stress='bin'; expected 'mean'"):
+        granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY, kinetic_stress="bin")
+    with pytest.raises(ValueError, match=r"shear_rate='xz'; expected 'in_plane'"):
+        granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY, shear_rate="xz")
     # no drum, no period: the grid covers the beads of frame 0, with a note
     ds = granflow.open(path, bead_diameter=DIAMETER, particle_density=DENSITY)
     assert "no drum in /parameters" in ds.attrs["notes"]
