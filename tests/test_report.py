@@ -257,7 +257,13 @@ def test_cli_report_of_a_real_run(tmp_path, capsys):
     assert main(["report", str(run), "-o", str(out), "--window", "5", "-q"]) == 0
     printed = capsys.readouterr().out.strip().splitlines()
     assert printed[-1] == str(out / "index.html")
-    page = parse((out / "index.html").read_text(encoding="utf-8"))
+    text = (out / "index.html").read_text(encoding="utf-8")
+    page = parse(text)
+    # the page states the field definitions derive() was given (the defaults here)
+    assert "kinetic stress about the bin&#x27;s mean velocity" in text or (
+        "kinetic stress about the bin's mean velocity" in text
+    )
+    assert "shear rate and I from the in-plane (x, z) block of D" in text
     # every figure is on the page: as an image, or as a note saying why not
     names = [s.removesuffix(".png") for s in page.images] + page.notes
     assert sorted(names) == sorted(FIGURES)

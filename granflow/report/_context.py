@@ -182,6 +182,17 @@ def page_info(ds: xr.Dataset, window: int, frames_how: str) -> dict[str, str]:
         info["pooling"] = f"windows of {window} snapshots (moments summed exactly)"
     else:
         info["pooling"] = "none: the Dataset has no moment_* variables, fields as given"
+    if "fields_kinetic_stress" in a or "fields_shear_rate" in a:
+        # the two definitions derive() lets one choose (docs/dataset.rst), stated on the page
+        about = (
+            "velocity regression"
+            if a.get("fields_kinetic_stress") == "regression"
+            else "mean velocity"
+        )
+        block = "full tensor" if a.get("fields_shear_rate") == "full" else "in-plane (x, z) block"
+        info["field definitions"] = (
+            f"kinetic stress about the bin's {about}; shear rate and I from the {block} of D"
+        )
     if "x" in ds.dims and len(ds["x"]) > 1:
         info["bin size"] = f"{float(ds['x'][1] - ds['x'][0]) * 1e3:.3g} mm"
     if a.get("notes"):
