@@ -67,8 +67,8 @@ centred unweighted sums above and any L, the residuals :math:`r = \hat v - L\hat
 mass-weighted, so the option subtracts G weighted by the bin's mean bead mass,
 :math:`\sigma^k_\mathrm{reg} = \sigma^k + (\sum m / N)\, G / V`: exactly
 :math:`-\sum m\, r r^T / V` when the beads of a bin have equal masses (the default scene),
-and for unequal masses the mean-mass approximation of it (exact only if the mass is
-uncorrelated with position within the bin). It pools exactly: from pooled moments it is the
+and for unequal masses the mean-mass approximation of it (it takes the bead mass as
+uncorrelated with position and velocity within the bin). It pools exactly: from pooled moments it is the
 fluctuation about the pooled regression. Its residuals have :math:`N - 4` degrees of
 freedom against the mean's :math:`N - 1`; with hundreds of pooled samples per bin the
 difference (3/N of ρT) is far below the shear term it removes. An axis without spread (a
@@ -91,7 +91,8 @@ fraction and kinetic stress (no matter, no momentum flux); its contact stress is
 branch segments cross it. With ``kinetic_stress="regression"`` an occupied bin whose
 regression is NaN has a NaN ``stress_kinetic`` (and stress, pressure, friction, I): it is
 not replaced by the mean-velocity value. ``shear_rate="in_plane"`` needs only the x and z
-columns of L, so a 2-D set (no spread in y) has a finite shear rate. Residual sums of squares below zero by round-off are set to 0.
+columns of L, so a 2-D set (no spread in y) has a finite shear rate. Residual sums of
+squares below zero by round-off are set to 0.
 
 Absent moments make absent fields, with a sentence in ``ds.attrs["notes"]``: no
 ``moment_virial`` (no contacts stored) → no ``stress_contact`` and, because a kinetic-only
