@@ -388,6 +388,7 @@ class TrajectoryWriter:
                 raise disk_full_error(self.path, "creating the file") from None
             raise
         _metadata_only_at_flush(self._file)
+        _install_dealloc_hook()
         try:
             self._create_layout(radius, mass, species, scene_json, self.parameters, author)
             self._file.flush()
@@ -686,6 +687,7 @@ class TrajectoryWriter:
 
         self._check_same_file()
         self._check_space(frame, {"bead_bead": pairs.shape[0], "bead_wall": wall_bead.shape[0]})
+        seen = _DEALLOC_ENOSPC[0]
         try:
             self._write_frame(
                 step,
@@ -703,9 +705,12 @@ class TrajectoryWriter:
             )
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
-                self._abandon_broken()
+                self._abandon_broken(exc)
                 raise disk_full_error(self.path, f"writing the frame of step {step}") from None
             raise
+        if _DEALLOC_ENOSPC[0] != seen:  # a write that h5py reported only at a dealloc
+            self._abandon_broken()
+            raise disk_full_error(self.path, f"writing the frame of step {step}")
 
     def _write_frame(
         self,
@@ -854,15 +859,19 @@ class TrajectoryWriter:
         self._check_same_file()
         nbytes = sum(np.asarray(v).nbytes for v in state.values())
         self._require_space(nbytes, "writing the checkpoint")
+        seen = _DEALLOC_ENOSPC[0]
         try:
             _checkpoint.write_checkpoint(self._file, state, cstep)
         except (OSError, RuntimeError) as exc:
             if out_of_space(exc, self.path):
-                self._abandon_broken()
+                self._abandon_broken(exc)
                 raise disk_full_error(
                     self.path, f"writing the checkpoint of step {cstep}"
                 ) from None
             raise
+        if _DEALLOC_ENOSPC[0] != seen:  # a write that h5py reported only at a dealloc
+            self._abandon_broken()
+            raise disk_full_error(self.path, f"writing the checkpoint of step {cstep}")
         self.checkpoint = dict(state)
 
     @classmethod
@@ -902,6 +911,7 @@ class TrajectoryWriter:
         self.path = path
         self._file = f
         _metadata_only_at_flush(f)
+        _install_dealloc_hook()
         try:
             beads = f[PARTICLES]
             position = f[element_path("position")]
@@ -1061,7 +1071,7 @@ class TrajectoryWriter:
             return
         _close_quietly(f)
 
-    def _abandon_broken(self) -> None:
+    def _abandon_broken(self, exc: BaseException | None = None) -> None:
         """Give up a file whose write failed inside HDF5 (an unforeseen ENOSPC).
 
         HDF5 2.0 cannot close such a file: its close flushes again, fails, and crashes
@@ -1083,8 +1093,11 @@ class TrajectoryWriter:
                 os.close(null)
         except (OSError, RuntimeError, ValueError, AttributeError):
             pass
-        _BROKEN_FILES.append(f)
+        # every h5py object of the writer is kept alive: releasing one flushes again
+        # (and the failed write's frames, whose locals hold datasets of the file)
+        _BROKEN_FILES.append((dict(self.__dict__), exc))
         self._file = _ClosedFile()
+        _guard_exit()
 
     def flush(self) -> None:
         """Push everything written so far to the operating system."""
@@ -1103,7 +1116,7 @@ class TrajectoryWriter:
                 self._file.flush()
             except (OSError, RuntimeError) as exc:
                 if out_of_space(exc, self.path):
-                    self._abandon_broken()
+                    self._abandon_broken(exc)
                     raise disk_full_error(self.path, "closing the file") from None
                 self._abandon()
                 raise
@@ -1126,6 +1139,109 @@ class TrajectoryWriter:
 
 #: h5py files whose close would crash HDF5 (see TrajectoryWriter._abandon_broken)
 _BROKEN_FILES: list = []
+#: ENOSPC errors h5py reported only at a dealloc (a write that failed unseen), counted
+_DEALLOC_ENOSPC = [0]
+_HOOK_INSTALLED = [False]
+_EXIT_GUARDED = [False]
+
+
+def _from_h5py_dealloc(unraisable) -> bool:
+    where = repr(unraisable.object)
+    if "h5py" in where and "dealloc" in where:
+        return True
+    tb = unraisable.exc_traceback
+    code = tb.tb_frame.f_code if tb is not None else None
+    return code is not None and "h5py" in code.co_filename and "dealloc" in code.co_name
+
+
+def _install_dealloc_hook() -> None:
+    """Route h5py's dealloc errors of a full disk to the writer instead of stderr.
+
+    h5py reports some failed writes only when it releases a dataset ("Exception ignored
+    in ObjectID.__dealloc__"), and the ids of a file abandoned after ENOSPC fail to
+    release ("Can't decrement id ref count"): both are expected there, so they are counted
+    (the writer turns a count into :class:`DiskFullError`) and kept off stderr; every other
+    unraisable error goes to the previous hook.
+    """
+    if _HOOK_INSTALLED[0]:
+        return
+    _HOOK_INSTALLED[0] = True
+    import sys
+
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        if _from_h5py_dealloc(unraisable):
+            if is_disk_full(unraisable.exc_value):
+                _DEALLOC_ENOSPC[0] += 1
+                return
+            if _BROKEN_FILES:
+                return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+    # Cython prints the traceback of a dealloc error through sys.excepthook first
+    previous_excepthook = sys.excepthook
+
+    def excepthook(exc_type, exc_value, tb):
+        if _expected_dealloc_error(exc_value, tb):
+            return
+        previous_excepthook(exc_type, exc_value, tb)
+
+    sys.excepthook = excepthook
+
+
+def _expected_dealloc_error(exc_value, tb) -> bool:
+    """An h5py dealloc error of a full disk, or of a file abandoned after one."""
+    code = tb.tb_frame.f_code if tb is not None else None
+    if code is None or "h5py" not in code.co_filename or "dealloc" not in code.co_name:
+        return False
+    return is_disk_full(exc_value) or bool(_BROKEN_FILES)
+
+
+def _guard_exit() -> None:
+    """Keep HDF5's own exit clean-up from crashing on an abandoned file (SIGSEGV).
+
+    HDF5 closes every open id in its C ``atexit`` handler; for a file whose flush failed
+    with ENOSPC that close crashes in ``H5D_close`` (HDF5 2.0, measured under gdb). An
+    ``on_exit`` handler registered after HDF5's runs before it and ends the process with
+    ``_exit(status)``, the status the interpreter exits with (1 for an uncaught error, 2
+    from the CLI): Python's own finalisation (its streams flushed, its ``atexit``
+    functions) has run by then. Without glibc's ``on_exit``, a Python ``atexit`` function
+    ends an interpreter that stops on an uncaught exception with status 1.
+    """
+    if _EXIT_GUARDED[0]:
+        return
+    _EXIT_GUARDED[0] = True
+    import ctypes
+
+    # the abandoned objects must outlive the interpreter's clean-up (their release fails)
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(_BROKEN_FILES))
+
+    try:
+        libc = ctypes.CDLL(None)
+        on_exit, exit_now = libc.on_exit, libc._exit
+    except (OSError, AttributeError):
+        import atexit
+
+        atexit.register(_exit_after_uncaught)
+        return
+    on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    on_exit.restype = ctypes.c_int
+    # _exit(int) called as fn(int status, void *arg): the status is the first argument
+    on_exit(ctypes.cast(exit_now, ctypes.c_void_p), None)
+
+
+def _exit_after_uncaught() -> None:
+    import sys
+
+    if getattr(sys, "last_value", None) is not None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        os._exit(1)
 
 
 class _ClosedFile:

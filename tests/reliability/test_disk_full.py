@@ -117,12 +117,34 @@ def test_an_unforeseen_enospc_keeps_the_committed_frames(small_disk):
     assert has_checkpoint(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="HDF5 2.0 crashes (SIGSEGV) when a file whose flush "
-    "failed with ENOSPC is closed, even at interpreter exit; granflow can "
-    "only keep the committed frames safe",
-)
 def test_an_unforeseen_enospc_exits_without_a_signal(small_disk):
-    done = _unforeseen(small_disk / "run.h5")
-    assert done.returncode == 1
+    """HDF5 2.0 crashes (SIGSEGV, in its exit clean-up H5_term_library -> H5D_close) on a
+    file whose flush failed with ENOSPC; the writer ends the process before that, with the
+    interpreter's own status, and keeps h5py's dealloc errors off stderr."""
+    import granflow as gf
+    from granflow.h5md import n_frames
+
+    path = small_disk / "run.h5"
+    done = _unforeseen(path)
+    assert done.returncode == 1, done.stderr[-2000:]  # the uncaught error's status
+    assert "dealloc" not in done.stderr and "Segmentation" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith("granflow.errors.DiskFullError: ")
+    assert n_frames(path) >= 1
+    # the CLI: one line on stderr, exit status 2
+    path.unlink()
+    code = (
+        "import sys, granflow.h5md.writer as w\n"
+        "w.TrajectoryWriter._require_space = lambda *a, **k: None\n"
+        "from granflow.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    cli = subprocess.run(
+        [sys.executable, "-c", code, "simulate", "--drum-diameter", "0.03", "--drum-length",
+         "0.012", "--fill", "0.3", "--duration", "0.02", "--snapshot-every", "100",
+         "--no-progress", "-o", str(path)],
+        capture_output=True, text=True, env=env(), timeout=300,
+    )  # fmt: skip
+    assert cli.returncode == 2, cli.stderr[-2000:]
+    assert cli.stderr.count("\n") == 1 and "no space left on device" in cli.stderr
+    with gf.open(path) as ds:  # the committed frames stay readable
+        assert ds.sizes["time"] == n_frames(path) >= 1
