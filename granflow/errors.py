@@ -11,7 +11,8 @@ Messages name the file (or object), the field and the fix. The families:
 * the trajectory file: :class:`TrajectoryError` and its subclasses, raised by the file
   format layer (:mod:`granflow.h5md`), the readers and ``granflow.open``;
   :class:`TrajectoryFormatError` is the writer's member of that family;
-* the inputs of a run: :class:`SceneError`, :class:`TimeStepError`;
+* the inputs of a run: :class:`SceneError`, :class:`TimeStepError` (and
+  :class:`UnstableRunError`, a run that blew up);
 * the analyses: :class:`FitError` (constitutive fits), :class:`FeatureError` (flow
   features);
 * orchestration: :class:`SweepError`.
@@ -40,6 +41,7 @@ __all__ = [
     "GridSizeError",
     "SceneError",
     "TimeStepError",
+    "UnstableRunError",
     "FitError",
     "FeatureError",
     "SweepError",
@@ -48,6 +50,7 @@ __all__ = [
     "ConcurrentWriteWarning",
     "LongRunWarning",
     "EscapedBeadsWarning",
+    "CentrifugeWarning",
 ]
 
 
@@ -136,6 +139,12 @@ class TimeStepError(GranflowError, ValueError):
     """A time step above the stability limit."""
 
 
+class UnstableRunError(TimeStepError, FloatingPointError):
+    """A run whose integration blew up (positions NaN, infinite or too large for the
+    neighbour grid); the trajectory keeps every frame before. Also a FloatingPointError,
+    what granflow raised before."""
+
+
 # ------------------------------------------------------------------ the analyses
 class FitError(GranflowError, ValueError):
     """A law could not be fitted; the message says why and what to change.
@@ -182,3 +191,8 @@ class LongRunWarning(GranflowWarning):
 
 class EscapedBeadsWarning(GranflowWarning):
     """Beads outside the drum (a run that blew up) or outside the bin grid (not counted)."""
+
+
+class CentrifugeWarning(GranflowWarning):
+    """A drum turning above Froude number 1 (``omega^2 R / g``): the bed slips, cataracts
+    or centrifuges into a ring; a valid run, but one without a flowing layer."""

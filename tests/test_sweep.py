@@ -269,7 +269,7 @@ def test_a_killed_sweep_resumes_and_loses_nothing(swept):
         np.testing.assert_array_equal(pos, before[p][0])
         np.testing.assert_array_equal(vel, before[p][1])
     # other parameters in the same folder are refused, through the CLI as a one-line error
-    assert main(["sweep", "--rpm", "20:60:20", "-o", str(swept), "--duration", "1"]) == 1
+    assert main(["sweep", "--rpm", "20:60:20", "-o", str(swept), "--duration", "1"]) == 2
 
 
 def test_run_complete_rules(tmp_path):
@@ -433,3 +433,13 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
     assert _simulate(scene, killed, 0.002, spec, 500) == str(killed)
     for a, b in zip(_frames(killed)[:2], _frames(fresh)[:2]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_refused_sweep_exits_2_with_one_line_on_stderr(tmp_path, capsys):
+    """Like every other command (issue 14): a refusal is exit status 2, one stderr line."""
+    from granflow.cli import main
+
+    assert main(["sweep", "--rpm", "35,35", "-o", str(tmp_path / "sw")]) == 2
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith("granflow sweep: error: ")
+    assert "speeds repeat" in err and out == ""

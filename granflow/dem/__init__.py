@@ -18,8 +18,11 @@ Runs
     a notebook or a test.
 Time step
     Default ``tc/50`` (:func:`default_dt`): restitution within 0.25 % and contact duration
-    within 0.05 % of the two-body answer; refused above :func:`stability_limit`
-    (:class:`TimeStepError`), warned below tc/20 (:class:`TimeStepWarning`).
+    within 0.05 % of the two-body answer; refused above :func:`packing_limit` (0.4 x the
+    one-contact :func:`stability_limit`, where a drum's energy conservation fails;
+    ``dt_limit="contact"`` for isolated contacts) with :class:`TimeStepError`, warned
+    below tc/20 (:class:`TimeStepWarning`); a run that blows up raises
+    :class:`UnstableRunError`.
 Contact laws
     ``Scene(..., no_tension=False)``: the linear law, exact en and tc; ``no_tension=True``:
     the normal force never pulls, damping and stiffness recalibrated so that en and tc
@@ -51,7 +54,9 @@ from ._simulate import (
     SimulationResult,
     TimeStepError,
     TimeStepWarning,
+    UnstableRunError,
     default_dt,
+    packing_limit,
     simulate,
     stability_limit,
 )
@@ -67,7 +72,9 @@ __all__ = [
     "SceneError",
     "TimeStepError",
     "TimeStepWarning",
+    "UnstableRunError",
     "default_dt",
+    "packing_limit",
     "stability_limit",
     "GLASS",
     "STEEL",

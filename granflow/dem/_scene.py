@@ -308,6 +308,21 @@ class Scene:
 
     # ------------------------------------------------------------------ properties
     @property
+    def froude(self) -> float:
+        """The drum's Froude number ``omega^2 R / |g|`` at its top speed (the final speed of a
+        ramp); NaN without a drum or with neither speed nor gravity. Above 1 the drum's
+        wall holds beads against gravity all the way round: the bed centrifuges into a
+        ring (docs/stability.rst)."""
+        if self.drum is None:
+            return math.nan
+        rpm = max(abs(self.drum.rpm), abs(self.drum.rpm_final or 0.0))
+        omega2 = (rpm * 2.0 * math.pi / 60.0) ** 2
+        g = float(np.linalg.norm(self.gravity))
+        if omega2 == 0.0:
+            return 0.0 if g > 0 else math.nan
+        return omega2 * self.drum.radius / g if g > 0 else math.inf
+
+    @property
     def n_beads(self) -> int:
         return self.positions.shape[0]
 
@@ -471,9 +486,12 @@ class Scene:
         sx, sz = sx[order], sz[order]
         n_sites = sx.size * ny
         if n_sites < n_target:
+            # the fill the grid holds (a settled bed at RANDOM_PACKING: the sites' beads)
+            most = n_sites * (math.pi / 6 * bd**3) / (math.pi * R * R * length * RANDOM_PACKING)
             raise SceneError(
                 f"{n_target} beads of diameter {bd!r} m (fill {fill!r}) do not fit on the initial "
-                f"grid of the drum ({n_sites} sites at spacing 1.1 d); lower fill or bead_diameter"
+                f"grid of the drum ({n_sites} sites at spacing 1.1 d; this drum holds fill <= "
+                f"{math.floor(most * 100) / 100:.2f}); lower fill or bead_diameter"
             )
         ys = (np.arange(ny) + 0.5) * ay
         layers = -(-n_target // ny)

@@ -8,8 +8,12 @@ collisions (``benchmarks/bench_dem.py`` measures the error against tc/dt; the re
 study used tc/81). A dt above the
 stability limit of one contact, ``dt_max = 2 (sqrt(1 + zeta^2) - zeta) / w0`` (central
 differences with damping ratio ``zeta``, natural frequency ``w0 = sqrt(k/m)``, over the
-normal and tangential springs of every contact type), is refused with that limit in the
-message; a dt with ``tc/dt < 20`` gets a warning (errors above ~1 %).
+normal and tangential springs of every contact type), is always refused; a packing
+(a bead in several contacts oscillates faster) loses energy conservation from about
+0.5 x that limit (measured on drums, ``docs/stability.rst``), so by default dt is refused
+above :func:`packing_limit` = 0.4 x; ``dt_limit="contact"`` allows up to the one-contact
+limit for studies of isolated contacts. A dt with ``tc/dt < 20`` gets a warning (errors
+above ~1 %). A run that blows up anyway stops with :class:`UnstableRunError`.
 
 Neighbour list
 --------------
@@ -27,7 +31,8 @@ import warnings
 
 import numpy as np
 
-from granflow.errors import TimeStepError, TimeStepWarning
+from granflow.errors import TimeStepError, TimeStepWarning, UnstableRunError
+from granflow.h5md.layout import OUTSIDE_DRUM
 
 from . import _kernels as K
 from . import _neighbours as NB
@@ -52,7 +57,9 @@ __all__ = [
     "SimulationResult",
     "default_dt",
     "stability_limit",
+    "packing_limit",
     "TimeStepError",
+    "UnstableRunError",
     "TimeStepWarning",
 ]
 
@@ -142,12 +149,36 @@ def default_dt(scene: Scene) -> float:
     return min(tcs) * DT_FRACTION
 
 
-#: fraction of the one-contact limit above which a dense packing is warned (measured)
-DENSE_STABLE_FRACTION = 0.5
+#: fraction of the one-contact limit a packing is stable to (measured on a drum; the
+#: table is in docs/stability.rst): the refusal of the default ``dt_limit="packing"``
+DENSE_STABLE_FRACTION = 0.4
+#: what ``dt_limit`` may be: the packing limit (default) or the one-contact limit
+DT_LIMITS = ("packing", "contact")
 
 
-def check_dt(scene: Scene, dt: float) -> float:
-    """Validate a time step: refuse above the stability limit, warn when tc/dt < 20."""
+def packing_limit(scene: Scene) -> float:
+    """Largest time step a packing of the scene runs stably with [s]:
+    :data:`DENSE_STABLE_FRACTION` x :func:`stability_limit`.
+
+    A bead in several contacts oscillates faster than in one: measured on small drums
+    (110 and 329 beads, 0.5 s, four and three seeds; docs/stability.rst), the kinetic
+    energy stays that of the tc/50 run up to 0.45 x the one-contact limit and grows 10 to
+    40 fold from 0.5 x (329 beads) or 0.55 x (110 beads); at 1.0 x every run blows up
+    within 0.5 s. The limit keeps a margin below the deeper bed's 0.5 x.
+    """
+    return DENSE_STABLE_FRACTION * stability_limit(scene)
+
+
+def check_dt(scene: Scene, dt: float, dt_limit: str = "packing") -> float:
+    """Validate a time step: refuse above the stability limit, warn when tc/dt < 20.
+
+    ``dt_limit="packing"`` (default) refuses above :func:`packing_limit`;
+    ``dt_limit="contact"`` only above the one-contact :func:`stability_limit` (for studies
+    of isolated contacts: two-body collisions, a bead on a wall), with a warning above the
+    packing limit.
+    """
+    if dt_limit not in DT_LIMITS:
+        raise TimeStepError(f"dt_limit must be one of {DT_LIMITS}; got {dt_limit!r}")
     try:
         dt = float(dt)
     except (TypeError, ValueError):
@@ -155,19 +186,27 @@ def check_dt(scene: Scene, dt: float) -> float:
     if not (math.isfinite(dt) and dt > 0):
         raise TimeStepError(f"dt must be > 0 s; got {dt!r}")
     limit = stability_limit(scene)
+    dense = DENSE_STABLE_FRACTION * limit
     if dt > limit:
         raise TimeStepError(
             f"dt = {dt:.6g} s is above the stability limit {limit:.6g} s of the stiffest "
-            f"contact; use dt <= {limit:.6g} s (default tc/50 = {default_dt(scene):.6g} s)"
+            f"contact; use dt <= {dense:.6g} s, the limit of a packing (default tc/50 = "
+            f"{default_dt(scene):.6g} s)"
         )
-    if dt > DENSE_STABLE_FRACTION * limit:
-        # measured on the small drum (110 beads, 0.3 s, 2 seeds): kinetic energy within
-        # 30 % of the tc/50 run up to 0.5 x the one-contact limit, x100 to x1000 from 0.6 x
-        # (a bead in several contacts oscillates faster than in one)
-        warnings.warn(
+    if dt > dense:
+        text = (
             f"dt = {dt:.6g} s is {dt / limit:.2f} x the one-contact stability limit "
-            f"{limit:.6g} s; a dense packing blows up from about 0.6 x (measured on a drum: "
-            f"kinetic energy x100 and more). Use dt <= {DENSE_STABLE_FRACTION * limit:.6g} s",
+            f"{limit:.6g} s, above the limit of a packing {dense:.6g} s "
+            f"({DENSE_STABLE_FRACTION:g} x; measured on drums: the kinetic energy grows "
+            "tenfold and more from 0.5 x; docs/stability.rst)"
+        )
+        if dt_limit == "packing":
+            raise TimeStepError(
+                f"{text}; use dt <= {dense:.6g} s (default tc/50 = {default_dt(scene):.6g} "
+                's), or dt_limit="contact" for a study of isolated contacts'
+            )
+        warnings.warn(
+            f"{text}; a packing will blow up. Use dt <= {dense:.6g} s",
             TimeStepWarning,
             stacklevel=3,
         )
@@ -213,6 +252,10 @@ class Engine:
         Verlet skin [m]; default 0.1 x the largest bead diameter.
     state : dict, optional
         A checkpoint (:meth:`state`) to continue from instead of the scene's beads.
+    dt_limit : {"packing", "contact"}
+        Which stability limit ``dt`` is refused above (:func:`check_dt`): a packing's
+        (default, :func:`packing_limit`) or one contact's (:func:`stability_limit`, for
+        isolated contacts).
 
     Attributes
     ----------
@@ -290,13 +333,15 @@ class Engine:
         skin: float | None = None,
         state: dict | None = None,
         threads: int | None = None,
+        dt_limit: str = "packing",
     ):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
         self.scene = scene
         _threads.configure()  # (once per process, before numba's threads start)
         self.threads = _threads.check_threads(threads)
-        dt = check_dt(scene, default_dt(scene) if dt is None else dt)
+        dt = check_dt(scene, default_dt(scene) if dt is None else dt, dt_limit)
+        self.dt_limit = dt_limit
         dmax = 2.0 * float(scene.radii.max())
         self.skin = 0.1 * dmax if skin is None else float(skin)
         if not (math.isfinite(self.skin) and self.skin > 0):
@@ -407,6 +452,7 @@ class Engine:
             skin=float(self.skin),
             n_rebuilds=int(self.n_rebuilds),
             n_chunks=int(self.n_chunks),
+            dt_limit=str(self.dt_limit),
         )
         return st
 
@@ -582,17 +628,17 @@ class Engine:
             if not d2 <= half_skin2:
                 step = self.step_index + 1
                 if d2 != d2:  # NaN
-                    raise FloatingPointError(
+                    raise UnstableRunError(
                         f"the run became unstable at step {step} (t = {step * self.dt:.6g} s): "
                         f"positions are NaN; lower dt (now {self.dt:.4g} s)"
                     )
                 if not math.isfinite(d2):
-                    raise FloatingPointError(
+                    raise UnstableRunError(
                         f"the run became unstable at step {step} (t = {step * self.dt:.6g} s): "
                         "positions are no longer finite. The time step "
                         f"{self.dt:.4g} s is too large for the contacts of this packing "
-                        f"(one-contact limit {stability_limit(self.scene):.4g} s; dense "
-                        "packings need a margin): lower dt"
+                        f"(packing limit {packing_limit(self.scene):.4g} s) or the scene's "
+                        "speeds and gravity: lower dt"
                     )
                 self._rebuild()
                 d2 = 0.0
@@ -713,7 +759,7 @@ class Engine:
         else:
             shoulder = math.nan
         com = (self.mass[:, None] * xw).sum(0) / self.mass.sum()
-        return dict(
+        obs = dict(
             kinetic_energy=self.kinetic_energy(),
             contact_count=int(np.count_nonzero(self.touch)),
             wall_contact_count=int(
@@ -723,6 +769,16 @@ class Engine:
             shoulder=shoulder,
             centre_of_mass=com,
         )
+        if self.scene.drum is not None:
+            obs[OUTSIDE_DRUM] = self.outside_drum()
+        return obs
+
+    def outside_drum(self) -> int:
+        """Beads wholly outside the drum, or not finite (0 without a drum)."""
+        if self.scene.drum is None:
+            return 0
+        r = np.hypot(self.x[:, 0], self.x[:, 2])
+        return int(np.count_nonzero(~(r - self.rad <= self.drum_radius)))  # NaN counts
 
 
 # ---------------------------------------------------------------------- simulate
@@ -831,6 +887,15 @@ def _unsort(a: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 def _append(writer, engine: Engine, order: np.ndarray) -> None:
     """One frame and the checkpoint, in the scene's bead order (the engine steps ``order``)."""
+    bad = ~(np.isfinite(engine.x).all(axis=1) & np.isfinite(engine.v).all(axis=1))
+    if bad.any():
+        raise UnstableRunError(
+            f"{writer.path}: the run became unstable before step {engine.step_index} (t = "
+            f"{engine.time:.6g} s): {int(bad.sum())} beads have non-finite positions or "
+            f"velocities; dt = {engine.dt:.4g} s is too large for this scene (packing limit "
+            f"{packing_limit(engine.scene):.4g} s) or its speeds and gravity are: lower them; "
+            f"the file holds the {writer.n_frames} frames before"
+        )
     pairs, pf, pb = engine.contacts()
     pairs = order[pairs]
     flip = pairs[:, 0] > pairs[:, 1]  # keep alpha < beta: swap, and turn force and branch
@@ -843,6 +908,10 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
     wb = order[wb]
     rank = np.lexsort((wid, wb))
     wb, wid, wf, wbr = wb[rank], wid[rank], wf[rank], wbr[rank]
+    obs = engine.observables()
+    names = writer.observable_names
+    if names is not None and OUTSIDE_DRUM not in names:
+        obs.pop(OUTSIDE_DRUM, None)  # resuming a run begun before the count was recorded
     writer.append(
         engine.step_index,
         engine.time,
@@ -857,7 +926,7 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
         wall_id=wid,
         wall_force=wf,
         wall_branch=wbr,
-        observables=engine.observables(),
+        observables=obs,
     )
     state = engine.state()
     state["order"] = order
@@ -872,12 +941,12 @@ _ASSUMED_RATE = 1e7
 
 
 def _check_escaped(writer, engine: Engine) -> None:
-    """Warn once per run when beads have left the drum (the integration blew up)."""
+    """Warn once per run when beads have left the drum (the integration blew up); every
+    frame records their count (observable ``beads_outside_drum``)."""
     drum = engine.scene.drum
     if drum is None or getattr(writer, "_warned_escaped", False):
         return
-    r = np.hypot(engine.x[:, 0], engine.x[:, 2])
-    outside = int(np.count_nonzero(~(r - engine.rad <= drum.radius)))  # NaN counts
+    outside = engine.outside_drum()
     if outside:
         writer._warned_escaped = True
         from granflow.errors import EscapedBeadsWarning
@@ -891,6 +960,33 @@ def _check_escaped(writer, engine: Engine) -> None:
             EscapedBeadsWarning,
             stacklevel=3,
         )
+
+
+#: Froude number above which a drum run is warned (the bed centrifuges)
+CENTRIFUGE_FROUDE = 1.0
+
+
+def _check_froude(scene: Scene, path) -> None:
+    """Warn when the drum turns fast enough to centrifuge the bed (Froude number > 1)."""
+    fr = scene.froude
+    if fr > CENTRIFUGE_FROUDE:
+        from granflow.errors import CentrifugeWarning
+
+        warnings.warn(
+            f"{path}: the drum's Froude number omega^2 R / g = {fr:.3g} is above 1 (rpm "
+            f"{scene.drum.rpm:g}, R = {scene.drum.radius:g} m): the wall can hold beads "
+            "against gravity all the way round; the bed slips, cataracts or centrifuges "
+            "into a ring (measured: docs/stability.rst). The run is valid, but it has no "
+            "flowing layer (the flow features refuse it); for one, turn the drum below "
+            f"{_rpm_at_froude(scene, 1.0):.4g} rpm",
+            CentrifugeWarning,
+            stacklevel=3,
+        )
+
+
+def _rpm_at_froude(scene: Scene, fr: float) -> float:
+    g = float(np.linalg.norm(scene.gravity))
+    return math.sqrt(fr * g / scene.drum.radius) * 60.0 / (2.0 * math.pi)
 
 
 def simulate(
@@ -907,6 +1003,7 @@ def simulate(
     overwrite: bool = False,
     compression=None,
     sort_beads: bool = True,
+    dt_limit: str = "packing",
 ) -> SimulationResult:
     """Run a scene and write its H5MD trajectory (layout: ``docs/h5md.rst``).
 
@@ -925,9 +1022,9 @@ def simulate(
         Simulated time of the whole run [s], from the scene's start (with ``resume``, the
         total to reach, not the extra time).
     dt : float, optional
-        Time step [s]; default ``tc_min / 50``. Refused above the stability limit
-        (:class:`TimeStepError`); warned below tc/20 (:class:`TimeStepWarning`). Ignored
-        with ``resume`` (the file's dt is used).
+        Time step [s]; default ``tc_min / 50``. Refused above the stability limit of a
+        packing, :func:`packing_limit` (:class:`TimeStepError`); warned below tc/20
+        (:class:`TimeStepWarning`). Ignored with ``resume`` (the file's dt is used).
     snapshot_every : int
         Steps between frames (with ``resume``, the run's own value is used).
     resume : bool
@@ -944,6 +1041,9 @@ def simulate(
         Replace an existing file.
     compression : optional
         The writer's compression choice (default: the writer's).
+    dt_limit : {"packing", "contact"}
+        ``"contact"`` accepts dt up to the one-contact :func:`stability_limit` (isolated
+        contacts only; a packing blows up there). Kept in the checkpoint for ``resume``.
     sort_beads : bool
         Step the beads in cell order (:func:`cell_order`) for memory locality; frames are
         written in the scene's order either way.
@@ -951,6 +1051,12 @@ def simulate(
     Returns
     -------
     SimulationResult
+
+    Raises
+    ------
+    UnstableRunError
+        (a :class:`TimeStepError` and a ``FloatingPointError``) When the integration blows
+        up; the file keeps every frame before.
 
     Examples
     --------
@@ -989,8 +1095,14 @@ def simulate(
             scene = Scene.from_json(writer.scene_json)
             state = writer.checkpoint
             order = np.asarray(state.get("order", np.arange(scene.n_beads)), dtype=np.int64)
+            # (a run from before dt_limit was checked against the one-contact limit)
+            limit = state.get("dt_limit", "contact")
             engine = Engine(
-                _permuted(scene, order), float(state["dt"]), state=state, threads=threads
+                _permuted(scene, order),
+                float(state["dt"]),
+                state=state,
+                threads=threads,
+                dt_limit=limit if isinstance(limit, str) else limit.decode(),
             )
             params = getattr(writer, "parameters", None) or {}
             snapshot_every = int(params.get("snapshot_every", snapshot_every))
@@ -999,8 +1111,9 @@ def simulate(
             writer.close()
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
+    _check_froude(scene, path)
     order = cell_order(scene, skin) if sort_beads else np.arange(scene.n_beads, dtype=np.int64)
-    engine = Engine(_permuted(scene, order), dt, skin=skin, threads=threads)
+    engine = Engine(_permuted(scene, order), dt, skin=skin, threads=threads, dt_limit=dt_limit)
     # box edges: the drum's x and z extent and the period (else the beads' extent per frame)
     box = None
     if scene.drum is not None and scene.period is not None:
@@ -1073,14 +1186,19 @@ def _run(
             n = min(to_snap, total - engine.step_index, chunk)
             try:
                 engine.step(n)
+            except UnstableRunError as exc:
+                raise UnstableRunError(
+                    f"{writer.path}: {exc}; the file holds the {writer.n_frames} frames before"
+                ) from None
             except (ValueError, OverflowError, MemoryError) as exc:
                 # huge but finite positions break the neighbour grid ("negative dimensions
                 # not allowed"): the run blew up; the file holds the frames before
-                raise FloatingPointError(
-                    f"the run became unstable near step {engine.step_index} (t = "
-                    f"{engine.time:.6g} s): {exc}. dt = {engine.dt:.4g} s is too large for "
-                    f"this scene (one-contact limit {stability_limit(engine.scene):.4g} s): "
-                    f"lower dt; {writer.path} holds the frames before"
+                raise UnstableRunError(
+                    f"{writer.path}: the run became unstable near step {engine.step_index} (t "
+                    f"= {engine.time:.6g} s): {exc}. dt = {engine.dt:.4g} s is too large for "
+                    f"this scene (packing limit {packing_limit(engine.scene):.4g} s) or its "
+                    f"speeds and gravity are: lower them; the file holds the "
+                    f"{writer.n_frames} frames before"
                 ) from exc
             if engine.step_index % snapshot_every == 0 or engine.step_index == total:
                 _append(writer, engine, order)

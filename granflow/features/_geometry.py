@@ -176,6 +176,7 @@ def steady_field(
     d = _attr(ds, "bead_diameter", bead_diameter, who)
     grav = ds.attrs.get("gravity", None)
     g = float(np.linalg.norm(np.asarray(grav, dtype=float))) if grav is not None else 9.81
+    _refuse_fast_drum(ds, R, g, grav is not None, who)
     x = np.asarray(ds["x"].values, dtype=float)
     z = np.asarray(ds["z"].values, dtype=float)
 
@@ -248,6 +249,36 @@ def steady_field(
         bead_diameter=d,
         gravity=g,
     )
+
+
+#: above this Froude number the bed has no flowing layer (docs/stability.rst)
+MAX_FROUDE = 1.0
+
+
+def _refuse_fast_drum(ds: xr.Dataset, R: float, g: float, known_g: bool, who: str) -> None:
+    """A drum above Froude number 1 (``omega^2 R / g``) has no flowing layer to measure.
+
+    Above 1 the wall can hold beads against gravity all the way round: the regime maps put
+    cataracting and centrifuging there, not the rolling layer the features fit. Measured
+    on the small drum (docs/stability.rst): the bed slips on the wall at Froude 1-1.5, is
+    thrown across the drum at 3 and turns as a solid ring from 6.
+    """
+    rpm = ds.attrs.get("drum_rpm")
+    if rpm is None or not known_g or not g > 0:
+        return
+    try:
+        rpm = float(rpm)
+    except (TypeError, ValueError):
+        return
+    fr = (rpm * 2.0 * np.pi / 60.0) ** 2 * R / g
+    if fr > MAX_FROUDE:
+        below = np.sqrt(MAX_FROUDE * g / R) * 60.0 / (2.0 * np.pi)
+        raise FeatureError(
+            f"{who}: the drum's Froude number omega^2 R / g = {fr:.3g} is above 1 ({rpm:g} "
+            f"rpm, R = {R:g} m): the bed slips, cataracts or centrifuges into a ring; it "
+            "has no flowing layer or free surface to measure (docs/stability.rst); the "
+            f"flow features need a run below {below:.4g} rpm"
+        )
 
 
 def bilinear(

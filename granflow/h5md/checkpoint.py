@@ -31,6 +31,7 @@ __all__ = [
     "point_link",
     "check_state",
     "usable_slot",
+    "check_other_slot",
     "discard_newest",
 ]
 
@@ -117,8 +118,13 @@ def complete_slots(f: h5py.File) -> list[tuple[int, str]]:
     """(step, slot path) of the checkpoint slots whose data was fully written, oldest first."""
     slots = []
     for slot in CHECKPOINT_SLOTS:
-        if slot in f and bool(f[slot].attrs.get("complete", False)):
-            slots.append((int(f[slot].attrs["checkpoint_step"]), slot))
+        try:
+            if slot in f and bool(f[slot].attrs.get("complete", False)):
+                slots.append((int(f[slot].attrs["checkpoint_step"]), slot))
+        except (KeyError, OSError, RuntimeError, ValueError):
+            # a slot whose write was cut off by a full disk, its header past the end of
+            # the file ("addr overflow"): not complete; the other slot is the checkpoint
+            continue
     return sorted(slots)
 
 
@@ -267,6 +273,29 @@ def _n_beads(f: h5py.File) -> int:
         raise TrajectoryFormatError(
             f"{f.filename}: lacks {PARTICLES}/radius ({exc}); the file is damaged"
         ) from None
+
+
+def check_other_slot(f: h5py.File, path, slot_path: str) -> None:
+    """Refuse to resume a file whose other slot (the next checkpoint's) cannot be opened.
+
+    A write cut off by a full disk the writer did not foresee can leave that slot's header
+    past the end of the file ("addr overflow"): HDF5 can neither rewrite nor delete it, so
+    the run cannot go on in this file, although its frames and its checkpoint read.
+    """
+    for other in CHECKPOINT_SLOTS:
+        if other == slot_path:
+            continue
+        try:
+            if other in f:
+                f[other].attrs.get("complete", False)
+        except (KeyError, OSError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(
+                f"{path}: {other} was cut off by a full disk ({exc}); HDF5 cannot rewrite it, "
+                f"so the run cannot continue in this file (its frames and the checkpoint "
+                f"{slot_path} read). Fix: continue from its last frame into a new file, "
+                f"granflow simulate --from-run {path} -o NEW.h5 (not bit-identical), or "
+                "start again with --overwrite"
+            ) from None
 
 
 def usable_slot(f: h5py.File, path) -> tuple[int, str, dict[str, Any]]:

@@ -45,6 +45,8 @@ __all__ = [
     "OBSERVABLE_UNITS",
     "OBSERVABLE_SHAPES",
     "REQUIRED_OBSERVABLES",
+    "OUTSIDE_DRUM",
+    "OPTIONAL_OBSERVABLE_UNITS",
     "PARAMETERS",
     "SCENE",
     "CHECKPOINT_ROOT",
@@ -155,6 +157,11 @@ OBSERVABLE_UNITS: dict[str, str] = {
     "centre_of_mass": "m",
 }
 REQUIRED_OBSERVABLES = tuple(OBSERVABLE_UNITS)
+#: beads wholly outside the drum (or not finite) at the snapshot: written by drum runs;
+#: nonzero means the integration blew up or the scene drove beads through the wall
+OUTSIDE_DRUM = "beads_outside_drum"
+#: units of the observables some runs carry (drum runs: :data:`OUTSIDE_DRUM`)
+OPTIONAL_OBSERVABLE_UNITS: dict[str, str] = {OUTSIDE_DRUM: "1"}
 #: shape of one snapshot's value of the non-scalar standard observables
 OBSERVABLE_SHAPES: dict[str, tuple[int, ...]] = {"centre_of_mass": (3,)}
 

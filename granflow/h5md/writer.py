@@ -87,6 +87,7 @@ from .layout import (
     OBSERVABLE_SHAPES,
     OBSERVABLE_UNITS,
     OBSERVABLES,
+    OPTIONAL_OBSERVABLE_UNITS,
     PARAMETERS,
     PARTICLES,
     REQUIRED_OBSERVABLES,
@@ -362,7 +363,7 @@ class TrajectoryWriter:
         self._box_edges = box_edges
         self._radius = radius
         self._filters = _compression_kwargs(compression)
-        self._observable_units = dict(OBSERVABLE_UNITS)
+        self._observable_units = {**OBSERVABLE_UNITS, **OPTIONAL_OBSERVABLE_UNITS}
         self._observable_units.update(observable_units or {})
         self.scene_json = scene_json
         self.parameters = {**_ANNOTATIONS.get(), **dict(parameters)}
@@ -965,6 +966,7 @@ class TrajectoryWriter:
 
         # validated before any kernel sees it (issue 14 row 7)
         cstep, slot_path, state = _checkpoint.usable_slot(f, path)
+        _checkpoint.check_other_slot(f, path, slot_path)
         steps = self._series_step[0][()]
         keep = int(np.searchsorted(steps, cstep, side="right"))
         if keep == 0 or steps[keep - 1] != cstep:
@@ -1121,6 +1123,11 @@ class TrajectoryWriter:
                 self._abandon()
                 raise
             self._file.close()
+
+    @property
+    def observable_names(self) -> tuple[str, ...] | None:
+        """The observables every snapshot of this file carries (None before the first)."""
+        return self._observable_names
 
     @property
     def closed(self) -> bool:

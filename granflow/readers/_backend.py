@@ -39,6 +39,7 @@ from granflow.errors import (
 )
 from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
 from granflow.h5md import H5MDSource, is_h5md
+from granflow.h5md.layout import OUTSIDE_DRUM
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
 
@@ -244,6 +245,7 @@ class FieldSource:
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
         self._note_escaped(drum=self.parameters.get("drum_radius") is not None and extent is None)
+        self._note_froude()
         if src.n_frames == 0:
             self.notes.append(
                 "frames: the file has no committed frame yet (a run that has "
@@ -268,9 +270,13 @@ class FieldSource:
     def _note_escaped(self, drum: bool) -> None:
         """Note (and, on a drum grid, warn about) beads of the last frame outside the grid.
 
-        The binning drops them silently; beads outside a drum mean the run blew up.
+        The binning drops them silently; beads outside a drum mean the run blew up. A run
+        that recorded its count of beads outside the drum (observable
+        ``beads_outside_drum``) is noted from that count over the frames opened.
         """
         if not len(self.frames):
+            return
+        if self._note_recorded_escapes(drum):
             return
         t = int(self.frames[-1])
         try:
@@ -305,6 +311,51 @@ class FieldSource:
                 EscapedBeadsWarning,
                 stacklevel=5,
             )
+
+    def _note_froude(self) -> None:
+        """Note a drum above Froude number 1: its bed cataracts or centrifuges."""
+        p = self.parameters
+        try:
+            rpm, R = float(p["drum_rpm"]), float(p["drum_radius"])
+            g = float(np.linalg.norm(np.asarray(p["gravity"], dtype=float)))
+        except (KeyError, TypeError, ValueError):
+            return
+        if g > 0 and (rpm * 2.0 * math.pi / 60.0) ** 2 * R / g > 1.0:
+            fr = (rpm * 2.0 * math.pi / 60.0) ** 2 * R / g
+            self.notes.append(
+                f"Froude number: omega^2 R / g = {fr:.3g} is above 1 ({rpm:g} rpm): the bed "
+                "slips, cataracts or centrifuges; it has no flowing layer (the flow "
+                "features refuse it; docs/stability.rst)."
+            )
+
+    def _note_recorded_escapes(self, drum: bool) -> bool:
+        """Note the recorded count of beads outside the drum; whether it noted any."""
+        series = getattr(self.source, "observables", {}).get(OUTSIDE_DRUM)
+        if series is None:
+            return False
+        try:
+            counts = np.asarray(series[: self.source.n_frames], dtype=np.float64)[self.frames]
+        except (OSError, ValueError, TypeError, IndexError):
+            return False
+        bad = np.flatnonzero(~(counts == 0))  # NaN counts as bad
+        if not bad.size:
+            return False
+        first = int(self.frames[bad[0]])
+        worst = int(np.nanmax(counts)) if np.isfinite(counts).any() else -1
+        text = (
+            f"beads outside the drum: the run recorded up to {worst} of "
+            f"{self.source.n_atoms} beads outside the drum ({bad.size} of {len(counts)} "
+            f"frames, first frame {first}, /observables/{OUTSIDE_DRUM}); they lie outside "
+            "the bin grid and are not counted in the fields"
+        )
+        self.notes.append(text + ".")
+        warnings.warn(
+            f"{self.path}: {text}; the run blew up (lower dt) or its scene drove beads "
+            "through the wall",
+            EscapedBeadsWarning,
+            stacklevel=6,
+        )
+        return True
 
     def _period(self):
         src = self.source

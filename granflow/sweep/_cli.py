@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import sys
 from typing import Any
 
 from granflow.errors import SweepError
@@ -80,8 +81,11 @@ def _command(args: argparse.Namespace) -> int:
             threads=args.threads,
         )
     except (SweepError, ValueError, FileNotFoundError) as exc:
-        print(f"granflow sweep: error: {exc}")
-        return 1
+        # a refusal, like every other command's: one line on stderr, exit status 2
+        text = str(exc).strip()
+        msg = text.splitlines()[0] if text else type(exc).__name__
+        print(f"granflow sweep: error: {msg}", file=sys.stderr)
+        return 2
     print(
         f"{len(res.rpm)} speeds x {len(res.seeds)} seed(s) in {res.seconds:.1f} s "
         f"({len(res.reused)} run files reused)"

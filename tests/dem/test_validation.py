@@ -82,7 +82,11 @@ def test_dt_above_stability_limit():
     # tc = 1e-4 s, en = 0.56: w0 = sqrt(pi^2 + ln^2 0.56)/tc, zeta = -ln(0.56)/(w0 tc)
     assert 2e-5 < limit < 1e-4 / np.pi * 2
     with pytest.raises(TimeStepError, match=r"is above the stability limit .* use dt <= "):
-        gf.dem.Engine(s, dt=1.01 * limit)
+        gf.dem.Engine(s, dt=1.01 * limit, dt_limit="contact")
+    # a packing's limit, 0.4 x, is the default refusal (measured: docs/stability.rst)
+    assert gf.dem.packing_limit(s) == pytest.approx(0.4 * limit, rel=1e-12)
+    with pytest.raises(TimeStepError, match=r"above the limit of a packing .* dt_limit="):
+        gf.dem.Engine(s, dt=0.5 * limit)
     with pytest.warns(
         TimeStepWarning, match=r"resolves the contact duration tc = 0.0001 s with only 10.0 steps"
     ):
@@ -115,9 +119,11 @@ def test_stability_limit_is_real():
     assert limit == pytest.approx(2 / w0, rel=1e-12)  # undamped: 2/w0
 
     def amplitude(factor):
+        # one bead on one wall: a single contact, whose limit is the one-contact limit
+        # (dt_limit="contact"); the default refuses above 0.4 x of it, a packing's limit
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TimeStepWarning)
-            e = gf.dem.Engine(s, dt=0.9 * limit)
+            e = gf.dem.Engine(s, dt=0.9 * limit, dt_limit="contact")
         e.dt = factor * limit  # bypass the check, to show what it protects against
         worst = 0.0
         for _ in range(60):
@@ -149,5 +155,7 @@ def test_blow_up_is_reported_not_propagated():
         warnings.simplefilter("ignore", TimeStepWarning)
         e = gf.dem.Engine(s, dt=1e-5)
     e.v[0, 0] = np.nan  # what an explosion leaves behind
-    with pytest.raises(FloatingPointError, match=r"the run became unstable at step 1 .* lower dt"):
+    with pytest.raises(
+        gf.dem.UnstableRunError, match=r"the run became unstable at step 1 .* lower dt"
+    ):
         e.step(5)

@@ -328,3 +328,14 @@ def test_scaled_reference_drum_at_35_rpm(tmp_path):
     sl = feat.slices(ds, free=fs, equilibrium=es)
     assert np.sum(sl.resolved) >= 10  # a thin layer at the ends is marked, not measured
     assert np.all(sl.flux.where(sl.resolved, drop=True) > 0)
+
+
+def test_the_flow_features_refuse_a_drum_above_froude_1():
+    """Issue 12 item 4: above Froude 1 the bed has no flowing layer (docs/stability.rst)."""
+    ok, _ = drum(rpm=70)  # Froude 0.82 in the 0.3 m synthetic drum
+    feat.free_surface(ok)
+    fast, _ = drum(rpm=100)  # Froude 1.68
+    with pytest.raises(FeatureError, match=r"Froude number .* 1.68 .* below 77.\d+ rpm"):
+        feat.free_surface(fast)
+    with pytest.raises(FeatureError, match=r"slices: the drum's Froude number"):
+        feat.slices(fast)

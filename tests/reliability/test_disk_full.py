@@ -148,3 +148,25 @@ def test_an_unforeseen_enospc_exits_without_a_signal(small_disk):
     assert cli.stderr.count("\n") == 1 and "no space left on device" in cli.stderr
     with gf.open(path) as ds:  # the committed frames stay readable
         assert ds.sizes["time"] == n_frames(path) >= 1
+    # with room again: the run continues in the file, or (when the cut-off write left a
+    # slot HDF5 cannot rewrite) says so in one line, and continues from its last frame
+    subprocess.run(["mount", "-o", "remount,size=4m", str(small_disk)], check=True)
+    cli = subprocess.run(
+        [sys.executable, "-m", "granflow.cli", "simulate", "--resume", str(path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=300,
+    )
+    if cli.returncode:
+        assert cli.returncode == 2 and cli.stderr.count("\n") == 1, cli.stderr
+        assert "--from-run" in cli.stderr
+        new = small_disk / "new.h5"
+        cli = subprocess.run(
+            [sys.executable, "-m", "granflow.cli", "simulate", "--from-run", str(path), "-o",
+             str(new), "--duration", "0.002", "--snapshot-every", "500", "--no-progress"],
+            capture_output=True, text=True, env=env(), timeout=300,
+        )  # fmt: skip
+        assert cli.returncode == 0, cli.stderr
+    else:
+        assert abs(float(gf.open(path).time[-1]) - 0.02) < 1e-6
