@@ -9,8 +9,8 @@ study used tc/81). A dt above the
 stability limit of one contact, ``dt_max = 2 (sqrt(1 + zeta^2) - zeta) / w0`` (central
 differences with damping ratio ``zeta``, natural frequency ``w0 = sqrt(k/m)``, over the
 normal and tangential springs of every contact type), is always refused; a packing
-(a bead in several contacts oscillates faster) loses energy conservation from about
-0.5 x that limit (measured on drums, ``docs/stability.rst``), so by default dt is refused
+(a bead in several contacts oscillates faster) loses energy conservation from 0.45-0.55 x
+that limit (measured on drums, ``docs/stability.rst``), so by default dt is refused
 above :func:`packing_limit` = 0.4 x; ``dt_limit="contact"`` allows up to the one-contact
 limit for studies of isolated contacts. A dt with ``tc/dt < 20`` gets a warning (errors
 above ~1 %). A run that blows up anyway stops with :class:`UnstableRunError`.
@@ -160,11 +160,11 @@ def packing_limit(scene: Scene) -> float:
     """Largest time step a packing of the scene runs stably with [s]:
     :data:`DENSE_STABLE_FRACTION` x :func:`stability_limit`.
 
-    A bead in several contacts oscillates faster than in one: measured on small drums
-    (110 and 329 beads, 0.5 s, four and three seeds; docs/stability.rst), the kinetic
-    energy stays that of the tc/50 run up to 0.45 x the one-contact limit and grows 10 to
-    40 fold from 0.5 x (329 beads) or 0.55 x (110 beads); at 1.0 x every run blows up
-    within 0.5 s. The limit keeps a margin below the deeper bed's 0.5 x.
+    A bead in several contacts oscillates faster than in one: measured on drums of 110,
+    329 and 3660 beads (two to four seeds; docs/stability.rst), the kinetic energy stays
+    that of the tc/50 run up to 0.4 x the one-contact limit in every run and grows 3 to
+    100 fold from 0.45 x (3660 beads), 0.5 x (329) or 0.55 x (110); at 1.0 x every run
+    blows up within 0.5 s.
     """
     return DENSE_STABLE_FRACTION * stability_limit(scene)
 
@@ -198,7 +198,7 @@ def check_dt(scene: Scene, dt: float, dt_limit: str = "packing") -> float:
             f"dt = {dt:.6g} s is {dt / limit:.2f} x the one-contact stability limit "
             f"{limit:.6g} s, above the limit of a packing {dense:.6g} s "
             f"({DENSE_STABLE_FRACTION:g} x; measured on drums: the kinetic energy grows "
-            "tenfold and more from 0.5 x; docs/stability.rst)"
+            "3 to 100 fold from 0.45-0.55 x; docs/stability.rst)"
         )
         if dt_limit == "packing":
             raise TimeStepError(
