@@ -7,6 +7,9 @@ measures, per run, the outcomes a researcher publishes (repose angles, flowing l
 seconds per simulated second). :func:`error_in_noise` compares each cell with the
 reference (stiffest tc, smallest dt) in units of the seed-to-seed noise;
 :func:`plot_pareto` draws cost against error; :func:`format_table` prints it.
+:func:`physics` runs one cell of it with each physics option of :data:`MODELS`
+(no-tension, frictionless beads and wall, frictionless beads, frictionless wall) and
+:func:`physics_error` compares each with the reference scene in the same units.
 See :doc:`/accuracy`.
 """
 
@@ -21,14 +24,33 @@ from ._accuracy import (
     plan_accuracy,
 )
 from ._cli import add_parser
+from ._models import MODELS, model_options
 from ._error import error_in_noise, speedup
 from ._outcomes import INTERVALS, OUTCOMES, analyse_run
+from ._physics import (
+    PHYSICS_MANIFEST,
+    PHYSICS_OUTCOMES,
+    PHYSICS_RESULTS,
+    bed_rotation,
+    physics,
+    physics_error,
+    plan_physics,
+)
 from ._plot import plot_pareto
 from ._table import format_table
 
 __all__ = [
     "accuracy",
     "plan_accuracy",
+    "physics",
+    "plan_physics",
+    "physics_error",
+    "bed_rotation",
+    "MODELS",
+    "model_options",
+    "PHYSICS_OUTCOMES",
+    "PHYSICS_RESULTS",
+    "PHYSICS_MANIFEST",
     "AccuracyRun",
     "analyse_run",
     "error_in_noise",

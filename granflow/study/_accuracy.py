@@ -87,6 +87,8 @@ class AccuracyRun:
     duration: float
     frame_interval: float
     bin_size: float
+    #: the physics option of :data:`granflow.study.MODELS` (``granflow study physics``)
+    model: str = "reference"
 
     @property
     def dt(self) -> float:
@@ -179,7 +181,14 @@ def _scene(run: AccuracyRun):
     import granflow as gf
     from granflow.dem import GLASS, STEEL
 
+    from ._models import model_options
+
     D = run.diameter_ratio * run.bead_diameter
+    options = model_options(
+        run.model,
+        dataclasses.replace(GLASS, contact_duration=run.tc),
+        dataclasses.replace(STEEL, contact_duration=run.tc),
+    )
     return gf.Scene.drum(
         rpm=run.rpm,
         drum_diameter=D,
@@ -187,8 +196,7 @@ def _scene(run: AccuracyRun):
         bead_diameter=run.bead_diameter,
         fill=run.fill,
         seed=run.seed,
-        material=dataclasses.replace(GLASS, contact_duration=run.tc),
-        drum_material=dataclasses.replace(STEEL, contact_duration=run.tc),
+        **options,
     )
 
 
@@ -534,8 +542,28 @@ def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
 
 
 def _execute(
-    ds, todo, results_path, *, scheduler, workers, threads, progress, t0, done, n_all
+    ds,
+    todo,
+    results_path,
+    *,
+    scheduler,
+    workers,
+    threads,
+    progress,
+    t0,
+    done,
+    n_all,
+    task=None,
+    store=None,
+    extra_outcomes=(),
 ) -> None:
+    """Run ``todo`` on dask, storing each result in ``ds`` and saving after each.
+
+    ``task(run, threads)`` makes and measures one run (default :func:`_run_task`),
+    ``store(ds, run, result)`` writes it in the Dataset (default :func:`_store`);
+    ``extra_outcomes`` are the outcomes beyond :data:`OUTCOMES` that a lost task leaves
+    NaN with its reason (``granflow study physics``).
+    """
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -559,12 +587,12 @@ def _execute(
         order = sorted(todo, key=lambda r: -r.dt_ratio / r.tc * r.diameter_ratio**2)
         futures = {
             client.submit(
-                _run_task,
+                task or _run_task,
                 r,
                 threads,
                 pure=False,
-                key=f"accuracy-D{_tag(r.diameter_ratio)}-tc{_tag(r.tc)}-"
-                f"dt{_tag(r.dt_ratio)}-seed{r.seed}",
+                key=f"{'accuracy' if r.model == 'reference' else r.model}-"
+                f"D{_tag(r.diameter_ratio)}-tc{_tag(r.tc)}-dt{_tag(r.dt_ratio)}-seed{r.seed}",
             ): r
             for r in order
         }
@@ -574,8 +602,9 @@ def _execute(
                 result = fut.result()
             except Exception as exc:  # noqa: BLE001 - a lost worker: NaN with the reason
                 why = f"task failed: {type(exc).__name__}: {exc}"
-                result = {"values": {}, "reasons": {n: why for n in OUTCOMES}}
-            _store(ds, r, result)
+                names = list(OUTCOMES) + list(extra_outcomes)
+                result = {"values": {}, "reasons": {n: why for n in names}}
+            (store or _store)(ds, r, result)
             _save(ds, results_path)  # after every run: a kill loses at most the runs in flight
             done += 1
             if progress:
@@ -583,8 +612,9 @@ def _execute(
                 note = f"; NaN: {', '.join(failed)}" if failed else ""
                 rep = result["values"].get("repose_ellipse", math.nan)
                 cost = result["values"].get("cpu_per_second", math.nan)
+                model = "" if r.model == "reference" else f"{r.model} "
                 print(
-                    f"[{_time.perf_counter() - t0:7.1f} s] {done}/{n_all} D/d={r.diameter_ratio:g} "
+                    f"[{_time.perf_counter() - t0:7.1f} s] {done}/{n_all} {model}D/d={r.diameter_ratio:g} "
                     f"tc={r.tc:g} s dt=tc/{r.dt_ratio:g} seed {r.seed}: repose "
                     f"{rep:.2f}°, {cost:.1f} CPU s per s{note}",
                     flush=True,
