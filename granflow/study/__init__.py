@@ -37,7 +37,7 @@ from ._physics import (
     plan_physics,
 )
 from ._plot import plot_pareto
-from ._table import format_table
+from ._table import format_physics_table, format_table
 
 __all__ = [
     "accuracy",
@@ -57,6 +57,7 @@ __all__ = [
     "speedup",
     "plot_pareto",
     "format_table",
+    "format_physics_table",
     "OUTCOMES",
     "INTERVALS",
     "RESULTS",

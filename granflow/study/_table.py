@@ -1,13 +1,15 @@
-"""The accuracy study as a text table (reStructuredText grid)."""
+"""The accuracy and physics studies as text tables (reStructuredText grids)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import xarray as xr
 
 from ._error import error_in_noise, speedup
 
-__all__ = ["format_table"]
+__all__ = ["format_table", "format_physics_table"]
 
 # (outcome, header, scale, format)
 _COLUMNS = [
@@ -92,3 +94,70 @@ def format_table(ds: xr.Dataset, diameter_ratio: float | None = None) -> str:
             text += [fmt_row(row), line]
         blocks.append("\n".join(text))
     return "\n\n".join(blocks)
+
+
+# the physics study: the atlas's columns and the bed's rotation
+_PHYSICS_COLUMNS = _COLUMNS + [
+    ("bed_rotation", "L/L_solid", 1.0, "{:.2f}"),
+    ("mean_spin", "|ω| (rad/s)", 1.0, "{:.1f}"),
+]
+
+
+def format_physics_table(ds: xr.Dataset) -> str:
+    """The physics study as a table: each model's means, changes in noise units, cost.
+
+    Each entry is ``mean (change / σ)`` with σ the seed noise pooled from the model and
+    the reference (:func:`granflow.study.physics_error`); ``*`` marks a change outside
+    the noise. The cost column gives the mean CPU seconds per simulated second and the
+    range over the seeds; the speed-up is the reference's mean cost over the model's.
+    The last row is the reference's own seed standard deviation.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of :func:`granflow.study.physics`.
+
+    Returns
+    -------
+    str
+    """
+    from ._physics import physics_error
+
+    names = [c[0] for c in _PHYSICS_COLUMNS if c[0] in ds]
+    cols = [c for c in _PHYSICS_COLUMNS if c[0] in names]
+    err = physics_error(ds, names)
+    header = ["model"] + [c[1] for c in cols] + ["CPU s/s (range)", "speed-up"]
+    rows = []
+    for m in ds["model"].values:
+        row = [str(m)]
+        for name, _, scale, fmt in cols:
+            e = err.sel(outcome=name, model=m)
+            z = float(e["error_noise"]) if m != "reference" else math.nan
+            row.append(_cell(float(e["mean"]), z, bool(e["free"]), fmt, scale))
+        c, lo, hi = (float(err[k].sel(model=m)) for k in ("cost", "cost_low", "cost_high"))
+        s = float(err["speedup"].sel(model=m))
+        row += [
+            f"{c:.1f} ({lo:.1f}–{hi:.1f})" if np.isfinite(c) else "n/a",
+            f"{s:.2f}×" if np.isfinite(s) else "n/a",
+        ]
+        rows.append(row)
+    noise = ["σ (reference)"]
+    for name, _, scale, fmt in cols:
+        sg = float(err["spread"].sel(outcome=name, model="reference"))
+        noise.append(fmt.format(sg * scale) if np.isfinite(sg) else "n/a")
+    rows.append(noise + ["", ""])
+    widths = [max(len(x[k]) for x in [header] + rows) for k in range(len(header))]
+    line = "+" + "+".join("-" * (w + 2) for w in widths) + "+"
+    head = "+" + "+".join("=" * (w + 2) for w in widths) + "+"
+
+    def fmt_row(cells):
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"
+
+    title = (
+        f"D/d = {float(ds['diameter_ratio']):g}, tc = {float(ds['tc']):g} s, "
+        f"dt = tc/{float(ds['dt_ratio']):g}, {ds.sizes['seed']} seeds"
+    )
+    text = [title, "", line, fmt_row(header), head]
+    for row in rows:
+        text += [fmt_row(row), line]
+    return "\n".join(text)
