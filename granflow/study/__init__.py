@@ -24,8 +24,8 @@ from ._accuracy import (
     plan_accuracy,
 )
 from ._cli import add_parser
-from ._models import MODELS, model_options
 from ._error import error_in_noise, speedup
+from ._models import MODELS, model_options
 from ._outcomes import INTERVALS, OUTCOMES, analyse_run
 from ._physics import (
     PHYSICS_MANIFEST,
