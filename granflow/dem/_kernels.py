@@ -665,6 +665,25 @@ def _end_wall_contact(slot, hist, touch, rot):
         hist[slot, 2] = 0.0
 
 
+@njit(cache=True)
+def drum_shell(x, rad, radius, margin, touch):
+    """The beads that can touch the drum (inner radius ``radius``) while no bead moves more
+    than ``margin`` from ``x``, and those flagged (``touch``): :func:`finish` visits only
+    these for drum contacts (the others do nothing there: the same results, bit for bit).
+    Built with the neighbour list at ``x`` with ``margin`` = the skin (a bead moves at most
+    half the skin before the next rebuild; from a checkpoint's ``x``, at most the skin)."""
+    n = x.shape[0]
+    out = np.empty(n, np.uint32)
+    m = 0
+    for i in range(n):
+        inner = radius - rad[i] - margin
+        r2 = x[i, 0] * x[i, 0] + x[i, 2] * x[i, 2]
+        if inner <= 0.0 or r2 > inner * inner or touch[i] != 0:
+            out[m] = i
+            m += 1
+    return out[:m].copy()
+
+
 @njit(parallel=True, cache=True)
 def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
     """Gather pair forces per bead (fixed order), add drum and flat-wall contacts, kick.
@@ -698,7 +717,7 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
     chunks, spill_off = chunking.bounds, chunking.spill_off
     spill_f, spill_t = chunking.spill_f, chunking.spill_t
     drum_radius, drum_coef, drum_hist = drum.radius, drum.coef, drum.hist
-    drum_touch, drum_force = drum.touch, drum.force
+    drum_touch, drum_force, shell = drum.touch, drum.force, drum.shell
     wall_p, wall_n, wall_coef = walls.p, walls.n, walls.coef
     wall_hist, wall_touch, wall_force = walls.hist, walls.touch, walls.force
     n = x.shape[0]
@@ -718,9 +737,15 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
                 for a in range(3):
                     tq[b + s, a] += spill_t[s0 + s, a]
     # drum and flat walls: only the beads near them do anything (a separate loop: the
-    # kick below then runs as a tight loop, 0.75x the time of one fused loop)
+    # kick below then runs as a tight loop, 0.75x the time of one fused loop); with the
+    # drum alone, only the beads of its shell are visited (the loop over every bead cost
+    # ~12 % of the step of the scaled drum)
+    only_shell = drum_radius > 0.0 and nwall == 0 and not (rot and not pair_torques)
     n_bound = n if (drum_radius > 0.0 or nwall > 0 or (rot and not pair_torques)) else 0
-    for i in prange(n_bound):
+    if only_shell:
+        n_bound = shell.shape[0]
+    for q in prange(n_bound):
+        i = np.int64(shell[q]) if only_shell else np.int64(q)
         ri = rad[i]
         if rot and not pair_torques:  # (no pair torques: the boundaries' only)
             tq[i, 0] = 0.0

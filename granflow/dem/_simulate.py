@@ -328,6 +328,7 @@ class Engine:
             hist=np.zeros((nd if self.rot else 0, 3)),
             touch=np.zeros(nd, np.uint8),
             force=np.zeros((nd, 3)),
+            shell=np.zeros(0, np.uint32),
         )
         nw = len(scene.walls)
         self.walls = Walls(
@@ -494,6 +495,9 @@ class Engine:
             top = int(row.max()) if row.size else -1
             spill[c + 1] = max(0, top - int(chunks[c + 1]) + 1)
         spill_off = np.cumsum(spill)
+        if self.drum_radius > 0.0:  # (x: where the list is valid, for the next skin/2 and more)
+            shell = K.drum_shell(self.x, self.rad, self.drum_radius, self.skin, self.drum_touch)
+            self.drum_state = self.drum_state._replace(shell=shell)
         self.chunking = Chunks(
             bounds=chunks,
             spill_off=spill_off,

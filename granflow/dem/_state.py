@@ -112,6 +112,9 @@ class DrumState(NamedTuple):
     hist: np.ndarray  #: (N, 3) or (0, 3) tangential springs
     touch: np.ndarray  #: (N,) or (0,) uint8 flags
     force: np.ndarray  #: (N, 3) or (0, 3) force on each bead [N]
+    #: (K,) uint32: the beads that can reach the drum before the next list rebuild
+    #: (``_kernels.drum_shell``); only they are visited for drum contacts
+    shell: np.ndarray
 
 
 class Walls(NamedTuple):

@@ -48,6 +48,12 @@ def _engine(seed=0):
     e.drum_hist[:] = rng.normal(0, 2e-7, e.drum_hist.shape)
     e.drum_touch[:] = rng.integers(0, 2, e.drum_touch.shape)
     e.drum_hist[e.drum_touch == 0] = 0.0  # (the engine's invariant: no flag, no spring)
+    # flags set from outside: the beads visited for drum contacts must include them, as
+    # the engine's own list (made at each rebuild) does
+    from granflow.dem._kernels import drum_shell
+
+    shell = drum_shell(e.x, e.rad, e.drum_radius, e.skin, e.drum_touch)
+    e.drum_state = e.drum_state._replace(shell=shell)
     e.vp = e.v + rng.normal(0, 0.01, e.v.shape)
     e.wp = e.w + rng.normal(0, 5, e.w.shape)
     return e
@@ -237,3 +243,21 @@ def test_checkpoint_records_the_chunk_count():
     st["n_chunks"] = 0
     with pytest.raises(ValueError, match="n_chunks = 0; expected 1..2"):
         gf.dem.Engine(s, state=st)
+
+
+def test_drum_shell_visits_every_bead_that_can_touch_the_drum():
+    """Only the drum's shell (the beads within a skin of it at the rebuild, and the flagged
+    ones) is visited for drum contacts: the same bits as visiting every bead, and every
+    flagged bead is in the shell at every step."""
+    s = gf.Scene.drum(rpm=60, drum_diameter=0.03, drum_length=0.012, fill=0.3, seed=1)
+    a = gf.dem.Engine(s, threads=1)
+    b = gf.dem.Engine(s, threads=1)
+    every = np.arange(b.n, dtype=np.uint32)
+    for _ in range(40):
+        a.step(300)
+        assert np.isin(np.flatnonzero(a.drum_touch), a.drum_state.shell).all()
+        assert a.drum_state.shell.size < a.n
+        b.drum_state = b.drum_state._replace(shell=every)  # (a rebuild makes its own)
+        b.step(300)
+    assert a.n_rebuilds >= 2 and np.count_nonzero(a.drum_touch == 1) > 0
+    assert a.x.tobytes() == b.x.tobytes() and a.w.tobytes() == b.w.tobytes()
