@@ -863,7 +863,9 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
             else:
                 _end_wall_contact(slot, wall_hist, wall_touch, rot)
     # kick (and the next step's drift, the same operations as drift())
-    disp = np.empty(n if drift_next else 0)
+    # the largest squared displacement as a max reduction of the loop (exact in any order;
+    # a NaN counts as inf): no serial pass over the beads afterwards
+    worst = 0.0
     n_kick = n if kick else 0
     for i in prange(n_kick):
         im = inv_m[i]
@@ -879,8 +881,9 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
                 dd = xa - x_ref[i, a]
                 d2 += dd * dd
             v[i, a] = va
-        if drift_next:
-            disp[i] = d2
+        if d2 != d2:
+            d2 = np.inf
+        worst = max(worst, d2)
         if rot:
             ii = inv_i[i]
             for a in range(3):
@@ -890,7 +893,7 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
                     wa += dw
                     wp[i, a] = wa + dw
                 w[i, a] = wa
-    return _worst(disp)
+    return worst
 
 
 @njit(cache=True)
