@@ -53,7 +53,7 @@ def test_settled_bed_pressure_rises_linearly_with_depth(tmp_path):
     # settled: the mean speed is tiny compared with sqrt(g d)
     speed = np.sqrt((p.velocity**2).sum("i")).where(p["bead_count"] > 0)
     assert float(speed.max()) < 0.02 * np.sqrt(G * 0.003)
-    occupied = (p.inside & (p["count"] >= 20)).values
+    occupied = (p.inside & (p["bead_count"] >= 20)).values
     full = occupied & (p.packing_fraction.values > 0.5)
     rho_bulk = float(p.density.values[full].mean())
     z = np.broadcast_to(p.z.values[None, :], occupied.shape)[occupied]
