@@ -160,6 +160,47 @@ def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
 
 
 @njit(cache=True, nogil=True)
+def _wedge_given(r, a, b, w):
+    """:func:`wedge_volume` given ``w = _wedge_positive(r, |a|, |b|)`` (unused when the
+    quarter space misses the ball's slab, ``a >= r`` or ``b >= r``)."""
+    if a >= r or b >= r:
+        return 0.0
+    if a < 0.0:
+        if b < 0.0:
+            return FOUR_THIRDS_PI * r * r * r - cap_volume(r, -a) - cap_volume(r, -b) + w
+        return cap_volume(r, b) - w
+    if b < 0.0:
+        return cap_volume(r, a) - w
+    return w
+
+
+@njit(cache=True, nogil=True)
+def _sphere_prism_volume_one_corner(r, cx, cz, x0, x1, z0, z1, w):
+    """:func:`sphere_prism_volume` when at most one corner of the bin has both its edges
+    within r of the centre, ``w = _wedge_positive`` of that corner (same operations)."""
+    ax0 = cx - x0
+    ax1 = x1 - cx
+    bz0 = cz - z0
+    bz1 = z1 - cz
+    if ax0 <= -r or ax1 <= -r or bz0 <= -r or bz1 <= -r:
+        return 0.0
+    if ax0 >= r and ax1 >= r and bz0 >= r and bz1 >= r:
+        return FOUR_THIRDS_PI * r * r * r
+    v = (
+        FOUR_THIRDS_PI * r * r * r
+        - cap_volume(r, ax0)
+        - cap_volume(r, ax1)
+        - cap_volume(r, bz0)
+        - cap_volume(r, bz1)
+        + _wedge_given(r, ax0, bz0, w)
+        + _wedge_given(r, ax0, bz1, w)
+        + _wedge_given(r, ax1, bz0, w)
+        + _wedge_given(r, ax1, bz1, w)
+    )
+    return v if v > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
 def _clamp(i, n):
     if i < 0:
         return 0
@@ -264,9 +305,38 @@ def volume_moments(xe, ze, pos, radius, out):
         ):
             out[i0, j0] += FOUR_THIRDS_PI * r * r * r
             continue
+        # The wedges of a bin are non-zero only at a corner whose x and z edges both cut
+        # the sphere (|distance| < r); with bins wider than the bead there is at most one
+        # such corner, shared by the four bins around it, and every bin's wedge_volume
+        # there uses the same _wedge_positive(r, |a|, |b|) (negating a distance is exact):
+        # computed once, the volumes are bit for bit those of sphere_prism_volume.
+        ex = -1
+        nex = 0
+        for e in range(i0, i1 + 2):
+            if abs(cx - xe[e]) < r:
+                ex = e
+                nex += 1
+        ez = -1
+        nez = 0
+        for e in range(j0, j1 + 2):
+            if abs(cz - ze[e]) < r:
+                ez = e
+                nez += 1
+        if nex > 1 or nez > 1:  # bins narrower than the bead: every corner on its own
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    out[i, j] += sphere_prism_volume(
+                        r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1]
+                    )
+            continue
+        w = 0.0
+        if nex == 1 and nez == 1:
+            w = _wedge_positive(r, abs(cx - xe[ex]), abs(cz - ze[ez]))
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+                out[i, j] += _sphere_prism_volume_one_corner(
+                    r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1], w
+                )
 
 
 @njit(cache=True, nogil=True)
