@@ -285,18 +285,22 @@ def _prepare(
                 "(Grid.for_drum(radius, period, bin_size))."
             )
 
+    K = _kernels
+    acc = np.zeros((nx * nz, K.P_COLUMNS))
+    rec = acc.reshape(nx, nz, K.P_COLUMNS)
+
+    def column(start, size):  # a moment's view into the per-bin records
+        if size == 1:
+            return rec[:, :, start]
+        v = rec[:, :, start : start + size]
+        return v if size == 3 else v.reshape(nx, nz, 3, 3)
+
     out: dict[str, np.ndarray] = {
         "snapshots": np.ones((nx, nz), dtype=np.int64),
         "count": np.zeros((nx, nz), dtype=np.int64),
-        "position": np.zeros((nx, nz, 3)),
-        "position_position": np.zeros((nx, nz, 3, 3)),
+        "position": column(K.P_POSITION, 3),
+        "position_position": column(K.P_POSITION_POSITION, 9),
     }
-    msum = np.zeros((nx, nz)) if has_mass else np.zeros((0, 0))
-    mom = np.zeros((nx, nz, 3)) if has_mass and has_vel else np.zeros((0, 0, 3))
-    mflux = np.zeros((nx, nz, 3, 3)) if has_mass and has_vel else np.zeros((0, 0, 3, 3))
-    u1 = np.zeros((nx, nz, 3)) if has_vel else np.zeros((0, 0, 3))
-    cvx = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
-    qvv = np.zeros((nx, nz, 3, 3)) if has_vel else np.zeros((0, 0, 3, 3))
     tasks = [
         (
             _kernels.particle_moments,
@@ -311,27 +315,20 @@ def _prepare(
                 has_vel,
                 has_mass,
                 out["count"],
-                msum,
-                mom,
-                mflux,
-                out["position"],
-                out["position_position"],
-                u1,
-                cvx,
-                qvv,
+                acc,
             ),
         )
     ]
     work = n
     if has_mass:
-        out["mass"] = msum
+        out["mass"] = column(K.P_MASS, 1)
     if has_vel:
         if has_mass:
-            out["momentum"] = mom
-            out["momentum_flux"] = mflux
-        out["velocity"] = u1
-        out["velocity_position"] = cvx
-        out["velocity_velocity"] = qvv
+            out["momentum"] = column(K.P_MOMENTUM, 3)
+            out["momentum_flux"] = column(K.P_MOMENTUM_FLUX, 9)
+        out["velocity"] = column(K.P_VELOCITY, 3)
+        out["velocity_position"] = column(K.P_VELOCITY_POSITION, 9)
+        out["velocity_velocity"] = column(K.P_VELOCITY_VELOCITY, 9)
 
     if radius is not None:
         rad = _positive(
