@@ -339,6 +339,116 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p, kinetic_
     return tuple(res[o] for o in outputs)
 
 
+def _numpy_lead(ds: xr.Dataset, names: list[str]) -> tuple[str, ...] | None:
+    """The leading dims of the moments when :func:`_derive_arrays` applies, else None.
+
+    That is when every moment is in memory (not dask) and laid out as
+    ``lead + (x, z) + core`` with the same ``lead``, ``bin_volume`` is on ``(x, z)`` and
+    the tensor labels are ``i = j = [x, y, z]``: the layout :func:`moments_to_dataset`,
+    :func:`pool` and :func:`granflow.open` give.
+    """
+    count = ds.variables["moment_count"]
+    if count.dims[-2:] != ("x", "z"):
+        return None
+    lead = count.dims[:-2]
+    for h in [*names, "snapshots"]:
+        v = ds.variables[f"moment_{h}"]
+        if v.chunks is not None or v.dims != (*lead, "x", "z", *MOMENT_CORE[h]):
+            return None
+    if ds.variables["bin_volume"].dims != ("x", "z"):
+        return None
+    for c in ("i", "j"):
+        if c in ds.coords and list(ds.coords[c].values) != _COMPONENTS:
+            return None
+        if c not in ds.coords and any(c in ds.variables[f"moment_{h}"].dims for h in names):
+            return None
+    return lead
+
+
+def _derive_arrays(ds, out, names, outputs, kw, lead, tensors, renamed):
+    """derive on in-memory moments: the same numpy functions on the arrays, and one
+    Dataset built from Variables (no apply_ufunc, selections, transposes or merges:
+    ~25 ms of xarray a call, the whole cost of a one-frame derive)."""
+    arrays = [ds.variables[f"moment_{h}"].values for h in names]
+    vol = ds.variables["bin_volume"].values * ds.variables["moment_snapshots"].values
+    results = _fields_numpy(*arrays, vol, **kw) if outputs else ()
+    fields = {"bead_count": (ds.variables["moment_count"].values, ())}
+    for name, arr in zip(outputs, results):
+        fields[name] = (arr, _FIELD_CORE[name])
+    if tensors:
+        from . import _tensor_kernels as tk
+        from ._tensors import DEFAULT_TOL
+
+        tau, dd = fields["shear_stress"][0], fields["strain_rate"][0]
+        plane = [0, 2]  # (x, z) of i = j = [x, y, z]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            theta = tk.coaxiality_angle(
+                tau[..., plane, :][..., :, plane], dd[..., plane, :][..., :, plane], DEFAULT_TOL
+            )
+            fields["coaxiality"] = (np.degrees(theta), ())
+            fields["alignment"] = (tk.alignment_cosine(tau, dd), ())
+    variables = {}
+    for name in FIELD_ATTRS:
+        if name in fields:
+            arr, core = fields[name]
+            units, long_name = FIELD_ATTRS[name]
+            variables[name] = xr.Variable(
+                (*lead, "x", "z", *core),
+                arr,
+                {"units": units, "long_name": renamed.get(name, long_name)},
+            )
+    for name, var in out.data_vars.items():
+        variables[name] = var.variable
+    return xr.Dataset(variables, coords=ds.coords)
+
+
+def _derive_xarray(ds, out, names, outputs, kw, tensors, attrs, renamed):
+    """derive through xarray.apply_ufunc: any layout, dask stays lazy."""
+    inputs = [ds[f"moment_{h}"] for h in names] + [ds["bin_volume"] * ds["moment_snapshots"]]
+    core_in = [list(MOMENT_CORE[h]) for h in names] + [[]]
+    results: tuple = ()
+    if outputs:
+        results = xr.apply_ufunc(
+            _fields_numpy if len(outputs) > 1 else (lambda *a, **k: _fields_numpy(*a, **k)[0]),
+            *inputs,
+            input_core_dims=core_in,
+            output_core_dims=[list(_FIELD_CORE[o]) for o in outputs],
+            kwargs=kw,
+            dask="parallelized",
+            output_dtypes=[np.float64] * len(outputs),
+        )
+        if len(outputs) == 1:
+            results = (results,)
+    f: dict[str, xr.DataArray] = {"bead_count": ds["moment_count"]}
+    for name, arr in zip(outputs, results):
+        core = _FIELD_CORE[name]
+        lead = [dd for dd in arr.dims if dd not in core]
+        f[name] = arr.transpose(*lead, *core)
+    if tensors:
+        try:
+            from ._tensors import alignment, coaxiality
+        except ImportError:
+            coaxiality = None
+            _add_note(
+                attrs, "coaxiality, alignment: absent, granflow.fields._tensors is not available."
+            )
+        if coaxiality is not None:
+            f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
+            f["alignment"] = alignment(f["shear_stress"], f["strain_rate"])
+    new = {}
+    for name, arr in f.items():
+        units, long_name = FIELD_ATTRS[name]
+        long_name = renamed.get(name, long_name)
+        arr = arr.copy(deep=False)  # never alias the attrs of an input variable
+        arr.attrs = {"units": units, "long_name": long_name}
+        new[name] = arr
+    out = out.assign(new)  # one merge, not one per variable
+    order = [n for n in FIELD_ATTRS if n in out.data_vars] + [
+        n for n in out.data_vars if n not in FIELD_ATTRS
+    ]
+    return out[order]
+
+
 def _add_note(attrs: dict, text: str) -> None:
     notes = attrs.get("notes")
     if notes is None or (isinstance(notes, str) and not notes):
@@ -525,8 +635,6 @@ def derive(
         _add_note(attrs, "inertial_number: absent, give bead_diameter and particle_density.")
 
     names = ["count"] + [h for h in _INPUT_ORDER if h in have]
-    inputs = [ds[f"moment_{h}"] for h in names] + [ds["bin_volume"] * ds["moment_snapshots"]]
-    core_in = [list(MOMENT_CORE[h]) for h in names] + [[]]
     kw = {
         "names": names,
         "outputs": outputs,
@@ -537,51 +645,14 @@ def derive(
         "kinetic_stress": kinetic_stress,
         "shear_rate": shear_rate,
     }
-    results: tuple = ()
-    if outputs:
-        results = xr.apply_ufunc(
-            _fields_numpy if len(outputs) > 1 else (lambda *a, **k: _fields_numpy(*a, **k)[0]),
-            *inputs,
-            input_core_dims=core_in,
-            output_core_dims=[list(_FIELD_CORE[o]) for o in outputs],
-            kwargs=kw,
-            dask="parallelized",
-            output_dtypes=[np.float64] * len(outputs),
-        )
-        if len(outputs) == 1:
-            results = (results,)
-    f: dict[str, xr.DataArray] = {"bead_count": ds["moment_count"]}
-    for name, arr in zip(outputs, results):
-        core = _FIELD_CORE[name]
-        lead = [dd for dd in arr.dims if dd not in core]
-        f[name] = arr.transpose(*lead, *core)
-    if stress and regress:
-        try:
-            from ._tensors import alignment, coaxiality
-        except ImportError:
-            coaxiality = None
-            _add_note(
-                attrs, "coaxiality, alignment: absent, granflow.fields._tensors is not available."
-            )
-        if coaxiality is not None:
-            f["coaxiality"] = coaxiality(f["shear_stress"], f["strain_rate"])
-            f["alignment"] = alignment(f["shear_stress"], f["strain_rate"])
-
     renamed: dict[str, str] = {}
     for option in (("kinetic_stress", kinetic_stress), ("shear_rate", shear_rate)):
         renamed.update(_OPTION_LONG_NAMES.get(option, {}))
-    new = {}
-    for name, arr in f.items():
-        units, long_name = FIELD_ATTRS[name]
-        long_name = renamed.get(name, long_name)
-        arr = arr.copy(deep=False)  # never alias the attrs of an input variable
-        arr.attrs = {"units": units, "long_name": long_name}
-        new[name] = arr
-    out = out.assign(new)  # one merge, not one per variable
-    order = [n for n in FIELD_ATTRS if n in out.data_vars] + [
-        n for n in out.data_vars if n not in FIELD_ATTRS
-    ]
-    out = out[order]
+    lead = _numpy_lead(ds, names)
+    if lead is not None:
+        out = _derive_arrays(ds, out, names, outputs, kw, lead, stress and regress, renamed)
+    else:
+        out = _derive_xarray(ds, out, names, outputs, kw, stress and regress, attrs, renamed)
     attrs["fields_method"] = method
     attrs["fields_min_count"] = min_count
     attrs["fields_kinetic_stress"] = kinetic_stress

@@ -324,9 +324,7 @@ def volume_moments(xe, ze, pos, radius, out):
         if nex > 1 or nez > 1:  # bins narrower than the bead: every corner on its own
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
-                    out[i, j] += sphere_prism_volume(
-                        r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1]
-                    )
+                    out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
             continue
         w = 0.0
         if nex == 1 and nez == 1:
