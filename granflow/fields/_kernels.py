@@ -175,32 +175,6 @@ def _wedge_given(r, a, b, w):
 
 
 @njit(cache=True, nogil=True)
-def _sphere_prism_volume_one_corner(r, cx, cz, x0, x1, z0, z1, w):
-    """:func:`sphere_prism_volume` when at most one corner of the bin has both its edges
-    within r of the centre, ``w = _wedge_positive`` of that corner (same operations)."""
-    ax0 = cx - x0
-    ax1 = x1 - cx
-    bz0 = cz - z0
-    bz1 = z1 - cz
-    if ax0 <= -r or ax1 <= -r or bz0 <= -r or bz1 <= -r:
-        return 0.0
-    if ax0 >= r and ax1 >= r and bz0 >= r and bz1 >= r:
-        return FOUR_THIRDS_PI * r * r * r
-    v = (
-        FOUR_THIRDS_PI * r * r * r
-        - cap_volume(r, ax0)
-        - cap_volume(r, ax1)
-        - cap_volume(r, bz0)
-        - cap_volume(r, bz1)
-        + _wedge_given(r, ax0, bz0, w)
-        + _wedge_given(r, ax0, bz1, w)
-        + _wedge_given(r, ax1, bz0, w)
-        + _wedge_given(r, ax1, bz1, w)
-    )
-    return v if v > 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True)
 def _clamp(i, n):
     if i < 0:
         return 0
@@ -329,11 +303,44 @@ def volume_moments(xe, ze, pos, radius, out):
         w = 0.0
         if nex == 1 and nez == 1:
             w = _wedge_positive(r, abs(cx - xe[ex]), abs(cz - ze[ez]))
+        # In a bin that the sphere reaches, each of its faces is either beyond the sphere
+        # (distance >= r: cap and wedges exactly 0.0) or the one cutting edge, so of the
+        # four caps and four wedges of sphere_prism_volume only the x cap, the z cap and
+        # the wedge between them can be non-zero; adding or subtracting the exact zeros
+        # changes nothing, so ((ball - cap_x) - cap_z) + wedge is its value bit for bit.
+        ball = FOUR_THIRDS_PI * r * r * r
         for i in range(i0, i1 + 1):
+            ax0 = cx - xe[i]
+            ax1 = xe[i + 1] - cx
+            if ax0 <= -r or ax1 <= -r:
+                continue  # the sphere does not reach this column of bins
+            cut_x = True
+            if ax0 < r:
+                ax = ax0
+            elif ax1 < r:
+                ax = ax1
+            else:
+                cut_x = False
+                ax = r
+            cap_x = cap_volume(r, ax) if cut_x else 0.0
             for j in range(j0, j1 + 1):
-                out[i, j] += _sphere_prism_volume_one_corner(
-                    r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1], w
-                )
+                bz0 = cz - ze[j]
+                bz1 = ze[j + 1] - cz
+                if bz0 <= -r or bz1 <= -r:
+                    continue
+                v = ball
+                if cut_x:
+                    v -= cap_x
+                if bz0 < r:
+                    v -= cap_volume(r, bz0)
+                    if cut_x:
+                        v += _wedge_given(r, ax, bz0, w)
+                elif bz1 < r:
+                    v -= cap_volume(r, bz1)
+                    if cut_x:
+                        v += _wedge_given(r, ax, bz1, w)
+                if v > 0.0:
+                    out[i, j] += v
 
 
 @njit(cache=True, nogil=True)

@@ -1,0 +1,165 @@
+"""The fast paths of the fields (issue 13) against plain references.
+
+- ``volume_moments`` (one wedge per corner, only the cutting faces evaluated) equals, bit
+  for bit, the bin-by-bin sum of ``sphere_prism_volume`` (itself tested against
+  quadrature in test_packing.py), on bins wider and narrower than the beads, with spheres
+  on bin edges and sticking out of the grid;
+- ``particle_moments`` (one record per bin) equals an independent plain-numpy binning
+  (``np.searchsorted`` + ``np.add.at``) to round-off;
+- ``derive`` on in-memory moments equals its ``xarray.apply_ufunc`` path (taken for
+  dask-backed moments), for every option.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granflow.fields import Grid, derive, frame_moments, moments_to_dataset, pool
+from granflow.fields import _kernels as K
+
+
+def _bin_by_bin_volumes(grid, pos, rad):
+    """Every sphere into every bin of the grid it may reach, in bead order, by the
+    reference closed form (the kernel's previous inner loop)."""
+    out = np.zeros(grid.shape)
+    xe, ze = grid.x_edges, grid.z_edges
+    for (cx, _, cz), r in zip(pos, rad):
+        for i in range(grid.nx):
+            if xe[i + 1] < cx - r or xe[i] > cx + r:
+                continue
+            for j in range(grid.nz):
+                if ze[j + 1] < cz - r or ze[j] > cz + r:
+                    continue
+                out[i, j] += K.sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+    return out
+
+
+@pytest.mark.parametrize("bin_over_d", [2.5, 1.3, 0.7, 0.4])
+def test_volume_kernel_is_the_bin_by_bin_closed_form_bit_for_bit(bin_over_d):
+    rng = np.random.default_rng(13)
+    d = 1.0
+    b = bin_over_d * d
+    grid = Grid(np.arange(6) * b, np.arange(5) * b, 1.0)
+    n = 300
+    pos = np.c_[
+        rng.uniform(-0.6 * d, 5 * b + 0.6 * d, n),
+        rng.uniform(0, 1, n),
+        rng.uniform(-0.6 * d, 4 * b + 0.6 * d, n),
+    ]
+    rad = rng.uniform(0.3, 0.5, n) * d
+    # spheres touching a face from inside and from outside, centres on edges and corners
+    pos[:8, 0] = grid.x_edges[1] + np.array([0, rad[1], -rad[2], 0, 0.5 * rad[4], 0, 0, 0])
+    pos[:8, 2] = grid.z_edges[2] + np.array([0, 0, 0, rad[3], -0.5 * rad[4], 0, 0, 0])
+    pos[5, 0], pos[6, 2] = grid.x_edges[0], grid.z_edges[-1]
+    vol = np.zeros(grid.shape)
+    K.volume_moments(grid.x_edges, grid.z_edges, pos, rad, vol)
+    np.testing.assert_array_equal(vol, _bin_by_bin_volumes(grid, pos, rad))
+
+
+def _numpy_moments(grid, pos, vel, mass, period):
+    """frame_moments' particle sums by searchsorted and np.add.at (no numba)."""
+    ix = np.searchsorted(grid.x_edges, pos[:, 0], side="right") - 1
+    iz = np.searchsorted(grid.z_edges, pos[:, 2], side="right") - 1
+    ok = (ix >= 0) & (ix < grid.nx) & (iz >= 0) & (iz < grid.nz)
+    ix, iz, p, v, m = ix[ok], iz[ok], pos[ok], vel[ok], mass[ok]
+    xh = np.c_[
+        p[:, 0] - grid.x[ix],
+        (p[:, 1] - grid.y_centre + period / 2) % period - period / 2,
+        p[:, 2] - grid.z[iz],
+    ]
+    per_bead = {
+        "count": np.ones(len(p), np.int64),
+        "mass": m,
+        "position": xh,
+        "position_position": xh[:, :, None] * xh[:, None, :],
+        "momentum": m[:, None] * v,
+        "momentum_flux": m[:, None, None] * v[:, :, None] * v[:, None, :],
+        "velocity": v,
+        "velocity_position": v[:, :, None] * xh[:, None, :],
+        "velocity_velocity": v[:, :, None] * v[:, None, :],
+    }
+    out = {}
+    for name, vals in per_bead.items():
+        acc = np.zeros(grid.shape + vals.shape[1:], vals.dtype)
+        np.add.at(acc, (ix, iz), vals)
+        out[name] = acc
+    return out
+
+
+def test_particle_moments_equal_a_plain_numpy_binning():
+    rng = np.random.default_rng(7)
+    grid = Grid.for_drum(0.05, 0.01, 0.0075)
+    n = 5000
+    pos = np.c_[
+        rng.uniform(-0.06, 0.06, n), rng.uniform(-0.02, 0.03, n), rng.uniform(-0.06, 0.06, n)
+    ]
+    vel = rng.normal(size=(n, 3))
+    mass = rng.uniform(1e-5, 2e-5, n)
+    got = frame_moments(grid, pos, vel, np.full(n, 1e-3), mass, period=0.01)
+    want = _numpy_moments(grid, pos, vel, mass, 0.01)
+    for name, arr in want.items():
+        assert got[name].shape == arr.shape, name
+        if arr.dtype.kind == "i":
+            np.testing.assert_array_equal(got[name], arr, err_msg=name)
+        else:
+            scale = np.abs(arr).max()
+            np.testing.assert_allclose(got[name], arr, rtol=0, atol=1e-12 * scale, err_msg=name)
+
+
+def _stack(n_frames=3, n=4000, contacts=True):
+    rng = np.random.default_rng(11)
+    grid = Grid.for_drum(0.05, 0.01, 0.01)
+    moms = []
+    for _ in range(n_frames):
+        pos = np.c_[
+            rng.uniform(-0.05, 0.05, n), rng.uniform(0, 0.01, n), rng.uniform(-0.05, 0.0, n)
+        ]
+        vel = np.c_[3 * pos[:, 2], np.zeros(n), -3 * pos[:, 0]] + 0.01 * rng.normal(size=(n, 3))
+        kw = {}
+        if contacts:
+            pairs = np.c_[np.arange(n - 1), np.arange(1, n)][::3]
+            br = pos[pairs[:, 0]] - pos[pairs[:, 1]]
+            kw = dict(pairs=pairs, pair_force=rng.normal(size=(len(pairs), 3)), pair_branch=br)
+        moms.append(frame_moments(grid, pos, vel, np.full(n, 1e-3), np.full(n, 1e-5), **kw))
+    attrs = {"bead_diameter": 0.002, "particle_density": 2500.0}
+    return moments_to_dataset(moms, grid, np.arange(n_frames) * 0.1, np.arange(n_frames), attrs)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"method": "componentwise", "min_count": 6},
+        {"kinetic_stress": "regression", "shear_rate": "full"},
+    ],
+)
+@pytest.mark.parametrize("contacts", [True, False])
+def test_derive_in_memory_equals_the_apply_ufunc_path(options, contacts):
+    ds = _stack(contacts=contacts)
+    fast = derive(ds, **options)
+    slow = derive(ds.chunk({"time": 1}), **options).compute()
+    assert list(fast.data_vars) == list(slow.data_vars)
+    assert fast.attrs == slow.attrs
+    for name in fast.data_vars:
+        assert fast[name].dims == slow[name].dims, name
+        assert fast[name].attrs == slow[name].attrs, name
+        np.testing.assert_array_equal(fast[name].values, slow[name].values, err_msg=name)
+    for name in slow.coords:
+        np.testing.assert_array_equal(fast[name].values, slow[name].values, err_msg=name)
+
+
+def test_derive_of_pooled_and_transposed_moments():
+    ds = _stack(n_frames=4)
+    pooled = pool(ds, time=2)
+    again = derive(pooled)  # in memory, pooled dims
+    slow = derive(pooled.chunk({"time": 1})).compute()
+    for name in again.data_vars:
+        np.testing.assert_array_equal(again[name].values, slow[name].values, err_msg=name)
+    # a layout other than (time, x, z, ...) takes the xarray path and gives the same fields
+    flipped = derive(ds.transpose("z", "x", "time", ...))
+    plain = derive(ds)
+    for name in plain.data_vars:
+        np.testing.assert_array_equal(
+            flipped[name].transpose(*plain[name].dims).values, plain[name].values, err_msg=name
+        )
