@@ -1,6 +1,6 @@
 """Continuum fields from particles: bin moments, derived fields, tensors, pooling."""
 
-from ._derive import FIELD_ATTRS, derive, regression
+from ._derive import FIELD_ATTRS, derive, derive_arrays, regression
 from ._grid import Grid
 from ._moments import (
     MOMENT_ATTRS,
@@ -8,6 +8,7 @@ from ._moments import (
     frame_moments,
     frame_moments_start,
     moments_to_dataset,
+    stack_moments,
 )
 from ._pool import average, pool
 from ._tensors import (
@@ -26,7 +27,9 @@ __all__ = [
     "frame_moments",
     "frame_moments_start",
     "moments_to_dataset",
+    "stack_moments",
     "derive",
+    "derive_arrays",
     "pool",
     "average",
     "regression",

@@ -101,6 +101,7 @@ stress is not the stress of a dense flow, no ``stress``, ``pressure``, ``shear_s
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
@@ -108,7 +109,7 @@ import xarray as xr
 
 from . import _kernels
 
-__all__ = ["derive", "FIELD_ATTRS", "FIELD_NAMES"]
+__all__ = ["derive", "derive_arrays", "FIELD_ATTRS", "FIELD_NAMES"]
 
 #: field -> (units, long_name)
 FIELD_ATTRS: dict[str, tuple[str, str]] = {
@@ -371,8 +372,27 @@ def _derive_arrays(ds, out, names, outputs, kw, lead, tensors, renamed):
     ~25 ms of xarray a call, the whole cost of a one-frame derive)."""
     arrays = [ds.variables[f"moment_{h}"].values for h in names]
     vol = ds.variables["bin_volume"].values * ds.variables["moment_snapshots"].values
+    fields = _field_arrays(arrays, vol, outputs, kw, tensors)
+    variables = {}
+    for name in FIELD_ATTRS:
+        if name in fields:
+            arr, core = fields[name]
+            units, long_name = FIELD_ATTRS[name]
+            variables[name] = xr.Variable(
+                (*lead, "x", "z", *core),
+                arr,
+                {"units": units, "long_name": renamed.get(name, long_name)},
+            )
+    for name, var in out.data_vars.items():
+        variables[name] = var.variable
+    return xr.Dataset(variables, coords=ds.coords)
+
+
+def _field_arrays(arrays, vol, outputs, kw, tensors) -> dict:
+    """name -> (array, core dims) of every field, from the moment arrays (in the order
+    ``kw["names"]``, count first) and the effective volume ``vol`` (lead..., x, z)."""
     results = _fields_numpy(*arrays, vol, **kw) if outputs else ()
-    fields = {"bead_count": (ds.variables["moment_count"].values, ())}
+    fields = {"bead_count": (arrays[0], ())}
     for name, arr in zip(outputs, results):
         fields[name] = (arr, _FIELD_CORE[name])
     if tensors:
@@ -387,19 +407,94 @@ def _derive_arrays(ds, out, names, outputs, kw, lead, tensors, renamed):
             )
             fields["coaxiality"] = (np.degrees(theta), ())
             fields["alignment"] = (tk.alignment_cosine(tau, dd), ())
-    variables = {}
-    for name in FIELD_ATTRS:
-        if name in fields:
-            arr, core = fields[name]
-            units, long_name = FIELD_ATTRS[name]
-            variables[name] = xr.Variable(
-                (*lead, "x", "z", *core),
-                arr,
-                {"units": units, "long_name": renamed.get(name, long_name)},
+    return fields
+
+
+def derive_arrays(
+    moments: Mapping[str, np.ndarray],
+    bin_volume: np.ndarray,
+    *,
+    bead_diameter: float | None = None,
+    particle_density: float | None = None,
+    method: Literal["full", "componentwise"] = "full",
+    min_count: int = 4,
+    kinetic_stress: Literal["mean", "regression"] = "mean",
+    shear_rate: Literal["in_plane", "full"] = "in_plane",
+) -> dict[str, np.ndarray]:
+    """:func:`derive` on plain arrays, without Datasets: for readers that stream frames.
+
+    Parameters
+    ----------
+    moments : dict of str to ndarray
+        Moment name (a key of ``MOMENT_DIMS``, ``count`` and ``snapshots`` required) ->
+        array of shape ``lead + (nx, nz) + core`` (e.g. :func:`frame_moments` outputs
+        stacked along a leading time axis).
+    bin_volume : (nx, nz) ndarray
+        ``Grid.bin_volume`` (m3).
+    bead_diameter, particle_density, method, min_count, kinetic_stress, shear_rate
+        As for :func:`derive` (no ``attrs`` to fall back on: pass d and ρ_p for the
+        inertial number).
+
+    Returns
+    -------
+    dict of str to ndarray
+        The fields :func:`derive` would add (same names, values bit for bit, dims
+        ``lead + (x, z) + core``), without units or notes; the ``moment_*`` variables
+        are not repeated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from granflow.fields import Grid, frame_moments
+    >>> g = Grid(np.array([0.0, 1.0]), np.array([0.0, 1.0]), 1.0)
+    >>> rng = np.random.default_rng(0)
+    >>> x = rng.random((50, 3)); v = np.c_[2.0 * x[:, 2], 0 * x[:, :2]]
+    >>> f = derive_arrays(frame_moments(g, x, v, None, np.ones(50)), g.bin_volume)
+    >>> round(float(f["velocity_gradient"][0, 0, 0, 2]), 12)
+    2.0
+    """
+    for key, value, allowed in (
+        ("method", method, ("full", "componentwise")),
+        ("kinetic_stress", kinetic_stress, ("mean", "regression")),
+        ("shear_rate", shear_rate, ("in_plane", "full")),
+    ):
+        if value not in allowed:
+            raise ValueError(
+                f"derive_arrays: {key} must be one of {allowed}; received {value!r} (see derive)."
             )
-    for name, var in out.data_vars.items():
-        variables[name] = var.variable
-    return xr.Dataset(variables, coords=ds.coords)
+    for need in ("count", "snapshots"):
+        if need not in moments:
+            raise ValueError(
+                f"derive_arrays: no {need!r} moment (received {sorted(moments)}); pass the "
+                "outputs of granflow.fields.frame_moments."
+            )
+    d = (
+        None
+        if bead_diameter is None
+        else _attr_number(xr.Dataset(), bead_diameter, "bead_diameter")
+    )
+    rho_p = (
+        None
+        if particle_density is None
+        else _attr_number(xr.Dataset(), particle_density, "particle_density")
+    )
+    have = set(moments)
+    outputs, stress, regress = _plan(have, d, rho_p, kinetic_stress, {})
+    names = ["count"] + [h for h in _INPUT_ORDER if h in have]
+    kw = {
+        "names": names,
+        "outputs": outputs,
+        "method": method,
+        "min_count": int(min_count),
+        "d": d,
+        "rho_p": rho_p,
+        "kinetic_stress": kinetic_stress,
+        "shear_rate": shear_rate,
+    }
+    arrays = [np.asarray(moments[h]) for h in names]
+    vol = np.asarray(bin_volume, dtype=np.float64) * np.asarray(moments["snapshots"])
+    fields = _field_arrays(arrays, vol, outputs, kw, stress and regress)
+    return {name: fields[name][0] for name in FIELD_ATTRS if name in fields}
 
 
 def _derive_xarray(ds, out, names, outputs, kw, tensors, attrs, renamed):
@@ -447,6 +542,74 @@ def _derive_xarray(ds, out, names, outputs, kw, tensors, attrs, renamed):
         n for n in out.data_vars if n not in FIELD_ATTRS
     ]
     return out[order]
+
+
+def _plan(have: set, d, rho_p, kinetic_stress: str, attrs: dict):
+    """The fields the moments ``have`` allow, in order, with a note in ``attrs`` for each
+    absence; returns ``(outputs, stress, regress)``."""
+    outputs: list[str] = []
+    if "mass" in have:
+        outputs.append("density")
+    else:
+        _add_note(
+            attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses."
+        )
+    if "volume" in have:
+        outputs.append("packing_fraction")
+    else:
+        _add_note(attrs, "packing_fraction: absent, the file gives no particle radii.")
+    kinetic = {"mass", "momentum", "momentum_flux"} <= have
+    if kinetic:
+        outputs += ["velocity", "stress_kinetic"]
+    elif "mass" in have:
+        _add_note(attrs, "velocity, stress_kinetic: absent, the file gives no velocities.")
+    stress = False
+    if "virial" in have:
+        outputs.append("stress_contact")
+        if kinetic:
+            stress = True
+            outputs += ["stress", "pressure", "shear_stress", "friction"]
+        else:
+            _add_note(
+                attrs,
+                "stress and the fields from it: absent, the kinetic stress needs masses and velocities.",
+            )
+    else:
+        _add_note(
+            attrs,
+            "stress_contact, stress, pressure, shear_stress, inertial_number, friction, "
+            "coaxiality, alignment: absent, no contacts were stored (a kinetic-only stress would "
+            "misstate the stress of a dense flow, so it is not substituted).",
+        )
+    regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
+    if regress:
+        outputs += [
+            "velocity_gradient",
+            "velocity_gradient_stderr",
+            "strain_rate",
+            "divergence",
+            "shear_rate",
+        ]
+    else:
+        _add_note(
+            attrs,
+            "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
+            "coaxiality, alignment: absent, the file gives no velocities.",
+        )
+    if kinetic and kinetic_stress == "regression" and not regress:
+        raise ValueError(
+            "derive: kinetic_stress='regression' needs the regression moments "
+            "(moment_velocity, moment_velocity_position, moment_velocity_velocity), which "
+            "this Dataset lacks; use kinetic_stress='mean' or bin the particles again with "
+            "granflow.fields.frame_moments."
+        )
+    inertial = stress and regress and d is not None and rho_p is not None
+    if inertial:
+        outputs.append("inertial_number")
+    elif stress and regress:
+        _add_note(attrs, "inertial_number: absent, give bead_diameter and particle_density.")
+
+    return outputs, stress, regress
 
 
 def _add_note(attrs: dict, text: str) -> None:
@@ -571,68 +734,7 @@ def derive(
     out = ds.drop_vars(drop)
     attrs = dict(ds.attrs)
 
-    # which fields the moments allow, with the reason for each absence
-    outputs: list[str] = []
-    if "mass" in have:
-        outputs.append("density")
-    else:
-        _add_note(
-            attrs, "density, velocity, stress_kinetic: absent, the file gives no particle masses."
-        )
-    if "volume" in have:
-        outputs.append("packing_fraction")
-    else:
-        _add_note(attrs, "packing_fraction: absent, the file gives no particle radii.")
-    kinetic = {"mass", "momentum", "momentum_flux"} <= have
-    if kinetic:
-        outputs += ["velocity", "stress_kinetic"]
-    elif "mass" in have:
-        _add_note(attrs, "velocity, stress_kinetic: absent, the file gives no velocities.")
-    stress = False
-    if "virial" in have:
-        outputs.append("stress_contact")
-        if kinetic:
-            stress = True
-            outputs += ["stress", "pressure", "shear_stress", "friction"]
-        else:
-            _add_note(
-                attrs,
-                "stress and the fields from it: absent, the kinetic stress needs masses and velocities.",
-            )
-    else:
-        _add_note(
-            attrs,
-            "stress_contact, stress, pressure, shear_stress, inertial_number, friction, "
-            "coaxiality, alignment: absent, no contacts were stored (a kinetic-only stress would "
-            "misstate the stress of a dense flow, so it is not substituted).",
-        )
-    regress = {"velocity", "velocity_position", "velocity_velocity"} <= have
-    if regress:
-        outputs += [
-            "velocity_gradient",
-            "velocity_gradient_stderr",
-            "strain_rate",
-            "divergence",
-            "shear_rate",
-        ]
-    else:
-        _add_note(
-            attrs,
-            "velocity_gradient, strain_rate, divergence, shear_rate, inertial_number, "
-            "coaxiality, alignment: absent, the file gives no velocities.",
-        )
-    if kinetic and kinetic_stress == "regression" and not regress:
-        raise ValueError(
-            "derive: kinetic_stress='regression' needs the regression moments "
-            "(moment_velocity, moment_velocity_position, moment_velocity_velocity), which "
-            "this Dataset lacks; use kinetic_stress='mean' or bin the particles again with "
-            "granflow.fields.frame_moments."
-        )
-    inertial = stress and regress and d is not None and rho_p is not None
-    if inertial:
-        outputs.append("inertial_number")
-    elif stress and regress:
-        _add_note(attrs, "inertial_number: absent, give bead_diameter and particle_density.")
+    outputs, stress, regress = _plan(have, d, rho_p, kinetic_stress, attrs)
 
     names = ["count"] + [h for h in _INPUT_ORDER if h in have]
     kw = {

@@ -30,7 +30,7 @@ import xarray as xr
 from . import _kernels
 from ._grid import Grid
 
-__all__ = ["MOMENT_DIMS", "MOMENT_ATTRS", "frame_moments", "moments_to_dataset"]
+__all__ = ["MOMENT_DIMS", "MOMENT_ATTRS", "frame_moments", "moments_to_dataset", "stack_moments"]
 
 _S = ("x", "z")
 _V = ("x", "z", "i")
@@ -285,22 +285,12 @@ def _prepare(
                 "(Grid.for_drum(radius, period, bin_size))."
             )
 
-    K = _kernels
-    acc = np.zeros((nx * nz, K.P_COLUMNS))
-    rec = acc.reshape(nx, nz, K.P_COLUMNS)
-
-    def column(start, size):  # a moment's view into the per-bin records
-        if size == 1:
-            return rec[:, :, start]
-        v = rec[:, :, start : start + size]
-        return v if size == 3 else v.reshape(nx, nz, 3, 3)
-
+    acc = np.zeros((nx * nz, _kernels.P_COLUMNS))
     out: dict[str, np.ndarray] = {
         "snapshots": np.ones((nx, nz), dtype=np.int64),
         "count": np.zeros((nx, nz), dtype=np.int64),
-        "position": column(K.P_POSITION, 3),
-        "position_position": column(K.P_POSITION_POSITION, 9),
     }
+    out.update(_record_views(acc.reshape(nx, nz, -1), has_mass, has_vel))
     tasks = [
         (
             _kernels.particle_moments,
@@ -320,15 +310,6 @@ def _prepare(
         )
     ]
     work = n
-    if has_mass:
-        out["mass"] = column(K.P_MASS, 1)
-    if has_vel:
-        if has_mass:
-            out["momentum"] = column(K.P_MOMENTUM, 3)
-            out["momentum_flux"] = column(K.P_MOMENTUM_FLUX, 9)
-        out["velocity"] = column(K.P_VELOCITY, 3)
-        out["velocity_position"] = column(K.P_VELOCITY_POSITION, 9)
-        out["velocity_velocity"] = column(K.P_VELOCITY_VELOCITY, 9)
 
     if radius is not None:
         rad = _positive(
@@ -410,6 +391,100 @@ def _prepare(
     return tasks, work, out
 
 
+#: moment -> (first column, size) in the per-bin record of the particle kernel
+_RECORD_COLUMNS = {
+    "position": (_kernels.P_POSITION, 3),
+    "position_position": (_kernels.P_POSITION_POSITION, 9),
+    "mass": (_kernels.P_MASS, 1),
+    "momentum": (_kernels.P_MOMENTUM, 3),
+    "momentum_flux": (_kernels.P_MOMENTUM_FLUX, 9),
+    "velocity": (_kernels.P_VELOCITY, 3),
+    "velocity_position": (_kernels.P_VELOCITY_POSITION, 9),
+    "velocity_velocity": (_kernels.P_VELOCITY_VELOCITY, 9),
+}
+
+
+def _record_views(rec: np.ndarray, has_mass: bool, has_vel: bool) -> dict[str, np.ndarray]:
+    """The particle moments as views of records ``rec`` (..., nx, nz, P_COLUMNS)."""
+    names = ["position", "position_position"]
+    if has_mass:
+        names.append("mass")
+    if has_vel:
+        if has_mass:
+            names += ["momentum", "momentum_flux"]
+        names += ["velocity", "velocity_position", "velocity_velocity"]
+    out = {}
+    for name in names:
+        start, size = _RECORD_COLUMNS[name]
+        if size == 1:
+            out[name] = rec[..., start]
+        elif size == 3:
+            out[name] = rec[..., start : start + 3]
+        else:
+            out[name] = rec[..., start : start + 9].reshape(rec.shape[:-1] + (3, 3))
+    return out
+
+
+def stack_moments(frames: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Stack per-frame :func:`frame_moments` outputs along a new leading (time) axis.
+
+    The same arrays as ``np.stack`` of each moment, but the particle moments of
+    :func:`frame_moments` (views of one record per bin) are stacked as whole records,
+    one contiguous copy a frame instead of eight strided gathers.
+
+    Examples
+    --------
+    >>> g = Grid(np.linspace(0, 1, 3), np.linspace(0, 1, 3), 1.0)
+    >>> m = frame_moments(g, np.array([[0.25, 0.5, 0.25]]), None, None, None)
+    >>> stack_moments([m, m])["count"].shape
+    (2, 2, 2)
+    """
+    frames = list(frames)
+    if not frames:
+        raise ValueError("stack_moments: no frames were given (an empty list of moments).")
+    names = list(frames[0])
+    for t, fr in enumerate(frames):
+        if set(fr) != set(names):
+            raise ValueError(
+                f"stack_moments: frame {t} has moments {sorted(fr)} but frame 0 has "
+                f"{sorted(names)}; every frame must carry the same moments."
+            )
+    out = {}
+    record = [k for k in names if k in _RECORD_COLUMNS]
+    bases = [_record_base(fr, record) for fr in frames]
+    if record and all(b is not None for b in bases):
+        nx, nz = np.shape(frames[0]["count"])
+        recs = np.stack(bases).reshape(len(frames), nx, nz, -1)
+        views = _record_views(recs, "mass" in record, "velocity" in record)
+        out.update({k: views[k] for k in record})
+    for k in names:
+        if k not in out:
+            out[k] = np.stack([np.asarray(fr[k]) for fr in frames])
+    return {k: out[k] for k in names}
+
+
+def _record_base(frame: Mapping[str, np.ndarray], record: list[str]):
+    """The record array that every particle moment of ``frame`` is a view of, or None."""
+    base = getattr(frame[record[0]], "base", None)
+    if not isinstance(base, np.ndarray) or base.ndim != 2:
+        return None
+    if base.shape[1] != _kernels.P_COLUMNS or not base.flags.c_contiguous:
+        return None
+    n_bins = int(np.size(frame["count"])) if "count" in frame else -1
+    if base.shape[0] != n_bins:
+        return None
+    views = _record_views(base.reshape(np.shape(frame["count"]) + (-1,)), True, True)
+    for k in record:
+        arr = frame[k]
+        if getattr(arr, "base", None) is not base or not (
+            arr.shape == views[k].shape
+            and arr.strides == views[k].strides
+            and arr.__array_interface__["data"][0] == views[k].__array_interface__["data"][0]
+        ):
+            return None
+    return base
+
+
 def _virial_all(calls):
     # bead-bead then bead-wall contacts into the same array: one task, in order
     for args in calls:
@@ -462,7 +537,7 @@ def _stack(
                 f"moments_to_dataset: frame {t} has moments {sorted(fr)} but frame 0 has "
                 f"{sorted(names)}; every frame must carry the same moments."
             )
-    return {k: np.stack([np.asarray(fr[k]) for fr in frames]) for k in names}
+    return stack_moments(frames)
 
 
 def moments_to_dataset(

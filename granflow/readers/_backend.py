@@ -37,7 +37,14 @@ from granflow.errors import (
     ShapeMismatchError,
     TrajectoryError,
 )
-from granflow.fields import Grid, derive, frame_moments_start, moments_to_dataset
+from granflow.fields import (
+    Grid,
+    derive,
+    derive_arrays,
+    frame_moments_start,
+    moments_to_dataset,
+    stack_moments,
+)
 from granflow.h5md import H5MDSource, is_h5md
 
 __all__ = ["GranflowBackendEntrypoint", "FieldSource"]
@@ -275,7 +282,7 @@ class FieldSource:
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
         self._budget_evicted: set[int] = set()  # frames dropped for lack of room
         self._warned = False
-        self._template = self._derive_frames([], template=True)
+        self._template = self._derive_template()
         #: memory of one frame's variables (moments and fields) in the cache [bytes]
         self.frame_bytes = int(sum(v.nbytes for v in self._template.data_vars.values()))
         self._n_vars = len(self._template.data_vars)
@@ -471,17 +478,8 @@ class FieldSource:
             a["notes"] = "\n".join(notes)
         return a
 
-    def _derive_frames(self, frames: list[int], template: bool = False) -> xr.Dataset:
-        if template:
-            moms = [self._moments(None)]
-            time, step = [0.0], [0]
-        else:
-            moms = self._moments_block([int(self.frames[t]) for t in frames])
-            self.n_binned += len(frames)
-            time, step = self.time[frames], self.step[frames]
-        ds = moments_to_dataset(moms, self.grid, time, step, attrs=self.attrs())
-        return derive(
-            ds,
+    def _options(self) -> dict:
+        return dict(
             bead_diameter=self.bead_diameter,
             particle_density=self.particle_density,
             method=self.method,
@@ -489,6 +487,27 @@ class FieldSource:
             kinetic_stress=self.kinetic_stress,
             shear_rate=self.shear_rate,
         )
+
+    def _derive_template(self) -> xr.Dataset:
+        """The Dataset of an empty frame: the variables, dims, dtypes and attributes."""
+        ds = moments_to_dataset([self._moments(None)], self.grid, [0.0], [0], attrs=self.attrs())
+        return derive(ds, **self._options())
+
+    def _derive_frames(self, frames: list[int]) -> dict[str, np.ndarray]:
+        """Every variable of the template for time positions ``frames``, (T, ...) each.
+
+        Plain arrays (:func:`granflow.fields.derive_arrays`: the values of ``derive``, bit
+        for bit), not a Dataset: building and taking apart two Datasets a block cost
+        ~1.5 ms a frame on 55 x 40 bins, more than the raw read of a frame without
+        contacts.
+        """
+        moms = self._moments_block([int(self.frames[t]) for t in frames])
+        self.n_binned += len(frames)
+        stacked = stack_moments(moms)
+        fields = derive_arrays(stacked, self.grid.bin_volume, **self._options())
+        values = {f"moment_{k}": v for k, v in stacked.items()}
+        values.update(fields)
+        return {v: values[v] for v in self._template.data_vars}
 
     @property
     def template(self) -> xr.Dataset:
@@ -539,8 +558,7 @@ class FieldSource:
                         FieldCacheWarning,
                         stacklevel=6,
                     )
-                ds = self._derive_frames(block)
-                values = {v: ds[v].values for v in ds.data_vars}
+                values = self._derive_frames(block)
                 for k, t in enumerate(block):
                     # copies, so that evicting a frame frees it (views would pin the block)
                     entry = {v: arr[k].copy() for v, arr in values.items()}
@@ -578,8 +596,7 @@ class FieldSource:
         frames = np.asarray(frames, dtype=np.int64)
         with self._lock:
             self._reopen_if_closed()
-            ds = self._derive_frames(frames.tolist())
-            return {v: np.asarray(ds[v].values) for v in ds.data_vars}
+            return self._derive_frames(frames.tolist())
 
     def clear_cache(self):
         with self._lock:

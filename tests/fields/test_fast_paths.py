@@ -163,3 +163,21 @@ def test_derive_of_pooled_and_transposed_moments():
         np.testing.assert_array_equal(
             flipped[name].transpose(*plain[name].dims).values, plain[name].values, err_msg=name
         )
+
+
+@pytest.mark.parametrize("options", [{}, {"kinetic_stress": "regression", "shear_rate": "full"}])
+def test_derive_arrays_equals_derive(options):
+    from granflow.fields import derive_arrays
+
+    ds = _stack()
+    moments = {k[len("moment_") :]: ds[k].values for k in ds.data_vars}
+    got = derive_arrays(
+        moments, ds["bin_volume"].values, bead_diameter=0.002, particle_density=2500.0, **options
+    )
+    want = derive(ds, **options)
+    fields = [v for v in want.data_vars if not v.startswith("moment_")]
+    assert list(got) == fields
+    for name in fields:
+        np.testing.assert_array_equal(got[name], want[name].values, err_msg=name)
+    with pytest.raises(ValueError, match="kinetic_stress must be one of"):
+        derive_arrays(moments, ds["bin_volume"].values, kinetic_stress="fluctuation")
