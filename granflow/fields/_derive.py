@@ -163,7 +163,9 @@ def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int 
     lead = n.shape
 
     def flat(a, tail):
-        return np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape((-1,) + tail))
+        # a view where the layout allows (the stacked records of stack_moments): numba
+        # reads strided arrays, and six copies of them cost more than the kernel
+        return np.asarray(a, dtype=np.float64).reshape((-1,) + tail)
 
     lg = np.empty(lead + (3, 3))
     se = np.empty(lead + (3, 3))
