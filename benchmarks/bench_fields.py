@@ -100,7 +100,7 @@ def contacts(pos, reach=1.15 * D):
     return pairs, force, branch
 
 
-def write_file(path, n_frames, rng):
+def write_file(path, n_frames, rng, compression=None):
     from granflow.h5md import TrajectoryWriter
 
     pos, _ = synthetic_bed(rng)
@@ -126,6 +126,7 @@ def write_file(path, n_frames, rng):
         box_edges=[2 * R_DRUM, PERIOD, 2 * R_DRUM],
         angular_velocity=False,
         overwrite=True,
+        **({} if compression is None else {"compression": compression}),
     )
     for t in range(n_frames):
         vel = rotation_velocity(rng, pos)
@@ -313,6 +314,56 @@ def bench_io(path, n_frames, grid, repeat=3):
     return rows, split["ds"]
 
 
+def without_contacts(path, out):
+    """A copy of the trajectory without /contacts and without drum_radius (so the grid
+    is the beads' extent in frame 0, 55 x 40 bins here): the fields without contacts."""
+    import shutil
+
+    import h5py
+
+    shutil.copy(path, out)
+    with h5py.File(out, "a") as f:
+        del f["contacts"]
+        del f["parameters"].attrs["drum_radius"]
+    return out
+
+
+def bench_open(path, n_frames, repeat=5):
+    """Seconds per frame of the raw h5py read of what the fields need (positions,
+    velocities and, when stored, the contact pairs, forces and branches) and of
+    ``granflow.open(path).load()`` (every variable of every frame, the open included),
+    best of ``repeat`` passes alternating the two."""
+    import h5py
+
+    import granflow
+
+    def raw():
+        with h5py.File(path, "r") as f:
+            for t in range(n_frames):
+                f["particles/beads/position/value"][t]
+                f["particles/beads/velocity/value"][t]
+                if "contacts" in f:
+                    g = f["contacts/bead_bead"]
+                    o, c = int(g["offset"][t]), int(g["count"][t])
+                    g["pairs"][o : o + c]
+                    g["force"][o : o + c]
+                    g["branch"][o : o + c]
+
+    def e2e():
+        ds = granflow.open(path)
+        ds.load()
+        ds.close()
+
+    e2e()  # compile, page cache
+    best = {"raw": np.inf, "e2e": np.inf}
+    for _ in range(repeat):
+        for k, fn in (("raw", raw), ("e2e", e2e)):
+            t0 = time.perf_counter()
+            fn()
+            best[k] = min(best[k], (time.perf_counter() - t0) / n_frames)
+    return best["raw"], best["e2e"]
+
+
 def bench_memory(path, grid, frames_list):
     import h5py
 
@@ -480,6 +531,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="a small, fast run (CI smoke test)")
     ap.add_argument("--keep", default=None, help="write the synthetic file here and keep it")
+    ap.add_argument(
+        "--compression",
+        default=None,
+        choices=["gzip", "lzf", "none"],
+        help="the writer's compression (default: the writer's default, gzip)",
+    )
     args = ap.parse_args(argv)
     if args.quick:
         args.frames, args.window_frames = 3, 6
@@ -496,7 +553,7 @@ def main(argv=None) -> int:
     tmp = tempfile.TemporaryDirectory()
     path = args.keep or os.path.join(tmp.name, "bench_fields.h5")
     t0 = time.perf_counter()
-    m = write_file(path, args.frames, rng)
+    m = write_file(path, args.frames, rng, compression=args.compression)
     print(
         f"wrote {path}: {args.frames} frames, {m} contacts a frame, "
         f"{os.path.getsize(path) / 2**20:.0f} MB in {time.perf_counter() - t0:.1f} s",
@@ -511,6 +568,12 @@ def main(argv=None) -> int:
     print(f"{'path':<52} {'s/frame':>9} {'x raw':>7}")
     for name, s, r in rows:
         print(f"{name:<52} {s:9.4f} {r:7.2f}" if np.isfinite(s) else name)
+
+    bare = without_contacts(path, os.path.join(tmp.name, "bench_fields_no_contacts.h5"))
+    print("\n1b. granflow.open(path).load() against the raw read, best of 5 alternating passes")
+    for label, p in (("with contacts", path), ("without contacts (55 x 40 bins)", bare)):
+        r, e = bench_open(p, args.frames)
+        print(f"   {label:<34} raw {r:8.4f} s/frame  all fields {e:8.4f} s/frame  {e / r:5.2f}x")
 
     few, every = 2, max(args.frames * 3, 6)
     mem, frame_mb, grid_mb = bench_memory(path, grid, [few, every])
