@@ -161,7 +161,9 @@ def frame_moments(
     -------
     dict of str to ndarray
         ``name -> array`` of dims ``MOMENT_DIMS[name]`` (shape (nx, nz, ...)); float64,
-        except ``count`` and ``snapshots`` (int64). Units in ``MOMENT_ATTRS``.
+        except ``count`` and ``snapshots`` (int64). Units in ``MOMENT_ATTRS``. The
+        particle moments are (strided) views of one record per bin; stack frames with
+        :func:`stack_moments`.
 
     Examples
     --------
