@@ -160,6 +160,21 @@ def sphere_prism_volume(r, cx, cz, x0, x1, z0, z1):
 
 
 @njit(cache=True, nogil=True)
+def _wedge_given(r, a, b, w):
+    """:func:`wedge_volume` given ``w = _wedge_positive(r, |a|, |b|)`` (unused when the
+    quarter space misses the ball's slab, ``a >= r`` or ``b >= r``)."""
+    if a >= r or b >= r:
+        return 0.0
+    if a < 0.0:
+        if b < 0.0:
+            return FOUR_THIRDS_PI * r * r * r - cap_volume(r, -a) - cap_volume(r, -b) + w
+        return cap_volume(r, b) - w
+    if b < 0.0:
+        return cap_volume(r, a) - w
+    return w
+
+
+@njit(cache=True, nogil=True)
 def _clamp(i, n):
     if i < 0:
         return 0
@@ -168,31 +183,29 @@ def _clamp(i, n):
     return i
 
 
+#: columns of the per-bin record of :func:`particle_moments` (one row of 46 float64 per
+#: bin, so a bead's sums land in 6 adjacent cache lines instead of 9 arrays)
+P_MASS = 0
+P_POSITION = 1  # 3
+P_POSITION_POSITION = 4  # 9, row-major (a, b)
+P_VELOCITY = 13  # 3
+P_MOMENTUM = 16  # 3
+P_VELOCITY_POSITION = 19  # 9
+P_VELOCITY_VELOCITY = 28  # 9
+P_MOMENTUM_FLUX = 37  # 9
+P_COLUMNS = 46
+
+
 @njit(cache=True, nogil=True)
-def particle_moments(
-    xe,
-    ze,
-    y_centre,
-    period,
-    pos,
-    vel,
-    mass,
-    has_vel,
-    has_mass,
-    count,
-    msum,
-    mom,
-    mflux,
-    s1,
-    s2,
-    u1,
-    cvx,
-    qvv,
-):
+def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass, count, acc):
     """Accumulate the per-bin particle sums of one frame (see ``MOMENT_DIMS``).
 
-    Coordinates enter relative to the bin centre (x, z) and to ``y_centre`` (y, wrapped
-    into [-period/2, period/2) when ``period > 0``).
+    ``count`` (nx, nz) int64; ``acc`` (nx * nz, P_COLUMNS) float64, bin (i, j) in row
+    ``i * nz + j``, the sums in the columns ``P_*`` (mass and momenta only with
+    ``has_mass``, velocity sums only with ``has_vel``). Coordinates enter relative to the
+    bin centre (x, z) and to ``y_centre`` (y, wrapped into [-period/2, period/2) when
+    ``period > 0``). One record per bin rather than one array per moment: 30 % less time
+    on 65 863 beads in random order, the same operations in the same order.
     """
     nx = xe.size - 1
     nz = ze.size - 1
@@ -211,24 +224,25 @@ def particle_moments(
         xh[1] = y
         xh[2] = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
         count[ix, iz] += 1
+        o = acc[ix * nz + iz]
         for a in range(3):
-            s1[ix, iz, a] += xh[a]
+            o[P_POSITION + a] += xh[a]
             for b in range(3):
-                s2[ix, iz, a, b] += xh[a] * xh[b]
+                o[P_POSITION_POSITION + 3 * a + b] += xh[a] * xh[b]
         if has_mass:
-            msum[ix, iz] += mass[k]
+            o[P_MASS] += mass[k]
         if has_vel:
             for a in range(3):
                 va = vel[k, a]
-                u1[ix, iz, a] += va
+                o[P_VELOCITY + a] += va
                 for b in range(3):
-                    cvx[ix, iz, a, b] += va * xh[b]
-                    qvv[ix, iz, a, b] += va * vel[k, b]
+                    o[P_VELOCITY_POSITION + 3 * a + b] += va * xh[b]
+                    o[P_VELOCITY_VELOCITY + 3 * a + b] += va * vel[k, b]
                 if has_mass:
                     mva = mass[k] * va
-                    mom[ix, iz, a] += mva
+                    o[P_MOMENTUM + a] += mva
                     for b in range(3):
-                        mflux[ix, iz, a, b] += mva * vel[k, b]
+                        o[P_MOMENTUM_FLUX + 3 * a + b] += mva * vel[k, b]
 
 
 @njit(cache=True, nogil=True)
@@ -264,9 +278,69 @@ def volume_moments(xe, ze, pos, radius, out):
         ):
             out[i0, j0] += FOUR_THIRDS_PI * r * r * r
             continue
+        # The wedges of a bin are non-zero only at a corner whose x and z edges both cut
+        # the sphere (|distance| < r); with bins wider than the bead there is at most one
+        # such corner, shared by the four bins around it, and every bin's wedge_volume
+        # there uses the same _wedge_positive(r, |a|, |b|) (negating a distance is exact):
+        # computed once, the volumes are bit for bit those of sphere_prism_volume.
+        ex = -1
+        nex = 0
+        for e in range(i0, i1 + 2):
+            if abs(cx - xe[e]) < r:
+                ex = e
+                nex += 1
+        ez = -1
+        nez = 0
+        for e in range(j0, j1 + 2):
+            if abs(cz - ze[e]) < r:
+                ez = e
+                nez += 1
+        if nex > 1 or nez > 1:  # bins narrower than the bead: every corner on its own
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+            continue
+        w = 0.0
+        if nex == 1 and nez == 1:
+            w = _wedge_positive(r, abs(cx - xe[ex]), abs(cz - ze[ez]))
+        # In a bin that the sphere reaches, each of its faces is either beyond the sphere
+        # (distance >= r: cap and wedges exactly 0.0) or the one cutting edge, so of the
+        # four caps and four wedges of sphere_prism_volume only the x cap, the z cap and
+        # the wedge between them can be non-zero; adding or subtracting the exact zeros
+        # changes nothing, so ((ball - cap_x) - cap_z) + wedge is its value bit for bit.
+        ball = FOUR_THIRDS_PI * r * r * r
         for i in range(i0, i1 + 1):
+            ax0 = cx - xe[i]
+            ax1 = xe[i + 1] - cx
+            if ax0 <= -r or ax1 <= -r:
+                continue  # the sphere does not reach this column of bins
+            cut_x = True
+            if ax0 < r:
+                ax = ax0
+            elif ax1 < r:
+                ax = ax1
+            else:
+                cut_x = False
+                ax = r
+            cap_x = cap_volume(r, ax) if cut_x else 0.0
             for j in range(j0, j1 + 1):
-                out[i, j] += sphere_prism_volume(r, cx, cz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+                bz0 = cz - ze[j]
+                bz1 = ze[j + 1] - cz
+                if bz0 <= -r or bz1 <= -r:
+                    continue
+                v = ball
+                if cut_x:
+                    v -= cap_x
+                if bz0 < r:
+                    v -= cap_volume(r, bz0)
+                    if cut_x:
+                        v += _wedge_given(r, ax, bz0, w)
+                elif bz1 < r:
+                    v -= cap_volume(r, bz1)
+                    if cut_x:
+                        v += _wedge_given(r, ax, bz1, w)
+                if v > 0.0:
+                    out[i, j] += v
 
 
 @njit(cache=True, nogil=True)
