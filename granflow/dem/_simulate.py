@@ -913,6 +913,7 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
     rank = np.lexsort((wid, wb))
     wb, wid, wf, wbr = wb[rank], wid[rank], wf[rank], wbr[rank]
     obs = engine.observables()
+    outside = obs.get(OUTSIDE_DRUM, 0)
     names = writer.observable_names
     if names is not None and OUTSIDE_DRUM not in names:
         obs.pop(OUTSIDE_DRUM, None)  # resuming a run begun before the count was recorded
@@ -935,7 +936,7 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
     state = engine.state()
     state["order"] = order
     writer.write_checkpoint(state)
-    _check_escaped(writer, engine)
+    _check_escaped(writer, engine, outside)
 
 
 #: a run planned beyond this many steps is announced with its estimated time
@@ -944,13 +945,11 @@ MANY_STEPS = 10**8
 _ASSUMED_RATE = 1e7
 
 
-def _check_escaped(writer, engine: Engine) -> None:
-    """Warn once per run when beads have left the drum (the integration blew up); every
-    frame records their count (observable ``beads_outside_drum``)."""
-    drum = engine.scene.drum
-    if drum is None or getattr(writer, "_warned_escaped", False):
+def _check_escaped(writer, engine: Engine, outside: int) -> None:
+    """Warn once per run when ``outside`` beads have left the drum (the integration blew
+    up); every frame records their count (observable ``beads_outside_drum``)."""
+    if engine.scene.drum is None or getattr(writer, "_warned_escaped", False):
         return
-    outside = engine.outside_drum()
     if outside:
         writer._warned_escaped = True
         from granflow.errors import EscapedBeadsWarning

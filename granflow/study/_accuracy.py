@@ -475,17 +475,7 @@ def accuracy(
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = _manifest(runs)
-    mpath = out / MANIFEST
-    if mpath.is_file():
-        old = json.loads(mpath.read_text())
-        diff = [k for k in manifest if k != "bin_size" and old.get(k) != manifest[k]]
-        if diff:
-            detail = ", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} now" for k in diff)
-            raise StudyError(
-                f"{out} holds an accuracy study with other parameters ({detail}); "
-                "resume it with the same ones or use another folder (-o)"
-            )
-    mpath.write_text(json.dumps(manifest, indent=2))
+    _write_manifest(out / MANIFEST, manifest, "an accuracy study", ignore=("bin_size",))
 
     attrs = {k: v for k, v in manifest.items() if k not in ("bin_size",)}
     attrs["format"] = "granflow.study.accuracy"
@@ -529,14 +519,30 @@ def accuracy(
     return store.sel(grid)
 
 
-def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
-    """Copy the cells of ``old`` that lie on ``ds``'s grid into ``ds``."""
-    common = {d: np.intersect1d(ds[d].values, old[d].values) for d in _DIMS}
+def _write_manifest(mpath: pathlib.Path, manifest: dict, kind: str, ignore=()) -> None:
+    """Write a study's parameters, refusing a folder that holds ``kind`` with other ones
+    (the keys in ``ignore`` may differ)."""
+    if mpath.is_file():
+        old = json.loads(mpath.read_text())
+        diff = [k for k in manifest if k not in ignore and old.get(k) != manifest[k]]
+        if diff:
+            detail = ", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} now" for k in diff)
+            raise StudyError(
+                f"{mpath.parent} holds {kind} with other parameters ({detail}); "
+                "resume it with the same ones or use another folder (-o)"
+            )
+    mpath.write_text(json.dumps(manifest, indent=2))
+
+
+def _adopt(ds: xr.Dataset, old: xr.Dataset, dims=_DIMS, skip=()) -> xr.Dataset:
+    """Copy the cells of ``old`` that lie on ``ds``'s grid (``dims``) into ``ds``, every
+    data variable but those in ``skip``."""
+    common = {d: np.intersect1d(ds[d].values, old[d].values) for d in dims}
     if any(v.size == 0 for v in common.values()):
         return ds
     part = old.sel(common)
     for name in ds.data_vars:
-        if name in part:
+        if name in part and name not in skip:
             ds[name].loc[common] = part[name].values
     return ds
 

@@ -27,7 +27,6 @@ model with ``reference`` in units of the seed noise and gives the cost ratio.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import pathlib
@@ -40,11 +39,13 @@ import xarray as xr
 from ._accuracy import (
     AccuracyRun,
     StudyError,
+    _adopt,
     _execute,
     _load,
     _save,
     _tag,
     _variables,
+    _write_manifest,
     plan_accuracy,
 )
 from ._models import MODELS
@@ -244,17 +245,6 @@ def _store(ds: xr.Dataset, run: AccuracyRun, result: dict) -> None:
     ds["done"].loc[where] = True
 
 
-def _adopt(ds: xr.Dataset, old: xr.Dataset) -> xr.Dataset:
-    common = {d: np.intersect1d(ds[d].values, old[d].values) for d in ("model", "seed")}
-    if any(v.size == 0 for v in common.values()):
-        return ds
-    part = old.sel(common)
-    for name in ds.data_vars:
-        if name in part and name != "description":
-            ds[name].loc[common] = part[name].values
-    return ds
-
-
 def physics(
     out_dir: str | os.PathLike = "physics",
     *,
@@ -355,17 +345,7 @@ def physics(
             )
         },
     }
-    mpath = out / PHYSICS_MANIFEST
-    if mpath.is_file():
-        old = json.loads(mpath.read_text())
-        diff = [k for k in manifest if old.get(k) != manifest[k]]
-        if diff:
-            detail = ", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} now" for k in diff)
-            raise StudyError(
-                f"{out} holds a physics study with other parameters ({detail}); "
-                "resume it with the same ones or use another folder (-o)"
-            )
-    mpath.write_text(json.dumps(manifest, indent=2))
+    _write_manifest(out / PHYSICS_MANIFEST, manifest, "a physics study")
     attrs = {k: v for k, v in manifest.items() if k not in ("tc", "dt_ratio", "diameter_ratio")}
     attrs["reference"] = "model reference"
     models_here = [m for m in MODELS if m in {r.model for r in runs}]
@@ -377,7 +357,9 @@ def physics(
         # grow to the union, so that nothing measured is dropped
         union_m = [m for m in MODELS if m in set(models_here) | set(old["model"].values.tolist())]
         union_s = sorted(set(seeds_here) | {int(s) for s in old["seed"].values})
-        store = _adopt(_empty(union_m, union_s, r0, attrs), old)
+        store = _adopt(
+            _empty(union_m, union_s, r0, attrs), old, dims=("model", "seed"), skip=("description",)
+        )
     todo = [r for r in runs if not bool(store["done"].sel(model=r.model, seed=r.seed))]
     t0 = _time.perf_counter()
     if progress:
