@@ -82,6 +82,18 @@ def flowing_scene(verbose: bool = True):
 _ENGINE_CACHE: dict = {}
 
 
+def _resort_default() -> dict:
+    """``resort=True`` where the engine has it (simulate re-sorts the beads at rebuilds)."""
+    import inspect
+
+    import granflow as gf
+
+    return {"resort": True} if "resort" in inspect.signature(gf.dem.Engine).parameters else {}
+
+
+_RESORT = _resort_default()
+
+
 def measure(threads: int, n_steps: int) -> float:
     """Particle-steps per second (wall clock); see :func:`measure_both`."""
     return measure_both(threads, n_steps)[0]
@@ -91,8 +103,8 @@ def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     """Particle-steps per second of ``n_steps`` steps of the flowing scaled drum.
 
     Full physics (friction, history, rotating drum), dt = 1.23e-6 s, the given number of
-    numba threads, neighbour-list rebuilds included, no output, beads in cell order as
-    :func:`granflow.simulate` steps them. A fresh engine from the cached flowing state each
+    numba threads, neighbour-list rebuilds included, no output, beads in cell order and
+    re-sorted at the rebuilds as :func:`granflow.simulate` steps them. A fresh engine from the cached flowing state each
     call (so calls are comparable), after a 100-step warm-up.
     Returns (wall-clock rate, rate per CPU-second of this process).
     """
@@ -103,7 +115,7 @@ def measure_both(threads: int, n_steps: int) -> tuple[float, float]:
     if scene is None:  # beads in cell order, as simulate() steps them
         flowing = _ENGINE_CACHE.get("scene") or flowing_scene()
         scene = _ENGINE_CACHE["sorted"] = _permuted(flowing, cell_order(flowing))
-    e = gf.dem.Engine(scene, dt=DT, threads=int(threads))
+    e = gf.dem.Engine(scene, dt=DT, threads=int(threads), **_RESORT)
     e.step(100)
     t0 = time.perf_counter()
     c0 = time.process_time()

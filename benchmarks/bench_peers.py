@@ -475,7 +475,12 @@ class Granflow:
             except ImportError:
                 pass
             self._lammps_scene[data_file] = scene
-        e = gf.dem.Engine(scene, dt=DT_BENCH, threads=int(threads))
+        import inspect  # (re-sorted at rebuilds, as simulate steps them, where it can)
+
+        resort = "resort" in inspect.signature(gf.dem.Engine).parameters
+        e = gf.dem.Engine(
+            scene, dt=DT_BENCH, threads=int(threads), **({"resort": True} if resort else {})
+        )
         e.step(100)
         t0 = time.perf_counter()
         e.step(int(steps))

@@ -213,9 +213,34 @@ def _build_list(x, rad, skin, period):
     start : (N+1,) int64
     nbr : (M,) int64, sorted within each row, nbr > row index
     """
-    n = x.shape[0]
     cutoff = 2.0 * rad.max() + skin
     lo, size, dims, cstart, cbeads = build_cells(x, cutoff, period)
+    return list_from_cells(x, rad, skin, period, lo, size, dims, cstart, cbeads)
+
+
+def cell_sort(x, rad, skin, period):
+    """The beads' cell order for the list's cells (see :func:`sorted_list`): ``perm``
+    (the old index of each new bead) and the cells, for :func:`sorted_list`."""
+    _threads.configure()
+    cutoff = 2.0 * rad.max() + skin
+    lo, size, dims, cstart, cbeads = build_cells(x, cutoff, period)
+    return cbeads.astype(np.int64), (lo, size, dims, cstart)
+
+
+def sorted_list(x, rad, skin, period, cells):
+    """The list of beads already in the cell order of ``cells`` (:func:`cell_sort` of the
+    same beads before the permutation: the grid depends on the beads' extent only, and in
+    cell order the beads of each cell are consecutive, ascending), without counting the
+    cells again: the same list as :func:`build_list` of ``x``."""
+    lo, size, dims, cstart = cells
+    ident = np.arange(x.shape[0], dtype=np.uint32)
+    return list_from_cells(x, rad, skin, period, lo, size, dims, cstart, ident)
+
+
+@njit(cache=True)
+def list_from_cells(x, rad, skin, period, lo, size, dims, cstart, cbeads):
+    """The list (see :func:`_build_list`) from the beads' cells (:func:`build_cells`)."""
+    n = x.shape[0]
     counts = np.zeros(n + 1, np.int64)
     rows = np.empty((n, 16), np.uint32)
     _scan(x, rad, skin, period, lo, size, dims, cstart, cbeads, counts, rows)

@@ -19,6 +19,11 @@ Neighbour list
 --------------
 Verlet list of pairs whose surfaces are closer than ``skin`` (default 0.1 bead diameter,
 0.3 mm for 3 mm beads), rebuilt when a bead has moved more than ``skin / 2``.
+:func:`simulate` steps the beads in cell order and re-sorts them at every rebuild
+(``Engine(resort=True)``, ``granflow.dem._reorder``): beads close in space stay close in
+memory as the bed mixes (a mixed order runs at 0.39x on the 65 880-bead reference scene,
+0.67x on the 7320-bead scaled drum; a re-sort costs ~15 % of a rebuild, <1 % of a run:
+docs/benchmarks/dem.rst, *Scale*).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from granflow.h5md.layout import OUTSIDE_DRUM
 
 from . import _kernels as K
 from . import _neighbours as NB
+from . import _reorder as RO
 from . import _threads
 from ._materials import contact_factors
 from ._scene import Scene
@@ -240,6 +246,13 @@ _STATE_ARRAYS = (
 )
 
 
+def _same_flags(new: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """``new``, read-only if ``like`` is (the kernels' types stay those of ``like``)."""
+    if not like.flags.writeable:
+        new.flags.writeable = False
+    return new
+
+
 class Engine:
     """The integrator state of a scene, stepped in place (velocity Verlet).
 
@@ -256,6 +269,13 @@ class Engine:
         Which stability limit ``dt`` is refused above (:func:`check_dt`): a packing's
         (default, :func:`packing_limit`) or one contact's (:func:`stability_limit`, for
         isolated contacts).
+    resort : bool, optional
+        Re-sort the beads by neighbour-list cell at every list build (the first one
+        included), for memory locality as the beads mix; the arrays (``x``, ``v``, the
+        contacts' bead indices, ...) are then in the engine's current order, and
+        :attr:`order` maps it to the scene's. Default: the checkpoint's with ``state``
+        (False for one written before the option), else False. :func:`simulate` re-sorts
+        by default and writes everything in the scene's order.
 
     Attributes
     ----------
@@ -264,6 +284,9 @@ class Engine:
         without friction), contact forces [N] and torques [N m] of the last step.
     step_index : int
         Steps taken since the scene's start.
+    order : ndarray
+        (N,) int64: the engine's bead k is the scene's bead ``order[k]`` (``arange(N)``
+        unless ``resort``); kept in the checkpoint (``bead_order``).
     n_chunks : int
         Work chunks of the pair loop (:func:`chunk_count`; from the checkpoint when
         resuming): the run's, so that its bits do not depend on the threads or the machine.
@@ -334,6 +357,7 @@ class Engine:
         state: dict | None = None,
         threads: int | None = None,
         dt_limit: str = "packing",
+        resort: bool | None = None,
     ):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
@@ -386,7 +410,17 @@ class Engine:
         )
         self.n_rebuilds = 0
         self.n_chunks = chunk_count(n)
+        self.order = np.arange(n, dtype=np.int64)
         if state is not None:
+            saved = state.get("resort")
+            self.resort = bool(saved) if resort is None else bool(resort)
+            order = state.get("bead_order")
+            if order is not None:  # the beads were re-sorted: the state is in this order
+                self.order = np.ascontiguousarray(order, dtype=np.int64)
+                if not np.array_equal(np.sort(self.order), np.arange(n)):
+                    raise ValueError(f"checkpoint's bead_order is not a permutation of {n} beads")
+                rad = _same_flags(rad[self.order], rad)
+                mass = _same_flags(mass[self.order], mass)
             self.beads = Beads(
                 *(np.zeros((0, 3)),) * 8,
                 rad=rad,
@@ -396,6 +430,7 @@ class Engine:
             )
             self._load(state)
             return
+        self.resort = bool(resort)
         self.step_index = 0
         x = np.array(scene.positions, dtype=np.float64)
         v = np.array(scene.velocities, dtype=np.float64)
@@ -454,7 +489,10 @@ class Engine:
             n_rebuilds=int(self.n_rebuilds),
             n_chunks=int(self.n_chunks),
             dt_limit=str(self.dt_limit),
+            resort=bool(self.resort),
         )
+        if self.resort or not RO.is_identity(self.order):
+            st["bead_order"] = self.order.copy()
         return st
 
     def _load(self, state: dict):
@@ -555,28 +593,65 @@ class Engine:
     def _rebuild(self):
         if self.period > 0.0:
             self.x[:, 1] -= self.period * np.floor(self.x[:, 1] / self.period)
-        start, nbr = NB.build_list(self.x, self.rad, self.skin, self.period)
+        perm = None
+        if self.resort:
+            perm, cells = NB.cell_sort(self.x, self.rad, self.skin, self.period)
+            if RO.is_identity(perm):
+                perm = None
+            else:
+                self._permute(perm)
+            start, nbr = NB.sorted_list(self.x, self.rad, self.skin, self.period, cells)
+        else:
+            start, nbr = NB.build_list(self.x, self.rad, self.skin, self.period)
         m = nbr.shape[0]
         touch = np.zeros(m, np.uint8)
         fric = self.fric_pairs
         hist = np.zeros((m if fric else 0, 3))
-        if fric:
-            NB.carry_history(self.start, self.nbr, self.hist, self.touch, start, nbr, hist, touch)
-        else:  # no springs, but the contact flags (dashpot onset/separation) carry over too
-            NB.carry_history(
-                self.start,
-                self.nbr,
-                np.zeros((self.nbr.shape[0], 0)),
-                self.touch,
-                start,
-                nbr,
-                np.zeros((m, 0)),
-                touch,
+        old_hist = self.hist
+        if not fric:  # no springs, but the contact flags (dashpot onset/separation) carry over
+            old_hist, hist = np.zeros((self.nbr.shape[0], 0)), np.zeros((m, 0))
+        if perm is None:
+            NB.carry_history(self.start, self.nbr, old_hist, self.touch, start, nbr, hist, touch)
+        else:
+            RO.carry_history_permuted(
+                self.start, self.nbr, old_hist, self.touch, perm, start, nbr, hist, touch
             )
+        if not fric:
+            hist = np.zeros((0, 3))
         self.nbr = nbr
         self._alloc_pair_buffers(start, hist, touch)
-        self.x_ref = self.x.copy()
+        if perm is None:  # (else set by the gather)
+            self.x_ref = self.x.copy()
         self.n_rebuilds += 1
+
+    def _permute(self, perm: np.ndarray) -> None:
+        """Put the beads in the order ``perm`` (the old index of each new bead): every
+        per-bead array and the drum's and walls' per-bead contacts; :attr:`order` follows.
+        The list's entries are carried over by :meth:`_rebuild`, which sets ``x_ref``."""
+        beads = Beads(*(np.empty_like(a) for a in self.beads))
+        RO.gather_beads(perm, self.beads, beads)
+        for new, was in zip(beads, self.beads, strict=True):
+            # the same flags as before (the scene's radii are read-only): the same types
+            # to the kernels, which a new one would compile or load again (~85 ms on the
+            # scaled drum, once per process)
+            if not was.flags.writeable:
+                new.flags.writeable = False
+        old = self._contact_arrays()
+        contacts = tuple(np.empty_like(a) for a in old)
+        nw = max(1, len(self.scene.walls))
+        for k, (a, out) in enumerate(zip(old, contacts, strict=True)):
+            per = 1 if k < 3 else nw  # (the drum's, then the walls': slot i * W + wall)
+            (RO.gather_flags if a.ndim == 1 else RO.gather_rows)(a, perm, per, out)
+        self.beads = beads
+        dh, dt_, df, wh, wt, wf = contacts
+        self.drum_state = self.drum_state._replace(hist=dh, touch=dt_, force=df)
+        self.walls = self.walls._replace(hist=wh, touch=wt, force=wf)
+        self.order = self.order[perm]
+
+    def _contact_arrays(self) -> tuple:
+        """The per-bead contact state of the drum and the flat walls (re-sorted with the beads)."""
+        d, w = self.drum_state, self.walls
+        return d.hist, d.touch, d.force, w.hist, w.touch, w.force
 
     def _pairs(self, store: bool = True):
         """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
@@ -863,8 +938,9 @@ def cell_order(scene: Scene, skin: float | None = None) -> np.ndarray:
     """Bead indices sorted by neighbour-list cell (x, then y, then z).
 
     :func:`simulate` steps the beads in this order, so that beads close in space are close
-    in memory (measured +5 % on the scaled drum, more on larger scenes), and writes every
-    frame back in the scene's order.
+    in memory (measured +5 % on the scaled drum, more on larger scenes), re-sorts them by
+    the same cells at every neighbour-list rebuild (``Engine(resort=True)``), and writes
+    every frame back in the scene's order.
     """
     rmax = float(scene.radii.max())
     cutoff = 2.0 * rmax + (0.2 * rmax if skin is None else float(skin))
@@ -889,8 +965,10 @@ def _unsort(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     return out
 
 
-def _append(writer, engine: Engine, order: np.ndarray) -> None:
-    """One frame and the checkpoint, in the scene's bead order (the engine steps ``order``)."""
+def _append(writer, engine: Engine, base: np.ndarray) -> None:
+    """One frame and the checkpoint, in the scene's bead order (the engine was built from
+    the scene permuted by ``base`` and has re-sorted it since by ``engine.order``)."""
+    order = base[engine.order]
     bad = ~(np.isfinite(engine.x).all(axis=1) & np.isfinite(engine.v).all(axis=1))
     if bad.any():
         raise UnstableRunError(
@@ -934,7 +1012,7 @@ def _append(writer, engine: Engine, order: np.ndarray) -> None:
         observables=obs,
     )
     state = engine.state()
-    state["order"] = order
+    state["order"] = base  # (the engine's own permutation since: "bead_order")
     writer.write_checkpoint(state)
     _check_escaped(writer, engine, outside)
 
@@ -992,6 +1070,10 @@ def _rpm_at_froude(scene: Scene, fr: float) -> float:
     return math.sqrt(fr * g / scene.drum.radius) * 60.0 / (2.0 * math.pi)
 
 
+#: what ``simulate``'s ``sort_beads`` may be: re-sort at rebuilds, sort once, never
+SORT_BEADS = (True, "start", False)
+
+
 def simulate(
     scene: Scene | None,
     path,
@@ -1005,7 +1087,7 @@ def simulate(
     skin: float | None = None,
     overwrite: bool = False,
     compression=None,
-    sort_beads: bool = True,
+    sort_beads: bool | str = True,
     dt_limit: str = "packing",
 ) -> SimulationResult:
     """Run a scene and write its H5MD trajectory (layout: ``docs/h5md.rst``).
@@ -1047,9 +1129,14 @@ def simulate(
     dt_limit : {"packing", "contact"}
         ``"contact"`` accepts dt up to the one-contact :func:`stability_limit` (isolated
         contacts only; a packing blows up there). Kept in the checkpoint for ``resume``.
-    sort_beads : bool
-        Step the beads in cell order (:func:`cell_order`) for memory locality; frames are
-        written in the scene's order either way.
+    sort_beads : bool or "start"
+        Step the beads in cell order (:func:`cell_order`) for memory locality: True
+        (default) sorts them at the start and again at every neighbour-list rebuild
+        (``Engine(resort=True)``: the beads mix as the drum turns, and a mixed order costs
+        up to 3x at 65 000 beads; docs/benchmarks/dem.rst, *Scale*), ``"start"`` only at
+        the start, False never. Frames, contact lists, observables and checkpoints are in
+        the scene's order either way; the bits of the run depend on the choice (sums in
+        another order: round-off), kept in the checkpoint for ``resume``.
 
     Returns
     -------
@@ -1115,8 +1202,18 @@ def simulate(
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
     _check_froude(scene, path)
+    if isinstance(sort_beads, str) and sort_beads != "start":
+        raise ValueError(f"sort_beads must be one of {SORT_BEADS}; got {sort_beads!r}")
+    resort = not isinstance(sort_beads, str) and bool(sort_beads)
     order = cell_order(scene, skin) if sort_beads else np.arange(scene.n_beads, dtype=np.int64)
-    engine = Engine(_permuted(scene, order), dt, skin=skin, threads=threads, dt_limit=dt_limit)
+    engine = Engine(
+        _permuted(scene, order),
+        dt,
+        skin=skin,
+        threads=threads,
+        dt_limit=dt_limit,
+        resort=resort,
+    )
     # box edges: the drum's x and z extent and the period (else the beads' extent per frame)
     box = None
     if scene.drum is not None and scene.period is not None:

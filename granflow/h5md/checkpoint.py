@@ -165,7 +165,7 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
 
     Checks what the engine's kernels assume without checking: shapes (bead arrays of
     ``n_beads`` rows, the neighbour list and its history of one length), index ranges
-    (``start``, ``nbr``, ``order``), finiteness (positions, velocities, forces, history),
+    (``start``, ``nbr``, ``order``, ``bead_order``), finiteness (positions, velocities, forces, history),
     0/1 contact flags and positive ``dt``. Keys the engine did not write are not checked.
 
     Raises
@@ -239,13 +239,14 @@ def check_state(state: Mapping[str, Any], n_beads: int, where: str) -> None:
         # 0 apart, 1 in contact, 2 the step in which a contact ended (its dashpot's last share)
         if a is not None and a.size and not np.isin(a, (0, 1, 2)).all():
             bad(name, "holds values other than 0, 1 and 2 (contact flags)")
-    order = arr("order")
-    if order is not None and (
-        order.shape != (n,)
-        or order.dtype.kind not in "iu"
-        or not np.array_equal(np.sort(order), np.arange(n))
-    ):
-        bad("order", f"is not a permutation of the {n} beads")
+    for name in ("order", "bead_order"):  # the sort at the start, the re-sorts since
+        order = arr(name)
+        if order is not None and (
+            order.shape != (n,)
+            or order.dtype.kind not in "iu"
+            or not np.array_equal(np.sort(order), np.arange(n))
+        ):
+            bad(name, f"is not a permutation of the {n} beads")
     for name, positive in (("dt", True), ("skin", True), ("time", False)):
         if name in state:
             try:

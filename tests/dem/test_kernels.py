@@ -9,6 +9,7 @@ kernels use fastmath).
 import os
 
 import numpy as np
+import pytest
 from naive_dem import forces
 
 import granflow as gf
@@ -169,6 +170,7 @@ def test_import_sets_up_no_threading_and_the_engine_does():
 _RUN = r"""
 import sys, numpy as np, granflow as gf
 threads, out, ckpt = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+resort = sys.argv[4] == "resort"
 # a compressed frictional lattice (contacts from the first step, across the chunk cuts)
 R = 0.0015
 rng = np.random.default_rng(0)
@@ -178,26 +180,35 @@ pos = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.normal(0, 2e-6, (
 scene = gf.Scene(pos, R, rng.normal(0, 0.05, pos.shape), rng.normal(0, 30, pos.shape),
                  material=gf.Material(2500, 0.4, 0.56, 0.46, 1e-4), period=13 * g[1],
                  walls=[gf.Wall((0, 0, -R), (0, 0, 1))])
-e = gf.dem.Engine(scene, threads=threads)
+if resort:  # shuffled: the first build sorts the beads, later ones re-sort them
+    p = rng.permutation(len(pos))
+    scene = scene.replace(positions=scene.positions[p], velocities=scene.velocities[p],
+                          angular_velocities=scene.angular_velocities[p])
+e = gf.dem.Engine(scene, threads=threads, resort=resort)
+first = e.order.copy()
 if ckpt.endswith("write"):  # half the run, a checkpoint, the other half
     e.step(200)
     np.savez(ckpt[:-len("write")], **e.state())
     e.step(200)
-    res = {"x": e.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds}
+    res = {"x": e.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds, "order": e.order,
+           "first": first}
 else:  # the whole run, then the other process's checkpoint resumed here
     e.step(400)
     st = dict(np.load(ckpt))
     r = gf.dem.Engine(scene, float(st["dt"]), state=st, threads=threads)
     r.step(200)
-    res = {"x": e.x, "resumed": r.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds}
+    res = {"x": e.x, "resumed": r.x, "n_chunks": e.n_chunks, "n_rebuilds": e.n_rebuilds,
+           "order": e.order, "resumed_order": r.order, "first": first}
 np.savez(out, **res)
 """
 
 
-def test_results_do_not_depend_on_numba_num_threads(tmp_path):
+@pytest.mark.parametrize("resort", ["plain", "resort"])
+def test_results_do_not_depend_on_numba_num_threads(tmp_path, resort):
     """The same scene under NUMBA_NUM_THREADS=1 and =2 (each with all its threads), and a
     checkpoint written under 1 resumed under 2: the same positions, bit for bit (the chunk
-    count is the run's, chunk_count(n), not the machine's)."""
+    count is the run's, chunk_count(n), not the machine's); with ``resort`` the beads of a
+    shuffled scene re-sorted at every rebuild, in the same order."""
     import subprocess
     import sys
 
@@ -209,7 +220,7 @@ def test_results_do_not_depend_on_numba_num_threads(tmp_path):
     for nt, extra in (("1", str(ckpt) + "write"), ("2", str(ckpt))):
         env = dict(os.environ, NUMBA_NUM_THREADS=nt)
         out = subprocess.run(
-            [sys.executable, str(script), nt, str(tmp_path / f"t{nt}.npz"), extra],
+            [sys.executable, str(script), nt, str(tmp_path / f"t{nt}.npz"), extra, resort],
             capture_output=True,
             text=True,
             env=env,
@@ -222,6 +233,11 @@ def test_results_do_not_depend_on_numba_num_threads(tmp_path):
     assert int(one["n_rebuilds"]) >= 2  # the list was rebuilt (new chunk cuts) in the run
     assert one["x"].tobytes() == two["x"].tobytes()
     assert two["resumed"].tobytes() == one["x"].tobytes()
+    for name in ("order", "resumed_order"):
+        np.testing.assert_array_equal(two[name], one["order"])
+    if resort == "resort":
+        assert not np.array_equal(one["first"], np.arange(n))  # sorted at the first build
+        assert not np.array_equal(one["order"], one["first"])  # and re-sorted later
 
 
 def test_checkpoint_records_the_chunk_count():

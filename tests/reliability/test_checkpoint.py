@@ -113,6 +113,8 @@ def test_check_state_accepts_the_engine_state(run):
     check_state(state, n, "here")
     with pytest.raises(CheckpointError, match="'order' is not a permutation"):
         check_state({**state, "order": np.zeros(n, int)}, n, "here")
+    with pytest.raises(CheckpointError, match="'bead_order' is not a permutation"):
+        check_state({**state, "bead_order": np.arange(n + 1)}, n, "here")
     with pytest.raises(CheckpointError, match="'dt' is -1.0"):
         check_state({**state, "dt": -1.0}, n, "here")
 
