@@ -181,6 +181,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="Verlet skin of the neighbour lists [m] (default 0.1 bead diameter)",
     )
     run_.add_argument(
+        "--sort-beads",
+        choices=("rebuild", "start", "never"),
+        default=None,
+        help="step the beads in cell order: re-sorted at every neighbour-list rebuild "
+        "(default), sorted once at the start, or never; output stays in the scene's order",
+    )
+    run_.add_argument(
         "--compression",
         choices=("gzip", "lzf", "none"),
         default=None,
@@ -219,6 +226,7 @@ def _command_line(args: argparse.Namespace) -> str:
         ("--snapshot-every", "snapshot_every"),
         ("--threads", "threads"),
         ("--skin", "skin"),
+        ("--sort-beads", "sort_beads"),
         ("--compression", "compression"),
     ):
         if getattr(args, dest) is not None:
@@ -300,6 +308,7 @@ def _check_sources(args) -> None:
                 ("--no-tension", args.no_tension),
                 ("--snapshot-every", args.snapshot_every),
                 ("--skin", args.skin),
+                ("--sort-beads", args.sort_beads),
                 ("--compression", args.compression),
                 ("--overwrite", args.overwrite or None),
                 ("--write-scene", args.write_scene),
@@ -371,6 +380,8 @@ def _simulate_kwargs(args) -> dict:
         kw["threads"] = args.threads
     if args.skin is not None:
         kw["skin"] = args.skin
+    if args.sort_beads is not None:
+        kw["sort_beads"] = {"rebuild": True, "start": "start", "never": False}[args.sort_beads]
     if args.compression is not None:
         kw["compression"] = args.compression
     kw["progress"] = not args.no_progress

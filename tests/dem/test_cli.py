@@ -105,6 +105,7 @@ def fake(monkeypatch):
         threads=None,
         skin=None,
         compression=None,
+        sort_beads=True,
     ):
         calls.append(
             dict(
@@ -118,6 +119,7 @@ def fake(monkeypatch):
                 threads=threads,
                 skin=skin,
                 compression=compression,
+                sort_beads=sort_beads,
             )
         )
         if not resume:
@@ -156,6 +158,8 @@ def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
             "--no-progress",
             "--skin",
             "2e-4",
+            "--sort-beads",
+            "start",
             "--compression",
             "lzf",
             "-o",
@@ -176,6 +180,7 @@ def test_drum_flags_reach_scene_drum_and_simulate(tmp_path, fake, capsys):
     )
     assert call["progress"] is False and call["resume"] is False and call["path"] == out
     assert (call["skin"], call["compression"]) == (2e-4, "lzf")
+    assert call["sort_beads"] == "start"
     assert f"wrote {out.resolve()} (3 snapshots" in capsys.readouterr().out
 
 
@@ -282,6 +287,7 @@ def test_overwrite(tmp_path, fake, capsys):
         ),
         (["--resume", "{run}", "--dt", "1e-6"], "--dt cannot change them"),
         (["--resume", "{run}", "--skin", "1e-4"], "--skin cannot change them"),
+        (["--resume", "{run}", "--sort-beads", "never"], "--sort-beads cannot change them"),
         (["--resume", "{run}", "-o", "{tmp}/other.h5"], "--resume writes into"),
         (
             ["--resume", "{run}", "--from-run", "{run}"],
