@@ -343,6 +343,118 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p, kinetic_
     return tuple(res[o] for o in outputs)
 
 
+def _fields_compiled(
+    *arrays,
+    names,
+    outputs,
+    method,
+    min_count,
+    d,
+    rho_p,
+    kinetic_stress,
+    shear_rate,
+    tensors=False,
+):
+    """:func:`_fields_numpy` in one compiled pass per bin
+    (:func:`granflow.fields._derive_kernels.derive_bins`), plus ``coaxiality`` (degrees)
+    and ``alignment`` when ``tensors``: the same fields to round-off, in the order of
+    ``outputs`` (then coaxiality, alignment). ``_fields_numpy`` stays as the reference
+    definition (tests/fields/test_derive_kernel.py compares the two)."""
+    from . import _derive_kernels
+    from ._tensors import DEFAULT_TOL
+
+    mo = dict(zip(names, arrays[:-1]))
+    shapes = [np.shape(mo[h])[: np.ndim(mo[h]) - len(MOMENT_CORE[h])] for h in names]
+    lead = np.broadcast_shapes(np.shape(arrays[-1]), *shapes)
+    n_bins = int(np.prod(lead, dtype=np.int64))
+
+    def flat(a, core):
+        # a view where the layout allows (the records of stack_moments), as regression()
+        a = np.asarray(a, dtype=np.float64)
+        if a.shape != lead + core:
+            a = np.broadcast_to(a, lead + core)
+        return a.reshape((n_bins,) + core)
+
+    def get(name, core):
+        return flat(mo[name], core) if name in mo else np.empty((0,) + core)
+
+    def out(name, core):
+        return np.empty((n_bins,) + core) if name in outputs else np.empty((0,) + core)
+
+    regress = "velocity_gradient" in outputs
+    kinetic = "velocity" in outputs
+    stress = "stress" in outputs
+    res: dict[str, np.ndarray] = {}
+    if regress:
+        lg, se = regression(
+            mo["count"],
+            mo["position"],
+            mo["position_position"],
+            mo["velocity"],
+            mo["velocity_position"],
+            mo["velocity_velocity"],
+            method=method,
+            min_count=min_count,
+        )
+        res["velocity_gradient"] = np.broadcast_to(lg, lead + (3, 3)).reshape(lead + (3, 3))
+        res["velocity_gradient_stderr"] = np.broadcast_to(se, lead + (3, 3)).reshape(lead + (3, 3))
+    kinetic_regression = kinetic and regress and kinetic_stress == "regression"
+    tensors = bool(tensors and stress and regress)
+    inertial = "inertial_number" in outputs
+    o = {
+        name: out(name, (3,) * len(_FIELD_CORE[name]))
+        for name in (
+            "density",
+            "packing_fraction",
+            "velocity",
+            "stress_kinetic",
+            "stress_contact",
+            "stress",
+            "pressure",
+            "shear_stress",
+            "friction",
+            "strain_rate",
+            "divergence",
+            "shear_rate",
+            "inertial_number",
+        )
+    }
+    o["coaxiality"] = np.empty(n_bins if tensors else 0)
+    o["alignment"] = np.empty(n_bins if tensors else 0)
+    _derive_kernels.derive_bins(
+        flat(mo["count"], ()),
+        flat(arrays[-1], ()),
+        get("mass", ()),
+        get("volume", ()),
+        get("momentum", (3,)) if kinetic else np.empty((0, 3)),
+        get("momentum_flux", (3, 3)) if kinetic else np.empty((0, 3, 3)),
+        get("virial", (3, 3)),
+        get("position", (3,)) if regress else np.empty((0, 3)),
+        get("position_position", (3, 3)) if regress else np.empty((0, 3, 3)),
+        get("velocity", (3,)) if regress else np.empty((0, 3)),
+        get("velocity_position", (3, 3)) if regress else np.empty((0, 3, 3)),
+        res["velocity_gradient"].reshape(n_bins, 3, 3) if regress else np.empty((0, 3, 3)),
+        "density" in outputs,
+        "packing_fraction" in outputs,
+        kinetic,
+        "stress_contact" in outputs,
+        regress,
+        kinetic_regression,
+        shear_rate == "full",
+        inertial,
+        float(d) if inertial else 0.0,
+        float(rho_p) if inertial else 0.0,
+        tensors,
+        DEFAULT_TOL,
+        *(o[k] for k in o),
+    )
+    for name, arr in o.items():
+        if name in outputs or (tensors and name in ("coaxiality", "alignment")):
+            res[name] = arr.reshape(lead + (3,) * len(_FIELD_CORE[name]))
+    extra = ["coaxiality", "alignment"] if tensors else []
+    return tuple(res[k] for k in [*outputs, *extra])
+
+
 def _numpy_lead(ds: xr.Dataset, names: list[str]) -> tuple[str, ...] | None:
     """The leading dims of the moments when :func:`_derive_arrays` applies, else None.
 
@@ -394,6 +506,17 @@ def _derive_arrays(ds, out, names, outputs, kw, lead, tensors, renamed):
 def _field_arrays(arrays, vol, outputs, kw, tensors) -> dict:
     """name -> (array, core dims) of every field, from the moment arrays (in the order
     ``kw["names"]``, count first) and the effective volume ``vol`` (lead..., x, z)."""
+    results = _fields_compiled(*arrays, vol, tensors=tensors, **kw) if outputs else ()
+    fields = {"bead_count": (arrays[0], ())}
+    names = [*outputs, "coaxiality", "alignment"] if tensors else outputs
+    for name, arr in zip(names, results):
+        fields[name] = (arr, _FIELD_CORE.get(name, ()))
+    return fields
+
+
+def _field_arrays_numpy(arrays, vol, outputs, kw, tensors) -> dict:
+    """:func:`_field_arrays` through the numpy reference (:func:`_fields_numpy` and the
+    tensor kernels): the definition the compiled kernel is tested against."""
     results = _fields_numpy(*arrays, vol, **kw) if outputs else ()
     fields = {"bead_count": (arrays[0], ())}
     for name, arr in zip(outputs, results):
@@ -507,7 +630,9 @@ def _derive_xarray(ds, out, names, outputs, kw, tensors, attrs, renamed):
     results: tuple = ()
     if outputs:
         results = xr.apply_ufunc(
-            _fields_numpy if len(outputs) > 1 else (lambda *a, **k: _fields_numpy(*a, **k)[0]),
+            _fields_compiled
+            if len(outputs) > 1
+            else (lambda *a, **k: _fields_compiled(*a, **k)[0]),
             *inputs,
             input_core_dims=core_in,
             output_core_dims=[list(_FIELD_CORE[o]) for o in outputs],
