@@ -17,8 +17,12 @@ ignored: the number of frames is ``len(position/step)``.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import os
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import h5py
@@ -56,6 +60,11 @@ from .units import si_factor
 #: opens of a live run tried before its error is passed on, and the pause between them [s]
 _LIVE_OPEN_TRIES = 8
 _LIVE_RETRY_S = 0.05
+#: layouts of recently opened files (see H5MDSource._open): the discovery of a file that
+#: has not changed since is not done again
+_LAYOUT_CACHE_SIZE = 16
+_LAYOUTS: OrderedDict[tuple, dict] = OrderedDict()
+_LAYOUTS_LOCK = threading.Lock()
 
 __all__ = [
     "H5MDSource",
@@ -224,8 +233,20 @@ class H5MDSource:
         for attempt in range(_LIVE_OPEN_TRIES if self.live else 1):
             self._file = None
             try:
+                key = None if self.live else self._layout_key()
                 self._file = open_trajectory(self.filename)
-                self._discover()
+                layout = None
+                if key is not None:
+                    with _LAYOUTS_LOCK:
+                        layout = _LAYOUTS.get(key)
+                        if layout is not None:
+                            _LAYOUTS.move_to_end(key)
+                if layout is not None:
+                    self.__dict__.update(_attach(copy.deepcopy(layout), self._file))
+                else:
+                    self._discover()
+                    if key is not None:
+                        self._remember_layout(key)
                 return
             except TrajectoryError as exc:
                 if self._file is not None:
@@ -244,6 +265,40 @@ class H5MDSource:
                 if self._file is not None:
                     self._file.close()
                 raise
+
+    def _layout_key(self) -> tuple | None:
+        """What identifies the file's layout: its name, inode, size and modification
+        time, and the options of the discovery; None where the file cannot be stat'ed."""
+        try:
+            st = os.stat(self.filename)
+        except OSError:
+            return None
+        return (
+            self.filename,
+            st.st_dev,
+            st.st_ino,
+            st.st_size,
+            st.st_mtime_ns,
+            repr(sorted(self._units_override.items())),
+            self._particle_group_name,
+        )
+
+    def _remember_layout(self, key: tuple) -> None:
+        """Keep what :meth:`_discover` found (h5py objects as their paths, arrays
+        copied), so that opening the unchanged file again skips the discovery: ~80 HDF5
+        lookups and the step, time, offset and constant reads, 15-40 ms an open."""
+        state = {
+            k: v
+            for k, v in self.__dict__.items()
+            if k not in ("_file", "filename", "live", "n_frame_reads")
+            and k not in ("_units_override", "_particle_group_name")
+        }
+        layout = copy.deepcopy(_detach(state))
+        with _LAYOUTS_LOCK:
+            _LAYOUTS[key] = layout
+            _LAYOUTS.move_to_end(key)
+            while len(_LAYOUTS) > _LAYOUT_CACHE_SIZE:
+                _LAYOUTS.popitem(last=False)
 
     @guarded("reading its layout")
     def _discover(self):
@@ -716,6 +771,42 @@ class H5MDSource:
             f"<H5MDSource {self.filename!r}: {self.n_frames} frames, {self.n_atoms} "
             f"particles in /particles/{self.particle_group}>"
         )
+
+
+@dataclass(frozen=True)
+class _H5Path:
+    """An HDF5 object of a remembered layout, by its path in the file."""
+
+    name: str
+
+
+def _detach(obj):
+    """``obj`` with its h5py objects replaced by their paths (see _remember_layout)."""
+    if isinstance(obj, (h5py.Dataset, h5py.Group)):
+        return _H5Path(obj.name)
+    if isinstance(obj, dict):
+        return {k: _detach(v) for k, v in obj.items()}
+    if isinstance(obj, _TimeSeries):
+        c = copy.copy(obj)
+        c.value = _detach(obj.value)
+        return c
+    if isinstance(obj, _RaggedList):
+        return dataclasses.replace(obj, group=_detach(obj.group))
+    return obj
+
+
+def _attach(obj, f: h5py.File):
+    """The inverse of :func:`_detach`: the paths of a layout bound to the open file ``f``."""
+    if isinstance(obj, _H5Path):
+        return f[obj.name]
+    if isinstance(obj, dict):
+        return {k: _attach(v, f) for k, v in obj.items()}
+    if isinstance(obj, _TimeSeries):
+        obj.value = _attach(obj.value, f)
+        return obj
+    if isinstance(obj, _RaggedList):
+        return dataclasses.replace(obj, group=_attach(obj.group, f))
+    return obj
 
 
 def _all_finite(arr: np.ndarray) -> bool:

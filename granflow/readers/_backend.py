@@ -70,6 +70,11 @@ MAX_ATTR_VALUES = 16
 
 _REGISTRY: weakref.WeakValueDictionary[tuple, FieldSource] = weakref.WeakValueDictionary()
 _REGISTRY_LOCK = threading.Lock()
+#: templates (the empty frame's Dataset) of recent opens, by registry key: a file opened
+#: again unchanged, with the same options, skips the template's ~8 ms of xarray
+_TEMPLATES: OrderedDict[tuple, tuple[str, xr.Dataset]] = OrderedDict()
+_TEMPLATES_SIZE = 16
+_TEMPLATES_LOCK = threading.Lock()  # not _REGISTRY_LOCK: unpickling holds it in __init__
 
 
 def _positive(name: str, value, path: str, unit: str) -> float:
@@ -284,9 +289,11 @@ class FieldSource:
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
         self._budget_evicted: set[int] = set()  # frames dropped for lack of room
         self._warned = False
-        self._template = self._derive_template()
+        self._template = self._cached_template(source is None)
         #: memory of one frame's variables (moments and fields) in the cache [bytes]
-        self.frame_bytes = int(sum(v.nbytes for v in self._template.data_vars.values()))
+        self.frame_bytes = int(
+            sum(self._template.variables[v].nbytes for v in self._template.data_vars)
+        )
         self._n_vars = len(self._template.data_vars)
         self._served: dict[int, set] = {}
 
@@ -405,7 +412,10 @@ class FieldSource:
         pos = src.read_frame(0, elements=("position",))["position"]
         src.n_frame_reads -= 1  # geometry, not a field frame
         rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
-        return pos.min(axis=0) - rmax, pos.max(axis=0) + rmax
+        # column by column: numpy's axis-0 reduction of an (N, 3) array is ~18x slower
+        lo = np.array([pos[:, k].min() for k in range(3)])
+        hi = np.array([pos[:, k].max() for k in range(3)])
+        return lo - rmax, hi + rmax
 
     def _grid(self, extent):
         b = self.bin_size * self.bead_diameter
@@ -539,6 +549,26 @@ class FieldSource:
             shear_rate=self.shear_rate,
         )
 
+    def _cached_template(self, cacheable: bool) -> xr.Dataset:
+        """:meth:`_derive_template`, or the one of an earlier open of the unchanged file
+        with the same options (the same notes and attributes: they come from the file's
+        layout and the options). Never mutated: Datasets are built from copies of it."""
+        key = self.registry_key() if cacheable else None
+        attrs = repr(self.attrs())
+        with _TEMPLATES_LOCK:
+            hit = _TEMPLATES.get(key) if key is not None else None
+            if hit is not None:
+                _TEMPLATES.move_to_end(key)
+        if hit is not None and hit[0] == attrs:
+            return hit[1]
+        tmpl = self._derive_template()
+        if key is not None:
+            with _TEMPLATES_LOCK:
+                _TEMPLATES[key] = (attrs, tmpl)
+                while len(_TEMPLATES) > _TEMPLATES_SIZE:
+                    _TEMPLATES.popitem(last=False)
+        return tmpl
+
     def _derive_template(self) -> xr.Dataset:
         """The Dataset of an empty frame: the variables, dims, dtypes and attributes."""
         ds = moments_to_dataset([self._moments(None)], self.grid, [0.0], [0], attrs=self.attrs())
@@ -579,7 +609,7 @@ class FieldSource:
         (bounded temporaries); every variable of a computed frame goes into the LRU
         cache, within ``cache_bytes``.
         """
-        tmpl = self._template[name]
+        tmpl = self._template.variables[name]  # a Variable: no DataArray built per call
         out = np.empty((len(frames),) + tmpl.shape[1:], tmpl.dtype)
         with self._lock:
             self._reopen_if_closed()
@@ -685,7 +715,7 @@ class FieldArray(BackendArray):
     def __init__(self, fs: FieldSource, name: str):
         self.fs = fs
         self.name = name
-        tmpl = fs.template[name]
+        tmpl = fs.template.variables[name]
         self.shape = (len(fs.frames),) + tmpl.shape[1:]
         self.dtype = tmpl.dtype
 
@@ -805,7 +835,9 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
     if n == 0:
         return {
             name: da.from_array(
-                np.empty((0,) + fs.template[name].shape[1:], fs.template[name].dtype)
+                np.empty(
+                    (0,) + fs.template.variables[name].shape[1:], fs.template.variables[name].dtype
+                )
             )
             for name in names
         }
@@ -819,7 +851,7 @@ def _dask_variables(fs: FieldSource, names, time_chunk: int) -> dict:
     }
     out = {}
     for name in names:
-        tmpl = fs.template[name]
+        tmpl = fs.template.variables[name]
         tail = tmpl.shape[1:]
         vname = f"granflow-{name}-{token}"
         layer = {
@@ -850,7 +882,7 @@ def dataset_from_source(
     dask_vars = _dask_variables(fs, names, time_chunk) if time_chunk is not None else {}
     data_vars = {}
     for name in names:
-        var = tmpl[name]
+        var = tmpl.variables[name]
         if time_chunk is None:
             arr = indexing.LazilyIndexedArray(FieldArray(fs, name))
         else:
@@ -859,12 +891,13 @@ def dataset_from_source(
         v.encoding["preferred_chunks"] = {"time": 1}
         data_vars[name] = v
     coords = {}
-    for name, c in tmpl.coords.items():
+    for name in tmpl.coords:
+        c = tmpl.variables[name]
         if "time" in c.dims:
             continue
-        coords[name] = c.variable.copy()
-    coords["time"] = xr.Variable("time", fs.time, attrs=dict(tmpl.coords["time"].attrs))
-    coords["step"] = xr.Variable("time", fs.step, attrs=dict(tmpl.coords["step"].attrs))
+        coords[name] = c.copy()
+    coords["time"] = xr.Variable("time", fs.time, attrs=dict(tmpl.variables["time"].attrs))
+    coords["step"] = xr.Variable("time", fs.step, attrs=dict(tmpl.variables["step"].attrs))
     coords["frame"] = xr.Variable(
         "time",
         fs.frames.astype(np.int64),
