@@ -100,10 +100,10 @@ def contacts(pos, reach=1.15 * D):
     return pairs, force, branch
 
 
-def write_file(path, n_frames, rng, compression=None):
+def write_file(path, n_frames, rng, compression=None, n_beads=N_BEADS):
     from granflow.h5md import TrajectoryWriter
 
-    pos, _ = synthetic_bed(rng)
+    pos, _ = synthetic_bed(rng, n=n_beads)
     n = len(pos)
     pairs, force, branch = contacts(pos)
     mass = np.full(n, RHO * math.pi * D**3 / 6)
