@@ -28,10 +28,11 @@ pooled = gf.fields.pool(ds, time=10).load()
 # I ≈ 30, far into the collisional regime (I > 0.2 in the thesis), and with them in the
 # fit they alone set the sigmoid's plateau μ2 and its I0. The bins between I ≈ 0.5 and
 # 1 are the loose edge of the free surface (φ ≈ 0.3–0.4, against 0.5–0.6 in the bed).
-# So the fits below keep the bins with 10⁻³ ≤ I ≤ 0.5: 23 bins of 2.5 d, each averaged
-# over its windows.
+# So the fits below keep the bins with 10⁻³ ≤ I ≤ 0.5 (about 20 bins of 2.5 d, each
+# averaged over its windows). The first fit is da Cruz's linear law, whose two
+# parameters any such range constrains; the sigmoid's three need more (below).
 I_RANGE = (1e-3, 0.5)
-fit = gf.laws.fit_friction(pooled, law="jop", I_range=I_RANGE)
+fit = gf.laws.fit_friction(pooled, law="linear", I_range=I_RANGE)
 fit
 
 # %%
@@ -41,13 +42,22 @@ print(gf.laws.format_comparison(gf.laws.comparison_table(pooled, "friction", I_r
 print(gf.laws.format_comparison(gf.laws.comparison_table(pooled, "packing", I_range=I_RANGE)))
 
 # %%
-# The range matters, and the table says so. Up to I = 1 six edge bins join in; μ still
-# rises through them without levelling off, so the data say nothing about a plateau and
-# the sigmoid's I0 runs to its bound: ``comparison_table`` records the failure and its
-# reason (``fit_friction`` raises it as a ``FitError``), and the laws that do fit have
-# about five times the RMSE of the dense range. Fitting every bin instead (no
-# ``I_range``) converges, but its μ2 and I0 are those of the saltating beads.
-print(gf.laws.format_comparison(gf.laws.comparison_table(pooled, "friction", I_range=(1e-3, 1.0))))
+# How much the sigmoid is constrained
+# -----------------------------------
+# Jop's law has a plateau μ2 reached around I0; in this small drum the dense bins stop
+# near I = 0.5, where μ is still rising, so its μ2 and I0 rest on a few bins. Whether the
+# fit converges then depends on the range and on the run itself: the same run with its
+# sums in another order (round-off, which a chaotic flow amplifies) has converged at
+# I ≤ 0.5 and failed at I ≤ 1, or the other way round. Where it fails, ``comparison_table``
+# records the failure and its reason (``fit_friction`` raises it as a ``FitError``, here
+# that I0 ran to its bound). Fitting every bin instead (no ``I_range``) converges, but
+# its μ2 and I0 are those of the saltating beads. A μ2 or I0 from a drum this small is
+# therefore no measurement of the plateau; μ1 (the quasi-static friction) is the robust
+# number, and the linear law's μ_min tracks it.
+for i_range in ((1e-3, 0.3), (1e-3, 1.0), None):
+    kw = {} if i_range is None else {"I_range": i_range}
+    print("I_range:", i_range)
+    print(gf.laws.format_comparison(gf.laws.comparison_table(pooled, "friction", **kw)))
 
 # %%
 # Against the literature
