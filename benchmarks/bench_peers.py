@@ -11,6 +11,9 @@ Speed: the scaled drum of the reference study (drum radius 75 mm, 3 mm beads, pe
   (granflow's own flowing bed), and ``granflow*``: the same engine stepping LAMMPS's
   spinning bed read from its data file (the same 7308 beads, positions and velocities, so
   the contact network is the one LAMMPS is timed on; ``--no-same-bed`` skips it);
+* ``granflow*sim``: :func:`granflow.simulate` on that bed, end to end with its default
+  output (a frame every 10 000 steps), ``--simulate-steps`` steps a run (issue 13's row:
+  20 000; off by default);
 * ``granflow+h5md``: :func:`granflow.simulate` end to end with its output switched on, a
   frame (with the contact lists) and a checkpoint every ``--output-every`` steps
   (``measure_output`` of ``bench_dem.py``; LAMMPS's timed run writes no dump).
@@ -494,6 +497,38 @@ class Granflow:
             rate=e.n * steps / wall,
         )
 
+    def simulate_same_bed(self, data_file: pathlib.Path, steps: int, threads: int) -> dict:
+        """``granflow.simulate`` on LAMMPS's own spinning bed, end to end (issue 13's row):
+        the cell sort, the engine's start, the writer, the frames and checkpoints of the
+        default output (a frame every 10 000 steps) and the close, into a temporary file."""
+        import tempfile
+        import warnings
+
+        import granflow as gf
+
+        x, r, v, w = read_lammps_data(data_file)
+        scene = gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            gf.simulate(
+                scene,
+                pathlib.Path(tmp) / "run.h5",
+                duration=steps * DT_BENCH,
+                dt=DT_BENCH,
+                threads=int(threads),
+                progress=False,
+            )
+            wall = time.perf_counter() - t0
+        return dict(
+            engine="granflow*sim",
+            threads=threads,
+            n_beads=scene.n_beads,
+            steps=steps,
+            wall_s=wall,
+            rate=scene.n_beads * steps / wall,
+        )
+
     def collision(self, kind: str, dt: float | None, phase: float, no_tension: bool) -> dict:
         import h5py
         import numpy as np
@@ -615,6 +650,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-speed", action="store_true", help="skip the timings")
     p.add_argument("--no-accuracy", action="store_true", help="skip the two-body collisions")
     p.add_argument(
+        "--simulate-steps",
+        type=int,
+        default=0,
+        help="also time granflow.simulate() end to end on LAMMPS's bed for this many steps "
+        "(granflow*sim; the issue-13 row uses 20000; default 0: skip)",
+    )
+    p.add_argument(
         "--no-same-bed",
         action="store_true",
         help="do not also time granflow on LAMMPS's own spinning bed (granflow*)",
@@ -719,6 +761,16 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
                     f"  granflow* {th} thread(s) {runs[-1]['rate']:.3e} particle-steps/s  "
                     f"(other processes: {runs[-1]['others_cores']:.1f} cores; LAMMPS's bed)"
                 )
+            if "lammps" in engines and args.simulate_steps > 0:
+                data = engines["lammps"].work / "data.drum.spun"
+                runs.append(
+                    dict(_timed(gfw.simulate_same_bed, data, args.simulate_steps, th), round=rnd)
+                )
+                _log(
+                    f"  granflow*sim {th} thr.  {runs[-1]['rate']:.3e} particle-steps/s  "
+                    f"(other processes: {runs[-1]['others_cores']:.1f} cores; simulate() on "
+                    f"LAMMPS's bed, {args.simulate_steps} steps end to end)"
+                )
     keys = sorted(
         {(r["engine"], r["threads"]) for r in runs},
         key=lambda k: (not k[0].startswith("granflow"), k),
@@ -750,7 +802,7 @@ def _speed(args, engines, gfw, threads, notes) -> dict:
     )
     _log(
         f"(machine: {os.cpu_count()} cores; 'others': cores kept busy by other processes "
-        "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow+h5md: "
+        "during the runs, median; granflow*: granflow stepping LAMMPS's bed; granflow*sim: simulate() on it, end to end; granflow+h5md: "
         "simulate() end to end with output)"
     )
     _log(
