@@ -328,31 +328,43 @@ def without_contacts(path, out):
     return out
 
 
+def read_raw(path, n_frames):
+    """The raw h5py read of what the fields need, every frame: positions, velocities and,
+    when stored, the contact pairs, forces and branches (the issue-13 baseline)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        for t in range(n_frames):
+            f["particles/beads/position/value"][t]
+            f["particles/beads/velocity/value"][t]
+            if "contacts" in f:
+                g = f["contacts/bead_bead"]
+                o, c = int(g["offset"][t]), int(g["count"][t])
+                g["pairs"][o : o + c]
+                g["force"][o : o + c]
+                g["branch"][o : o + c]
+
+
+def open_and_load(path):
+    """``granflow.open(path).load()``: the open and every variable of every frame."""
+    import granflow
+
+    ds = granflow.open(path)
+    ds.load()
+    ds.close()
+
+
 def bench_open(path, n_frames, repeat=5):
     """Seconds per frame of the raw h5py read of what the fields need (positions,
     velocities and, when stored, the contact pairs, forces and branches) and of
     ``granflow.open(path).load()`` (every variable of every frame, the open included),
     best of ``repeat`` passes alternating the two."""
-    import h5py
-
-    import granflow
 
     def raw():
-        with h5py.File(path, "r") as f:
-            for t in range(n_frames):
-                f["particles/beads/position/value"][t]
-                f["particles/beads/velocity/value"][t]
-                if "contacts" in f:
-                    g = f["contacts/bead_bead"]
-                    o, c = int(g["offset"][t]), int(g["count"][t])
-                    g["pairs"][o : o + c]
-                    g["force"][o : o + c]
-                    g["branch"][o : o + c]
+        read_raw(path, n_frames)
 
     def e2e():
-        ds = granflow.open(path)
-        ds.load()
-        ds.close()
+        open_and_load(path)
 
     e2e()  # compile, page cache
     best = {"raw": np.inf, "e2e": np.inf}

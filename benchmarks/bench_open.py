@@ -77,29 +77,17 @@ def _forget_opened_files() -> None:
 
 def time_file(path: pathlib.Path, repeat: int) -> dict[str, float]:
     """Seconds per frame: raw read, cold open + load, warm open + load (best of passes)."""
+    import bench_fields as bf
     import h5py
-
-    import granflow
 
     with h5py.File(path, "r") as f:
         n_frames = f["particles/beads/position/value"].shape[0]
 
     def raw():
-        with h5py.File(path, "r") as f:
-            for t in range(n_frames):
-                f["particles/beads/position/value"][t]
-                f["particles/beads/velocity/value"][t]
-                if "contacts" in f:
-                    g = f["contacts/bead_bead"]
-                    o, c = int(g["offset"][t]), int(g["count"][t])
-                    g["pairs"][o : o + c]
-                    g["force"][o : o + c]
-                    g["branch"][o : o + c]
+        bf.read_raw(path, n_frames)
 
     def e2e():
-        ds = granflow.open(path)
-        ds.load()
-        ds.close()
+        bf.open_and_load(path)
 
     def cold():
         _forget_opened_files()

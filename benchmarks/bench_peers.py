@@ -411,6 +411,14 @@ class Yade:
 
 
 # ------------------------------------------------------------------------ granflow
+def lammps_bed_scene(data_file: pathlib.Path):
+    """LAMMPS's spinning bed (its data file) as a granflow Scene in the scaled drum."""
+    import granflow as gf
+
+    x, r, v, w = read_lammps_data(data_file)
+    return gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+
+
 class Granflow:
     name = "granflow"
 
@@ -469,8 +477,7 @@ class Granflow:
 
         scene = self._lammps_scene.get(data_file)
         if scene is None:
-            x, r, v, w = read_lammps_data(data_file)
-            scene = gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+            scene = lammps_bed_scene(data_file)
             try:  # beads in cell order, as simulate() steps them (and measure() times them)
                 from granflow.dem._simulate import _permuted, cell_order
 
@@ -506,8 +513,7 @@ class Granflow:
 
         import granflow as gf
 
-        x, r, v, w = read_lammps_data(data_file)
-        scene = gf.Scene(x, r, v, w, period=0.024, drum=gf.Drum(diameter=0.15, rpm=35.0))
+        scene = lammps_bed_scene(data_file)
         with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t0 = time.perf_counter()

@@ -264,6 +264,21 @@ def mean_shear_flux(n, s1, s2, u1, cvx, lg):
     return lsx + np.swapaxes(lsx, -1, -2) - np.einsum("...ik,...kl,...jl->...ij", lz, sxx, lz)
 
 
+def _regress(mo, method, min_count):
+    """The velocity gradient and its standard error from the moments ``mo`` (both
+    definitions of the fields take it from the same regression)."""
+    return regression(
+        mo["count"],
+        mo["position"],
+        mo["position_position"],
+        mo["velocity"],
+        mo["velocity_position"],
+        mo["velocity_velocity"],
+        method=method,
+        min_count=min_count,
+    )
+
+
 def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p, kinetic_stress, shear_rate):
     """All fields from the moment arrays (core dims last), in plain numpy."""
     mo = dict(zip(names, arrays[:-1]))
@@ -275,16 +290,7 @@ def _fields_numpy(*arrays, names, outputs, method, min_count, d, rho_p, kinetic_
         if "packing_fraction" in outputs:
             res["packing_fraction"] = mo["volume"] / vol
         if "velocity_gradient" in outputs:
-            lg, se = regression(
-                mo["count"],
-                mo["position"],
-                mo["position_position"],
-                mo["velocity"],
-                mo["velocity_position"],
-                mo["velocity_velocity"],
-                method=method,
-                min_count=min_count,
-            )
+            lg, se = _regress(mo, method, min_count)
             dd = 0.5 * (lg + np.swapaxes(lg, -1, -2))
             res["velocity_gradient"], res["velocity_gradient_stderr"], res["strain_rate"] = (
                 lg,
@@ -386,16 +392,7 @@ def _fields_compiled(
     stress = "stress" in outputs
     res: dict[str, np.ndarray] = {}
     if regress:
-        lg, se = regression(
-            mo["count"],
-            mo["position"],
-            mo["position_position"],
-            mo["velocity"],
-            mo["velocity_position"],
-            mo["velocity_velocity"],
-            method=method,
-            min_count=min_count,
-        )
+        lg, se = _regress(mo, method, min_count)
         res["velocity_gradient"] = np.broadcast_to(lg, lead + (3, 3)).reshape(lead + (3, 3))
         res["velocity_gradient_stderr"] = np.broadcast_to(se, lead + (3, 3)).reshape(lead + (3, 3))
     kinetic_regression = kinetic and regress and kinetic_stress == "regression"

@@ -427,6 +427,20 @@ def _record_views(rec: np.ndarray, has_mass: bool, has_vel: bool) -> dict[str, n
     return out
 
 
+def _common_names(frames: list, caller: str) -> list[str]:
+    """The moment names of frame 0, which every frame must carry (errors name ``caller``)."""
+    if not frames:
+        raise ValueError(f"{caller}: no frames were given (an empty list of moments).")
+    names = list(frames[0])
+    for t, fr in enumerate(frames):
+        if set(fr) != set(names):
+            raise ValueError(
+                f"{caller}: frame {t} has moments {sorted(fr)} but frame 0 has "
+                f"{sorted(names)}; every frame must carry the same moments."
+            )
+    return names
+
+
 def stack_moments(frames: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Stack per-frame :func:`frame_moments` outputs along a new leading (time) axis.
 
@@ -442,15 +456,7 @@ def stack_moments(frames: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.nd
     (2, 2, 2)
     """
     frames = list(frames)
-    if not frames:
-        raise ValueError("stack_moments: no frames were given (an empty list of moments).")
-    names = list(frames[0])
-    for t, fr in enumerate(frames):
-        if set(fr) != set(names):
-            raise ValueError(
-                f"stack_moments: frame {t} has moments {sorted(fr)} but frame 0 has "
-                f"{sorted(names)}; every frame must carry the same moments."
-            )
+    names = _common_names(frames, "stack_moments")
     out = {}
     record = [k for k in names if k in _RECORD_COLUMNS]
     bases = [_record_base(fr, record) for fr in frames]
@@ -530,15 +536,7 @@ def _stack(
     if isinstance(moments, Mapping):
         return {k: np.asarray(v) for k, v in moments.items()}
     frames = list(moments)
-    if not frames:
-        raise ValueError("moments_to_dataset: no frames were given (an empty list of moments).")
-    names = list(frames[0])
-    for t, fr in enumerate(frames):
-        if set(fr) != set(names):
-            raise ValueError(
-                f"moments_to_dataset: frame {t} has moments {sorted(fr)} but frame 0 has "
-                f"{sorted(names)}; every frame must carry the same moments."
-            )
+    _common_names(frames, "moments_to_dataset")
     return stack_moments(frames)
 
 
