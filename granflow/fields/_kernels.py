@@ -381,26 +381,45 @@ def clip_fraction(px, pz, dx, dz, x0, x1, z0, z1):
 
 
 @njit(cache=True, nogil=True)
+def _slab_times(edges, e0, e1, p, d, t):
+    """``t[e - e0] = (edges[e] - p) / d`` for e in e0..e1: each edge's crossing parameter
+    once, shared by the two bins on either side (the same division clip_fraction does)."""
+    for e in range(e0, e1 + 1):
+        t[e - e0] = (edges[e] - p) / d
+
+
+@njit(cache=True, nogil=True)
 def virial_moments(xe, ze, pos, first, force, branch, out):
     """Add ``w f ⊗ branch`` of every contact to every bin its segment crosses (N m).
 
     The segment runs from ``pos[first[k]]`` to ``pos[first[k]] - branch[k]`` in (x, z);
-    ``out[i, j, a, b] += w * force[k, a] * branch[k, b]``.
+    ``out[i, j, a, b] += w * force[k, a] * branch[k, b]``, w as :func:`clip_fraction`
+    computes it, bit for bit, the contacts added in order.
     """
     nx = xe.size - 1
     nz = ze.size - 1
     hx = uniform_inverse_spacing(xe)
     hz = uniform_inverse_spacing(ze)
+    tx = np.empty(nx + 1)
+    tz = np.empty(nz + 1)
+    prev = -1
+    px = 0.0
+    pz = 0.0
+    ip = -1
+    jp = -1
     for k in range(first.size):
         p = first[k]
-        px = pos[p, 0]
-        pz = pos[p, 2]
+        if p != prev:
+            # contacts come grouped by their first bead (the H5MD order): locate it once
+            prev = p
+            px = pos[p, 0]
+            pz = pos[p, 2]
+            ip = locate(xe, px, hx)
+            jp = locate(ze, pz, hz)
         dx = -branch[k, 0]
         dz = -branch[k, 2]
         qx = px + dx
         qz = pz + dz
-        ip = locate(xe, px, hx)
-        jp = locate(ze, pz, hz)
         if (
             0 <= ip < nx
             and 0 <= jp < nz
@@ -414,20 +433,57 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
                 for b in range(3):
                     out[ip, jp, a, b] += fa * branch[k, b]
             continue
-        i0 = locate(xe, min(px, qx), hx)
-        i1 = locate(xe, max(px, qx), hx)
-        j0 = locate(ze, min(pz, qz), hz)
-        j1 = locate(ze, max(pz, qz), hz)
+        # locate is monotone, so the bins of min(px, qx) and max(px, qx) are the min and
+        # max of the ends' bins: one more locate per axis instead of four
+        iq = locate(xe, qx, hx)
+        jq = locate(ze, qz, hz)
+        i0 = min(ip, iq)
+        i1 = max(ip, iq)
+        j0 = min(jp, jq)
+        j1 = max(jp, jq)
         if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
             continue
         i0 = _clamp(i0, nx)
         i1 = _clamp(i1, nx)
         j0 = _clamp(j0, nz)
         j1 = _clamp(j1, nz)
+        # clip_fraction of each bin, with the slab parameters of each edge computed once
+        if dx != 0.0:
+            _slab_times(xe, i0, i1 + 1, px, dx, tx)
+        if dz != 0.0:
+            _slab_times(ze, j0, j1 + 1, pz, dz, tz)
         for i in range(i0, i1 + 1):
+            xa = 0.0
+            xb = 1.0
+            if dx == 0.0:
+                if px < xe[i] or px >= xe[i + 1]:
+                    continue
+            else:
+                ta = tx[i - i0]
+                tb = tx[i + 1 - i0]
+                if dx < 0.0:
+                    ta, tb = tb, ta
+                if ta > xa:
+                    xa = ta
+                if tb < xb:
+                    xb = tb
             for j in range(j0, j1 + 1):
-                w = clip_fraction(px, pz, dx, dz, xe[i], xe[i + 1], ze[j], ze[j + 1])
-                if w > 0.0:
+                t0 = xa
+                t1 = xb
+                if dz == 0.0:
+                    if pz < ze[j] or pz >= ze[j + 1]:
+                        continue
+                else:
+                    ta = tz[j - j0]
+                    tb = tz[j + 1 - j0]
+                    if dz < 0.0:
+                        ta, tb = tb, ta
+                    if ta > t0:
+                        t0 = ta
+                    if tb < t1:
+                        t1 = tb
+                if t1 > t0:
+                    w = t1 - t0
                     for a in range(3):
                         fa = w * force[k, a]
                         for b in range(3):

@@ -181,3 +181,62 @@ def test_derive_arrays_equals_derive(options):
         np.testing.assert_array_equal(got[name], want[name].values, err_msg=name)
     with pytest.raises(ValueError, match="kinetic_stress must be one of"):
         derive_arrays(moments, ds["bin_volume"].values, kinetic_stress="fluctuation")
+
+
+def _bin(edges, x):
+    # the half-open bin of x, -1 below the grid and n above it (the kernels' locate)
+    return int(np.searchsorted(edges, x, side="right")) - 1
+
+
+def _virial_reference(xe, ze, pos, first, force, branch):
+    """The virial kernel as it was before its fast paths (every contact located from
+    scratch, every candidate bin clipped by clip_fraction), in plain Python."""
+    nx, nz = xe.size - 1, ze.size - 1
+    out = np.zeros((nx, nz, 3, 3))
+    for k, p in enumerate(first):
+        px, pz = pos[p, 0], pos[p, 2]
+        dx, dz = -branch[k, 0], -branch[k, 2]
+        qx, qz = px + dx, pz + dz
+        ip, jp = _bin(xe, px), _bin(ze, pz)
+        if (
+            0 <= ip < nx
+            and 0 <= jp < nz
+            and xe[ip] <= qx < xe[ip + 1]
+            and ze[jp] <= qz < ze[jp + 1]
+        ):
+            out[ip, jp] += force[k][:, None] * branch[k][None, :]
+            continue
+        i0, i1 = _bin(xe, min(px, qx)), _bin(xe, max(px, qx))
+        j0, j1 = _bin(ze, min(pz, qz)), _bin(ze, max(pz, qz))
+        if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
+            continue
+        for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+            for j in range(max(j0, 0), min(j1, nz - 1) + 1):
+                w = K.clip_fraction(px, pz, dx, dz, xe[i], xe[i + 1], ze[j], ze[j + 1])
+                if w > 0.0:
+                    out[i, j] += (w * force[k])[:, None] * branch[k][None, :]
+    return out
+
+
+@pytest.mark.parametrize("bin_over_reach", [3.0, 1.0, 0.3])
+def test_virial_kernel_is_the_clipped_sum_bit_for_bit(bin_over_reach):
+    """Grouped first beads (one locate per bead), segments along edges and axes, crossing
+    several bins and leaving the grid: the kernel's sums equal the clip-every-bin loop."""
+    rng = np.random.default_rng(5)
+    b = 1.0
+    xe, ze = np.arange(7) * b, np.arange(5) * b + 0.25
+    n, m = 120, 700
+    pos = np.c_[rng.uniform(-0.5, 6.5, n), rng.uniform(0, 1, n), rng.uniform(-0.3, 4.8, n)]
+    pos[:6, 0] = xe[2]  # centres on edges and corners
+    pos[3:9, 2] = ze[1]
+    first = np.sort(rng.integers(0, n, m))  # grouped by first bead, as in H5MD files
+    branch = rng.normal(size=(m, 3)) * (b / bin_over_reach)
+    branch[:40, 0] = 0.0  # parallel to a slab
+    branch[40:80, 2] = 0.0
+    branch[80:90, [0, 2]] = 0.0  # a point
+    branch[90:100, 0] = pos[first[90:100], 0] - xe[3]  # ends on an edge
+    force = rng.normal(size=(m, 3))
+    got = np.zeros((xe.size - 1, ze.size - 1, 3, 3))
+    K.virial_moments(xe, ze, pos, first, force, branch, got)
+    want = _virial_reference(xe, ze, pos, first, force, branch)
+    np.testing.assert_array_equal(got, want)
