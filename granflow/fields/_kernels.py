@@ -197,6 +197,30 @@ P_COLUMNS = 46
 
 
 @njit(cache=True, nogil=True)
+def _add3(o, c, a0, a1, a2):
+    o[c] += a0
+    o[c + 1] += a1
+    o[c + 2] += a2
+
+
+@njit(cache=True, nogil=True)
+def _add_outer(o, c, a0, a1, a2, b0, b1, b2):
+    # o[c + 3 a + b] += a_a b_b, row-major
+    _add3(o, c, a0 * b0, a0 * b1, a0 * b2)
+    _add3(o, c + 3, a1 * b0, a1 * b1, a1 * b2)
+    _add3(o, c + 6, a2 * b0, a2 * b1, a2 * b2)
+
+
+@njit(cache=True, nogil=True)
+def _add_upper(o, c, a0, a1, a2):
+    # the upper triangle (b >= a) of _add_outer(o, c, a, a)
+    _add3(o, c, a0 * a0, a0 * a1, a0 * a2)
+    o[c + 4] += a1 * a1
+    o[c + 5] += a1 * a2
+    o[c + 8] += a2 * a2
+
+
+@njit(cache=True, nogil=True)
 def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass, count, acc):
     """Accumulate the per-bin particle sums of one frame (see ``MOMENT_DIMS``).
 
@@ -206,43 +230,62 @@ def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass
     bin centre (x, z) and to ``y_centre`` (y, wrapped into [-period/2, period/2) when
     ``period > 0``). One record per bin rather than one array per moment: 30 % less time
     on 65 863 beads in random order, the same operations in the same order.
+
+    Σx̂x̂ᵀ and Σvvᵀ are accumulated in their upper triangles and mirrored once at the end
+    (the products commute exactly), so ``acc`` must hold symmetric blocks there on entry:
+    zeros, or this kernel's earlier output.
     """
     nx = xe.size - 1
     nz = ze.size - 1
     hx = uniform_inverse_spacing(xe)
     hz = uniform_inverse_spacing(ze)
-    xh = np.empty(3)
     for k in range(pos.shape[0]):
         ix = locate(xe, pos[k, 0], hx)
         iz = locate(ze, pos[k, 2], hz)
         if ix < 0 or ix >= nx or iz < 0 or iz >= nz:
             continue
-        xh[0] = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
-        y = pos[k, 1] - y_centre
+        # scalars, not a scratch array: the stores into acc cannot alias them, so they
+        # stay in registers instead of being reloaded after every store
+        x0 = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
+        x1 = pos[k, 1] - y_centre
         if period > 0.0:
-            y -= period * math.floor(y / period + 0.5)
-        xh[1] = y
-        xh[2] = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
+            x1 -= period * math.floor(x1 / period + 0.5)
+        x2 = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
         count[ix, iz] += 1
         o = acc[ix * nz + iz]
-        for a in range(3):
-            o[P_POSITION + a] += xh[a]
-            for b in range(3):
-                o[P_POSITION_POSITION + 3 * a + b] += xh[a] * xh[b]
+        _add3(o, P_POSITION, x0, x1, x2)
+        # upper triangle only: x_a x_b == x_b x_a in IEEE arithmetic, so the lower
+        # triangle is copied from it after the loop (sums in the same bead order)
+        _add_upper(o, P_POSITION_POSITION, x0, x1, x2)
         if has_mass:
             o[P_MASS] += mass[k]
         if has_vel:
-            for a in range(3):
-                va = vel[k, a]
-                o[P_VELOCITY + a] += va
-                for b in range(3):
-                    o[P_VELOCITY_POSITION + 3 * a + b] += va * xh[b]
-                    o[P_VELOCITY_VELOCITY + 3 * a + b] += va * vel[k, b]
-                if has_mass:
-                    mva = mass[k] * va
-                    o[P_MOMENTUM + a] += mva
-                    for b in range(3):
-                        o[P_MOMENTUM_FLUX + 3 * a + b] += mva * vel[k, b]
+            v0 = vel[k, 0]
+            v1 = vel[k, 1]
+            v2 = vel[k, 2]
+            _add3(o, P_VELOCITY, v0, v1, v2)
+            _add_outer(o, P_VELOCITY_POSITION, v0, v1, v2, x0, x1, x2)
+            _add_upper(o, P_VELOCITY_VELOCITY, v0, v1, v2)
+            if has_mass:
+                mk = mass[k]
+                m0 = mk * v0
+                m1 = mk * v1
+                m2 = mk * v2
+                _add3(o, P_MOMENTUM, m0, m1, m2)
+                # all nine: (m v_a) v_b and (m v_b) v_a differ in the last bit
+                _add_outer(o, P_MOMENTUM_FLUX, m0, m1, m2, v0, v1, v2)
+    _mirror(acc, P_POSITION_POSITION)
+    if has_vel:
+        _mirror(acc, P_VELOCITY_VELOCITY)
+
+
+@njit(cache=True, nogil=True)
+def _mirror(acc, c):
+    # lower triangle of the 3x3 block at column c := its upper triangle, every bin
+    for r in range(acc.shape[0]):
+        for a in range(1, 3):
+            for b in range(a):
+                acc[r, c + 3 * a + b] = acc[r, c + 3 * b + a]
 
 
 @njit(cache=True, nogil=True)

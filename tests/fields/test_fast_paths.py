@@ -240,3 +240,52 @@ def test_virial_kernel_is_the_clipped_sum_bit_for_bit(bin_over_reach):
     K.virial_moments(xe, ze, pos, first, force, branch, got)
     want = _virial_reference(xe, ze, pos, first, force, branch)
     np.testing.assert_array_equal(got, want)
+
+
+def _particle_reference(xe, ze, y_centre, period, pos, vel, mass):
+    """The particle kernel as it was before the symmetric sums: every product of all
+    nine components of each tensor added per bead, in bead order, in plain Python."""
+    nx, nz = xe.size - 1, ze.size - 1
+    acc = np.zeros((nx * nz, K.P_COLUMNS))
+    count = np.zeros((nx, nz), np.int64)
+    for k in range(len(pos)):
+        ix, iz = _bin(xe, pos[k, 0]), _bin(ze, pos[k, 2])
+        if not (0 <= ix < nx and 0 <= iz < nz):
+            continue
+        y = pos[k, 1] - y_centre
+        y -= period * np.floor(y / period + 0.5)
+        xh = [pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1]), y, pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])]
+        count[ix, iz] += 1
+        o = acc[ix * nz + iz]
+        o[K.P_MASS] += mass[k]
+        for a in range(3):
+            va, mva = vel[k, a], mass[k] * vel[k, a]
+            o[K.P_POSITION + a] += xh[a]
+            o[K.P_VELOCITY + a] += va
+            o[K.P_MOMENTUM + a] += mva
+            for b in range(3):
+                o[K.P_POSITION_POSITION + 3 * a + b] += xh[a] * xh[b]
+                o[K.P_VELOCITY_POSITION + 3 * a + b] += va * xh[b]
+                o[K.P_VELOCITY_VELOCITY + 3 * a + b] += va * vel[k, b]
+                o[K.P_MOMENTUM_FLUX + 3 * a + b] += mva * vel[k, b]
+    return acc, count
+
+
+def test_particle_kernel_is_the_full_tensor_sum_bit_for_bit():
+    """Upper triangles mirrored after the loop give the nine-component sums bit for bit,
+    also when the kernel adds a second frame into the same record."""
+    rng = np.random.default_rng(3)
+    xe, ze = np.linspace(-1.0, 1.0, 6), np.linspace(-0.8, 1.2, 5)
+    n = 3000
+    pos = np.c_[rng.uniform(-1.2, 1.2, n), rng.uniform(-0.5, 1.5, n), rng.uniform(-1, 1.4, n)]
+    pos[:5, 0] = xe[2]  # on edges
+    vel = rng.normal(size=(n, 3)) * [1.0, 1e-3, 30.0]
+    mass = rng.uniform(0.5, 2.0, n)
+    acc = np.zeros((xe.size - 1) * (ze.size - 1) * K.P_COLUMNS).reshape(-1, K.P_COLUMNS)
+    count = np.zeros((xe.size - 1, ze.size - 1), np.int64)
+    h = n // 2
+    for sl in (slice(0, h), slice(h, n)):  # two frames into one record
+        K.particle_moments(xe, ze, 0.3, 1.0, pos[sl], vel[sl], mass[sl], True, True, count, acc)
+    want, want_count = _particle_reference(xe, ze, 0.3, 1.0, pos, vel, mass)
+    np.testing.assert_array_equal(count, want_count)
+    np.testing.assert_array_equal(acc, want)
