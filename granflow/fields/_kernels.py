@@ -432,6 +432,20 @@ def _slab_times(edges, e0, e1, p, d, t):
 
 
 @njit(cache=True, nogil=True)
+def _add_outer33(o, a0, a1, a2, b0, b1, b2):
+    # o[a, b] += a_a b_b for a (3, 3) block
+    o[0, 0] += a0 * b0
+    o[0, 1] += a0 * b1
+    o[0, 2] += a0 * b2
+    o[1, 0] += a1 * b0
+    o[1, 1] += a1 * b1
+    o[1, 2] += a1 * b2
+    o[2, 0] += a2 * b0
+    o[2, 1] += a2 * b1
+    o[2, 2] += a2 * b2
+
+
+@njit(cache=True, nogil=True)
 def virial_moments(xe, ze, pos, first, force, branch, out):
     """Add ``w f ⊗ branch`` of every contact to every bin its segment crosses (N m).
 
@@ -459,8 +473,15 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
             pz = pos[p, 2]
             ip = locate(xe, px, hx)
             jp = locate(ze, pz, hz)
-        dx = -branch[k, 0]
-        dz = -branch[k, 2]
+        # the contact's components in scalars: the stores into out cannot alias them
+        f0 = force[k, 0]
+        f1 = force[k, 1]
+        f2 = force[k, 2]
+        b0 = branch[k, 0]
+        b1 = branch[k, 1]
+        b2 = branch[k, 2]
+        dx = -b0
+        dz = -b2
         qx = px + dx
         qz = pz + dz
         if (
@@ -471,10 +492,7 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
         ):
             # both ends in one bin (the common case): the whole segment is inside, w = 1
             # (a bin is convex); the half-open rule applies to the ends as for any point
-            for a in range(3):
-                fa = force[k, a]
-                for b in range(3):
-                    out[ip, jp, a, b] += fa * branch[k, b]
+            _add_outer33(out[ip, jp], f0, f1, f2, b0, b1, b2)
             continue
         # locate is monotone, so the bins of min(px, qx) and max(px, qx) are the min and
         # max of the ends' bins: one more locate per axis instead of four
@@ -527,10 +545,7 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
                         t1 = tb
                 if t1 > t0:
                     w = t1 - t0
-                    for a in range(3):
-                        fa = w * force[k, a]
-                        for b in range(3):
-                            out[i, j, a, b] += fa * branch[k, b]
+                    _add_outer33(out[i, j], w * f0, w * f1, w * f2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
