@@ -197,6 +197,30 @@ P_COLUMNS = 46
 
 
 @njit(cache=True, nogil=True)
+def _add3(o, c, a0, a1, a2):
+    o[c] += a0
+    o[c + 1] += a1
+    o[c + 2] += a2
+
+
+@njit(cache=True, nogil=True)
+def _add_outer(o, c, a0, a1, a2, b0, b1, b2):
+    # o[c + 3 a + b] += a_a b_b, row-major
+    _add3(o, c, a0 * b0, a0 * b1, a0 * b2)
+    _add3(o, c + 3, a1 * b0, a1 * b1, a1 * b2)
+    _add3(o, c + 6, a2 * b0, a2 * b1, a2 * b2)
+
+
+@njit(cache=True, nogil=True)
+def _add_upper(o, c, a0, a1, a2):
+    # the upper triangle (b >= a) of _add_outer(o, c, a, a)
+    _add3(o, c, a0 * a0, a0 * a1, a0 * a2)
+    o[c + 4] += a1 * a1
+    o[c + 5] += a1 * a2
+    o[c + 8] += a2 * a2
+
+
+@njit(cache=True, nogil=True)
 def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass, count, acc):
     """Accumulate the per-bin particle sums of one frame (see ``MOMENT_DIMS``).
 
@@ -206,43 +230,62 @@ def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass
     bin centre (x, z) and to ``y_centre`` (y, wrapped into [-period/2, period/2) when
     ``period > 0``). One record per bin rather than one array per moment: 30 % less time
     on 65 863 beads in random order, the same operations in the same order.
+
+    Σx̂x̂ᵀ and Σvvᵀ are accumulated in their upper triangles and mirrored once at the end
+    (the products commute exactly), so ``acc`` must hold symmetric blocks there on entry:
+    zeros, or this kernel's earlier output.
     """
     nx = xe.size - 1
     nz = ze.size - 1
     hx = uniform_inverse_spacing(xe)
     hz = uniform_inverse_spacing(ze)
-    xh = np.empty(3)
     for k in range(pos.shape[0]):
         ix = locate(xe, pos[k, 0], hx)
         iz = locate(ze, pos[k, 2], hz)
         if ix < 0 or ix >= nx or iz < 0 or iz >= nz:
             continue
-        xh[0] = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
-        y = pos[k, 1] - y_centre
+        # scalars, not a scratch array: the stores into acc cannot alias them, so they
+        # stay in registers instead of being reloaded after every store
+        x0 = pos[k, 0] - 0.5 * (xe[ix] + xe[ix + 1])
+        x1 = pos[k, 1] - y_centre
         if period > 0.0:
-            y -= period * math.floor(y / period + 0.5)
-        xh[1] = y
-        xh[2] = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
+            x1 -= period * math.floor(x1 / period + 0.5)
+        x2 = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
         count[ix, iz] += 1
         o = acc[ix * nz + iz]
-        for a in range(3):
-            o[P_POSITION + a] += xh[a]
-            for b in range(3):
-                o[P_POSITION_POSITION + 3 * a + b] += xh[a] * xh[b]
+        _add3(o, P_POSITION, x0, x1, x2)
+        # upper triangle only: x_a x_b == x_b x_a in IEEE arithmetic, so the lower
+        # triangle is copied from it after the loop (sums in the same bead order)
+        _add_upper(o, P_POSITION_POSITION, x0, x1, x2)
         if has_mass:
             o[P_MASS] += mass[k]
         if has_vel:
-            for a in range(3):
-                va = vel[k, a]
-                o[P_VELOCITY + a] += va
-                for b in range(3):
-                    o[P_VELOCITY_POSITION + 3 * a + b] += va * xh[b]
-                    o[P_VELOCITY_VELOCITY + 3 * a + b] += va * vel[k, b]
-                if has_mass:
-                    mva = mass[k] * va
-                    o[P_MOMENTUM + a] += mva
-                    for b in range(3):
-                        o[P_MOMENTUM_FLUX + 3 * a + b] += mva * vel[k, b]
+            v0 = vel[k, 0]
+            v1 = vel[k, 1]
+            v2 = vel[k, 2]
+            _add3(o, P_VELOCITY, v0, v1, v2)
+            _add_outer(o, P_VELOCITY_POSITION, v0, v1, v2, x0, x1, x2)
+            _add_upper(o, P_VELOCITY_VELOCITY, v0, v1, v2)
+            if has_mass:
+                mk = mass[k]
+                m0 = mk * v0
+                m1 = mk * v1
+                m2 = mk * v2
+                _add3(o, P_MOMENTUM, m0, m1, m2)
+                # all nine: (m v_a) v_b and (m v_b) v_a differ in the last bit
+                _add_outer(o, P_MOMENTUM_FLUX, m0, m1, m2, v0, v1, v2)
+    _mirror(acc, P_POSITION_POSITION)
+    if has_vel:
+        _mirror(acc, P_VELOCITY_VELOCITY)
+
+
+@njit(cache=True, nogil=True)
+def _mirror(acc, c):
+    # lower triangle of the 3x3 block at column c := its upper triangle, every bin
+    for r in range(acc.shape[0]):
+        for a in range(1, 3):
+            for b in range(a):
+                acc[r, c + 3 * a + b] = acc[r, c + 3 * b + a]
 
 
 @njit(cache=True, nogil=True)
@@ -381,26 +424,66 @@ def clip_fraction(px, pz, dx, dz, x0, x1, z0, z1):
 
 
 @njit(cache=True, nogil=True)
+def _slab_times(edges, e0, e1, p, d, t):
+    """``t[e - e0] = (edges[e] - p) / d`` for e in e0..e1: each edge's crossing parameter
+    once, shared by the two bins on either side (the same division clip_fraction does)."""
+    for e in range(e0, e1 + 1):
+        t[e - e0] = (edges[e] - p) / d
+
+
+@njit(cache=True, nogil=True)
+def _add_outer33(o, a0, a1, a2, b0, b1, b2):
+    # o[a, b] += a_a b_b for a (3, 3) block
+    o[0, 0] += a0 * b0
+    o[0, 1] += a0 * b1
+    o[0, 2] += a0 * b2
+    o[1, 0] += a1 * b0
+    o[1, 1] += a1 * b1
+    o[1, 2] += a1 * b2
+    o[2, 0] += a2 * b0
+    o[2, 1] += a2 * b1
+    o[2, 2] += a2 * b2
+
+
+@njit(cache=True, nogil=True)
 def virial_moments(xe, ze, pos, first, force, branch, out):
     """Add ``w f ⊗ branch`` of every contact to every bin its segment crosses (N m).
 
     The segment runs from ``pos[first[k]]`` to ``pos[first[k]] - branch[k]`` in (x, z);
-    ``out[i, j, a, b] += w * force[k, a] * branch[k, b]``.
+    ``out[i, j, a, b] += w * force[k, a] * branch[k, b]``, w as :func:`clip_fraction`
+    computes it, bit for bit, the contacts added in order.
     """
     nx = xe.size - 1
     nz = ze.size - 1
     hx = uniform_inverse_spacing(xe)
     hz = uniform_inverse_spacing(ze)
+    tx = np.empty(nx + 1)
+    tz = np.empty(nz + 1)
+    prev = -1
+    px = 0.0
+    pz = 0.0
+    ip = -1
+    jp = -1
     for k in range(first.size):
         p = first[k]
-        px = pos[p, 0]
-        pz = pos[p, 2]
-        dx = -branch[k, 0]
-        dz = -branch[k, 2]
+        if p != prev:
+            # contacts come grouped by their first bead (the H5MD order): locate it once
+            prev = p
+            px = pos[p, 0]
+            pz = pos[p, 2]
+            ip = locate(xe, px, hx)
+            jp = locate(ze, pz, hz)
+        # the contact's components in scalars: the stores into out cannot alias them
+        f0 = force[k, 0]
+        f1 = force[k, 1]
+        f2 = force[k, 2]
+        b0 = branch[k, 0]
+        b1 = branch[k, 1]
+        b2 = branch[k, 2]
+        dx = -b0
+        dz = -b2
         qx = px + dx
         qz = pz + dz
-        ip = locate(xe, px, hx)
-        jp = locate(ze, pz, hz)
         if (
             0 <= ip < nx
             and 0 <= jp < nz
@@ -409,29 +492,60 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
         ):
             # both ends in one bin (the common case): the whole segment is inside, w = 1
             # (a bin is convex); the half-open rule applies to the ends as for any point
-            for a in range(3):
-                fa = force[k, a]
-                for b in range(3):
-                    out[ip, jp, a, b] += fa * branch[k, b]
+            _add_outer33(out[ip, jp], f0, f1, f2, b0, b1, b2)
             continue
-        i0 = locate(xe, min(px, qx), hx)
-        i1 = locate(xe, max(px, qx), hx)
-        j0 = locate(ze, min(pz, qz), hz)
-        j1 = locate(ze, max(pz, qz), hz)
+        # locate is monotone, so the bins of min(px, qx) and max(px, qx) are the min and
+        # max of the ends' bins: one more locate per axis instead of four
+        iq = locate(xe, qx, hx)
+        jq = locate(ze, qz, hz)
+        i0 = min(ip, iq)
+        i1 = max(ip, iq)
+        j0 = min(jp, jq)
+        j1 = max(jp, jq)
         if i1 < 0 or i0 >= nx or j1 < 0 or j0 >= nz:
             continue
         i0 = _clamp(i0, nx)
         i1 = _clamp(i1, nx)
         j0 = _clamp(j0, nz)
         j1 = _clamp(j1, nz)
+        # clip_fraction of each bin, with the slab parameters of each edge computed once
+        if dx != 0.0:
+            _slab_times(xe, i0, i1 + 1, px, dx, tx)
+        if dz != 0.0:
+            _slab_times(ze, j0, j1 + 1, pz, dz, tz)
         for i in range(i0, i1 + 1):
+            xa = 0.0
+            xb = 1.0
+            if dx == 0.0:
+                if px < xe[i] or px >= xe[i + 1]:
+                    continue
+            else:
+                ta = tx[i - i0]
+                tb = tx[i + 1 - i0]
+                if dx < 0.0:
+                    ta, tb = tb, ta
+                if ta > xa:
+                    xa = ta
+                if tb < xb:
+                    xb = tb
             for j in range(j0, j1 + 1):
-                w = clip_fraction(px, pz, dx, dz, xe[i], xe[i + 1], ze[j], ze[j + 1])
-                if w > 0.0:
-                    for a in range(3):
-                        fa = w * force[k, a]
-                        for b in range(3):
-                            out[i, j, a, b] += fa * branch[k, b]
+                t0 = xa
+                t1 = xb
+                if dz == 0.0:
+                    if pz < ze[j] or pz >= ze[j + 1]:
+                        continue
+                else:
+                    ta = tz[j - j0]
+                    tb = tz[j + 1 - j0]
+                    if dz < 0.0:
+                        ta, tb = tb, ta
+                    if ta > t0:
+                        t0 = ta
+                    if tb < t1:
+                        t1 = tb
+                if t1 > t0:
+                    w = t1 - t0
+                    _add_outer33(out[i, j], w * f0, w * f1, w * f2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
