@@ -193,10 +193,12 @@ def _contact_velocity(v, w, i, j, ri, rj, nx, ny, nz):
 
 
 @njit(fastmath=True, error_model="numpy", cache=True)
-def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gx, gy, gz, gd):
-    """Pass 1 over the entries ``e0:e1`` (branch-free): the geometry of every entry, and the
-    entries that touch or touched compacted into ``selk[e0:m]``, with their separation
-    ``gx, gy, gz`` (j minus i, minimum image) and squared distance ``gd``. Returns m."""
+def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gd):
+    """Pass 1 over the entries ``e0:e1`` (branch-free): the entries that touch or touched
+    compacted into ``selk[e0:m]``, with their squared distance ``gd`` (minimum image).
+    Returns m. The contact passes recompute the separation vector of the selected entries
+    from ``x`` (the same subtractions, so the same bits): three stores fewer for each of
+    the ~3 entries a contact, 0.98x the frictional kernel's time."""
     half = 0.5 * period
     m = np.uint64(e0)
     for k in range(np.uint64(e0), np.uint64(e1)):
@@ -213,9 +215,6 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gx, gy, gz, gd):
         rs = rad[i] + rad[j]
         d2 = dx * dx + dy * dy + dz * dz
         selk[m] = k
-        gx[m] = dx
-        gy[m] = dy
-        gz[m] = dz
         gd[m] = d2
         m += np.uint64((d2 < rs * rs) | (touch[k] != 0))
     return m
@@ -237,9 +236,9 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
     :func:`finish` adds in chunk order: no races, and the same sums whatever the number of
     threads. ``f`` of the pair forces is complete after :func:`finish`.
 
-    Two passes per chunk: :func:`_select` (branch-free, over every entry) stores the
-    geometry and compacts the entries that touch or are flagged (the ~2/3 that do neither
-    then cost ~3 ns each); the second computes those contacts in entry order. The pair
+    Two passes per chunk: :func:`_select` (branch-free, over every entry) compacts the
+    entries that touch or are flagged (the ~2/3 that do neither then cost ~5 ns each);
+    the second computes those contacts in entry order. The pair
     force on the first bead is written to ``fpair`` only with ``store`` (a snapshot's
     contact list; entries listed then were all written in that step).
     """
@@ -250,7 +249,8 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
     start, owner, nbr = nlist.start, nlist.owner, nlist.nbr
     fpair, touch = pstate.fpair, pstate.touch
     chunks, spill_off, spill_f = chunking.bounds, chunking.spill_off, chunking.spill_f
-    selk, gx, gy, gz, gd = scratch.selk, scratch.gx, scratch.gy, scratch.gz, scratch.gd
+    selk, gd = scratch.selk, scratch.gd
+    half = 0.5 * period
     kf = coef[0]
     gf = coef[1]
     nchunk = chunks.shape[0] - 1
@@ -261,14 +261,11 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
         _zero_rows(f, i0, i1)  # the chunk's own beads and its spill
         _zero_rows(spill_f, s0, spill_off[c + 1])
         e0 = start[i0]
-        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gd)
         for q in range(np.uint64(e0), m):
             k = selk[q]
             i = owner[k]
             j = nbr[k]
-            dx = gx[q]
-            dy = gy[q]
-            dz = gz[q]
             d2 = gd[q]
             rs = rad[i] + rad[j]
             was = touch[k]
@@ -279,6 +276,14 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
                     fpair[k, 1] = 0.0
                     fpair[k, 2] = 0.0
                 continue
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            if period > 0.0:
+                if dy > half:
+                    dy -= period
+                elif dy < -half:
+                    dy += period
             d = math.sqrt(d2)
             inv = 1.0 / d
             nx = dx * inv
@@ -329,15 +334,19 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
 
     Chunks, spill buffers (forces ``spill_f``, torques ``spill_t``) and ``store`` as in
     :func:`pairs_frictionless`; ``tq`` is complete after :func:`finish`. Three passes per
-    chunk: pass 1 (scalar, branch-free) stores the geometry of every entry (``gx, gy, gz``,
-    squared distance ``gd``) and compacts the entries that touch or are flagged into
-    ``selk``; pass 2 computes their contact law without branches (every case a select),
+    chunk: pass 1 (scalar, branch-free, :func:`_select`) compacts the entries that
+    touch or are flagged into ``selk``; pass 2 recomputes their geometry (the same
+    operations as pass 1) and computes their contact law without branches (every case a
+    select),
     so that LLVM vectorises it (SIMD gathers of the bead data) into the per-contact
     results ``of*`` (force on the first bead), ``oc*`` (``c`` below), ``oh*`` (spring) and
     ``otc`` (flag); pass 3 writes them back and adds them to the beads, in entry order.
     The scratch arrays are distinct arrays (no views of each other inside the kernel:
     numba then marks them non-aliasing, which the vectoriser needs). Pass 2 with SIMD:
-    0.85x the time of the branchy scalar contact loop.
+    0.85x the time of the branchy scalar contact loop. Pass 2 takes the squared distance
+    from pass 1 (``gd``) rather than recomputing it: its sum of squares, contracted into
+    FMAs differently by the vector body and the scalar remainder, made the bits depend on
+    the compilation.
 
     Groups as in :func:`pairs_frictionless`; ``beads.tq`` and ``pstate.hist`` are
     written too.
@@ -351,7 +360,8 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
     hist, fpair, touch = pstate.hist, pstate.fpair, pstate.touch
     chunks, spill_off = chunking.bounds, chunking.spill_off
     spill_f, spill_t = chunking.spill_f, chunking.spill_t
-    selk, gx, gy, gz, gd = scratch.selk, scratch.gx, scratch.gy, scratch.gz, scratch.gd
+    selk, gd = scratch.selk, scratch.gd
+    half = 0.5 * period
     ofx, ofy, ofz, ocx, ocy, ocz = (
         scratch.ofx,
         scratch.ofy,
@@ -376,20 +386,27 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
         _zero_rows(spill_f, s0, spill_off[c + 1])
         _zero_rows(spill_t, s0, spill_off[c + 1])
         e0 = np.uint64(start[i0])
-        # pass 1 (branch-free): geometry of every entry; touching or flagged ones compacted
-        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gx, gy, gz, gd)
-        # pass 2 (branch-free, SIMD): the contact law of the selected entries
+        # pass 1 (branch-free): the entries that touch or are flagged, compacted
+        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gd)
+        # pass 2 (branch-free, SIMD): the contact law of the selected entries; their
+        # geometry recomputed (the same operations as pass 1's) costs less than pass 1
+        # storing it for every entry
         for q in range(e0, m):
             k = selk[q]
             i = owner[k]
             j = nbr[k]
             ri = rad[i]
             rj = rad[j]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            dy = dy - period if (period > 0.0) & (dy > half) else dy
+            dy = dy + period if (period > 0.0) & (dy < -half) else dy
             d = math.sqrt(gd[q])
             inv = 1.0 / d
-            nx = gx[q] * inv
-            ny = gy[q] * inv
-            nz = gz[q] * inv
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
             mi = mass[i]
             mj = mass[j]
             meff = mi * mj / (mi + mj)

@@ -554,15 +554,15 @@ class Engine:
             owner=np.repeat(np.arange(n, dtype=np.uint32), np.diff(start)),
             nbr=self.nbr.astype(np.uint32),
         )
-        # scratch of the pair kernels: selected entries, their geometry (rows 0-3) and, when
-        # frictional, the per-contact results (rows 4-12; see pairs_frictional); the rows are
-        # distinct 1-D arrays to the kernels
-        rows = np.empty((13 if fric else 4, m))
+        # scratch of the pair kernels: selected entries, their squared distance (row 0) and,
+        # when frictional, the per-contact results (rows 1-9; see pairs_frictional); the
+        # rows are distinct 1-D arrays to the kernels
+        rows = np.empty((10 if fric else 1, m))
         empty = np.empty(0)
         self.pair_scratch = PairScratch(
             np.empty(m, np.uint32),
             *rows,
-            *((empty,) * (13 - rows.shape[0])),
+            *((empty,) * (10 - rows.shape[0])),
             otc=np.empty(m if fric else 0, np.uint8),
         )
         # fixed chunks of beads with equal entry counts: the unit of parallel work (their

@@ -79,16 +79,13 @@ class Chunks(NamedTuple):
 class PairScratch(NamedTuple):
     """Scratch of the pair kernels, one row per list entry (distinct 1-D arrays).
 
-    ``selk`` and the geometry ``gx, gy, gz, gd`` (pass 1) serve both pair kernels; the
-    per-contact results of the frictional contact pass (``of*``, ``oc*``, ``oh*``,
-    ``otc``) have zero length in a frictionless run.
+    ``selk`` and ``gd`` (pass 1) serve both pair kernels; the per-contact results of the
+    frictional contact pass (``of*``, ``oc*``, ``oh*``, ``otc``) have zero length in a
+    frictionless run.
     """
 
     selk: np.ndarray  #: (M,) uint32 selected entries
-    gx: np.ndarray
-    gy: np.ndarray
-    gz: np.ndarray
-    gd: np.ndarray  #: squared distance
+    gd: np.ndarray  #: their squared distance [m2]
     ofx: np.ndarray  #: force on the first bead
     ofy: np.ndarray
     ofz: np.ndarray
