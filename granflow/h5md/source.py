@@ -683,12 +683,23 @@ class H5MDSource:
             return self._edges_fixed
         return None
 
-    @guarded("reading the contacts", index_errors=False)
     def read_contacts(self, frame: int) -> Contacts:
         """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent).
 
         Snapshot ``t`` of a ragged list owns the records ``offset[t]:offset[t] + count[t]``
         (docs/h5md.rst): one contiguous slice, one HDF5 read per column.
+        """
+        return self._read_contacts(frame, widen=True)
+
+    @guarded("reading the contacts", index_errors=False)
+    def _read_contacts(self, frame: int, *, widen: bool) -> Contacts:
+        """:meth:`read_contacts`; ``widen=False`` keeps integer columns in the file's
+        integer dtype (granflow writes int32) instead of int64.
+
+        granflow.open's binning takes the indices as they are (``frame_moments`` widens
+        only the first bead of each pair, the one its kernel uses): widening both columns
+        of 248 000 pairs here cost ~3 ms a frame, more than the raw read of the contacts.
+        The checks are the same either way.
         """
         t = self._frame_index(frame)
         out = {}
@@ -709,7 +720,8 @@ class H5MDSource:
                 key = _CONTACT_FIELDS[kind, rec.name]
                 raw = self._h5read(ragged.group[rec.name], rows, what)
                 if rec.quantity is None:
-                    out[key] = np.asarray(raw, dtype=np.int64)
+                    keep = not widen and raw.dtype.kind in "iu"
+                    out[key] = raw if keep else np.asarray(raw, dtype=np.int64)
                 else:
                     out[key] = _scaled(raw, ragged.factors[rec.name])
                     physical.append((rec.name, key))

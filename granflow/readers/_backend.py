@@ -489,7 +489,7 @@ class FieldSource:
             data = src.read_frame(frame)
             pos, vel = data["position"], data.get("velocity")
             radius, mass = self.radius, self.mass
-            c = src.read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
+            c = self._read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
         kw = {}
         if src.has_contacts:
             kw.update(
@@ -507,6 +507,15 @@ class FieldSource:
         # read_frame / read_contacts checked finiteness and the bead indices already
         kw["checked"] = frame is not None
         return (self.grid, pos, vel, radius, mass), kw
+
+    def _read_contacts(self, frame: int):
+        """The source's contacts of ``frame``, the bead indices in the file's integer dtype
+        where the source offers it (H5MDSource; a Universe's adapter gives int64):
+        ``frame_moments`` takes any integer indices, with the same moments."""
+        read = getattr(self.source, "_read_contacts", None)
+        if read is None:
+            return self.source.read_contacts(frame)
+        return read(frame, widen=False)
 
     def attrs(self) -> dict:
         # The Dataset's attributes are the scene parameters (docs/dataset.rst), kept small

@@ -505,3 +505,35 @@ def test_streaming_frames_holds_one_frame(tmp_path):
         peak = max(peak, len(fs._cache))
         xr.testing.assert_identical(frame, ref.isel(time=t))
     assert fs.n_binned == 30 and peak <= 1 and fs._cached == 0
+
+
+def test_contact_indices_as_stored_bin_as_the_int64_ones(tmp_path):
+    """The fields' reader keeps the file's int32 bead indices (no widening copy): the same
+    indices as read_contacts' int64 ones, and the same moments bit for bit."""
+    from granflow.fields import frame_moments
+    from granflow.h5md import H5MDSource
+
+    path = tmp_path / "c.h5"
+    _contact_trajectory(path, n_frames=3, n=40)
+    lazy = granflow.open(path)
+    fs = _fs(lazy)
+    ds = lazy.load()
+    with H5MDSource(path) as src:
+        for t in range(3):
+            wide, stored = src.read_contacts(t), src._read_contacts(t, widen=False)
+            assert wide.pairs.dtype == np.int64 and stored.pairs.dtype == np.int32
+            np.testing.assert_array_equal(stored.pairs, wide.pairs)
+            x = src.read_frame(t)
+            ref = frame_moments(
+                fs.grid,
+                x["position"],
+                x["velocity"],
+                fs.radius,
+                fs.mass,
+                pairs=wide.pairs,
+                pair_force=wide.force,
+                pair_branch=wide.branch,
+                period=fs.period,
+            )
+            for name, value in ref.items():
+                np.testing.assert_array_equal(ds[f"moment_{name}"].values[t], value)
