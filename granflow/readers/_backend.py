@@ -288,6 +288,12 @@ class FieldSource:
         self._cached = 0
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
         self._budget_evicted: set[int] = set()  # frames dropped for lack of room
+        # cached frames whose arrays are views of a block's (T, ...) arrays: frame -> block,
+        # block -> its cached frames, and the blocks that lost a frame during this call
+        self._block_of: dict[int, int] = {}
+        self._block_frames: dict[int, set[int]] = {}
+        self._blocks_made = 0
+        self._blocks_losing: set[int] = set()
         self._warned = False
         self._template = self._cached_template(source is None)
         #: memory of one frame's variables (moments and fields) in the cache [bytes]
@@ -617,48 +623,90 @@ class FieldSource:
         Missing frames are binned and derived in blocks of at most :data:`BLOCK_FRAMES`
         (bounded temporaries); every variable of a computed frame goes into the LRU
         cache, within ``cache_bytes``.
+
+        A computed frame's cache entry views the block's arrays, not copies of them:
+        copying every variable of every frame into the cache (and again out of it) cost
+        ~0.8 ms a frame on 55 x 40 bins. A view pins its whole block, so a block that
+        loses some of its frames (served in full, or evicted) while others stay cached
+        has those others copied out of it at the end of the call (:meth:`_unpin`): the
+        memory held stays that of the cached frames, as with copies. ``ds.load()`` takes
+        every frame of a block out together and copies nothing.
         """
         tmpl = self._template.variables[name]  # a Variable: no DataArray built per call
         out = np.empty((len(frames),) + tmpl.shape[1:], tmpl.dtype)
         with self._lock:
             self._reopen_if_closed()
             order = frames.tolist()
-            missing = [t for t in dict.fromkeys(order) if t not in self._cache]
-            pos_of = {}
+            pos_of: dict[int, list[int]] = {}
             for k, t in enumerate(order):
                 pos_of.setdefault(t, []).append(k)
-            for t in pos_of:
-                if t in self._cache:
-                    out[pos_of[t]] = self._cache[t][name]
-                    self._cache.move_to_end(t)
-                    self._served_from(t, name)
-            for b in range(0, len(missing), BLOCK_FRAMES):
-                block = missing[b : b + BLOCK_FRAMES]
-                again = [t for t in block if t in self._budget_evicted]
-                if again and not self._warned:
-                    self._warned = True
-                    warnings.warn(
-                        f"{self.path}: frames are being binned again because the field "
-                        f"cache (cache_bytes = {self._cache_bytes / 2**20:.0f} MiB, "
-                        f"{self.frame_bytes / 2**20:.2f} MiB a frame) holds fewer frames "
-                        f"than were asked for ({len(missing)}); loading variable by "
-                        "variable then bins every frame once per variable. Fix: open with "
-                        "chunks={'time': 10} (dask computes each frame once for all "
-                        "variables), or pass a larger cache_bytes.",
-                        FieldCacheWarning,
-                        stacklevel=6,
-                    )
-                values = self._derive_frames(block)
-                for k, t in enumerate(block):
-                    # copies, so that evicting a frame frees it (views would pin the block)
-                    entry = {v: arr[k].copy() for v, arr in values.items()}
-                    out[pos_of[t]] = entry[name]
-                    self._cache[t] = entry
-                    self._served[t] = set()
-                    self._cached += self.frame_bytes
-                    self._served_from(t, name)
-                    self._evict()
+            # one position: an int index (a list index is numpy's slower fancy indexing)
+            where = {t: (ks[0] if len(ks) == 1 else ks) for t, ks in pos_of.items()}
+            missing = [t for t in pos_of if t not in self._cache]
+            try:
+                for t in pos_of:
+                    if t in self._cache:
+                        out[where[t]] = self._cache[t][name]
+                        self._cache.move_to_end(t)
+                        self._served_from(t, name)
+                for b in range(0, len(missing), BLOCK_FRAMES):
+                    block = missing[b : b + BLOCK_FRAMES]
+                    self._warn_if_binned_again(block, len(missing))
+                    values = self._derive_frames(block)
+                    key = self._blocks_made
+                    self._blocks_made += 1
+                    for k, t in enumerate(block):
+                        entry = {v: arr[k] for v, arr in values.items()}
+                        out[where[t]] = entry[name]
+                        self._cache[t] = entry
+                        self._block_of[t] = key
+                        self._block_frames.setdefault(key, set()).add(t)
+                        self._served[t] = set()
+                        self._cached += self.frame_bytes
+                        self._served_from(t, name)
+                        self._evict()
+            finally:
+                self._unpin()
             return out
+
+    def _warn_if_binned_again(self, block: list[int], n_missing: int) -> None:
+        again = [t for t in block if t in self._budget_evicted]
+        if again and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"{self.path}: frames are being binned again because the field "
+                f"cache (cache_bytes = {self._cache_bytes / 2**20:.0f} MiB, "
+                f"{self.frame_bytes / 2**20:.2f} MiB a frame) holds fewer frames "
+                f"than were asked for ({n_missing}); loading variable by "
+                "variable then bins every frame once per variable. Fix: open with "
+                "chunks={'time': 10} (dask computes each frame once for all "
+                "variables), or pass a larger cache_bytes.",
+                FieldCacheWarning,
+                stacklevel=7,
+            )
+
+    def _drop(self, t: int) -> None:
+        """Take frame ``t`` out of the cache (its block, if it views one, loses it)."""
+        del self._cache[t], self._served[t]
+        self._cached -= self.frame_bytes
+        key = self._block_of.pop(t, None)
+        if key is not None:
+            left = self._block_frames[key]
+            left.discard(t)
+            if left:
+                self._blocks_losing.add(key)
+            else:
+                del self._block_frames[key]
+                self._blocks_losing.discard(key)
+
+    def _unpin(self) -> None:
+        """Copy the cached frames of blocks that lost frames out of those blocks, so
+        that the block's arrays are freed (a view would keep all of them)."""
+        for key in self._blocks_losing:
+            for t in self._block_frames.pop(key, ()):
+                self._cache[t] = {v: a.copy() for v, a in self._cache[t].items()}
+                del self._block_of[t]
+        self._blocks_losing.clear()
 
     def _served_from(self, t: int, name: str):
         """Once every variable of a cached frame has been served, drop it: streaming
@@ -667,15 +715,13 @@ class FieldSource:
         served = self._served[t]
         served.add(name)
         if len(served) == self._n_vars:
-            del self._cache[t], self._served[t]
-            self._cached -= self.frame_bytes
+            self._drop(t)
 
     def _evict(self):
         while self._cached > self._cache_bytes and self._cache:
-            t, _ = self._cache.popitem(last=False)
-            del self._served[t]
+            t = next(iter(self._cache))
+            self._drop(t)
             self._budget_evicted.add(t)
-            self._cached -= self.frame_bytes
 
     def block(self, frames) -> dict:
         """All variables of time positions ``frames`` as ``name -> (len(frames), ...)``.
@@ -694,6 +740,9 @@ class FieldSource:
             self._served.clear()
             self._cached = 0
             self._budget_evicted.clear()
+            self._block_of.clear()
+            self._block_frames.clear()
+            self._blocks_losing.clear()
 
     # pickled by name and options, unpickled to one shared object per process
     def registry_key(self) -> tuple:

@@ -537,3 +537,33 @@ def test_contact_indices_as_stored_bin_as_the_int64_ones(tmp_path):
             )
             for name, value in ref.items():
                 np.testing.assert_array_equal(ds[f"moment_{name}"].values[t], value)
+
+
+def _held_bytes(fs) -> int:
+    """Memory the frame cache keeps alive: its arrays' distinct base arrays."""
+    bases = {}
+    for entry in fs._cache.values():
+        for a in entry.values():
+            while a.base is not None:
+                a = a.base
+            bases[id(a)] = a
+    return sum(a.nbytes for a in bases.values())
+
+
+@pytest.mark.parametrize("held", [2.5, 7, 20])
+def test_cache_of_block_views_gives_the_same_fields_within_its_budget(tmp_path, held):
+    """Frames cached as views of their block: the same values as loading at once, and no
+    more memory kept than the cache accounts for (a block that lost frames to the budget
+    does not stay alive through the frames it still has)."""
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path, n_frames=40)
+    ref = granflow.open(path).load()
+    budget = int(held * _fs(granflow.open(path)).frame_bytes)
+    ds = granflow.open(path, cache_bytes=budget)
+    fs = _fs(ds)
+    with pytest.warns(gr.FieldCacheWarning):
+        for name in ds.data_vars:  # variable by variable, backwards in time
+            got = ds[name].isel(time=slice(None, None, -1)).values
+            np.testing.assert_array_equal(got, ref[name].values[::-1])
+            assert _held_bytes(fs) <= fs._cached == len(fs._cache) * fs.frame_bytes <= budget
+    xr.testing.assert_identical(granflow.open(path, cache_bytes=budget).load(), ref)
