@@ -163,18 +163,19 @@ class _TimeSeries:
                     "time-dependent element needs 'step', 'time' and 'value'. Fix: "
                     "rewrite the file with a complete H5MD writer (the file may be damaged)."
                 )
-        self.value = group["value"]
-        self.step = _read_step_or_time(group["step"], group["value"].shape[0])
+        self.value = _member(group, "value")
+        self.step = _read_step_or_time(_member(group, "step"), self.value.shape[0])
         n = len(self.step)
         # only the position's times are used (the others are hard links in granflow's
         # files): do not fail on a foreign file's unit-less time of another element
         if "time" in group:
-            raw = _read_step_or_time(group["time"], n)
-            self.time = raw * src.time_factor(group) if need_time else raw
+            times = _member(group, "time")
+            raw = _read_step_or_time(times, n)
+            self.time = raw * src.time_factor(group, times) if need_time else raw
         else:
             self.time = None
         self.factor = (
-            src.unit_factor(group["value"], quantity, element=group.name.split("/")[-1])
+            src.unit_factor(self.value, quantity, element=self.path.split("/")[-1])
             if quantity is not None
             else 1.0
         )
@@ -188,6 +189,25 @@ def _read_step_or_time(dset: h5py.Dataset, n: int | None = None) -> np.ndarray:
         n = 0 if n is None else n
         return offset + interval * np.arange(n)
     return dset[()]
+
+
+def _member(group, name: str):
+    """``group[name]`` for a file opened read-only, without h5py's per-lookup cost.
+
+    h5py's ``Group.__getitem__`` builds a ``File`` object on every lookup to ask the file's
+    mode (~35 of its ~58 us here); the discovery of a file makes ~60 lookups, 90 us each
+    on the shared benchmark machine. Trajectories are always opened read-only
+    (``open_trajectory``), so a dataset is bound ``readonly=True``, as h5py binds it
+    then (shape and reader cached). Missing names raise h5py's KeyError, from the same
+    ``h5o.open``; types other than datasets and groups go through h5py.
+    """
+    oid = h5py.h5o.open(group.id, name.encode())
+    kind = h5py.h5i.get_type(oid)
+    if kind == h5py.h5i.DATASET:
+        return h5py.Dataset(oid, readonly=True)
+    if kind == h5py.h5i.GROUP:
+        return h5py.Group(oid)
+    return group[name]
 
 
 class H5MDSource:
@@ -309,11 +329,12 @@ class H5MDSource:
                 f"(top-level groups: {sorted(f.keys())}). Fix: pass an H5MD file (granflow "
                 "writes /particles/beads, MDAnalysis /particles/trajectory)."
             )
-        groups = list(f[PARTICLES_ROOT])
+        root = _member(f, PARTICLES_ROOT)
+        groups = list(root)
         name = self._particle_group_name
         if name is None:
             for candidate in (PARTICLE_GROUP, *FOREIGN_PARTICLE_GROUPS, *groups):
-                if candidate in f[PARTICLES_ROOT] and "position" in f[PARTICLES_ROOT][candidate]:
+                if candidate in root and "position" in _member(root, candidate):
                     name = candidate
                     break
             else:
@@ -322,12 +343,12 @@ class H5MDSource:
                     "granflow needs positions. Fix: write positions, or pass "
                     "particle_group= naming the group that has them."
                 )
-        elif name not in f[PARTICLES_ROOT]:
+        elif name not in root:
             raise MissingDataError(
                 f"{fn}: particle_group={name!r} is not under /particles (groups: {groups})."
                 " Fix: pass one of those names."
             )
-        g = f[PARTICLES_ROOT][name]
+        g = _member(root, name)
         self.particle_group = name
         self._group = g
         if "position" not in g:
@@ -339,7 +360,7 @@ class H5MDSource:
         for elem, spec in ELEMENTS.items():
             if elem in g:
                 self.elements[elem] = _TimeSeries(
-                    self, g[elem], spec.quantity, need_time=elem == "position"
+                    self, _member(g, elem), spec.quantity, need_time=elem == "position"
                 )
         pos = self.elements["position"]
         self.n_frames = len(pos.step)
@@ -370,7 +391,7 @@ class H5MDSource:
         self.boundary = ("none", "none", "none")
         self.box_edges = None  # (T, 3) or (T, 3, 3) or None, SI
         if "box" in g:
-            box = g["box"]
+            box = _member(g, "box")
             dim = box.attrs.get("dimension", 3)
             if int(np.asarray(dim)) != 3:
                 raise ShapeMismatchError(
@@ -381,7 +402,7 @@ class H5MDSource:
                 (b.decode() if isinstance(b, bytes) else str(b)).lower() for b in bnd
             )
             if "edges" in box:
-                edges = box["edges"]
+                edges = _member(box, "edges")
                 if isinstance(edges, h5py.Group):
                     ts = _TimeSeries(self, edges, "length")
                     if len(ts.step) < self.n_frames or ts.value.shape[0] < self.n_frames:
@@ -397,16 +418,19 @@ class H5MDSource:
                     self._edges_fixed = np.asarray(edges[()], dtype=np.float64) * factor
                     self.box_edges = "fixed"
 
-        self.parameters = attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
+        self.parameters = attrs_to_dict(_member(f, PARAMETERS).attrs) if PARAMETERS in f else {}
         self.scene_json = _scene_json(f)
         self.is_granflow = is_granflow(f)
         self._discover_contacts()
         self.observables = {}
         if OBSERVABLES in f:
-            for key, item in f[OBSERVABLES].items():
+            observables = _member(f, OBSERVABLES)
+            for key in observables:
+                item = _member(observables, key)
                 if isinstance(item, h5py.Group) and "value" in item:
-                    if item["value"].shape and item["value"].shape[0] >= self.n_frames:
-                        self.observables[key] = item["value"]
+                    value = _member(item, "value")
+                    if value.shape and value.shape[0] >= self.n_frames:
+                        self.observables[key] = value
 
     def _check_clock(self, where: str) -> None:
         """Times finite and non-decreasing, steps increasing: frames are ordered in time."""
@@ -456,11 +480,11 @@ class H5MDSource:
         g = self._group
         if name not in g:
             return None
-        d = g[name]
+        d = _member(g, name)
         if isinstance(d, h5py.Group):  # time-dependent constant: take the first frame
             if "value" not in d:
                 raise MissingDataError(f"{self.filename}: {d.name} has no 'value' dataset.")
-            ds = d["value"]
+            ds = _member(d, "value")
             arr = ds[0]
         else:
             ds = d
@@ -495,11 +519,11 @@ class H5MDSource:
         self._ragged: dict[str, _RaggedList] = {}
         if CONTACTS not in f:
             return
-        c = f[CONTACTS]
+        c = _member(f, CONTACTS)
         for kind, records in CONTACT_SCHEMA.items():
             if kind not in c:
                 continue
-            grp = c[kind]
+            grp = _member(c, kind)
             for name in (*CONTACT_INDEX, *(rec.name for rec in records)):
                 if name not in grp:
                     raise MissingDataError(
@@ -507,8 +531,8 @@ class H5MDSource:
                         "layout of docs/h5md.rst needs offset, count and the record "
                         "arrays. Fix: rewrite the contacts with granflow's writer."
                     )
-            offset = np.asarray(grp["offset"][()], dtype=np.int64)
-            count = np.asarray(grp["count"][()], dtype=np.int64)
+            offset = np.asarray(_member(grp, "offset")[()], dtype=np.int64)
+            count = np.asarray(_member(grp, "count")[()], dtype=np.int64)
             n_c = min(len(offset), len(count))
             if n_c < self.n_frames:
                 raise ShapeMismatchError(
@@ -518,8 +542,9 @@ class H5MDSource:
                 )
             offset, count = offset[: self.n_frames], count[: self.n_frames]
             rows = None
+            dsets = {rec.name: _member(grp, rec.name) for rec in records}
             for rec in records:
-                d = grp[rec.name]
+                d = dsets[rec.name]
                 if d.shape[1:] != rec.trailing:
                     raise ShapeMismatchError(
                         f"{fn}: {d.name} has shape {d.shape}; expected (records, "
@@ -548,7 +573,7 @@ class H5MDSource:
                     )
             factors = {
                 rec.name: self.unit_factor(
-                    grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}"
+                    dsets[rec.name], rec.quantity, element=f"{kind}/{rec.name}"
                 )
                 for rec in records
                 if rec.quantity is not None
@@ -576,8 +601,9 @@ class H5MDSource:
             unit = unit.item() if unit.shape == () else " ".join(map(str, unit))
         return si_factor(unit, quantity, where=where)
 
-    def time_factor(self, group: h5py.Group) -> float:
-        d = group["time"]
+    def time_factor(self, group: h5py.Group, d: h5py.Dataset | None = None) -> float:
+        """SI factor of ``group``'s ``time`` dataset (``d``, when it was opened already)."""
+        d = _member(group, "time") if d is None else d
         unit = self._units_override.get("time", d.attrs.get("unit"))
         if unit is None:
             raise UnitError(
@@ -810,7 +836,7 @@ def _detach(obj):
 def _attach(obj, f: h5py.File):
     """The inverse of :func:`_detach`: the paths of a layout bound to the open file ``f``."""
     if isinstance(obj, _H5Path):
-        return f[obj.name]
+        return _member(f, obj.name)
     if isinstance(obj, dict):
         return {k: _attach(v, f) for k, v in obj.items()}
     if isinstance(obj, _TimeSeries):
@@ -840,7 +866,7 @@ def _scene_json(f: h5py.File) -> str | None:
     """The scene JSON text of ``/parameters/scene``, or None for a foreign file."""
     if SCENE not in f:
         return None
-    raw = f[SCENE][()]
+    raw = _member(f, SCENE)[()]
     return raw.decode() if isinstance(raw, bytes) else str(raw)
 
 
