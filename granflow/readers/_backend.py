@@ -269,6 +269,9 @@ class FieldSource:
         if "velocity" not in src.elements:
             self.notes.append("velocities: the file has none (fields from velocities absent).")
 
+        # positions read at open (frame 0's extent, the last frame's escaped beads), by
+        # file frame, kept for that frame's binning instead of a second HDF5 read
+        self._positions_read: dict[int, np.ndarray] = {}
         self.period = self._period()
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
@@ -319,11 +322,12 @@ class FieldSource:
             # H5MDSource.read reads one element without counting a frame read; a Universe's
             # adapter (readers._universe_source) has only read_frame
             read = getattr(self.source, "read", None)
-            x = (
-                read("position", t)
-                if read is not None
-                else self.source.read_frame(t, elements=("position",))["position"]
-            )
+            if read is not None:
+                x = self._positions_read.get(t)
+                if x is None:
+                    x = self._positions_read[t] = read("position", t)
+            else:
+                x = self.source.read_frame(t, elements=("position",))["position"]
         except TrajectoryError:  # the frame itself says what is wrong when it is asked
             return
         g = self.grid
@@ -417,6 +421,8 @@ class FieldSource:
             )
         pos = src.read_frame(0, elements=("position",))["position"]
         src.n_frame_reads -= 1  # geometry, not a field frame
+        if getattr(src, "read", None) is not None:  # an H5MDSource (see _inputs)
+            self._positions_read[0] = pos
         rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
         # column by column: numpy's axis-0 reduction of an (N, 3) array is ~18x slower
         lo = np.array([pos[:, k].min() for k in range(3)])
@@ -492,8 +498,15 @@ class FieldSource:
             mass = np.empty(0)
             c = None
         else:
-            data = src.read_frame(frame)
-            pos, vel = data["position"], data.get("velocity")
+            # a position read at open is not read again (~0.6 ms on the reference frame):
+            # the same values, and read_frame counts the frame read as before
+            pos = self._positions_read.pop(frame, None)
+            if pos is None:
+                data = src.read_frame(frame)
+                pos = data["position"]
+            else:
+                data = src.read_frame(frame, elements=("velocity",))
+            vel = data.get("velocity")
             radius, mass = self.radius, self.mass
             c = self._read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
         kw = {}
@@ -611,6 +624,7 @@ class FieldSource:
 
     def _reopen_if_closed(self):
         if self.source.closed:  # closed by ds.close(): reopen on demand
+            self._positions_read.clear()  # the file may have been replaced since
             self.source = H5MDSource(
                 self.path,
                 units=self._kwargs["units"],

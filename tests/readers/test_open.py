@@ -567,3 +567,36 @@ def test_cache_of_block_views_gives_the_same_fields_within_its_budget(tmp_path, 
             np.testing.assert_array_equal(got, ref[name].values[::-1])
             assert _held_bytes(fs) <= fs._cached == len(fs._cache) * fs.frame_bytes <= budget
     xr.testing.assert_identical(granflow.open(path, cache_bytes=budget).load(), ref)
+
+
+def test_positions_read_at_open_are_binned_without_a_second_read(tmp_path, monkeypatch):
+    """Frame 0 (the grid's extent, no drum here) and the last frame (beads outside the
+    grid) are read at open; their binning reuses those positions, with the same fields
+    as reading them again."""
+    from granflow.h5md import H5MDSource
+
+    params = drum_parameters()
+    del params["drum_radius"]
+    rng = np.random.default_rng(5)
+    T, n = 4, 30
+    pos = np.stack([random_beads(rng, n)[0] for _ in range(T)])
+    _, radius, mass = random_beads(rng, n)
+    path = write_trajectory(
+        tmp_path / "box.h5", pos, rng.normal(size=pos.shape), radius, mass, parameters=params
+    )
+    reads = []
+    real_read = H5MDSource.read
+    monkeypatch.setattr(
+        H5MDSource, "read", lambda self, e, t: reads.append((e, t)) or real_read(self, e, t)
+    )
+    ds = granflow.open(path)
+    fs = _fs(ds)
+    assert sorted(reads) == [("position", 0), ("position", T - 1)]
+    loaded = ds.load()
+    assert sorted(reads) == sorted(
+        [("position", t) for t in range(T)] + [("velocity", t) for t in range(T)]
+    )
+    assert fs.source.n_frame_reads == T and not fs._positions_read
+    again = granflow.open(path)
+    _fs(again)._positions_read.clear()  # every frame read when it is binned
+    xr.testing.assert_identical(loaded, again.load())
