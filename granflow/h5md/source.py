@@ -674,10 +674,14 @@ class H5MDSource:
                 "the file again, or wait for the run to finish."
             )
 
-    def _h5read(self, dset, sel, what: str):
-        """``dset[sel]``, with HDF5's read errors (damaged chunks) named and explained."""
+    def _h5read(self, dset, sel, what: str, out: np.ndarray | None = None):
+        """``dset[sel]`` (read into ``out`` if given: the same values), with HDF5's read
+        errors (damaged chunks) named and explained."""
         try:
-            return dset[sel]
+            if out is None:
+                return dset[sel]
+            dset.read_direct(out, np.s_[sel])
+            return out
         except OSError as exc:
             if self.live:
                 raise TruncatedFileError(
@@ -697,6 +701,27 @@ class H5MDSource:
         t = self._frame_index(frame)
         self.n_frame_reads += 1
         return {e: self.read(e, t) for e in elements if e in self.elements}
+
+    def _contact_buffers(self) -> dict:
+        """Arrays to read contact records into (:meth:`_read_contacts`), as many rows as
+        the fullest frame, in the file's dtype: for a caller that reads many frames and
+        is done with each before reading into the same arrays again (granflow.open's
+        reader, two sets in turn).
+
+        New arrays cost their page faults on the first write. On the shared 2-core
+        benchmark machine 248 000 contact forces read in 2.75 ms (median) into a new
+        array and 2.28 ms into one read into before; reading the particles' positions
+        and velocities into such arrays as well saved nothing end to end (malloc hands
+        back the pages of the frame before).
+        """
+        out = {}
+        for kind, ragged in self._ragged.items():
+            rows = int(ragged.count.max()) if len(ragged.count) else 0
+            for rec in CONTACT_SCHEMA[kind]:
+                dtype = _member(ragged.group, rec.name).dtype
+                if rows and (dtype.kind in "iu" if rec.quantity is None else dtype == np.float64):
+                    out[kind, rec.name] = np.empty((rows, *rec.trailing), dtype)
+        return out
 
     @guarded("reading the box", index_errors=False)
     def box(self, frame: int):
@@ -718,14 +743,16 @@ class H5MDSource:
         return self._read_contacts(frame, widen=True)
 
     @guarded("reading the contacts", index_errors=False)
-    def _read_contacts(self, frame: int, *, widen: bool) -> Contacts:
+    def _read_contacts(self, frame: int, *, widen: bool, buffers: dict | None = None) -> Contacts:
         """:meth:`read_contacts`; ``widen=False`` keeps integer columns in the file's
         integer dtype (granflow writes int32) instead of int64.
 
         granflow.open's binning takes the indices as they are (``frame_moments`` widens
         only the first bead of each pair, the one its kernel uses): widening both columns
         of 248 000 pairs here cost ~3 ms a frame, more than the raw read of the contacts.
-        The checks are the same either way.
+        The checks are the same either way. ``buffers`` (:meth:`_contact_buffers`): arrays
+        to read the records into, where their dtype is the file's (views of them are
+        returned).
         """
         t = self._frame_index(frame)
         out = {}
@@ -744,7 +771,19 @@ class H5MDSource:
             physical = []
             for rec in records:
                 key = _CONTACT_FIELDS[kind, rec.name]
-                raw = self._h5read(ragged.group[rec.name], rows, what)
+                dset = _member(ragged.group, rec.name)
+                buf = (buffers or {}).get((kind, rec.name))
+                if rows.stop == rows.start:  # what dset[rows] gives, without the HDF5 call
+                    raw = np.empty((0, *dset.shape[1:]), dset.dtype)
+                elif (
+                    buf is None
+                    or buf.dtype != dset.dtype
+                    or len(buf) < rows.stop - rows.start
+                    or (rec.quantity is None and widen)
+                ):
+                    raw = self._h5read(dset, rows, what)
+                else:
+                    raw = self._h5read(dset, rows, what, buf[: rows.stop - rows.start])
                 if rec.quantity is None:
                     keep = not widen and raw.dtype.kind in "iu"
                     out[key] = raw if keep else np.asarray(raw, dtype=np.int64)

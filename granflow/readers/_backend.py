@@ -478,9 +478,13 @@ class FieldSource:
         of :meth:`_moments`, frame by frame. On the reference-size benchmark the block
         costs ~0.8 of the serial read-then-bin (docs/benchmarks/fields.rst).
         """
+        # two sets of arrays to read the contacts into, in turn: frame t+1 is read into
+        # the set of frame t-1, whose kernels have finished (result() below)
+        make = getattr(self.source, "_contact_buffers", None)
+        sets = [make(), make()] if make is not None and len(frames) > 2 else None
         moms, pending = [], None
-        for frame in frames:
-            args, kw = self._inputs(frame)
+        for k, frame in enumerate(frames):
+            args, kw = self._inputs(frame, None if sets is None else sets[k % 2])
             if pending is not None:
                 moms.append(pending.result())
             pending = frame_moments_start(*args, **kw)
@@ -488,8 +492,9 @@ class FieldSource:
             moms.append(pending.result())
         return moms
 
-    def _inputs(self, frame: int | None):
-        """frame_moments arguments of one file frame (None: an empty frame)."""
+    def _inputs(self, frame: int | None, buffers: dict | None = None):
+        """frame_moments arguments of one file frame (None: an empty frame), the contacts
+        read into ``buffers`` (an H5MDSource's ``_contact_buffers()``)."""
         src = self.source
         if frame is None:
             pos = np.empty((0, 3))
@@ -508,7 +513,11 @@ class FieldSource:
                 data = src.read_frame(frame, elements=("velocity",))
             vel = data.get("velocity")
             radius, mass = self.radius, self.mass
-            c = self._read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
+            c = (
+                self._read_contacts(frame, buffers)
+                if (src.has_contacts or src.has_wall_contacts)
+                else None
+            )
         kw = {}
         if src.has_contacts:
             kw.update(
@@ -527,14 +536,14 @@ class FieldSource:
         kw["checked"] = frame is not None
         return (self.grid, pos, vel, radius, mass), kw
 
-    def _read_contacts(self, frame: int):
+    def _read_contacts(self, frame: int, buffers: dict | None = None):
         """The source's contacts of ``frame``, the bead indices in the file's integer dtype
         where the source offers it (H5MDSource; a Universe's adapter gives int64):
         ``frame_moments`` takes any integer indices, with the same moments."""
         read = getattr(self.source, "_read_contacts", None)
         if read is None:
             return self.source.read_contacts(frame)
-        return read(frame, widen=False)
+        return read(frame, widen=False, buffers=buffers)
 
     def attrs(self) -> dict:
         # The Dataset's attributes are the scene parameters (docs/dataset.rst), kept small

@@ -35,3 +35,46 @@ def test_member_is_h5py_getitem_for_every_object(tmp_path):
             _member(f, "particles/beads/absent")
         with pytest.raises(KeyError):
             f["particles/beads/absent"]
+
+
+def test_contacts_read_into_buffers_are_read_contacts(tmp_path):
+    """Records read into reused arrays (granflow.open's reader) equal read_contacts', frame
+    after frame, frames of different sizes and an empty one included."""
+    import dataclasses
+
+    from granflow.h5md import H5MDSource
+    from tests.readers.synthetic import drum_parameters, random_beads, write_trajectory
+
+    rng = np.random.default_rng(2)
+    counts = [5, 0, 9, 2]
+    n = 20
+    pos = np.stack([random_beads(rng, n)[0] for _ in counts])
+    _, radius, mass = random_beads(rng, n)
+    contacts, walls = [], []
+    for m in counts:
+        pairs = np.sort(rng.choice(n, size=(m, 2), replace=True), axis=1)
+        contacts.append((pairs, rng.normal(size=(m, 3)), rng.normal(size=(m, 3))))
+        walls.append(
+            (rng.integers(0, n, m // 2), -np.ones(m // 2, int), *rng.normal(size=(2, m // 2, 3)))
+        )
+    path = write_trajectory(
+        tmp_path / "c.h5",
+        pos,
+        np.zeros_like(pos),
+        radius,
+        mass,
+        contacts=contacts,
+        wall_contacts=walls,
+        parameters=drum_parameters(),
+    )
+    with H5MDSource(path) as src:
+        buffers = src._contact_buffers()
+        assert len(buffers[("bead_bead", "pairs")]) == max(counts)
+        for t in [0, 1, 2, 3, 2, 0]:
+            ref = src.read_contacts(t)
+            got = src._read_contacts(t, widen=False, buffers=buffers)
+            for field in dataclasses.fields(ref):
+                a, b = getattr(ref, field.name), getattr(got, field.name)
+                np.testing.assert_array_equal(b, a)
+                if isinstance(a, np.ndarray) and field.name not in ("pairs", "wall_bead", "wall"):
+                    assert a.dtype == b.dtype
