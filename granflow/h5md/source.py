@@ -243,6 +243,9 @@ class H5MDSource:
         self._units_override = dict(units or {})
         self._particle_group_name = particle_group
         self.n_frame_reads = 0  # frames read so far (tests count laziness with it)
+        # the contact record datasets with their dtype and trailing shape, opened on the
+        # first read (h5py's Dataset.dtype builds a new numpy dtype on every call)
+        self._record_dsets: dict[tuple, tuple] = {}
         self._open()
 
     def _open(self):
@@ -310,7 +313,7 @@ class H5MDSource:
         state = {
             k: v
             for k, v in self.__dict__.items()
-            if k not in ("_file", "filename", "live", "n_frame_reads")
+            if k not in ("_file", "filename", "live", "n_frame_reads", "_record_dsets")
             and k not in ("_units_override", "_particle_group_name")
         }
         layout = copy.deepcopy(_detach(state))
@@ -771,13 +774,17 @@ class H5MDSource:
             physical = []
             for rec in records:
                 key = _CONTACT_FIELDS[kind, rec.name]
-                dset = _member(ragged.group, rec.name)
+                known = self._record_dsets.get((kind, rec.name))
+                if known is None:
+                    d = _member(ragged.group, rec.name)
+                    known = self._record_dsets[kind, rec.name] = (d, d.dtype, d.shape[1:])
+                dset, dtype, trailing = known
                 buf = (buffers or {}).get((kind, rec.name))
                 if rows.stop == rows.start:  # what dset[rows] gives, without the HDF5 call
-                    raw = np.empty((0, *dset.shape[1:]), dset.dtype)
+                    raw = np.empty((0, *trailing), dtype)
                 elif (
                     buf is None
-                    or buf.dtype != dset.dtype
+                    or buf.dtype != dtype
                     or len(buf) < rows.stop - rows.start
                     or (rec.quantity is None and widen)
                 ):
