@@ -163,18 +163,19 @@ class _TimeSeries:
                     "time-dependent element needs 'step', 'time' and 'value'. Fix: "
                     "rewrite the file with a complete H5MD writer (the file may be damaged)."
                 )
-        self.value = group["value"]
-        self.step = _read_step_or_time(group["step"], group["value"].shape[0])
+        self.value = _member(group, "value")
+        self.step = _read_step_or_time(_member(group, "step"), self.value.shape[0])
         n = len(self.step)
         # only the position's times are used (the others are hard links in granflow's
         # files): do not fail on a foreign file's unit-less time of another element
         if "time" in group:
-            raw = _read_step_or_time(group["time"], n)
-            self.time = raw * src.time_factor(group) if need_time else raw
+            times = _member(group, "time")
+            raw = _read_step_or_time(times, n)
+            self.time = raw * src.time_factor(group, times) if need_time else raw
         else:
             self.time = None
         self.factor = (
-            src.unit_factor(group["value"], quantity, element=group.name.split("/")[-1])
+            src.unit_factor(self.value, quantity, element=self.path.split("/")[-1])
             if quantity is not None
             else 1.0
         )
@@ -188,6 +189,25 @@ def _read_step_or_time(dset: h5py.Dataset, n: int | None = None) -> np.ndarray:
         n = 0 if n is None else n
         return offset + interval * np.arange(n)
     return dset[()]
+
+
+def _member(group, name: str):
+    """``group[name]`` for a file opened read-only, without h5py's per-lookup cost.
+
+    h5py's ``Group.__getitem__`` builds a ``File`` object on every lookup to ask the file's
+    mode (~35 of its ~58 us here); the discovery of a file makes ~60 lookups, 90 us each
+    on the shared benchmark machine. Trajectories are always opened read-only
+    (``open_trajectory``), so a dataset is bound ``readonly=True``, as h5py binds it
+    then (shape and reader cached). Missing names raise h5py's KeyError, from the same
+    ``h5o.open``; types other than datasets and groups go through h5py.
+    """
+    oid = h5py.h5o.open(group.id, name.encode())
+    kind = h5py.h5i.get_type(oid)
+    if kind == h5py.h5i.DATASET:
+        return h5py.Dataset(oid, readonly=True)
+    if kind == h5py.h5i.GROUP:
+        return h5py.Group(oid)
+    return group[name]
 
 
 class H5MDSource:
@@ -223,6 +243,9 @@ class H5MDSource:
         self._units_override = dict(units or {})
         self._particle_group_name = particle_group
         self.n_frame_reads = 0  # frames read so far (tests count laziness with it)
+        # the contact record datasets with their dtype and trailing shape, opened on the
+        # first read (h5py's Dataset.dtype builds a new numpy dtype on every call)
+        self._record_dsets: dict[tuple, tuple] = {}
         self._open()
 
     def _open(self):
@@ -290,7 +313,7 @@ class H5MDSource:
         state = {
             k: v
             for k, v in self.__dict__.items()
-            if k not in ("_file", "filename", "live", "n_frame_reads")
+            if k not in ("_file", "filename", "live", "n_frame_reads", "_record_dsets")
             and k not in ("_units_override", "_particle_group_name")
         }
         layout = copy.deepcopy(_detach(state))
@@ -309,11 +332,12 @@ class H5MDSource:
                 f"(top-level groups: {sorted(f.keys())}). Fix: pass an H5MD file (granflow "
                 "writes /particles/beads, MDAnalysis /particles/trajectory)."
             )
-        groups = list(f[PARTICLES_ROOT])
+        root = _member(f, PARTICLES_ROOT)
+        groups = list(root)
         name = self._particle_group_name
         if name is None:
             for candidate in (PARTICLE_GROUP, *FOREIGN_PARTICLE_GROUPS, *groups):
-                if candidate in f[PARTICLES_ROOT] and "position" in f[PARTICLES_ROOT][candidate]:
+                if candidate in root and "position" in _member(root, candidate):
                     name = candidate
                     break
             else:
@@ -322,12 +346,12 @@ class H5MDSource:
                     "granflow needs positions. Fix: write positions, or pass "
                     "particle_group= naming the group that has them."
                 )
-        elif name not in f[PARTICLES_ROOT]:
+        elif name not in root:
             raise MissingDataError(
                 f"{fn}: particle_group={name!r} is not under /particles (groups: {groups})."
                 " Fix: pass one of those names."
             )
-        g = f[PARTICLES_ROOT][name]
+        g = _member(root, name)
         self.particle_group = name
         self._group = g
         if "position" not in g:
@@ -339,7 +363,7 @@ class H5MDSource:
         for elem, spec in ELEMENTS.items():
             if elem in g:
                 self.elements[elem] = _TimeSeries(
-                    self, g[elem], spec.quantity, need_time=elem == "position"
+                    self, _member(g, elem), spec.quantity, need_time=elem == "position"
                 )
         pos = self.elements["position"]
         self.n_frames = len(pos.step)
@@ -370,7 +394,7 @@ class H5MDSource:
         self.boundary = ("none", "none", "none")
         self.box_edges = None  # (T, 3) or (T, 3, 3) or None, SI
         if "box" in g:
-            box = g["box"]
+            box = _member(g, "box")
             dim = box.attrs.get("dimension", 3)
             if int(np.asarray(dim)) != 3:
                 raise ShapeMismatchError(
@@ -381,7 +405,7 @@ class H5MDSource:
                 (b.decode() if isinstance(b, bytes) else str(b)).lower() for b in bnd
             )
             if "edges" in box:
-                edges = box["edges"]
+                edges = _member(box, "edges")
                 if isinstance(edges, h5py.Group):
                     ts = _TimeSeries(self, edges, "length")
                     if len(ts.step) < self.n_frames or ts.value.shape[0] < self.n_frames:
@@ -397,16 +421,19 @@ class H5MDSource:
                     self._edges_fixed = np.asarray(edges[()], dtype=np.float64) * factor
                     self.box_edges = "fixed"
 
-        self.parameters = attrs_to_dict(f[PARAMETERS].attrs) if PARAMETERS in f else {}
+        self.parameters = attrs_to_dict(_member(f, PARAMETERS).attrs) if PARAMETERS in f else {}
         self.scene_json = _scene_json(f)
         self.is_granflow = is_granflow(f)
         self._discover_contacts()
         self.observables = {}
         if OBSERVABLES in f:
-            for key, item in f[OBSERVABLES].items():
+            observables = _member(f, OBSERVABLES)
+            for key in observables:
+                item = _member(observables, key)
                 if isinstance(item, h5py.Group) and "value" in item:
-                    if item["value"].shape and item["value"].shape[0] >= self.n_frames:
-                        self.observables[key] = item["value"]
+                    value = _member(item, "value")
+                    if value.shape and value.shape[0] >= self.n_frames:
+                        self.observables[key] = value
 
     def _check_clock(self, where: str) -> None:
         """Times finite and non-decreasing, steps increasing: frames are ordered in time."""
@@ -456,11 +483,11 @@ class H5MDSource:
         g = self._group
         if name not in g:
             return None
-        d = g[name]
+        d = _member(g, name)
         if isinstance(d, h5py.Group):  # time-dependent constant: take the first frame
             if "value" not in d:
                 raise MissingDataError(f"{self.filename}: {d.name} has no 'value' dataset.")
-            ds = d["value"]
+            ds = _member(d, "value")
             arr = ds[0]
         else:
             ds = d
@@ -495,11 +522,11 @@ class H5MDSource:
         self._ragged: dict[str, _RaggedList] = {}
         if CONTACTS not in f:
             return
-        c = f[CONTACTS]
+        c = _member(f, CONTACTS)
         for kind, records in CONTACT_SCHEMA.items():
             if kind not in c:
                 continue
-            grp = c[kind]
+            grp = _member(c, kind)
             for name in (*CONTACT_INDEX, *(rec.name for rec in records)):
                 if name not in grp:
                     raise MissingDataError(
@@ -507,8 +534,8 @@ class H5MDSource:
                         "layout of docs/h5md.rst needs offset, count and the record "
                         "arrays. Fix: rewrite the contacts with granflow's writer."
                     )
-            offset = np.asarray(grp["offset"][()], dtype=np.int64)
-            count = np.asarray(grp["count"][()], dtype=np.int64)
+            offset = np.asarray(_member(grp, "offset")[()], dtype=np.int64)
+            count = np.asarray(_member(grp, "count")[()], dtype=np.int64)
             n_c = min(len(offset), len(count))
             if n_c < self.n_frames:
                 raise ShapeMismatchError(
@@ -518,8 +545,9 @@ class H5MDSource:
                 )
             offset, count = offset[: self.n_frames], count[: self.n_frames]
             rows = None
+            dsets = {rec.name: _member(grp, rec.name) for rec in records}
             for rec in records:
-                d = grp[rec.name]
+                d = dsets[rec.name]
                 if d.shape[1:] != rec.trailing:
                     raise ShapeMismatchError(
                         f"{fn}: {d.name} has shape {d.shape}; expected (records, "
@@ -548,7 +576,7 @@ class H5MDSource:
                     )
             factors = {
                 rec.name: self.unit_factor(
-                    grp[rec.name], rec.quantity, element=f"{kind}/{rec.name}"
+                    dsets[rec.name], rec.quantity, element=f"{kind}/{rec.name}"
                 )
                 for rec in records
                 if rec.quantity is not None
@@ -576,8 +604,9 @@ class H5MDSource:
             unit = unit.item() if unit.shape == () else " ".join(map(str, unit))
         return si_factor(unit, quantity, where=where)
 
-    def time_factor(self, group: h5py.Group) -> float:
-        d = group["time"]
+    def time_factor(self, group: h5py.Group, d: h5py.Dataset | None = None) -> float:
+        """SI factor of ``group``'s ``time`` dataset (``d``, when it was opened already)."""
+        d = _member(group, "time") if d is None else d
         unit = self._units_override.get("time", d.attrs.get("unit"))
         if unit is None:
             raise UnitError(
@@ -648,10 +677,14 @@ class H5MDSource:
                 "the file again, or wait for the run to finish."
             )
 
-    def _h5read(self, dset, sel, what: str):
-        """``dset[sel]``, with HDF5's read errors (damaged chunks) named and explained."""
+    def _h5read(self, dset, sel, what: str, out: np.ndarray | None = None):
+        """``dset[sel]`` (read into ``out`` if given: the same values), with HDF5's read
+        errors (damaged chunks) named and explained."""
         try:
-            return dset[sel]
+            if out is None:
+                return dset[sel]
+            dset.read_direct(out, np.s_[sel])
+            return out
         except OSError as exc:
             if self.live:
                 raise TruncatedFileError(
@@ -672,6 +705,27 @@ class H5MDSource:
         self.n_frame_reads += 1
         return {e: self.read(e, t) for e in elements if e in self.elements}
 
+    def _contact_buffers(self) -> dict:
+        """Arrays to read contact records into (:meth:`_read_contacts`), as many rows as
+        the fullest frame, in the file's dtype: for a caller that reads many frames and
+        is done with each before reading into the same arrays again (granflow.open's
+        reader, two sets in turn).
+
+        New arrays cost their page faults on the first write. On the shared 2-core
+        benchmark machine 248 000 contact forces read in 2.75 ms (median) into a new
+        array and 2.28 ms into one read into before; reading the particles' positions
+        and velocities into such arrays as well saved nothing end to end (malloc hands
+        back the pages of the frame before).
+        """
+        out = {}
+        for kind, ragged in self._ragged.items():
+            rows = int(ragged.count.max()) if len(ragged.count) else 0
+            for rec in CONTACT_SCHEMA[kind]:
+                dtype = _member(ragged.group, rec.name).dtype
+                if rows and (dtype.kind in "iu" if rec.quantity is None else dtype == np.float64):
+                    out[kind, rec.name] = np.empty((rows, *rec.trailing), dtype)
+        return out
+
     @guarded("reading the box", index_errors=False)
     def box(self, frame: int):
         """Box edges of ``frame`` (3,) or (3, 3) in metres, or None."""
@@ -683,12 +737,25 @@ class H5MDSource:
             return self._edges_fixed
         return None
 
-    @guarded("reading the contacts", index_errors=False)
     def read_contacts(self, frame: int) -> Contacts:
         """The bead-bead and bead-wall contacts of ``frame`` (empty arrays if absent).
 
         Snapshot ``t`` of a ragged list owns the records ``offset[t]:offset[t] + count[t]``
         (docs/h5md.rst): one contiguous slice, one HDF5 read per column.
+        """
+        return self._read_contacts(frame, widen=True)
+
+    @guarded("reading the contacts", index_errors=False)
+    def _read_contacts(self, frame: int, *, widen: bool, buffers: dict | None = None) -> Contacts:
+        """:meth:`read_contacts`; ``widen=False`` keeps integer columns in the file's
+        integer dtype (granflow writes int32) instead of int64.
+
+        granflow.open's binning takes the indices as they are (``frame_moments`` widens
+        only the first bead of each pair, the one its kernel uses): widening both columns
+        of 248 000 pairs here cost ~3 ms a frame, more than the raw read of the contacts.
+        The checks are the same either way. ``buffers`` (:meth:`_contact_buffers`): arrays
+        to read the records into, where their dtype is the file's (views of them are
+        returned).
         """
         t = self._frame_index(frame)
         out = {}
@@ -707,9 +774,26 @@ class H5MDSource:
             physical = []
             for rec in records:
                 key = _CONTACT_FIELDS[kind, rec.name]
-                raw = self._h5read(ragged.group[rec.name], rows, what)
+                known = self._record_dsets.get((kind, rec.name))
+                if known is None:
+                    d = _member(ragged.group, rec.name)
+                    known = self._record_dsets[kind, rec.name] = (d, d.dtype, d.shape[1:])
+                dset, dtype, trailing = known
+                buf = (buffers or {}).get((kind, rec.name))
+                if rows.stop == rows.start:  # what dset[rows] gives, without the HDF5 call
+                    raw = np.empty((0, *trailing), dtype)
+                elif (
+                    buf is None
+                    or buf.dtype != dtype
+                    or len(buf) < rows.stop - rows.start
+                    or (rec.quantity is None and widen)
+                ):
+                    raw = self._h5read(dset, rows, what)
+                else:
+                    raw = self._h5read(dset, rows, what, buf[: rows.stop - rows.start])
                 if rec.quantity is None:
-                    out[key] = np.asarray(raw, dtype=np.int64)
+                    keep = not widen and raw.dtype.kind in "iu"
+                    out[key] = raw if keep else np.asarray(raw, dtype=np.int64)
                 else:
                     out[key] = _scaled(raw, ragged.factors[rec.name])
                     physical.append((rec.name, key))
@@ -798,7 +882,7 @@ def _detach(obj):
 def _attach(obj, f: h5py.File):
     """The inverse of :func:`_detach`: the paths of a layout bound to the open file ``f``."""
     if isinstance(obj, _H5Path):
-        return f[obj.name]
+        return _member(f, obj.name)
     if isinstance(obj, dict):
         return {k: _attach(v, f) for k, v in obj.items()}
     if isinstance(obj, _TimeSeries):
@@ -828,7 +912,7 @@ def _scene_json(f: h5py.File) -> str | None:
     """The scene JSON text of ``/parameters/scene``, or None for a foreign file."""
     if SCENE not in f:
         return None
-    raw = f[SCENE][()]
+    raw = _member(f, SCENE)[()]
     return raw.decode() if isinstance(raw, bytes) else str(raw)
 
 

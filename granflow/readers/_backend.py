@@ -269,6 +269,9 @@ class FieldSource:
         if "velocity" not in src.elements:
             self.notes.append("velocities: the file has none (fields from velocities absent).")
 
+        # positions read at open (frame 0's extent, the last frame's escaped beads), by
+        # file frame, kept for that frame's binning instead of a second HDF5 read
+        self._positions_read: dict[int, np.ndarray] = {}
         self.period = self._period()
         self.grid = self._grid(extent)
         self.frames = _frames_index(frames, src.n_frames, self.path)
@@ -288,6 +291,12 @@ class FieldSource:
         self._cached = 0
         self.n_binned = 0  # frames binned so far (tests check each is binned once)
         self._budget_evicted: set[int] = set()  # frames dropped for lack of room
+        # cached frames whose arrays are views of a block's (T, ...) arrays: frame -> block,
+        # block -> its cached frames, and the blocks that lost a frame during this call
+        self._block_of: dict[int, int] = {}
+        self._block_frames: dict[int, set[int]] = {}
+        self._blocks_made = 0
+        self._blocks_losing: set[int] = set()
         self._warned = False
         self._template = self._cached_template(source is None)
         #: memory of one frame's variables (moments and fields) in the cache [bytes]
@@ -313,11 +322,12 @@ class FieldSource:
             # H5MDSource.read reads one element without counting a frame read; a Universe's
             # adapter (readers._universe_source) has only read_frame
             read = getattr(self.source, "read", None)
-            x = (
-                read("position", t)
-                if read is not None
-                else self.source.read_frame(t, elements=("position",))["position"]
-            )
+            if read is not None:
+                x = self._positions_read.get(t)
+                if x is None:
+                    x = self._positions_read[t] = read("position", t)
+            else:
+                x = self.source.read_frame(t, elements=("position",))["position"]
         except TrajectoryError:  # the frame itself says what is wrong when it is asked
             return
         g = self.grid
@@ -411,6 +421,8 @@ class FieldSource:
             )
         pos = src.read_frame(0, elements=("position",))["position"]
         src.n_frame_reads -= 1  # geometry, not a field frame
+        if getattr(src, "read", None) is not None:  # an H5MDSource (see _inputs)
+            self._positions_read[0] = pos
         rmax = float(self.radius.max()) if self.radius is not None else self.bead_diameter / 2
         # column by column: numpy's axis-0 reduction of an (N, 3) array is ~18x slower
         lo = np.array([pos[:, k].min() for k in range(3)])
@@ -466,9 +478,13 @@ class FieldSource:
         of :meth:`_moments`, frame by frame. On the reference-size benchmark the block
         costs ~0.8 of the serial read-then-bin (docs/benchmarks/fields.rst).
         """
+        # two sets of arrays to read the contacts into, in turn: frame t+1 is read into
+        # the set of frame t-1, whose kernels have finished (result() below)
+        make = getattr(self.source, "_contact_buffers", None)
+        sets = [make(), make()] if make is not None and len(frames) > 2 else None
         moms, pending = [], None
-        for frame in frames:
-            args, kw = self._inputs(frame)
+        for k, frame in enumerate(frames):
+            args, kw = self._inputs(frame, None if sets is None else sets[k % 2])
             if pending is not None:
                 moms.append(pending.result())
             pending = frame_moments_start(*args, **kw)
@@ -476,8 +492,9 @@ class FieldSource:
             moms.append(pending.result())
         return moms
 
-    def _inputs(self, frame: int | None):
-        """frame_moments arguments of one file frame (None: an empty frame)."""
+    def _inputs(self, frame: int | None, buffers: dict | None = None):
+        """frame_moments arguments of one file frame (None: an empty frame), the contacts
+        read into ``buffers`` (an H5MDSource's ``_contact_buffers()``)."""
         src = self.source
         if frame is None:
             pos = np.empty((0, 3))
@@ -486,10 +503,21 @@ class FieldSource:
             mass = np.empty(0)
             c = None
         else:
-            data = src.read_frame(frame)
-            pos, vel = data["position"], data.get("velocity")
+            # a position read at open is not read again (~0.6 ms on the reference frame):
+            # the same values, and read_frame counts the frame read as before
+            pos = self._positions_read.pop(frame, None)
+            if pos is None:
+                data = src.read_frame(frame)
+                pos = data["position"]
+            else:
+                data = src.read_frame(frame, elements=("velocity",))
+            vel = data.get("velocity")
             radius, mass = self.radius, self.mass
-            c = src.read_contacts(frame) if (src.has_contacts or src.has_wall_contacts) else None
+            c = (
+                self._read_contacts(frame, buffers)
+                if (src.has_contacts or src.has_wall_contacts)
+                else None
+            )
         kw = {}
         if src.has_contacts:
             kw.update(
@@ -507,6 +535,15 @@ class FieldSource:
         # read_frame / read_contacts checked finiteness and the bead indices already
         kw["checked"] = frame is not None
         return (self.grid, pos, vel, radius, mass), kw
+
+    def _read_contacts(self, frame: int, buffers: dict | None = None):
+        """The source's contacts of ``frame``, the bead indices in the file's integer dtype
+        where the source offers it (H5MDSource; a Universe's adapter gives int64):
+        ``frame_moments`` takes any integer indices, with the same moments."""
+        read = getattr(self.source, "_read_contacts", None)
+        if read is None:
+            return self.source.read_contacts(frame)
+        return read(frame, widen=False, buffers=buffers)
 
     def attrs(self) -> dict:
         # The Dataset's attributes are the scene parameters (docs/dataset.rst), kept small
@@ -596,6 +633,7 @@ class FieldSource:
 
     def _reopen_if_closed(self):
         if self.source.closed:  # closed by ds.close(): reopen on demand
+            self._positions_read.clear()  # the file may have been replaced since
             self.source = H5MDSource(
                 self.path,
                 units=self._kwargs["units"],
@@ -608,48 +646,90 @@ class FieldSource:
         Missing frames are binned and derived in blocks of at most :data:`BLOCK_FRAMES`
         (bounded temporaries); every variable of a computed frame goes into the LRU
         cache, within ``cache_bytes``.
+
+        A computed frame's cache entry views the block's arrays, not copies of them:
+        copying every variable of every frame into the cache (and again out of it) cost
+        ~0.8 ms a frame on 55 x 40 bins. A view pins its whole block, so a block that
+        loses some of its frames (served in full, or evicted) while others stay cached
+        has those others copied out of it at the end of the call (:meth:`_unpin`): the
+        memory held stays that of the cached frames, as with copies. ``ds.load()`` takes
+        every frame of a block out together and copies nothing.
         """
         tmpl = self._template.variables[name]  # a Variable: no DataArray built per call
         out = np.empty((len(frames),) + tmpl.shape[1:], tmpl.dtype)
         with self._lock:
             self._reopen_if_closed()
             order = frames.tolist()
-            missing = [t for t in dict.fromkeys(order) if t not in self._cache]
-            pos_of = {}
+            pos_of: dict[int, list[int]] = {}
             for k, t in enumerate(order):
                 pos_of.setdefault(t, []).append(k)
-            for t in pos_of:
-                if t in self._cache:
-                    out[pos_of[t]] = self._cache[t][name]
-                    self._cache.move_to_end(t)
-                    self._served_from(t, name)
-            for b in range(0, len(missing), BLOCK_FRAMES):
-                block = missing[b : b + BLOCK_FRAMES]
-                again = [t for t in block if t in self._budget_evicted]
-                if again and not self._warned:
-                    self._warned = True
-                    warnings.warn(
-                        f"{self.path}: frames are being binned again because the field "
-                        f"cache (cache_bytes = {self._cache_bytes / 2**20:.0f} MiB, "
-                        f"{self.frame_bytes / 2**20:.2f} MiB a frame) holds fewer frames "
-                        f"than were asked for ({len(missing)}); loading variable by "
-                        "variable then bins every frame once per variable. Fix: open with "
-                        "chunks={'time': 10} (dask computes each frame once for all "
-                        "variables), or pass a larger cache_bytes.",
-                        FieldCacheWarning,
-                        stacklevel=6,
-                    )
-                values = self._derive_frames(block)
-                for k, t in enumerate(block):
-                    # copies, so that evicting a frame frees it (views would pin the block)
-                    entry = {v: arr[k].copy() for v, arr in values.items()}
-                    out[pos_of[t]] = entry[name]
-                    self._cache[t] = entry
-                    self._served[t] = set()
-                    self._cached += self.frame_bytes
-                    self._served_from(t, name)
-                    self._evict()
+            # one position: an int index (a list index is numpy's slower fancy indexing)
+            where = {t: (ks[0] if len(ks) == 1 else ks) for t, ks in pos_of.items()}
+            missing = [t for t in pos_of if t not in self._cache]
+            try:
+                for t in pos_of:
+                    if t in self._cache:
+                        out[where[t]] = self._cache[t][name]
+                        self._cache.move_to_end(t)
+                        self._served_from(t, name)
+                for b in range(0, len(missing), BLOCK_FRAMES):
+                    block = missing[b : b + BLOCK_FRAMES]
+                    self._warn_if_binned_again(block, len(missing))
+                    values = self._derive_frames(block)
+                    key = self._blocks_made
+                    self._blocks_made += 1
+                    for k, t in enumerate(block):
+                        entry = {v: arr[k] for v, arr in values.items()}
+                        out[where[t]] = entry[name]
+                        self._cache[t] = entry
+                        self._block_of[t] = key
+                        self._block_frames.setdefault(key, set()).add(t)
+                        self._served[t] = set()
+                        self._cached += self.frame_bytes
+                        self._served_from(t, name)
+                        self._evict()
+            finally:
+                self._unpin()
             return out
+
+    def _warn_if_binned_again(self, block: list[int], n_missing: int) -> None:
+        again = [t for t in block if t in self._budget_evicted]
+        if again and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"{self.path}: frames are being binned again because the field "
+                f"cache (cache_bytes = {self._cache_bytes / 2**20:.0f} MiB, "
+                f"{self.frame_bytes / 2**20:.2f} MiB a frame) holds fewer frames "
+                f"than were asked for ({n_missing}); loading variable by "
+                "variable then bins every frame once per variable. Fix: open with "
+                "chunks={'time': 10} (dask computes each frame once for all "
+                "variables), or pass a larger cache_bytes.",
+                FieldCacheWarning,
+                stacklevel=7,
+            )
+
+    def _drop(self, t: int) -> None:
+        """Take frame ``t`` out of the cache (its block, if it views one, loses it)."""
+        del self._cache[t], self._served[t]
+        self._cached -= self.frame_bytes
+        key = self._block_of.pop(t, None)
+        if key is not None:
+            left = self._block_frames[key]
+            left.discard(t)
+            if left:
+                self._blocks_losing.add(key)
+            else:
+                del self._block_frames[key]
+                self._blocks_losing.discard(key)
+
+    def _unpin(self) -> None:
+        """Copy the cached frames of blocks that lost frames out of those blocks, so
+        that the block's arrays are freed (a view would keep all of them)."""
+        for key in self._blocks_losing:
+            for t in self._block_frames.pop(key, ()):
+                self._cache[t] = {v: a.copy() for v, a in self._cache[t].items()}
+                del self._block_of[t]
+        self._blocks_losing.clear()
 
     def _served_from(self, t: int, name: str):
         """Once every variable of a cached frame has been served, drop it: streaming
@@ -658,15 +738,13 @@ class FieldSource:
         served = self._served[t]
         served.add(name)
         if len(served) == self._n_vars:
-            del self._cache[t], self._served[t]
-            self._cached -= self.frame_bytes
+            self._drop(t)
 
     def _evict(self):
         while self._cached > self._cache_bytes and self._cache:
-            t, _ = self._cache.popitem(last=False)
-            del self._served[t]
+            t = next(iter(self._cache))
+            self._drop(t)
             self._budget_evicted.add(t)
-            self._cached -= self.frame_bytes
 
     def block(self, frames) -> dict:
         """All variables of time positions ``frames`` as ``name -> (len(frames), ...)``.
@@ -685,6 +763,9 @@ class FieldSource:
             self._served.clear()
             self._cached = 0
             self._budget_evicted.clear()
+            self._block_of.clear()
+            self._block_frames.clear()
+            self._blocks_losing.clear()
 
     # pickled by name and options, unpickled to one shared object per process
     def registry_key(self) -> tuple:

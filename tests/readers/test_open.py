@@ -505,3 +505,98 @@ def test_streaming_frames_holds_one_frame(tmp_path):
         peak = max(peak, len(fs._cache))
         xr.testing.assert_identical(frame, ref.isel(time=t))
     assert fs.n_binned == 30 and peak <= 1 and fs._cached == 0
+
+
+def test_contact_indices_as_stored_bin_as_the_int64_ones(tmp_path):
+    """The fields' reader keeps the file's int32 bead indices (no widening copy): the same
+    indices as read_contacts' int64 ones, and the same moments bit for bit."""
+    from granflow.fields import frame_moments
+    from granflow.h5md import H5MDSource
+
+    path = tmp_path / "c.h5"
+    _contact_trajectory(path, n_frames=3, n=40)
+    lazy = granflow.open(path)
+    fs = _fs(lazy)
+    ds = lazy.load()
+    with H5MDSource(path) as src:
+        for t in range(3):
+            wide, stored = src.read_contacts(t), src._read_contacts(t, widen=False)
+            assert wide.pairs.dtype == np.int64 and stored.pairs.dtype == np.int32
+            np.testing.assert_array_equal(stored.pairs, wide.pairs)
+            x = src.read_frame(t)
+            ref = frame_moments(
+                fs.grid,
+                x["position"],
+                x["velocity"],
+                fs.radius,
+                fs.mass,
+                pairs=wide.pairs,
+                pair_force=wide.force,
+                pair_branch=wide.branch,
+                period=fs.period,
+            )
+            for name, value in ref.items():
+                np.testing.assert_array_equal(ds[f"moment_{name}"].values[t], value)
+
+
+def _held_bytes(fs) -> int:
+    """Memory the frame cache keeps alive: its arrays' distinct base arrays."""
+    bases = {}
+    for entry in fs._cache.values():
+        for a in entry.values():
+            while a.base is not None:
+                a = a.base
+            bases[id(a)] = a
+    return sum(a.nbytes for a in bases.values())
+
+
+@pytest.mark.parametrize("held", [2.5, 7, 20])
+def test_cache_of_block_views_gives_the_same_fields_within_its_budget(tmp_path, held):
+    """Frames cached as views of their block: the same values as loading at once, and no
+    more memory kept than the cache accounts for (a block that lost frames to the budget
+    does not stay alive through the frames it still has)."""
+    path = tmp_path / "long.h5"
+    _contact_trajectory(path, n_frames=40)
+    ref = granflow.open(path).load()
+    budget = int(held * _fs(granflow.open(path)).frame_bytes)
+    ds = granflow.open(path, cache_bytes=budget)
+    fs = _fs(ds)
+    with pytest.warns(gr.FieldCacheWarning):
+        for name in ds.data_vars:  # variable by variable, backwards in time
+            got = ds[name].isel(time=slice(None, None, -1)).values
+            np.testing.assert_array_equal(got, ref[name].values[::-1])
+            assert _held_bytes(fs) <= fs._cached == len(fs._cache) * fs.frame_bytes <= budget
+    xr.testing.assert_identical(granflow.open(path, cache_bytes=budget).load(), ref)
+
+
+def test_positions_read_at_open_are_binned_without_a_second_read(tmp_path, monkeypatch):
+    """Frame 0 (the grid's extent, no drum here) and the last frame (beads outside the
+    grid) are read at open; their binning reuses those positions, with the same fields
+    as reading them again."""
+    from granflow.h5md import H5MDSource
+
+    params = drum_parameters()
+    del params["drum_radius"]
+    rng = np.random.default_rng(5)
+    T, n = 4, 30
+    pos = np.stack([random_beads(rng, n)[0] for _ in range(T)])
+    _, radius, mass = random_beads(rng, n)
+    path = write_trajectory(
+        tmp_path / "box.h5", pos, rng.normal(size=pos.shape), radius, mass, parameters=params
+    )
+    reads = []
+    real_read = H5MDSource.read
+    monkeypatch.setattr(
+        H5MDSource, "read", lambda self, e, t: reads.append((e, t)) or real_read(self, e, t)
+    )
+    ds = granflow.open(path)
+    fs = _fs(ds)
+    assert sorted(reads) == [("position", 0), ("position", T - 1)]
+    loaded = ds.load()
+    assert sorted(reads) == sorted(
+        [("position", t) for t in range(T)] + [("velocity", t) for t in range(T)]
+    )
+    assert fs.source.n_frame_reads == T and not fs._positions_read
+    again = granflow.open(path)
+    _fs(again)._positions_read.clear()  # every frame read when it is binned
+    xr.testing.assert_identical(loaded, again.load())
