@@ -136,6 +136,18 @@ def _timed(fn, *a) -> dict:
     return row
 
 
+def _timed_row(engine: str, threads: int, n_beads: int, steps: int, wall: float) -> dict:
+    """A speed row of ``steps`` steps of ``n_beads`` beads that took ``wall`` seconds."""
+    return dict(
+        engine=engine,
+        threads=threads,
+        n_beads=n_beads,
+        steps=steps,
+        wall_s=wall,
+        rate=n_beads * steps / wall,
+    )
+
+
 def _median(xs):
     xs = [x for x in xs if x is not None and math.isfinite(x)]
     return statistics.median(xs) if xs else math.nan
@@ -495,14 +507,7 @@ class Granflow:
         t0 = time.perf_counter()
         e.step(int(steps))
         wall = time.perf_counter() - t0
-        return dict(
-            engine="granflow*",
-            threads=threads,
-            n_beads=e.n,
-            steps=steps,
-            wall_s=wall,
-            rate=e.n * steps / wall,
-        )
+        return _timed_row("granflow*", threads, e.n, steps, wall)
 
     def simulate_same_bed(self, data_file: pathlib.Path, steps: int, threads: int) -> dict:
         """``granflow.simulate`` on LAMMPS's own spinning bed, end to end (issue 13's row):
@@ -526,14 +531,7 @@ class Granflow:
                 progress=False,
             )
             wall = time.perf_counter() - t0
-        return dict(
-            engine="granflow*sim",
-            threads=threads,
-            n_beads=scene.n_beads,
-            steps=steps,
-            wall_s=wall,
-            rate=scene.n_beads * steps / wall,
-        )
+        return _timed_row("granflow*sim", threads, scene.n_beads, steps, wall)
 
     def collision(self, kind: str, dt: float | None, phase: float, no_tension: bool) -> dict:
         import h5py

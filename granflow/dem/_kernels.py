@@ -192,6 +192,19 @@ def _contact_velocity(v, w, i, j, ri, rj, nx, ny, nz):
     return vcx, vcy, vcz, vcx * nx + vcy * ny + vcz * nz
 
 
+@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
+def _separation(x, i, j, period, half):
+    """``x_j - x_i`` with the minimum image along the periodic y axis (``period`` 0: not
+    periodic; ``half = period / 2``). Branch-free (selects), so that it vectorises inside
+    the frictional contact pass; a shift at most once, so the same values as an if-elif."""
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    dz = x[j, 2] - x[i, 2]
+    dy = dy - period if (period > 0.0) & (dy > half) else dy
+    dy = dy + period if (period > 0.0) & (dy < -half) else dy
+    return dx, dy, dz
+
+
 @njit(fastmath=True, error_model="numpy", cache=True)
 def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gd):
     """Pass 1 over the entries ``e0:e1`` (branch-free): the entries that touch or touched
@@ -204,14 +217,7 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gd):
     for k in range(np.uint64(e0), np.uint64(e1)):
         i = owner[k]
         j = nbr[k]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
-        if period > 0.0:
-            if dy > half:
-                dy -= period
-            elif dy < -half:
-                dy += period
+        dx, dy, dz = _separation(x, i, j, period, half)
         rs = rad[i] + rad[j]
         d2 = dx * dx + dy * dy + dz * dz
         selk[m] = k
@@ -276,14 +282,7 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
                     fpair[k, 1] = 0.0
                     fpair[k, 2] = 0.0
                 continue
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            if period > 0.0:
-                if dy > half:
-                    dy -= period
-                elif dy < -half:
-                    dy += period
+            dx, dy, dz = _separation(x, i, j, period, half)
             d = math.sqrt(d2)
             inv = 1.0 / d
             nx = dx * inv
@@ -397,11 +396,7 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
             j = nbr[k]
             ri = rad[i]
             rj = rad[j]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            dy = dy - period if (period > 0.0) & (dy > half) else dy
-            dy = dy + period if (period > 0.0) & (dy < -half) else dy
+            dx, dy, dz = _separation(x, i, j, period, half)
             d = math.sqrt(gd[q])
             inv = 1.0 / d
             nx = dx * inv

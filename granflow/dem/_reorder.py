@@ -71,17 +71,9 @@ def gather_rows(a, perm, per, out):
                 out[dst + s, c] = a[src + s, c]
 
 
-@njit(parallel=True, cache=True)
 def gather_flags(a, perm, per, out):
-    """:func:`gather_rows` for a 1-D array (contact flags)."""
-    if a.shape[0] == 0:
-        return
-    n = perm.shape[0]
-    for k in prange(n):
-        src = perm[k] * per
-        dst = k * per
-        for s in range(per):
-            out[dst + s] = a[src + s]
+    """:func:`gather_rows` for a 1-D array (contact flags), as one-column views."""
+    gather_rows(a.reshape(-1, 1), perm, per, out.reshape(-1, 1))
 
 
 @njit(parallel=True, cache=True)

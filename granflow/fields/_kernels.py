@@ -431,6 +431,22 @@ def _slab_times(edges, e0, e1, p, d, t):
         t[e - e0] = (edges[e] - p) / d
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _slab_clip(t, k, d, t0, t1):
+    """``(t0, t1)`` narrowed to the slab whose edges the segment crosses at ``t[k]`` and
+    ``t[k + 1]`` (:func:`_slab_times`; direction ``d != 0``): the Liang-Barsky step of
+    :func:`clip_fraction`, comparisons only."""
+    ta = t[k]
+    tb = t[k + 1]
+    if d < 0.0:
+        ta, tb = tb, ta
+    if ta > t0:
+        t0 = ta
+    if tb < t1:
+        t1 = tb
+    return t0, t1
+
+
 @njit(cache=True, nogil=True)
 def _add_outer33(o, a0, a1, a2, b0, b1, b2):
     # o[a, b] += a_a b_b for a (3, 3) block
@@ -520,14 +536,7 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
                 if px < xe[i] or px >= xe[i + 1]:
                     continue
             else:
-                ta = tx[i - i0]
-                tb = tx[i + 1 - i0]
-                if dx < 0.0:
-                    ta, tb = tb, ta
-                if ta > xa:
-                    xa = ta
-                if tb < xb:
-                    xb = tb
+                xa, xb = _slab_clip(tx, i - i0, dx, xa, xb)
             for j in range(j0, j1 + 1):
                 t0 = xa
                 t1 = xb
@@ -535,14 +544,7 @@ def virial_moments(xe, ze, pos, first, force, branch, out):
                     if pz < ze[j] or pz >= ze[j + 1]:
                         continue
                 else:
-                    ta = tz[j - j0]
-                    tb = tz[j + 1 - j0]
-                    if dz < 0.0:
-                        ta, tb = tb, ta
-                    if ta > t0:
-                        t0 = ta
-                    if tb < t1:
-                        t1 = tb
+                    t0, t1 = _slab_clip(tz, j - j0, dz, t0, t1)
                 if t1 > t0:
                     w = t1 - t0
                     _add_outer33(out[i, j], w * f0, w * f1, w * f2, b0, b1, b2)
