@@ -197,27 +197,29 @@ P_COLUMNS = 46
 
 
 @njit(cache=True, nogil=True)
-def _add3(o, c, a0, a1, a2):
-    o[c] += a0
-    o[c + 1] += a1
-    o[c + 2] += a2
+def _add3(acc, row, c, a0, a1, a2):
+    # acc[row, c:c+3] += (a0, a1, a2), indexed in place: a row view (acc[row]) would cost
+    # a reference count increment and decrement per bead, two locked (fencing) atomics
+    acc[row, c] += a0
+    acc[row, c + 1] += a1
+    acc[row, c + 2] += a2
 
 
 @njit(cache=True, nogil=True)
-def _add_outer(o, c, a0, a1, a2, b0, b1, b2):
-    # o[c + 3 a + b] += a_a b_b, row-major
-    _add3(o, c, a0 * b0, a0 * b1, a0 * b2)
-    _add3(o, c + 3, a1 * b0, a1 * b1, a1 * b2)
-    _add3(o, c + 6, a2 * b0, a2 * b1, a2 * b2)
+def _add_outer(acc, row, c, a0, a1, a2, b0, b1, b2):
+    # acc[row, c + 3 a + b] += a_a b_b, row-major
+    _add3(acc, row, c, a0 * b0, a0 * b1, a0 * b2)
+    _add3(acc, row, c + 3, a1 * b0, a1 * b1, a1 * b2)
+    _add3(acc, row, c + 6, a2 * b0, a2 * b1, a2 * b2)
 
 
 @njit(cache=True, nogil=True)
-def _add_upper(o, c, a0, a1, a2):
-    # the upper triangle (b >= a) of _add_outer(o, c, a, a)
-    _add3(o, c, a0 * a0, a0 * a1, a0 * a2)
-    o[c + 4] += a1 * a1
-    o[c + 5] += a1 * a2
-    o[c + 8] += a2 * a2
+def _add_upper(acc, row, c, a0, a1, a2):
+    # the upper triangle (b >= a) of _add_outer(acc, row, c, a, a)
+    _add3(acc, row, c, a0 * a0, a0 * a1, a0 * a2)
+    acc[row, c + 4] += a1 * a1
+    acc[row, c + 5] += a1 * a2
+    acc[row, c + 8] += a2 * a2
 
 
 @njit(cache=True, nogil=True)
@@ -252,28 +254,28 @@ def particle_moments(xe, ze, y_centre, period, pos, vel, mass, has_vel, has_mass
             x1 -= period * math.floor(x1 / period + 0.5)
         x2 = pos[k, 2] - 0.5 * (ze[iz] + ze[iz + 1])
         count[ix, iz] += 1
-        o = acc[ix * nz + iz]
-        _add3(o, P_POSITION, x0, x1, x2)
+        row = ix * nz + iz
+        _add3(acc, row, P_POSITION, x0, x1, x2)
         # upper triangle only: x_a x_b == x_b x_a in IEEE arithmetic, so the lower
         # triangle is copied from it after the loop (sums in the same bead order)
-        _add_upper(o, P_POSITION_POSITION, x0, x1, x2)
+        _add_upper(acc, row, P_POSITION_POSITION, x0, x1, x2)
         if has_mass:
-            o[P_MASS] += mass[k]
+            acc[row, P_MASS] += mass[k]
         if has_vel:
             v0 = vel[k, 0]
             v1 = vel[k, 1]
             v2 = vel[k, 2]
-            _add3(o, P_VELOCITY, v0, v1, v2)
-            _add_outer(o, P_VELOCITY_POSITION, v0, v1, v2, x0, x1, x2)
-            _add_upper(o, P_VELOCITY_VELOCITY, v0, v1, v2)
+            _add3(acc, row, P_VELOCITY, v0, v1, v2)
+            _add_outer(acc, row, P_VELOCITY_POSITION, v0, v1, v2, x0, x1, x2)
+            _add_upper(acc, row, P_VELOCITY_VELOCITY, v0, v1, v2)
             if has_mass:
                 mk = mass[k]
                 m0 = mk * v0
                 m1 = mk * v1
                 m2 = mk * v2
-                _add3(o, P_MOMENTUM, m0, m1, m2)
+                _add3(acc, row, P_MOMENTUM, m0, m1, m2)
                 # all nine: (m v_a) v_b and (m v_b) v_a differ in the last bit
-                _add_outer(o, P_MOMENTUM_FLUX, m0, m1, m2, v0, v1, v2)
+                _add_outer(acc, row, P_MOMENTUM_FLUX, m0, m1, m2, v0, v1, v2)
     _mirror(acc, P_POSITION_POSITION)
     if has_vel:
         _mirror(acc, P_VELOCITY_VELOCITY)
