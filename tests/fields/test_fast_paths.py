@@ -289,3 +289,86 @@ def test_particle_kernel_is_the_full_tensor_sum_bit_for_bit():
     want, want_count = _particle_reference(xe, ze, 0.3, 1.0, pos, vel, mass)
     np.testing.assert_array_equal(count, want_count)
     np.testing.assert_array_equal(acc, want)
+
+
+def _particle_case(case):
+    """Edges and beads of one corner case of the particle kernel (seeded)."""
+    rng = np.random.default_rng(17)
+    xe, ze = np.linspace(-1.0, 1.0, 6), np.linspace(-0.8, 1.2, 5)
+    n = 400
+    pos = np.c_[rng.uniform(-1, 1, n), rng.uniform(-0.5, 1.5, n), rng.uniform(-0.8, 1.2, n)]
+    if case == "one bead":
+        pos = pos[:1]
+    elif case == "no beads":
+        pos = pos[:0]
+    elif case == "outside the grid":
+        pos[::3, 0] += 5.0  # beyond the last x edge
+        pos[1::3, 2] -= 5.0  # below the first z edge
+        pos[:4, 0] = xe[-1]  # on the upper edge: outside (half-open bins)
+    elif case == "NaN positions":
+        pos[::7, 0] = np.nan  # not binned
+        pos[3::7, 2] = np.nan
+        pos[5::7, 1] = np.nan  # binned, its sums NaN
+    elif case == "empty bins":
+        pos[:, 0] = rng.uniform(-1.0, -0.6, n)  # only the first column of bins
+    elif case == "non-uniform edges":
+        xe = np.array([-1.0, -0.9, -0.2, 0.0, 0.35, 1.0])
+        pos[:10, 0] = xe[1:-1].repeat(3)[:10]  # on inner edges
+    vel = rng.normal(size=(len(pos), 3))
+    mass = rng.uniform(0.5, 2.0, len(pos))
+    return xe, ze, pos, vel, mass
+
+
+#: record columns the particle kernel leaves untouched without velocities / masses
+_VELOCITY_COLUMNS = np.r_[K.P_VELOCITY : K.P_VELOCITY + 3, K.P_MOMENTUM : K.P_COLUMNS]
+_MASS_COLUMNS = np.r_[K.P_MASS, K.P_MOMENTUM : K.P_MOMENTUM + 3, K.P_MOMENTUM_FLUX : K.P_COLUMNS]
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "one bead",
+        "no beads",
+        "outside the grid",
+        "NaN positions",
+        "empty bins",
+        "non-uniform edges",
+    ],
+)
+@pytest.mark.parametrize("has_vel, has_mass", [(True, True), (True, False), (False, True)])
+def test_particle_kernel_corner_cases_bit_for_bit(case, has_vel, has_mass):
+    """The in-place record updates on every path (beads dropped outside the grid or for a
+    NaN coordinate, empty bins, binary-search edges, one bead, none) equal the plain loop,
+    added into a record that already holds an earlier frame's sums."""
+    xe, ze, pos, vel, mass = _particle_case(case)
+    nx, nz = xe.size - 1, ze.size - 1
+    _, _, pos0, vel0, mass0 = _particle_case("one bead")  # the earlier frame
+    acc = np.zeros((nx * nz, K.P_COLUMNS))
+    count = np.zeros((nx, nz), np.int64)
+    for p, v, m in ((pos0, vel0, mass0), (pos, vel, mass)):
+        K.particle_moments(
+            xe,
+            ze,
+            0.3,
+            1.0,
+            p,
+            v if has_vel else np.zeros((0, 3)),
+            m if has_mass else np.zeros(0),
+            has_vel,
+            has_mass,
+            count,
+            acc,
+        )
+    # the reference loop over both frames' beads in order: the kernel's additions
+    want, want_count = _particle_reference(
+        xe, ze, 0.3, 1.0, np.r_[pos0, pos], np.r_[vel0, vel], np.r_[mass0, mass]
+    )
+    if not has_vel:
+        want[:, _VELOCITY_COLUMNS] = 0.0
+    if not has_mass:
+        want[:, _MASS_COLUMNS] = 0.0
+    np.testing.assert_array_equal(count, want_count)
+    np.testing.assert_array_equal(acc, want)
+    if case == "empty bins":
+        empty = (count == 0).ravel()
+        assert empty.sum() >= nx * nz - nz - 1 and (acc[empty] == 0.0).all()
