@@ -182,7 +182,7 @@ def _profile(n_steps: int) -> dict:
 
     ``pairs``: the pair kernel as a run calls it (per-contact forces not stored);
     ``finish``: the chunk spills, drum and walls, the kick and the next step's drift (one
-    call in a run).
+    call in a run); ``split``: one split of the near list (a run splits every ~30 steps).
     """
     import granflow as gf
     from granflow.dem._simulate import _permuted, cell_order
@@ -200,14 +200,19 @@ def _profile(n_steps: int) -> dict:
     try:
         t = {}
         t0 = time.perf_counter()
-        for _ in range(n_steps):
-            e._pairs(store=False)
+        for _ in range(n_steps):  # (the near list of the state stepped to: still valid)
+            e._pairs(store=False, split=False)
         t["pairs"] = (time.perf_counter() - t0) / n_steps
         t0 = time.perf_counter()
-        for _ in range(n_steps):  # finish needs the pair kernel's sums of the same step
-            e._pairs(store=False)
+        for _ in range(n_steps):
+            e._split()
+        t["split"] = (time.perf_counter() - t0) / n_steps
+        t0 = time.perf_counter()
+        for s in range(n_steps):  # finish needs the pair kernel's sums of the same step
+            # (split every 16 steps, as often as a run does at most on this drum)
+            e._pairs(store=False, split=s % 16 == 0)
             e._finish(kick=True, drift_next=True)
-        t["finish"] = (time.perf_counter() - t0) / n_steps - t["pairs"]
+        t["finish"] = (time.perf_counter() - t0) / n_steps - t["pairs"] - t["split"] / 16
         t0 = time.perf_counter()
         for _ in range(5):
             e._rebuild()

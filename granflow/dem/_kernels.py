@@ -206,17 +206,20 @@ def _separation(x, i, j, period, half):
 
 
 @njit(fastmath=True, error_model="numpy", cache=True)
-def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gd):
-    """Pass 1 over the entries ``e0:e1`` (branch-free): the entries that touch or touched
-    compacted into ``selk[e0:m]``, with their squared distance ``gd`` (minimum image).
-    Returns m. The contact passes recompute the separation vector of the selected entries
-    from ``x`` (the same subtractions, so the same bits): three stores fewer for each of
-    the ~3 entries a contact, 0.98x the frictional kernel's time."""
+def _select(x, rad, near_k, near_i, near_j, touch, period, q0, q1, selk, gd):
+    """Pass 1 over the near entries ``q0:q1`` (branch-free): the entries that touch or
+    touched compacted into ``selk[q0:m]``, with their squared distance ``gd`` (minimum
+    image). Returns m. Only the near list is scanned (:func:`split_near`): no other entry
+    can touch, so the selection is that of a scan of every entry, in the same order. The
+    contact passes recompute the separation vector of the selected entries from ``x``
+    (the same subtractions, so the same bits): three stores fewer for each of the ~3
+    entries a contact, 0.98x the frictional kernel's time."""
     half = 0.5 * period
-    m = np.uint64(e0)
-    for k in range(np.uint64(e0), np.uint64(e1)):
-        i = owner[k]
-        j = nbr[k]
+    m = np.uint64(q0)
+    for q in range(np.uint64(q0), np.uint64(q1)):
+        k = near_k[q]
+        i = near_i[q]
+        j = near_j[q]
         dx, dy, dz = _separation(x, i, j, period, half)
         rs = rad[i] + rad[j]
         d2 = dx * dx + dy * dy + dz * dz
@@ -226,8 +229,64 @@ def _select(x, rad, owner, nbr, touch, period, e0, e1, selk, gd):
     return m
 
 
+#: the split's margin on gap / 2: the displacement test and the gap test are rounded, so
+#: the list is split again a little before a bead has moved gap / 2 (1e-6 relative is
+#: far above the ~1e-16 of their rounding)
+NEAR_MARGIN = 1.0 - 1e-6
+
+
+@njit(error_model="numpy", cache=True)
+def _near_entries(x, rad, owner, nbr, touch, period, gap, e0, e1, near_k, near_i, near_j):
+    """The near entries among ``e0:e1`` (:func:`split_near`), compacted into
+    ``near_*[e0:m]``; returns m. Branch-free, as :func:`_select`."""
+    half = 0.5 * period
+    m = np.uint64(e0)
+    for k in range(np.uint64(e0), np.uint64(e1)):
+        i = owner[k]
+        j = nbr[k]
+        dx, dy, dz = _separation(x, i, j, period, half)
+        reach = rad[i] + rad[j] + gap
+        d2 = dx * dx + dy * dy + dz * dz
+        near_k[m] = k
+        near_i[m] = i
+        near_j[m] = j
+        m += np.uint64((d2 < reach * reach) | (touch[k] != 0))
+    return m
+
+
+@njit(parallel=True, error_model="numpy", cache=True)
+def split_near(beads, params, nlist, pstate, chunking, near):
+    """Make the near list (:class:`~granflow.dem._state.NearList`) from the list.
+
+    Per chunk, in list order: the entries whose squared distance is below
+    ``(R_i + R_j + gap)**2`` or whose flag is set. An entry left out had its surfaces
+    ``gap`` apart or more, so it cannot touch until one of its beads has moved
+    ``gap / 2``: :func:`advance` bounds what any bead has moved since the split (the sum
+    of each step's largest displacement, from :func:`finish`) and splits again before
+    that reaches ``gap / 2`` (less :data:`NEAR_MARGIN`). With ``gap = inf`` every entry
+    is near (the scan of the whole list). No ``fastmath``: it would assume ``gap`` finite.
+    """
+    x, rad, period = beads.x, beads.rad, params.period
+    start, owner, nbr, touch = nlist.start, nlist.owner, nlist.nbr, pstate.touch
+    chunks = chunking.bounds
+    # one assignment a field: unpacked as a tuple (a, b = g.a, g.b), the writes to
+    # near_end were lost in this parallel function (numba 0.68.1)
+    near_k = near.k
+    near_i = near.i
+    near_j = near.j
+    near_end = near.end
+    gap = near.gap
+    nchunk = chunks.shape[0] - 1
+    for c in prange(nchunk):
+        e0 = start[chunks[c]]
+        e1 = start[chunks[c + 1]]
+        near_end[c] = _near_entries(
+            x, rad, owner, nbr, touch, period, gap, e0, e1, near_k, near_i, near_j
+        )
+
+
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
+def pairs_frictionless(beads, params, nlist, near, pstate, chunking, scratch, store):
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
     Groups (``granflow.dem._state``): ``beads`` (``f`` written), ``params``, ``nlist``
@@ -253,6 +312,10 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
     x, v, vp, f, rad, mass = beads.x, beads.v, beads.vp, beads.f, beads.rad, beads.mass
     period, coef, no_tension, dt = params.period, params.coef, params.no_tension, params.dt
     start, owner, nbr = nlist.start, nlist.owner, nlist.nbr
+    near_k = near.k  # (one assignment a field, as in split_near)
+    near_i = near.i
+    near_j = near.j
+    near_end = near.end
     fpair, touch = pstate.fpair, pstate.touch
     chunks, spill_off, spill_f = chunking.bounds, chunking.spill_off, chunking.spill_f
     selk, gd = scratch.selk, scratch.gd
@@ -267,7 +330,7 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
         _zero_rows(f, i0, i1)  # the chunk's own beads and its spill
         _zero_rows(spill_f, s0, spill_off[c + 1])
         e0 = start[i0]
-        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gd)
+        m = _select(x, rad, near_k, near_i, near_j, touch, period, e0, near_end[c], selk, gd)
         for q in range(np.uint64(e0), m):
             k = selk[q]
             i = owner[k]
@@ -328,7 +391,7 @@ def pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, store):
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
-def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
+def pairs_frictional(beads, params, nlist, near, pstate, chunking, scratch, store):
     """Normal and tangential forces with spring history and the Coulomb cap.
 
     Chunks, spill buffers (forces ``spill_f``, torques ``spill_t``) and ``store`` as in
@@ -356,6 +419,10 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
     f, tq, rad, mass = beads.f, beads.tq, beads.rad, beads.mass
     period, coef, no_tension, dt = params.period, params.coef, params.no_tension, params.dt
     start, owner, nbr = nlist.start, nlist.owner, nlist.nbr
+    near_k = near.k  # (one assignment a field, as in split_near)
+    near_i = near.i
+    near_j = near.j
+    near_end = near.end
     hist, fpair, touch = pstate.hist, pstate.fpair, pstate.touch
     chunks, spill_off = chunking.bounds, chunking.spill_off
     spill_f, spill_t = chunking.spill_f, chunking.spill_t
@@ -385,8 +452,8 @@ def pairs_frictional(beads, params, nlist, pstate, chunking, scratch, store):
         _zero_rows(spill_f, s0, spill_off[c + 1])
         _zero_rows(spill_t, s0, spill_off[c + 1])
         e0 = np.uint64(start[i0])
-        # pass 1 (branch-free): the entries that touch or are flagged, compacted
-        m = _select(x, rad, owner, nbr, touch, period, e0, start[i1], selk, gd)
+        # pass 1 (branch-free): the near entries that touch or are flagged, compacted
+        m = _select(x, rad, near_k, near_i, near_j, touch, period, e0, near_end[c], selk, gd)
         # pass 2 (branch-free, SIMD): the contact law of the selected entries; their
         # geometry recomputed (the same operations as pass 1's) costs less than pass 1
         # storing it for every entry
@@ -712,7 +779,9 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
     With ``drift_next`` (needs ``kick``) the next step's :func:`drift` follows per bead in
     the same pass (the same operations in the same order, so the same bits; one pass over
     the beads and one parallel region fewer per step), and the largest squared
-    displacement since ``x_ref`` is returned as :func:`drift` returns it (else 0).
+    displacement since ``x_ref`` (as :func:`drift` returns it) and the largest squared
+    displacement of this drift (for the near list, :func:`advance`) are returned (else
+    0, 0).
     """
     x, v, w, vp, wp, f, tq, x_ref = (
         beads.x,
@@ -875,27 +944,35 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
             else:
                 _end_wall_contact(slot, wall_hist, wall_touch, rot)
     # kick (and the next step's drift, the same operations as drift())
-    # the largest squared displacement as a max reduction of the loop (exact in any order;
+    # the largest squared displacements as max reductions of the loop (exact in any order;
     # a NaN counts as inf): no serial pass over the beads afterwards
     worst = 0.0
+    step2 = 0.0
     n_kick = n if kick else 0
     for i in prange(n_kick):
         im = inv_m[i]
         d2 = 0.0
+        ds2 = 0.0
         for a in range(3):
             acc = h * (f[i, a] * im + g[a])
             va = v[i, a] + acc
             if drift_next:
                 va += acc
                 vp[i, a] = va + acc
-                xa = x[i, a] + dt * va
+                xo = x[i, a]
+                xa = xo + dt * va
                 x[i, a] = xa
                 dd = xa - x_ref[i, a]
                 d2 += dd * dd
+                ds = xa - xo  # this step's displacement (the difference is exact to 1 ulp)
+                ds2 += ds * ds
             v[i, a] = va
         if d2 != d2:
             d2 = np.inf
+        if ds2 != ds2:
+            ds2 = np.inf
         worst = max(worst, d2)
+        step2 = max(step2, ds2)
         if rot:
             ii = inv_i[i]
             for a in range(3):
@@ -905,7 +982,7 @@ def finish(beads, params, chunking, drum, walls, omega, kick, drift_next):
                     wa += dw
                     wp[i, a] = wa + dw
                 w[i, a] = wa
-    return worst
+    return worst, step2
 
 
 @njit(cache=True)
@@ -921,7 +998,20 @@ def _omega_at(step, rpm, rpm_final, ramp_steps):
 
 @njit(cache=True)
 def advance(
-    n_steps, step0, half_skin2, d2, beads, params, nlist, pstate, chunking, scratch, drum, walls
+    n_steps,
+    step0,
+    half_skin2,
+    d2,
+    moved,
+    beads,
+    params,
+    nlist,
+    near,
+    pstate,
+    chunking,
+    scratch,
+    drum,
+    walls,
 ):
     """Up to ``n_steps`` steps (pairs, then kick + next drift), from step ``step0``.
 
@@ -929,8 +1019,12 @@ def advance(
     was ~5 % of the step at one thread). The drift of the first step is done and its
     displacement ``d2`` checked by the caller; the loop returns to the caller before a
     step whose neighbour list is no longer valid (a bead moved more than half the skin,
-    or a NaN). The per-contact forces are stored in the last step of the call. The groups
-    are those of :func:`pairs_frictional` and :func:`finish`.
+    or a NaN). Before a step in which a bead may have moved ``near.gap / 2`` since the
+    near list was split (``moved``: the sum of each step's largest displacement since
+    then, a bound on any bead's; the caller's is that of the drift done), the near list
+    is split again (:func:`split_near`). The per-contact forces are stored in the last
+    step of the call. The groups are those of :func:`pairs_frictional` and
+    :func:`finish`.
 
     Returns
     -------
@@ -939,20 +1033,30 @@ def advance(
     d2 : float
         Largest squared displacement since the list was built, after the last step's
         drift (0 when the last step of the call was taken: its drift is not done).
+    moved : float
+        ``moved`` (as given) after the last step's drift: the bound on the distance any
+        bead has moved since the near list was split [m].
     """
     fric_pairs = params.fric_pairs
+    half_gap = 0.5 * near.gap * NEAR_MARGIN
     s = 0
     while s < n_steps:
         if s > 0 and not d2 <= half_skin2:  # (NaN fails the test too)
             break
+        if not moved <= half_gap:
+            split_near(beads, params, nlist, pstate, chunking, near)
+            moved = 0.0
         last = s + 1 == n_steps
         if fric_pairs:
-            pairs_frictional(beads, params, nlist, pstate, chunking, scratch, last)
+            pairs_frictional(beads, params, nlist, near, pstate, chunking, scratch, last)
         else:
-            pairs_frictionless(beads, params, nlist, pstate, chunking, scratch, last)
+            pairs_frictionless(beads, params, nlist, near, pstate, chunking, scratch, last)
         omega = 0.0
         if drum.radius > 0.0:
             omega = _omega_at(step0 + s + 1, drum.rpm, drum.rpm_final, drum.ramp_steps)
-        d2 = finish(beads, params, chunking, drum, walls, omega, True, not last)
+        d2, step2 = finish(beads, params, chunking, drum, walls, omega, True, not last)
+        # (each bead moved at most the sum of the largest step displacements since the
+        # split; only relative rounding, far below NEAR_MARGIN)
+        moved += math.sqrt(step2)
         s += 1
-    return s, d2
+    return s, d2, moved

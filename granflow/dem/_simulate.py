@@ -49,6 +49,7 @@ from ._state import (
     Beads,
     Chunks,
     DrumState,
+    NearList,
     NeighbourList,
     PairScratch,
     PairState,
@@ -82,6 +83,10 @@ WARN_TC_OVER_DT = 20.0
 #: trajectory, are the same bit for bit whatever the number of threads and whatever the
 #: machine (``NUMBA_NUM_THREADS``). At most this many threads share the pair loop.
 MAX_CHUNKS = 16
+#: the near list's gap as a fraction of the skin (Engine's ``near_gap``): pass 1 then scans
+#: the ~2/3 of the entries within skin/8, and the list is split ~8 times between two
+#: builds, at the cost of about one pass 1 each (docs/benchmarks/dem.rst)
+NEAR_GAP_OF_SKIN = 1.0 / 8.0
 #: Beads per chunk, at least: a chunk's spill layer is a fixed cost (8 chunks of the
 #: scaled drum's 7320 beads: 0.97x the speed of 2 at one thread; docs/benchmarks/dem.rst).
 CHUNK_MIN_BEADS = 1024
@@ -269,6 +274,13 @@ class Engine:
         Which stability limit ``dt`` is refused above (:func:`check_dt`): a packing's
         (default, :func:`packing_limit`) or one contact's (:func:`stability_limit`, for
         isolated contacts).
+    near_gap : float, optional
+        Surface gap [m] of the near list (:class:`~granflow.dem._state.NearList`): the
+        entries of the neighbour list that pass 1 of the pair kernels scans, split again
+        whenever a bead has moved ``near_gap / 2``. Speed only: any value selects exactly
+        the contacts of a scan of the whole list, so the results are the same bit for bit
+        (``inf`` scans the whole list). Default ``skin / 8`` (measured in
+        ``docs/benchmarks/dem.rst``).
     resort : bool, optional
         Re-sort the beads by neighbour-list cell at every list build (the first one
         included), for memory locality as the beads mix; the arrays (``x``, ``v``, the
@@ -358,6 +370,7 @@ class Engine:
         threads: int | None = None,
         dt_limit: str = "packing",
         resort: bool | None = None,
+        near_gap: float | None = None,
     ):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a granflow Scene; got {type(scene).__name__}")
@@ -370,6 +383,10 @@ class Engine:
         self.skin = 0.1 * dmax if skin is None else float(skin)
         if not (math.isfinite(self.skin) and self.skin > 0):
             raise ValueError(f"skin must be > 0 m; got {skin!r}")
+        self._near_gap_given = near_gap
+        self.near_gap = NEAR_GAP_OF_SKIN * self.skin if near_gap is None else float(near_gap)
+        if not self.near_gap > 0:  # (inf allowed: the whole list)
+            raise ValueError(f"near_gap must be > 0 m (or inf); got {near_gap!r}")
         n = scene.n_beads
         self.n = n
         rad = np.ascontiguousarray(scene.radii, dtype=np.float64)
@@ -524,6 +541,8 @@ class Engine:
         self.walls = self.walls._replace(hist=arrays["wall_hist"], touch=arrays["wall_touch"])
         self.step_index = int(state["step"])
         self.skin = float(state.get("skin", self.skin))
+        if self._near_gap_given is None:  # the default of the run's skin
+            self.near_gap = NEAR_GAP_OF_SKIN * self.skin
         self.n_rebuilds = int(state.get("n_rebuilds", 0))
         # the run's chunk count (the bits of its sums); a checkpoint without one was cut by
         # the thread pool size of the machine that wrote it
@@ -587,6 +606,14 @@ class Engine:
             spill_off=spill_off,
             spill_f=np.zeros((int(spill_off[-1]), 3)),
             spill_t=np.zeros((int(spill_off[-1]) if fric else 0, 3)),
+        )
+        # (filled by _split before any pair kernel runs on this list)
+        self.near = NearList(
+            k=np.empty(m, np.uint32),
+            i=np.empty(m, np.uint32),
+            j=np.empty(m, np.uint32),
+            end=np.zeros(nchunk, np.int64),
+            gap=self.near_gap,
         )
 
     # ------------------------------------------------------------------ kernels
@@ -653,13 +680,21 @@ class Engine:
         d, w = self.drum_state, self.walls
         return d.hist, d.touch, d.force, w.hist, w.touch, w.force
 
-    def _pairs(self, store: bool = True):
-        """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`)."""
+    def _split(self):
+        """Make the near list from the list, the positions and the flags now."""
+        K.split_near(self.beads, self.params, self.nlist, self.pstate, self.chunking, self.near)
+
+    def _pairs(self, store: bool = True, split: bool = True):
+        """Pair forces; ``store``: also the per-contact forces (for :meth:`contacts`);
+        ``split``: make the near list first (False: it is valid, a benchmark's repeats)."""
+        if split:
+            self._split()
         kernel = K.pairs_frictional if self.fric_pairs else K.pairs_frictionless
         kernel(
             self.beads,
             self.params,
             self.nlist,
+            self.near,
             self.pstate,
             self.chunking,
             self.pair_scratch,
@@ -680,7 +715,7 @@ class Engine:
             self._omega(self.step_index),
             kick,
             drift_next,
-        )
+        )[0]
 
     def step(self, n_steps: int = 1) -> None:
         """Advance ``n_steps`` velocity-Verlet steps."""
@@ -702,6 +737,9 @@ class Engine:
             return
         d2 = K.drift(self.beads, self.params)
         done = 0
+        # the near list of the positions and flags now (the caller may have changed them)
+        split_due = True
+        moved = 0.0
         while done < n_steps:
             # (the drift of the next step is done: above for the first, else by advance)
             if not d2 <= half_skin2:
@@ -721,16 +759,23 @@ class Engine:
                     )
                 self._rebuild()
                 d2 = 0.0
+                split_due = True
+            if split_due:
+                self._split()
+                split_due = False
+                moved = 0.0
             # the steps until the next rebuild, in compiled code; per-contact forces are
             # stored in the last step of the call (where contacts() can read them)
-            taken, d2 = K.advance(
+            taken, d2, moved = K.advance(
                 n_steps - done,
                 self.step_index,
                 half_skin2,
                 d2,
+                moved,
                 self.beads,
                 self.params,
                 self.nlist,
+                self.near,
                 self.pstate,
                 self.chunking,
                 self.pair_scratch,

@@ -59,6 +59,25 @@ class NeighbourList(NamedTuple):
     nbr: np.ndarray  #: (M,) uint32: the second bead of each entry (> owner)
 
 
+class NearList(NamedTuple):
+    """The entries of the list that can touch before any bead moves ``gap / 2``.
+
+    Made from the neighbour list by :func:`~granflow.dem._kernels.split_near` (when
+    the list is built, and again whenever a bead has moved ``gap / 2`` since the last
+    split): every entry whose surfaces are closer than ``gap`` or that is flagged
+    (``touch``), in list order, chunk c's in ``k[start[bounds[c]]:end[c]]``. No other
+    entry can touch while no bead has moved ``gap / 2`` since the split (its surfaces
+    can have closed by less than ``gap``), so pass 1 of the pair kernels scans these
+    entries alone and selects exactly the entries a scan of the whole list would.
+    """
+
+    k: np.ndarray  #: (M,) uint32: the entry's index in the list
+    i: np.ndarray  #: (M,) uint32: its first bead
+    j: np.ndarray  #: (M,) uint32: its second bead
+    end: np.ndarray  #: (C,) int64: the end of chunk c's near entries
+    gap: float  #: surface gap [m] within which an entry is near; inf: every entry
+
+
 class PairState(NamedTuple):
     """Per-entry contact state of the list."""
 
