@@ -270,7 +270,8 @@ def split_near(beads, params, nlist, pstate, chunking, near):
     start, owner, nbr, touch = nlist.start, nlist.owner, nlist.nbr, pstate.touch
     chunks = chunking.bounds
     # one assignment a field: unpacked as a tuple (a, b = g.a, g.b), the writes to
-    # near_end were lost in this parallel function (numba 0.68.1)
+    # near_end were lost in this parallel function (numba 0.68.1; numba issue #7135,
+    # writes through a namedtuple's array in a parallel loop; caught by test_near_list)
     near_k = near.k
     near_i = near.i
     near_j = near.j
