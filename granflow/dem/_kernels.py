@@ -5,8 +5,10 @@ compiled code, :func:`advance`)::
 
     drift:  v += dt/2 (f/m + g); w += dt/2 T/I; x += dt v     (per bead)
     [rebuild the neighbour list if a bead moved more than skin/2]
-    pairs:  per chunk of beads: pass 1 (branch-free) the geometry of every list entry
-            (i, j) and the selection of those that touch or are flagged; pass 2 the
+    [split the near list again if a bead may have moved near_gap/2 since its split]
+    pairs:  per chunk of beads: pass 1 (branch-free) the distance of every near entry
+            (i, j) (split_near: the list entries within near_gap, the only ones that
+            can touch) and the selection of those that touch or are flagged; pass 2 the
             contact law of the selected entries (frictional: branch-free, vectorised);
             pass 3 the write-back and the sums per bead, in entry order
     finish: the chunks' spills; the drum and wall contacts of the beads near them;
@@ -291,7 +293,7 @@ def pairs_frictionless(beads, params, nlist, near, pstate, chunking, scratch, st
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
     Groups (``granflow.dem._state``): ``beads`` (``f`` written), ``params``, ``nlist``
-    (the list), ``pstate`` (flags ``touch`` and ``fpair`` written), ``chunking`` (the
+    (the list), ``near`` (its near entries, :func:`split_near`), ``pstate`` (flags ``touch`` and ``fpair`` written), ``chunking`` (the
     chunks and their spill buffers, written), ``scratch`` (pass 1's rows).
 
     The beads are cut into fixed chunks ``chunks`` (by entry count; their number is the
@@ -302,9 +304,9 @@ def pairs_frictionless(beads, params, nlist, near, pstate, chunking, scratch, st
     :func:`finish` adds in chunk order: no races, and the same sums whatever the number of
     threads. ``f`` of the pair forces is complete after :func:`finish`.
 
-    Two passes per chunk: :func:`_select` (branch-free, over every entry) compacts the
-    entries that touch or are flagged (the ~2/3 that do neither then cost ~5 ns each);
-    the second computes those contacts in entry order. The pair
+    Two passes per chunk: :func:`_select` (branch-free, over the chunk's near entries,
+    ``near``: :func:`split_near`) compacts the entries that touch or are flagged; the
+    second computes those contacts in entry order. The pair
     force on the first bead is written to ``fpair`` only with ``store`` (a snapshot's
     contact list; entries listed then were all written in that step).
     """
@@ -397,7 +399,7 @@ def pairs_frictional(beads, params, nlist, near, pstate, chunking, scratch, stor
 
     Chunks, spill buffers (forces ``spill_f``, torques ``spill_t``) and ``store`` as in
     :func:`pairs_frictionless`; ``tq`` is complete after :func:`finish`. Three passes per
-    chunk: pass 1 (scalar, branch-free, :func:`_select`) compacts the entries that
+    chunk: pass 1 (scalar, branch-free, :func:`_select`) compacts the near entries that
     touch or are flagged into ``selk``; pass 2 recomputes their geometry (the same
     operations as pass 1) and computes their contact law without branches (every case a
     select),
