@@ -293,8 +293,9 @@ def pairs_frictionless(beads, params, nlist, near, pstate, chunking, scratch, st
     """Normal forces only (bead-bead friction zero): no history, no torques.
 
     Groups (``granflow.dem._state``): ``beads`` (``f`` written), ``params``, ``nlist``
-    (the list), ``near`` (its near entries, :func:`split_near`), ``pstate`` (flags ``touch`` and ``fpair`` written), ``chunking`` (the
-    chunks and their spill buffers, written), ``scratch`` (pass 1's rows).
+    (the list), ``near`` (its near entries, :func:`split_near`), ``pstate`` (flags
+    ``touch`` and ``fpair`` written), ``chunking`` (the chunks and their spill buffers,
+    written), ``scratch`` (pass 1's rows).
 
     The beads are cut into fixed chunks ``chunks`` (by entry count; their number is the
     run's, independent of the thread count and the machine), one unit of parallel work each. Chunk c owns the forces of its beads
