@@ -60,7 +60,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir as llvm_ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 TWO_SEVENTHS = 2.0 / 7.0
 TINY = 1e-300  # a safe denominator for the lanes a select discards
@@ -207,27 +209,62 @@ def _separation(x, i, j, period, half):
     return dx, dy, dz
 
 
-@njit(fastmath=True, error_model="numpy", cache=True)
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma.f64``): the contraction written out,
+    so that a loop without ``fastmath`` gives the bits of the contracted scalar code."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        f64 = llvm_ir.DoubleType()
+        fn = builder.module.declare_intrinsic(
+            "llvm.fma", [f64], llvm_ir.FunctionType(f64, [f64, f64, f64])
+        )
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(inline="always", cache=True)
+def _distance2(dx, dy, dz):
+    """The squared length of (dx, dy, dz), as the fastmath scalar pass 1 computed it
+    (LLVM reassociated and contracted it to ``fma(dy, dy, fma(dz, dz, dx * dx))``):
+    written out, the bits no longer depend on what the compiler does with the loop."""
+    return _fma(dy, dy, _fma(dz, dz, dx * dx))
+
+
+@njit(error_model="numpy", cache=True)
 def _select(x, rad, near_k, near_i, near_j, touch, period, q0, q1, selk, gd):
-    """Pass 1 over the near entries ``q0:q1`` (branch-free): the entries that touch or
-    touched compacted into ``selk[q0:m]``, with their squared distance ``gd`` (minimum
-    image). Returns m. Only the near list is scanned (:func:`split_near`): no other entry
-    can touch, so the selection is that of a scan of every entry, in the same order. The
+    """Pass 1 over the near entries ``q0:q1``: the entries that touch or touched
+    compacted into ``selk[q0:m]``, with their squared distance ``gd`` (minimum image).
+    Returns m. Only the near list is scanned (:func:`split_near`): no other entry can
+    touch, so the selection is that of a scan of every entry, in the same order. The
     contact passes recompute the separation vector of the selected entries from ``x``
-    (the same subtractions, so the same bits): three stores fewer for each of the ~3
-    entries a contact, 0.98x the frictional kernel's time."""
+    (the same subtractions, so the same bits).
+
+    Two loops: the distances and flags of every near entry (independent iterations,
+    written into ``gd`` and ``selk`` themselves), then their compaction in place (the
+    write index never passes the read index). 0.68x the time of one scalar loop with
+    the compaction's loop-carried store index in it, and without ``fastmath`` (the
+    contraction written out, :func:`_distance2`) the same bits compiled or cached.
+    """
     half = 0.5 * period
-    m = np.uint64(q0)
     for q in range(np.uint64(q0), np.uint64(q1)):
         k = near_k[q]
         i = near_i[q]
         j = near_j[q]
         dx, dy, dz = _separation(x, i, j, period, half)
         rs = rad[i] + rad[j]
-        d2 = dx * dx + dy * dy + dz * dz
-        selk[m] = k
+        d2 = _distance2(dx, dy, dz)
+        gd[q] = d2
+        selk[q] = np.uint32((d2 < rs * rs) | (touch[k] != 0))
+    m = np.uint64(q0)
+    for q in range(np.uint64(q0), np.uint64(q1)):
+        keep = selk[q]
+        d2 = gd[q]
+        selk[m] = near_k[q]
         gd[m] = d2
-        m += np.uint64((d2 < rs * rs) | (touch[k] != 0))
+        m += np.uint64(keep)
     return m
 
 
@@ -240,19 +277,23 @@ NEAR_MARGIN = 1.0 - 1e-6
 @njit(error_model="numpy", cache=True)
 def _near_entries(x, rad, owner, nbr, touch, period, gap, e0, e1, near_k, near_i, near_j):
     """The near entries among ``e0:e1`` (:func:`split_near`), compacted into
-    ``near_*[e0:m]``; returns m. Branch-free, as :func:`_select`."""
+    ``near_*[e0:m]``; returns m. Two loops as :func:`_select`: the flags into ``near_k``,
+    then their compaction in place."""
     half = 0.5 * period
-    m = np.uint64(e0)
     for k in range(np.uint64(e0), np.uint64(e1)):
         i = owner[k]
         j = nbr[k]
         dx, dy, dz = _separation(x, i, j, period, half)
         reach = rad[i] + rad[j] + gap
-        d2 = dx * dx + dy * dy + dz * dz
+        d2 = _distance2(dx, dy, dz)
+        near_k[k] = np.uint32((d2 < reach * reach) | (touch[k] != 0))
+    m = np.uint64(e0)
+    for k in range(np.uint64(e0), np.uint64(e1)):
+        keep = near_k[k]
         near_k[m] = k
-        near_i[m] = i
-        near_j[m] = j
-        m += np.uint64((d2 < reach * reach) | (touch[k] != 0))
+        near_i[m] = owner[k]
+        near_j[m] = nbr[k]
+        m += np.uint64(keep)
     return m
 
 
