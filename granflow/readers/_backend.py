@@ -295,6 +295,9 @@ class FieldSource:
         # block -> its cached frames, and the blocks that lost a frame during this call
         self._block_of: dict[int, int] = {}
         self._block_frames: dict[int, set[int]] = {}
+        # block -> its frames in order and the variables that can still be handed out
+        # whole (see _lend)
+        self._block_lendable: dict[int, tuple[list[int], dict[str, np.ndarray]]] = {}
         self._blocks_made = 0
         self._blocks_losing: set[int] = set()
         self._warned = False
@@ -652,45 +655,126 @@ class FieldSource:
         ~0.8 ms a frame on 55 x 40 bins. A view pins its whole block, so a block that
         loses some of its frames (served in full, or evicted) while others stay cached
         has those others copied out of it at the end of the call (:meth:`_unpin`): the
-        memory held stays that of the cached frames, as with copies. ``ds.load()`` takes
-        every frame of a block out together and copies nothing.
+        memory held stays that of the cached frames, as with copies. A request for
+        exactly the frames of one block, in order (``ds.load()`` of up to
+        :data:`BLOCK_FRAMES` frames asks each variable so), is handed the block's array
+        itself (:meth:`_lend`).
         """
         tmpl = self._template.variables[name]  # a Variable: no DataArray built per call
-        out = np.empty((len(frames),) + tmpl.shape[1:], tmpl.dtype)
         with self._lock:
             self._reopen_if_closed()
             order = frames.tolist()
-            pos_of: dict[int, list[int]] = {}
-            for k, t in enumerate(order):
-                pos_of.setdefault(t, []).append(k)
-            # one position: an int index (a list index is numpy's slower fancy indexing)
-            where = {t: (ks[0] if len(ks) == 1 else ks) for t, ks in pos_of.items()}
-            missing = [t for t in pos_of if t not in self._cache]
             try:
-                for t in pos_of:
-                    if t in self._cache:
-                        out[where[t]] = self._cache[t][name]
-                        self._cache.move_to_end(t)
-                        self._served_from(t, name)
-                for b in range(0, len(missing), BLOCK_FRAMES):
-                    block = missing[b : b + BLOCK_FRAMES]
-                    self._warn_if_binned_again(block, len(missing))
-                    values = self._derive_frames(block)
-                    key = self._blocks_made
-                    self._blocks_made += 1
-                    for k, t in enumerate(block):
-                        entry = {v: arr[k] for v, arr in values.items()}
-                        out[where[t]] = entry[name]
-                        self._cache[t] = entry
-                        self._block_of[t] = key
-                        self._block_frames.setdefault(key, set()).add(t)
-                        self._served[t] = set()
-                        self._cached += self.frame_bytes
-                        self._served_from(t, name)
-                        self._evict()
+                lent = self._lend(order, name)
+                if lent is not None:
+                    return lent
+                return self._get_copy(name, order, tmpl)
             finally:
                 self._unpin()
-            return out
+
+    def _get_copy(self, name: str, order: list[int], tmpl: xr.Variable) -> np.ndarray:
+        """:meth:`get` into a new array: the cached frames copied, the missing ones binned
+        (and the request handed the block's own array when it is exactly one block)."""
+        pos_of: dict[int, list[int]] = {}
+        for k, t in enumerate(order):
+            pos_of.setdefault(t, []).append(k)
+        # a cached frame whose array of `name` was handed out (_lend) is binned again:
+        # the caller owns that array and may have written into it
+        for t in [t for t in pos_of if t in self._cache and name not in self._cache[t]]:
+            self._drop(t)
+        missing = [t for t in pos_of if t not in self._cache]
+        # the whole axis in one block, none of it cached: bin it, then hand it out
+        whole = 0 < len(missing) == len(order) == len(self.frames) <= BLOCK_FRAMES
+        out = None if whole else np.empty((len(order),) + tmpl.shape[1:], tmpl.dtype)
+        # one position: an int index (a list index is numpy's slower fancy indexing)
+        where = {t: (ks[0] if len(ks) == 1 else ks) for t, ks in pos_of.items()}
+        for t in pos_of:
+            if t in self._cache:
+                out[where[t]] = self._cache[t][name]
+                self._cache.move_to_end(t)
+                self._served_from(t, name)
+        for b in range(0, len(missing), BLOCK_FRAMES):
+            block = missing[b : b + BLOCK_FRAMES]
+            self._warn_if_binned_again(block, len(missing))
+            values = self._derive_frames(block)
+            key = self._blocks_made
+            self._blocks_made += 1
+            self._block_lendable[key] = (block, self._lendable(values))
+            for k, t in enumerate(block):
+                entry = {v: arr[k] for v, arr in values.items()}
+                if not whole:
+                    out[where[t]] = entry[name]
+                self._cache[t] = entry
+                self._block_of[t] = key
+                self._block_frames.setdefault(key, set()).add(t)
+                self._served[t] = set()
+                self._cached += self.frame_bytes
+                if not whole:
+                    self._served_from(t, name)
+            if whole:
+                out = self._lend(order, name)
+                if out is None:  # not lendable (an alias of another variable): a copy
+                    out = np.empty((len(order),) + tmpl.shape[1:], tmpl.dtype)
+                    for k, t in enumerate(order):
+                        out[k] = self._cache[t][name]
+                        self._served_from(t, name)
+            # after the block's frames are in: evicting frame by frame as they went in
+            # leaves the same frames (the newest that fit), and the request has its values
+            self._evict()
+        return out
+
+    def _lendable(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The variables of a block that :meth:`_lend` may hand out: writeable arrays of
+        the template's dtype that share no memory with another variable (``bead_count``
+        is ``moment_count``; the particle moments are columns of one record array, which
+        they may share as long as no two of them overlap)."""
+        by_base: dict[int, list[str]] = {}
+        for v, a in values.items():
+            base = a
+            while base.base is not None:
+                base = base.base
+            by_base.setdefault(id(base), []).append(v)
+        tmpl = self._template.variables
+        ok = {}
+        for names in by_base.values():
+            for v in names:
+                a = values[v]
+                if not a.flags.writeable or a.dtype != tmpl[v].dtype:
+                    continue
+                if any(w != v and np.shares_memory(a, values[w]) for w in names):
+                    continue
+                ok[v] = a
+        return ok
+
+    def _lend(self, order: list[int], name: str) -> np.ndarray | None:
+        """The block's own array of ``name`` when ``order`` is the whole time axis and
+        exactly one block's frames, in the block's order, all cached: handed out instead
+        of copied.
+
+        ``ds.load()`` asks for every variable of all its frames; copying each out of the
+        block's arrays into a new array cost ~1 ms a frame on 55 x 40 bins (page faults
+        of the new memory, mostly). The array handed out leaves the frames' cache
+        entries, so what the caller writes into it is never served again: asking for
+        ``name`` of those frames later bins them again (:meth:`get`). Only the whole
+        axis is lent: xarray keeps a variable fetched whole (its in-memory cache), so
+        that variable is not asked for again, whereas a part (``isel``) is often
+        followed by more of the same variable. None when the request is anything else
+        (then :meth:`get` copies).
+        """
+        if not order or len(order) != len(self.frames):
+            return None
+        key = self._block_of.get(order[0])
+        known = self._block_lendable.get(key)
+        if known is None or known[0] != order or name not in known[1]:
+            return None
+        if any(name not in self._cache.get(t, ()) for t in order):
+            return None
+        arr = known[1].pop(name)
+        for t in order:
+            del self._cache[t][name]
+            self._cache.move_to_end(t)
+            self._served_from(t, name)
+        return arr
 
     def _warn_if_binned_again(self, block: list[int], n_missing: int) -> None:
         again = [t for t in block if t in self._budget_evicted]
@@ -720,12 +804,14 @@ class FieldSource:
                 self._blocks_losing.add(key)
             else:
                 del self._block_frames[key]
+                self._block_lendable.pop(key, None)
                 self._blocks_losing.discard(key)
 
     def _unpin(self) -> None:
         """Copy the cached frames of blocks that lost frames out of those blocks, so
         that the block's arrays are freed (a view would keep all of them)."""
         for key in self._blocks_losing:
+            self._block_lendable.pop(key, None)
             for t in self._block_frames.pop(key, ()):
                 self._cache[t] = {v: a.copy() for v, a in self._cache[t].items()}
                 del self._block_of[t]
@@ -765,6 +851,7 @@ class FieldSource:
             self._budget_evicted.clear()
             self._block_of.clear()
             self._block_frames.clear()
+            self._block_lendable.clear()
             self._blocks_losing.clear()
 
     # pickled by name and options, unpickled to one shared object per process
