@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from granflow.h5md.source import _member
+from granflow.h5md.source import _member, _outside
 
 
 def test_member_is_h5py_getitem_for_every_object(tmp_path):
@@ -78,3 +78,19 @@ def test_contacts_read_into_buffers_are_read_contacts(tmp_path):
                 np.testing.assert_array_equal(b, a)
                 if isinstance(a, np.ndarray) and field.name not in ("pairs", "wall_bead", "wall"):
                     assert a.dtype == b.dtype
+
+
+@pytest.mark.parametrize("dtype", [np.int8, np.int32, np.int64, np.uint16, np.uint32])
+def test_outside_agrees_with_min_and_max(dtype):
+    """The one-pass range check of the contacts' bead indices is min() < 0 or max() >= n."""
+    info = np.iinfo(dtype)
+    rng = np.random.default_rng(0)
+    values = [0, 1, 2, info.max, info.min, info.max - 1]
+    if info.min < 0:
+        values += [-1, info.min + 1]
+    for n in (0, 1, 2, 3, 100, int(info.max), int(info.max) + 1):
+        for extra in values:
+            idx = np.append(rng.integers(0, max(1, min(n, 100)), 50), extra).astype(dtype)
+            for arr in (idx, idx.reshape(-1, 3)[:, ::2], idx[::-1]):
+                want = bool(arr.min() < 0 or arr.max() >= n)
+                assert _outside(arr, n) == want, (dtype, n, extra)
