@@ -102,6 +102,7 @@ stress is not the stress of a dense flow, no ``stress``, ``pressure``, ``shear_s
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Literal
 
@@ -150,6 +151,44 @@ _DET_TOL = 1e-10  # relative det(Sxx) below which positions are taken as coplana
 _VAR_TOL = 1e-12  # centred second moment below this fraction of the raw one: no spread
 
 
+#: bins from which the per-bin kernels of derive run in two halves, one in a pool thread
+#: (10 frames of the 55 x 40 bins of the benchmark drum are 22 000)
+CONCURRENT_BINS = 20_000
+
+
+def _bins_in_two(kernel, n_bins: int, *args) -> None:
+    """``kernel(*args)`` over bins ``0..n_bins``; on many bins (:data:`CONCURRENT_BINS`,
+    two cores) the second half runs in the fields' pool thread while this thread runs
+    the first.
+
+    The kernels (:func:`~granflow.fields._kernels.regression_bins`,
+    :func:`~granflow.fields._derive_kernels.derive_bins`) are nogil loops in which bin
+    b reads and writes only row b of their arrays, with their own scratch arrays: the
+    halves give the values of one call, bit for bit. Every array argument with
+    ``n_bins`` rows is cut to the half's rows (absent inputs and outputs are empty).
+    granflow.open derives a block of frames after its moment kernels have finished,
+    when the pool threads are idle.
+    """
+    if n_bins < CONCURRENT_BINS or (os.cpu_count() or 1) < 2:
+        kernel(*args)
+        return
+    from ._moments import _pool
+
+    half = n_bins // 2
+
+    def rows(lo: int, hi: int) -> list:
+        return [
+            a[lo:hi] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == n_bins else a
+            for a in args
+        ]
+
+    second = _pool().submit(kernel, *rows(half, n_bins))
+    try:
+        kernel(*rows(0, half))
+    finally:
+        second.result()
+
+
 def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int = 4):
     """Velocity gradient and its standard error from the regression moments.
 
@@ -170,7 +209,9 @@ def regression(n, s1, s2, u1, cvx, qvv, *, method: str = "full", min_count: int 
 
     lg = np.empty(lead + (3, 3))
     se = np.empty(lead + (3, 3))
-    _kernels.regression_bins(
+    _bins_in_two(
+        _kernels.regression_bins,
+        int(np.prod(lead, dtype=np.int64)),
         flat(n, ()),
         flat(s1, (3,)),
         flat(s2, (3, 3)),
@@ -418,7 +459,9 @@ def _fields_compiled(
     }
     o["coaxiality"] = np.empty(n_bins if tensors else 0)
     o["alignment"] = np.empty(n_bins if tensors else 0)
-    _derive_kernels.derive_bins(
+    _bins_in_two(
+        _derive_kernels.derive_bins,
+        n_bins,
         flat(mo["count"], ()),
         flat(arrays[-1], ()),
         get("mass", ()),
