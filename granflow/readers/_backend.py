@@ -727,16 +727,20 @@ class FieldSource:
         """The variables of a block that :meth:`_lend` may hand out: writeable arrays of
         the template's dtype that share no memory with another variable (``bead_count``
         is ``moment_count``; the particle moments are columns of one record array, which
-        they may share as long as no two of them overlap)."""
-        by_base: dict[int, list[str]] = {}
+        they may share as long as no two of them overlap), and only views whose
+        variables together span their base array: a file without velocities leaves most
+        columns of the moment records unused, which views handed out would keep alive."""
+        by_base: dict[int, tuple[np.ndarray, list[str]]] = {}
         for v, a in values.items():
             base = a
             while base.base is not None:
                 base = base.base
-            by_base.setdefault(id(base), []).append(v)
+            by_base.setdefault(id(base), (base, []))[1].append(v)
         tmpl = self._template.variables
         ok = {}
-        for names in by_base.values():
+        for base, names in by_base.values():
+            if sum(values[v].nbytes for v in names) < base.nbytes:
+                continue
             for v in names:
                 a = values[v]
                 if not a.flags.writeable or a.dtype != tmpl[v].dtype:

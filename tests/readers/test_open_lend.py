@@ -77,3 +77,33 @@ def test_only_the_whole_time_axis_is_lent(path):
     assert fs.n_binned == len(frames)
     np.testing.assert_array_equal(whole, ref["density"].values)
     np.testing.assert_array_equal(backwards, ref["density"].values[::-1])
+
+
+def _bases(ds):
+    """Root base array -> the loaded variables that view it."""
+    groups = {}
+    for name in ds.data_vars:
+        a = ds[name].values
+        base = a
+        while base.base is not None:
+            base = base.base
+        groups.setdefault(id(base), (base, []))[1].append(a)
+    return groups.values()
+
+
+@pytest.mark.parametrize("velocities", [True, False])
+def test_loaded_variables_keep_no_memory_beyond_their_own(tmp_path, velocities):
+    """Whatever was handed out, no loaded array keeps a larger block array alive than
+    the variables viewing it span (without velocities most columns of the moment
+    records are unused: those moments are copied, as before)."""
+    import h5py
+
+    p = tmp_path / "run.h5"
+    _contact_trajectory(p, n_frames=BLOCK_FRAMES - 4)
+    if not velocities:
+        with h5py.File(p, "r+") as f:
+            del f["particles/beads/velocity"]
+    ds = granflow.open(p).load()
+    assert ("velocity" in ds.data_vars) == velocities
+    for base, arrays in _bases(ds):
+        assert base.nbytes <= sum(a.nbytes for a in arrays)
