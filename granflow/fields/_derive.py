@@ -109,7 +109,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from . import _kernels
+from . import _kernels, _moments
 
 __all__ = ["derive", "derive_arrays", "FIELD_ATTRS", "FIELD_NAMES"]
 
@@ -172,8 +172,6 @@ def _bins_in_two(kernel, n_bins: int, *args) -> None:
     if n_bins < CONCURRENT_BINS or (os.cpu_count() or 1) < 2:
         kernel(*args)
         return
-    from ._moments import _pool
-
     half = n_bins // 2
 
     def rows(lo: int, hi: int) -> list:
@@ -182,7 +180,7 @@ def _bins_in_two(kernel, n_bins: int, *args) -> None:
             for a in args
         ]
 
-    second = _pool().submit(kernel, *rows(half, n_bins))
+    second = _moments._pool().submit(kernel, *rows(half, n_bins))
     try:
         kernel(*rows(0, half))
     finally:

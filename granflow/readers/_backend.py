@@ -655,9 +655,9 @@ class FieldSource:
         ~0.8 ms a frame on 55 x 40 bins. A view pins its whole block, so a block that
         loses some of its frames (served in full, or evicted) while others stay cached
         has those others copied out of it at the end of the call (:meth:`_unpin`): the
-        memory held stays that of the cached frames, as with copies. A request for
-        exactly the frames of one block, in order (``ds.load()`` of up to
-        :data:`BLOCK_FRAMES` frames asks each variable so), is handed the block's array
+        memory held stays that of the cached frames, as with copies. A request for the
+        whole time axis when it is one block (``ds.load()`` of up to
+        :data:`BLOCK_FRAMES` frames asks each variable so) is handed the block's array
         itself (:meth:`_lend`).
         """
         tmpl = self._template.variables[name]  # a Variable: no DataArray built per call
@@ -674,7 +674,8 @@ class FieldSource:
 
     def _get_copy(self, name: str, order: list[int], tmpl: xr.Variable) -> np.ndarray:
         """:meth:`get` into a new array: the cached frames copied, the missing ones binned
-        (and the request handed the block's own array when it is exactly one block)."""
+        (and the block's own array handed out when the request is the whole time axis,
+        binned as one block)."""
         pos_of: dict[int, list[int]] = {}
         for k, t in enumerate(order):
             pos_of.setdefault(t, []).append(k)
