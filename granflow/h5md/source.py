@@ -149,7 +149,12 @@ class _RaggedList:
 
 
 class _TimeSeries:
-    """One H5MD time-dependent element: ``step``, ``time``, ``value``."""
+    """One H5MD time-dependent element: ``step``, ``time``, ``value``.
+
+    ``n_steps`` and ``n_times`` (None without a ``time``) are the lengths of its step and
+    time series; ``step`` and ``time`` are read (``time`` in seconds) only for the element
+    whose clock is used (``need_time``: the position), None otherwise.
+    """
 
     def __init__(
         self, src: H5MDSource, group: h5py.Group, quantity: str | None, need_time: bool = False
@@ -164,21 +169,29 @@ class _TimeSeries:
                     "rewrite the file with a complete H5MD writer (the file may be damaged)."
                 )
         self.value = _member(group, "value")
-        self.step = _read_step_or_time(_member(group, "step"), self.value.shape[0])
-        n = len(self.step)
-        # only the position's times are used (the others are hard links in granflow's
-        # files): do not fail on a foreign file's unit-less time of another element
-        if "time" in group:
-            times = _member(group, "time")
-            raw = _read_step_or_time(times, n)
-            self.time = raw * src.time_factor(group, times) if need_time else raw
-        else:
-            self.time = None
+        steps = _member(group, "step")
+        times = _member(group, "time") if "time" in group else None
+        # only the position's clock is used (the others are hard links in granflow's
+        # files): the other elements' steps and times are checked by their lengths, not
+        # read, and a foreign file's unit-less time of another element does not fail
+        self.n_steps = _series_length(steps, self.value.shape[0])
+        self.n_times = None if times is None else _series_length(times, self.n_steps)
+        self.step = self.time = None
+        if need_time:
+            self.step = _read_step_or_time(steps, self.value.shape[0])
+            if times is not None:
+                self.time = _read_step_or_time(times, self.n_steps) * src.time_factor(group, times)
         self.factor = (
             src.unit_factor(self.value, quantity, element=self.path.split("/")[-1])
             if quantity is not None
             else 1.0
         )
+
+
+def _series_length(dset: h5py.Dataset, n: int) -> int:
+    """Length of what :func:`_read_step_or_time` reads from ``dset``, without reading it
+    (the fixed form, a scalar interval, stands for ``n`` entries)."""
+    return n if dset.shape == () else dset.shape[0]
 
 
 def _read_step_or_time(dset: h5py.Dataset, n: int | None = None) -> np.ndarray:
@@ -408,7 +421,7 @@ class H5MDSource:
                 edges = _member(box, "edges")
                 if isinstance(edges, h5py.Group):
                     ts = _TimeSeries(self, edges, "length")
-                    if len(ts.step) < self.n_frames or ts.value.shape[0] < self.n_frames:
+                    if ts.n_steps < self.n_frames or ts.value.shape[0] < self.n_frames:
                         raise ShapeMismatchError(
                             f"{fn}: {edges.name}/value has {ts.value.shape[0]} frames but "
                             f"{pos.path}/step has {self.n_frames}. Fix: the file is damaged;"
@@ -470,7 +483,7 @@ class H5MDSource:
                 f"{', '.join(map(str, tail))}) to match position (N = {self.n_atoms}). "
                 f"Fix: every per-particle time series must hold the same particles."
             )
-        lengths = [ts.value.shape[0], len(ts.step)] + ([] if ts.time is None else [len(ts.time)])
+        lengths = [ts.value.shape[0], ts.n_steps] + ([] if ts.n_times is None else [ts.n_times])
         if min(lengths) < self.n_frames:
             raise ShapeMismatchError(
                 f"{fn}: {ts.path} has {min(lengths)} frames but "

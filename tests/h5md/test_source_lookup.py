@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from granflow.h5md.source import _member, _outside
+from granflow.h5md.source import _member, _outside, _read_step_or_time, _series_length
 
 
 def test_member_is_h5py_getitem_for_every_object(tmp_path):
@@ -94,3 +94,14 @@ def test_outside_agrees_with_min_and_max(dtype):
             for arr in (idx, idx.reshape(-1, 3)[:, ::2], idx[::-1]):
                 want = bool(arr.min() < 0 or arr.max() >= n)
                 assert _outside(arr, n) == want, (dtype, n, extra)
+
+
+@pytest.mark.parametrize("shape", [(), (5,), (7,), (5, 1)])
+def test_series_length_is_the_length_of_what_is_read(tmp_path, shape):
+    """The elements other than the position are checked by the lengths of their step and
+    time series (_series_length), without reading them: the lengths of the reads."""
+    with h5py.File(tmp_path / "t.h5", "w") as f:
+        d = f.create_dataset("step", data=np.arange(int(np.prod(shape))).reshape(shape) + 3)
+        d.attrs["offset"] = 100
+        for n in (0, 5, 6):
+            assert _series_length(d, n) == len(_read_step_or_time(d, n))
