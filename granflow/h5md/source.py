@@ -519,8 +519,12 @@ class H5MDSource:
             )
         if quantity is None:
             return arr.astype(np.int64)
-        arr = arr.astype(np.float64) * self.unit_factor(ds, quantity, element=name)
-        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        # the array just read is ours: scaled in place, checked by two reductions (a
+        # copy, a product and two boolean temporaries a constant cost ~1 ms an open of
+        # the benchmark trajectories, mostly page faults of the new memory). min() is
+        # NaN where an entry is, which fails the test as isfinite did
+        arr = _scaled(arr, self.unit_factor(ds, quantity, element=name))
+        if arr.size and not (_all_finite(arr) and arr.min() > 0):
             bad = int(np.flatnonzero(~np.isfinite(arr) | (arr <= 0))[0])
             raise NonFiniteError(
                 f"{self.filename}: {ds.name}[{bad}] = {arr[bad]!r}; every {name} must be "

@@ -264,3 +264,45 @@ def test_nan_contact_force(tmp_path):
         match=r"/contacts/bead_bead/force frame 0 has 1 records with NaN or infinite values \(first: record 1",
     ):
         gr.contacts(p, 0)
+
+
+@pytest.mark.parametrize("name", ["radius", "mass"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 0.0, -0.0, -1e-3])
+def test_constant_not_finite_and_positive_is_refused(good, name, bad):
+    """Radii and masses are checked by two reductions (finite sum, positive minimum): the
+    same entries are refused, with the same message, as by isfinite and <= 0."""
+
+    def edit(f):
+        d = f[f"particles/beads/{name}"]
+        values = d[()]
+        values[7] = bad
+        d[...] = values
+
+    _edit(good, edit)
+    with pytest.raises(
+        NonFiniteError, match=rf"/particles/beads/{name}\[7\] = .*finite and positive"
+    ):
+        H5MDSource(good)
+
+
+@pytest.mark.parametrize(
+    "dtype, unit", [(np.float64, None), (np.float32, None), (np.float32, "mm")]
+)
+def test_constants_scaled_as_before(good, dtype, unit):
+    """A constant read, converted to float64 and scaled in place: the values of
+    ``astype(float64) * factor``."""
+    factor = {None: 1.0, "mm": 1e-3}[unit]
+
+    def edit(f):
+        d = f["particles/beads/radius"]
+        values = (d[()] / factor).astype(dtype)
+        del f["particles/beads/radius"]
+        f["particles/beads/radius"] = values
+        f["particles/beads/radius"].attrs["unit"] = unit or "m"
+
+    _edit(good, edit)
+    with h5py.File(good, "r") as f:
+        stored = f["particles/beads/radius"][()]
+    with H5MDSource(good) as src:
+        np.testing.assert_array_equal(src.radius, stored.astype(np.float64) * factor)
+        assert src.radius.dtype == np.float64
