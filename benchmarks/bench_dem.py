@@ -377,8 +377,9 @@ def main(argv=None) -> int:
         for k in ("pairs", "finish"):
             print(f"  {k:7s} {p[k] * 1e6:8.1f} us/step  ({p[k] / step:.0%})")
         print(
-            f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; "
-            f"pairs per list entry {p['pairs'] / p['list'] * 1e9:.1f} ns"
+            f"  rebuild {p['rebuild'] * 1e6:8.1f} us each; near-list split "
+            f"{p['split'] * 1e6:.1f} us each; pairs per list entry "
+            f"{p['pairs'] / p['list'] * 1e9:.1f} ns"
         )
 
     if not args.no_accuracy:
